@@ -1,0 +1,27 @@
+//! Brains for swarmstep: the `Brain` trait and the reference spiking brain of the paper.
+//!
+//! A brain turns the sensor frame of tick N into the motor command of tick N. The same brain
+//! runs in-process inside the server or remotely over Zenoh; nothing here does IO.
+
+pub mod hash;
+
+pub use hash::StateHasher;
+
+use swarmstep_proto::{BrainSnapshot, MotorCommand, SensorFrame};
+
+/// A robot's controller, advanced in lockstep with the arena.
+pub trait Brain: Send {
+    /// Process the frame of tick `frame.tick` (sensors, then any signals it carries) and answer
+    /// with the motor command for that tick.
+    fn step(&mut self, frame: &SensorFrame) -> MotorCommand;
+
+    /// Module biases per colour, in the session's colour order (empty if the brain has none).
+    fn biases(&self) -> Vec<f64>;
+
+    /// Every neuron and synapse. `trace_of` names a neuron whose membrane trace over the last
+    /// step should be included.
+    fn snapshot(&self, trace_of: Option<&str>) -> BrainSnapshot;
+
+    /// Feed the complete state (every bit that influences the future) into `h`.
+    fn hash_state(&self, h: &mut StateHasher);
+}

@@ -1,0 +1,24 @@
+//! Wire types of swarmstep: everything that crosses a process boundary, as plain serde types.
+//!
+//! This crate does no IO and knows nothing of physics, tokio or HTTP. The server, the SDK and any
+//! brain written in another language agree on these shapes; `PROTOCOL_VERSION` names them.
+
+pub mod brain;
+pub mod config;
+pub mod event;
+pub mod frame;
+pub mod snapshot;
+pub mod summary;
+pub mod validate;
+
+pub use brain::BrainParams;
+pub use config::ScenarioConfig;
+pub use event::Event;
+pub use frame::{ColourSense, MotorCommand, SensorFrame, SignalRecord};
+pub use snapshot::{BrainSnapshot, NeuronSnapshot, SynapseSnapshot, WorldSnapshot};
+pub use summary::{RobotSummary, RunSummary};
+pub use validate::{ConfigError, validate};
+
+/// Version of the wire protocol. Every frame and command carries it; a peer of another version
+/// is refused.
+pub const PROTOCOL_VERSION: u32 = 1;

@@ -1,0 +1,44 @@
+//! The result of a run, as `swarmstep run --json` prints it and `GET /v1/sessions/{id}/summary`
+//! returns it. Field names are a stable interface: scripts depend on them.
+
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunSummary {
+    pub preset: String,
+    pub seed: u64,
+    pub rewards: u32,
+    pub ticks: u64,
+    /// MODEL.md §5: every robot has a non-empty set of active colours, the sets are disjoint and
+    /// cover every colour.
+    pub division_of_labour: bool,
+    /// Reward index after which the division of labour first held (if it ever did).
+    pub division_of_labour_at: Option<u32>,
+    /// Hex SHA-256 of the complete state: bodies, neurons, synapses, biases, chain.
+    pub state_hash: String,
+    pub robots: Vec<RobotSummary>,
+    /// Team performance: robot steps per completed cycle.
+    pub cycles: CycleStats,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RobotSummary {
+    pub id: String,
+    /// Colours whose bias is above I_ina.
+    pub active_colours: Vec<String>,
+    pub bias: BTreeMap<String, f64>,
+    /// Reward index at which each colour's bias first fell to I_ina or below.
+    pub inactivated_at: BTreeMap<String, u32>,
+    pub targets_reached: BTreeMap<String, u32>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct CycleStats {
+    pub completed: u32,
+    /// Mean robot steps per cycle over the first five and the last five completed cycles.
+    pub first5_mean: Option<f64>,
+    pub last5_mean: Option<f64>,
+    /// Robot steps of every completed cycle, in order.
+    pub lengths: Vec<u64>,
+}

@@ -1,0 +1,5 @@
+//! The swarmstep server: the arena (`sim`), the lockstep session driver (`session`), the CLI
+//! commands (`cli`).
+
+pub mod sim;
+pub mod session;

@@ -1,0 +1,2 @@
+//! The `swarmstep` binary: argument parsing only; the work lives in the library.
+fn main() {}

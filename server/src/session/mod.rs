@@ -1,0 +1,1 @@
+//! The lockstep driver: one world, its brains, the signal log and the recorded history.

@@ -14,26 +14,35 @@ use std::collections::BTreeMap;
 pub struct ScenarioConfig {
     /// Preset or scenario name, reported in summaries.
     pub name: String,
+    /// Free text for people: what the scenario is for.
     #[serde(default)]
     pub description: String,
     /// Seed used when a run does not give one.
     #[serde(default = "default_seed")]
     pub seed: u64,
+    /// The walled area (default: the paper's 3 m × 2 m).
     #[serde(default)]
     pub arena: Arena,
+    /// Fixed box obstacles inside the arena (default: none).
     #[serde(default)]
     pub obstacles: Vec<Obstacle>,
-    /// Floor targets, one per colour.
+    /// Floor targets, one per colour; every target's colour appears exactly once in `chain`.
     pub targets: Vec<Target>,
-    /// Colours in activation order. Also fixes the colour order of brains and frames.
+    /// Colours in activation order (at least two). Also fixes the colour order of brains and
+    /// frames.
     pub chain: Vec<String>,
+    /// Robots and their start poses, in a fixed order: the order of frames, commands and seeds.
     pub robots: Vec<RobotStart>,
+    /// The body every robot shares (the robots are homogeneous).
     #[serde(default)]
     pub body: RobotBody,
+    /// Sensor geometry shared by every robot.
     #[serde(default)]
     pub sensors: Sensors,
+    /// Duration of a robot step and of a physics substep.
     #[serde(default)]
     pub timing: Timing,
+    /// Parameters of the reference spiking brain.
     #[serde(default)]
     pub brain: BrainParams,
     /// Where each robot's brain runs: `local` (default, in-process) or `remote` (over Zenoh).
@@ -57,11 +66,14 @@ impl ScenarioConfig {
     }
 }
 
+/// Where a robot's brain runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum BrainHost {
+    /// In-process reference brain.
     #[default]
     Local,
+    /// A brain that attaches over Zenoh.
     Remote,
 }
 
@@ -72,35 +84,51 @@ pub struct Arena {
     pub width: f32,
     /// Inner height along y (m). Paper: 2.
     pub height: f32,
-    /// Wall thickness (m), outside the inner area.
+    /// Wall thickness (m), outside the inner area. **(assumed)** Only needs to be thick enough
+    /// that nothing tunnels through it.
     pub wall_thickness: f32,
 }
 
 impl Default for Arena {
     fn default() -> Self {
-        Arena { width: 3.0, height: 2.0, wall_thickness: 0.05 }
+        Arena {
+            width: 3.0,
+            height: 2.0,
+            wall_thickness: 0.05,
+        }
     }
 }
 
-/// A fixed box obstacle, centred at (x, y), rotated by `angle` (rad).
+/// A fixed box obstacle, centred at (x, y), rotated by `angle` (rad). It blocks robots, distance
+/// rays and the camera. Its centre must lie inside the arena.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Obstacle {
+    /// Centre x (m).
     pub x: f32,
+    /// Centre y (m).
     pub y: f32,
+    /// Extent along the box's own x axis (m), before rotation.
     pub width: f32,
+    /// Extent along the box's own y axis (m), before rotation.
     pub height: f32,
+    /// Rotation (rad, counter-clockwise). Default 0.
     #[serde(default)]
     pub angle: f32,
 }
 
-/// A coloured floor disc.
+/// A coloured floor disc. Targets never block anything; only the active one can be seen or
+/// reached. The disc must lie inside the arena and not overlap another target.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Target {
+    /// Colour name, `[A-Za-z0-9_-]{1,64}`, unique among targets.
     pub colour: String,
+    /// Centre x (m).
     pub x: f32,
+    /// Centre y (m).
     pub y: f32,
+    /// Disc radius (m). Default 0.12. **(assumed)**
     #[serde(default = "default_target_radius")]
     pub radius: f32,
 }
@@ -109,11 +137,16 @@ fn default_target_radius() -> f32 {
     0.12
 }
 
+/// A robot and its start pose. The body must fit inside the arena, clear of obstacles and of the
+/// other robots.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RobotStart {
+    /// Robot id, `[A-Za-z0-9_-]{1,64}`, unique.
     pub id: String,
+    /// Start centre x (m).
     pub x: f32,
+    /// Start centre y (m).
     pub y: f32,
     /// Radians, counter-clockwise from +x.
     #[serde(default)]
@@ -124,17 +157,21 @@ pub struct RobotStart {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RobotBody {
-    /// Collision radius (m).
+    /// Collision radius (m). Default 0.1.
     pub radius: f32,
-    /// Distance between the wheels (m).
+    /// Distance between the wheels (m): turn rate = (right − left) / wheel_base. Default 0.18.
     pub wheel_base: f32,
-    /// Top wheel speed (m/s); commands are clamped to ±this.
+    /// Top wheel speed (m/s); commands are clamped to ±this. Default 0.3.
     pub max_speed: f32,
 }
 
 impl Default for RobotBody {
     fn default() -> Self {
-        RobotBody { radius: 0.1, wheel_base: 0.18, max_speed: 0.3 }
+        RobotBody {
+            radius: 0.1,
+            wheel_base: 0.18,
+            max_speed: 0.3,
+        }
     }
 }
 
@@ -142,20 +179,31 @@ impl Default for RobotBody {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Sensors {
-    /// Distance rays leave the body at ±`distance_angle` (rad) from the heading.
+    /// Distance rays leave the body surface at ±`distance_angle` (rad) from the heading, left =
+    /// counter-clockwise. Default 0.5, in [0, π].
     pub distance_angle: f32,
-    /// Range of a distance ray beyond the body surface (m).
+    /// Range of a distance ray beyond the body surface (m); proximity = 1 − hit / range.
+    /// Default 0.25.
     pub distance_range: f32,
-    /// Total horizontal field of view of the camera (rad), split into three equal sectors.
+    /// Total horizontal field of view of the camera (rad), split into three equal sectors
+    /// (left = counter-clockwise side, centre, right). The camera sits on the body's front
+    /// surface. Default 1.6, in (0, 2π).
     pub camera_fov: f32,
-    /// Camera range (m): targets farther away are not seen.
+    /// Camera range (m) from the camera: targets farther away are not seen. Default 4.
     pub camera_range: f32,
-    /// Rays cast per sector to measure how much of it the target fills (and what occludes it).
+    /// Rays cast per sector (evenly spread, 1..=1024) to measure how much of it the target
+    /// fills and what occludes it; vision = hits / rays. Default 16.
     pub camera_rays_per_sector: u32,
-    /// Target sensors sit at this distance ahead of the body centre (m) ...
+    /// Target sensors sit at this distance ahead of the body centre (m) ... Default 0.08.
     pub target_sensor_forward: f32,
-    /// ... and this far to the left / right of the heading line (m).
+    /// ... and this far to the left / right of the heading line (m). Default 0.05.
     pub target_sensor_lateral: f32,
+    /// A wall, obstacle or robot closer to the body surface than this (m) counts as a contact.
+    /// Must be below the body radius. Default 0.005. **(assumed)**
+    pub contact_margin: f32,
+    /// A contact within this angle (rad) of the heading line, ahead or behind, is head-on and
+    /// sets both contact sensors. Default 0.2, in [0, π/2]. **(assumed)**
+    pub contact_head_on: f32,
 }
 
 impl Default for Sensors {
@@ -168,6 +216,8 @@ impl Default for Sensors {
             camera_rays_per_sector: 16,
             target_sensor_forward: 0.08,
             target_sensor_lateral: 0.05,
+            contact_margin: 0.005,
+            contact_head_on: 0.2,
         }
     }
 }
@@ -176,14 +226,19 @@ impl Default for Sensors {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Timing {
-    /// Simulated robot time of one robot step (s): wheel speeds are held this long.
+    /// Simulated robot time of one robot step (s): wheel speeds are held this long. Default 1.
     pub step_seconds: f32,
-    /// Physics substep (s); `step_seconds` must be a whole multiple of it.
+    /// Physics substep (s); `step_seconds` must be a whole multiple of it (at most 100000
+    /// substeps), and a robot at top speed may move at most a quarter of its radius per substep
+    /// so that nothing tunnels. Targets are checked every substep. Default 0.02.
     pub physics_dt: f32,
 }
 
 impl Default for Timing {
     fn default() -> Self {
-        Timing { step_seconds: 1.0, physics_dt: 0.02 }
+        Timing {
+            step_seconds: 1.0,
+            physics_dt: 0.02,
+        }
     }
 }

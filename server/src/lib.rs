@@ -1,5 +1,6 @@
 //! The swarmstep server: the arena (`sim`), the lockstep session driver (`session`), the CLI
 //! commands (`cli`).
 
-pub mod sim;
+pub mod presets;
 pub mod session;
+pub mod sim;

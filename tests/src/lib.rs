@@ -1,1 +1,47 @@
-//! Shared helpers of the end-to-end tests.
+//! Shared helpers of the end-to-end tests: locating and running the real `swarmstep` binary.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+/// Path of the `swarmstep` binary built by this `cargo test` run (`SWARMSTEP_BIN` overrides).
+///
+/// `cargo test --workspace` builds it because the server crate has integration tests of its own;
+/// it sits next to the `deps/` folder holding this test binary.
+pub fn swarmstep_bin() -> PathBuf {
+    if let Some(p) = std::env::var_os("SWARMSTEP_BIN") {
+        return PathBuf::from(p);
+    }
+    let exe = std::env::current_exe().expect("current test executable");
+    let profile_dir = exe.parent().and_then(|deps| deps.parent()).expect("target/<profile>/deps");
+    let bin = profile_dir.join(format!("swarmstep{}", std::env::consts::EXE_SUFFIX));
+    assert!(
+        bin.exists(),
+        "{} not found: run the tests with `cargo test --workspace` (it builds the binary) or set SWARMSTEP_BIN",
+        bin.display()
+    );
+    bin
+}
+
+/// A `Command` for the real binary.
+pub fn swarmstep() -> Command {
+    Command::new(swarmstep_bin())
+}
+
+/// Run the binary with `args`; returns its output, panicking with its stderr if it failed.
+pub fn run_ok(args: &[&str]) -> Output {
+    let out = swarmstep().args(args).output().expect("spawn swarmstep");
+    assert!(
+        out.status.success(),
+        "swarmstep {args:?} failed with {}:\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+/// The last line of stdout parsed as JSON (the `--json` contract).
+pub fn last_json_line(out: &Output) -> serde_json::Value {
+    let text = String::from_utf8_lossy(&out.stdout);
+    let line = text.lines().rev().find(|l| !l.trim().is_empty()).expect("some stdout");
+    serde_json::from_str(line).unwrap_or_else(|e| panic!("last line is not JSON ({e}): {line}"))
+}

@@ -1,0 +1,236 @@
+//! `--out DIR`: the data behind the paper's figures as CSV, a JSON manifest, and SVG plots of
+//! the bias curves (Fig. 5/7) and cumulative targets reached (Fig. 8). Each file is rendered to
+//! bytes by [`render`], which both `--out DIR` and the HTTP export (`/v1/sessions/{id}/export`)
+//! call, so the two can never disagree.
+
+use crate::session::Experiment;
+use anyhow::Context;
+use plotters::prelude::*;
+use std::fmt::Write as _;
+use std::path::Path;
+use swarmstep_proto::RunSummary;
+
+/// Files written by [`write_all`], with what each holds (also listed in `manifest.json`).
+pub const FILES: &[(&str, &str)] = &[
+    ("bias.csv", "bias of every (robot, colour) after every reward (Fig. 5/7)"),
+    ("targets.csv", "cumulative targets reached per robot and colour at every reach (Fig. 8)"),
+    ("trajectories.csv", "pose of every robot at the end of every tick, with its cycle (Fig. 9)"),
+    ("cycles.csv", "length of every completed cycle in robot steps"),
+    ("signals.csv", "the injected signal log"),
+    ("bias.svg", "plot of bias.csv with the I_ina line"),
+    ("targets.svg", "plot of targets.csv"),
+    ("summary.json", "the run summary, as `run --json` prints it"),
+    ("config.json", "the scenario that was run"),
+];
+
+/// The manifest of an export: what each file holds, plus the run's identity.
+pub const MANIFEST: &str = "manifest.json";
+
+/// Why an export file could not be rendered.
+#[derive(Debug, thiserror::Error)]
+pub enum OutputError {
+    #[error("unknown export file {0:?}; files are {files}", files = file_names().collect::<Vec<_>>().join(", "))]
+    UnknownFile(String),
+    #[error("rendering {file}: {message}")]
+    Render { file: String, message: String },
+}
+
+/// Every file of an export, in the order [`write_all`] writes them.
+pub fn file_names() -> impl Iterator<Item = &'static str> {
+    FILES.iter().map(|(f, _)| *f).chain(std::iter::once(MANIFEST))
+}
+
+/// Media type of an export file, by extension.
+pub fn content_type(file: &str) -> &'static str {
+    match file.rsplit_once('.').map(|(_, ext)| ext) {
+        Some("csv") => "text/csv; charset=utf-8",
+        Some("json") => "application/json",
+        Some("svg") => "image/svg+xml",
+        _ => "application/octet-stream",
+    }
+}
+
+/// Write every export file into `dir` (`--out DIR`).
+pub fn write_all(exp: &Experiment, summary: &RunSummary, dir: &Path) -> anyhow::Result<()> {
+    std::fs::create_dir_all(dir)?;
+    for name in file_names() {
+        let bytes = render(exp, summary, name)?;
+        std::fs::write(dir.join(name), bytes).with_context(|| format!("writing {name}"))?;
+    }
+    Ok(())
+}
+
+/// One export file as bytes: the single code path behind `--out DIR` and the HTTP export.
+pub fn render(exp: &Experiment, summary: &RunSummary, file: &str) -> Result<Vec<u8>, OutputError> {
+    let fail = |message: String| OutputError::Render { file: file.to_string(), message };
+    let h = exp.history();
+    let robots = h.robots();
+    let colours = h.colours();
+    let text = match file {
+        "bias.csv" => {
+            let mut s = String::from("reward,tick,robot,colour,bias\n");
+            for row in h.rewards() {
+                for (r, b) in robots.iter().zip(&row.bias) {
+                    for (c, v) in colours.iter().zip(b) {
+                        let _ = writeln!(s, "{},{},{r},{c},{v}", row.index, row.tick);
+                    }
+                }
+            }
+            s
+        }
+        "targets.csv" => {
+            let mut counts = vec![vec![0u32; colours.len()]; robots.len()];
+            let mut s = String::from("tick,robot,colour,cumulative\n");
+            for reach in h.reaches() {
+                counts[reach.robot][reach.colour] += 1;
+                let _ = writeln!(
+                    s,
+                    "{},{},{},{}",
+                    reach.tick, robots[reach.robot], colours[reach.colour], counts[reach.robot][reach.colour]
+                );
+            }
+            s
+        }
+        "trajectories.csv" => {
+            let mut s = String::from("cycle,tick,robot,x,y,heading\n");
+            for p in h.poses() {
+                let _ = writeln!(s, "{},{},{},{},{},{}", p.cycle, p.tick, robots[p.robot as usize], p.x, p.y, p.heading);
+            }
+            s
+        }
+        "cycles.csv" => {
+            let mut s = String::from("cycle,steps\n");
+            for (i, n) in h.cycle_lengths().iter().enumerate() {
+                let _ = writeln!(s, "{},{n}", i + 1);
+            }
+            s
+        }
+        "signals.csv" => {
+            let mut s = String::from("tick,value,robots\n");
+            for sig in exp.signals() {
+                let _ = writeln!(s, "{},{},{}", sig.tick, sig.value, sig.robots.join(" "));
+            }
+            s
+        }
+        "summary.json" => pretty(summary, file)?,
+        "config.json" => pretty(exp.config(), file)?,
+        "bias.svg" => plot_bias(exp).map_err(|e| fail(e.to_string()))?,
+        "targets.svg" => plot_targets(exp).map_err(|e| fail(e.to_string()))?,
+        MANIFEST => {
+            let manifest = serde_json::json!({
+                "preset": summary.preset,
+                "seed": summary.seed,
+                "state_hash": summary.state_hash,
+                "trajectories_truncated": h.poses_truncated(),
+                "files": FILES.iter().map(|(f, what)| serde_json::json!({"file": f, "contents": what})).collect::<Vec<_>>(),
+            });
+            pretty(&manifest, file)?
+        }
+        other => return Err(OutputError::UnknownFile(other.to_string())),
+    };
+    Ok(text.into_bytes())
+}
+
+fn pretty<T: serde::Serialize>(value: &T, file: &str) -> Result<String, OutputError> {
+    serde_json::to_string_pretty(value)
+        .map_err(|e| OutputError::Render { file: file.to_string(), message: e.to_string() })
+}
+
+/// Plot colour of a target colour name (falls back to a palette for unknown names).
+pub fn colour_of(name: &str, i: usize) -> RGBColor {
+    match name {
+        "blue" => RGBColor(31, 90, 220),
+        "red" => RGBColor(215, 40, 40),
+        "yellow" => RGBColor(220, 180, 0),
+        "violet" => RGBColor(140, 60, 200),
+        "green" => RGBColor(30, 160, 60),
+        "orange" => RGBColor(240, 130, 20),
+        _ => Palette99::pick(i).to_rgba().rgb().into(),
+    }
+}
+
+fn panels(n: usize) -> (usize, usize) {
+    let cols = n.clamp(1, 3);
+    (n.div_ceil(cols), cols)
+}
+
+type PlotResult = Result<String, Box<dyn std::error::Error + Send + Sync>>;
+
+fn plot_bias(exp: &Experiment) -> PlotResult {
+    let h = exp.history();
+    let (rows, cols) = panels(h.robots().len());
+    let mut svg = String::new();
+    let root = SVGBackend::with_string(&mut svg, (480 * cols as u32, 320 * rows as u32)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let max_x = h.rewards().last().map_or(1, |r| r.index).max(1);
+    let i_ina = exp.config().brain.i_ina;
+    for (r, area) in root.split_evenly((rows, cols)).iter().enumerate().take(h.robots().len()) {
+        let mut chart = ChartBuilder::on(area)
+            .caption(format!("{}: bias current per colour", h.robots()[r]), ("sans-serif", 16))
+            .margin(10)
+            .x_label_area_size(30)
+            .y_label_area_size(40)
+            .build_cartesian_2d(0u32..max_x, 0f64..23f64)?;
+        chart.configure_mesh().x_desc("reward e_r").y_desc("g_A V_thresh").draw()?;
+        chart
+            .draw_series(LineSeries::new([(0, i_ina), (max_x, i_ina)], BLACK.stroke_width(1)))?
+            .label("I_ina")
+            .legend(|(x, y)| PathElement::new([(x, y), (x + 15, y)], BLACK));
+        for (k, c) in h.colours().iter().enumerate() {
+            let col = colour_of(c, k);
+            let start = std::iter::once((0u32, exp.config().brain.bias_start));
+            let pts = start.chain(h.rewards().iter().map(|row| (row.index, row.bias[r][k])));
+            chart
+                .draw_series(LineSeries::new(pts, col.stroke_width(2)))?
+                .label(c.as_str())
+                .legend(move |(x, y)| PathElement::new([(x, y), (x + 15, y)], col.stroke_width(2)));
+        }
+        chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw()?;
+    }
+    root.present()?;
+    drop(root);
+    Ok(svg)
+}
+
+fn plot_targets(exp: &Experiment) -> PlotResult {
+    let h = exp.history();
+    let (rows, cols) = panels(h.robots().len());
+    let mut svg = String::new();
+    let root = SVGBackend::with_string(&mut svg, (480 * cols as u32, 320 * rows as u32)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let max_x = exp.tick().max(1);
+    let max_y = (0..h.robots().len())
+        .flat_map(|r| (0..h.colours().len()).map(move |k| (r, k)))
+        .map(|(r, k)| h.reached(r, k))
+        .max()
+        .unwrap_or(0)
+        .max(1);
+    for (r, area) in root.split_evenly((rows, cols)).iter().enumerate().take(h.robots().len()) {
+        let mut chart = ChartBuilder::on(area)
+            .caption(format!("{}: targets reached (cumulative)", h.robots()[r]), ("sans-serif", 16))
+            .margin(10)
+            .x_label_area_size(30)
+            .y_label_area_size(40)
+            .build_cartesian_2d(0u64..max_x, 0u32..max_y)?;
+        chart.configure_mesh().x_desc("robot step").y_desc("targets").draw()?;
+        for (k, c) in h.colours().iter().enumerate() {
+            let col = colour_of(c, k);
+            let mut n = 0;
+            let mut pts = vec![(0u64, 0u32)];
+            for reach in h.reaches().iter().filter(|x| x.robot == r && x.colour == k) {
+                pts.push((reach.tick, n));
+                n += 1;
+                pts.push((reach.tick, n));
+            }
+            pts.push((max_x, n));
+            chart
+                .draw_series(LineSeries::new(pts, col.stroke_width(2)))?
+                .label(c.as_str())
+                .legend(move |(x, y)| PathElement::new([(x, y), (x + 15, y)], col.stroke_width(2)));
+        }
+        chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw()?;
+    }
+    root.present()?;
+    drop(root);
+    Ok(svg)
+}

@@ -1,0 +1,238 @@
+//! `swarmstep run` and `swarmstep sweep`: the paper's experiment, headless.
+
+use crate::presets;
+use crate::session::{Experiment, StopCondition};
+use anyhow::{Context, bail};
+use indicatif::{ProgressBar, ProgressStyle};
+use rayon::prelude::*;
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use swarmstep_proto::{RunSummary, ScenarioConfig, SignalRecord};
+
+/// Default number of rewards of a run: enough for the paper's division of labour (MODEL.md §5).
+pub const DEFAULT_REWARDS: u32 = 60;
+/// Default tick budget: a run that has not reached its rewards by then stops.
+pub const DEFAULT_MAX_TICKS: u64 = 200_000;
+
+#[derive(Debug, Clone, clap::Args)]
+pub struct RunArgs {
+    /// Shipped scenario to run (see `swarmstep presets`).
+    #[arg(long, default_value = "paper-sim1")]
+    pub preset: String,
+    /// Scenario config file (JSON); replaces the preset.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Seed (default: the scenario's own).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Stop after this many rewards.
+    #[arg(long, default_value_t = DEFAULT_REWARDS)]
+    pub rewards: u32,
+    /// Stop after this many ticks (robot steps) whatever the rewards.
+    #[arg(long, default_value_t = DEFAULT_MAX_TICKS)]
+    pub max_ticks: u64,
+    /// Signal log (JSON list of `{"tick", "value", "robots"}`) injected into the run.
+    #[arg(long)]
+    pub signals: Option<PathBuf>,
+    /// Write the data behind the paper's figures (CSV, JSON manifest, SVG plots) to this folder.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Print the summary as one JSON object on the last line of stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Clone, clap::Args)]
+pub struct SweepArgs {
+    #[arg(long, default_value = "paper-sim1")]
+    pub preset: String,
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Seed range, inclusive: `A..B` (e.g. `1..20`).
+    #[arg(long, default_value = "1..20")]
+    pub seeds: String,
+    #[arg(long, default_value_t = DEFAULT_REWARDS)]
+    pub rewards: u32,
+    #[arg(long, default_value_t = DEFAULT_MAX_TICKS)]
+    pub max_ticks: u64,
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// The scenario a command runs: a config file if given, else the named preset.
+pub fn load_scenario(preset: &str, config: Option<&Path>) -> anyhow::Result<ScenarioConfig> {
+    match config {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("reading config {}", path.display()))?;
+            let cfg: ScenarioConfig = serde_json::from_str(&text)
+                .with_context(|| format!("parsing config {}", path.display()))?;
+            swarmstep_proto::validate(&cfg)
+                .with_context(|| format!("config {} is invalid", path.display()))?;
+            Ok(cfg)
+        }
+        None => match presets::get(preset) {
+            Some(cfg) => Ok(cfg),
+            None => bail!("unknown preset {preset:?}; known presets: {}", presets::names().join(", ")),
+        },
+    }
+}
+
+fn load_signals(path: &Path) -> anyhow::Result<Vec<SignalRecord>> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("reading signal log {}", path.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("parsing signal log {}", path.display()))
+}
+
+/// Run one experiment to `rewards` (or `max_ticks`), calling `progress` after every tick.
+pub fn run_experiment(
+    cfg: ScenarioConfig,
+    seed: u64,
+    rewards: u32,
+    max_ticks: u64,
+    signals: &[SignalRecord],
+    mut progress: impl FnMut(&Experiment),
+) -> anyhow::Result<Experiment> {
+    let mut exp = Experiment::new(cfg, seed)?;
+    for s in signals {
+        exp.inject(s.clone())?;
+    }
+    while !exp.reached(StopCondition::Rewards(rewards)) && !exp.reached(StopCondition::Ticks(max_ticks)) {
+        exp.step()?;
+        progress(&exp);
+    }
+    Ok(exp)
+}
+
+pub fn run_command(args: &RunArgs) -> anyhow::Result<RunSummary> {
+    let cfg = load_scenario(&args.preset, args.config.as_deref())?;
+    let seed = args.seed.unwrap_or(cfg.seed);
+    let signals = match &args.signals {
+        Some(p) => load_signals(p)?,
+        None => Vec::new(),
+    };
+    let bar = std::io::stderr().is_terminal().then(|| {
+        let bar = ProgressBar::new(args.rewards as u64);
+        bar.set_style(
+            ProgressStyle::with_template("{bar:30} {pos}/{len} rewards  {msg}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        bar
+    });
+    let exp = run_experiment(cfg, seed, args.rewards, args.max_ticks, &signals, |exp| {
+        if let Some(bar) = &bar {
+            if exp.tick() % 10 == 0 {
+                bar.set_position(exp.rewards() as u64);
+                bar.set_message(progress_message(exp));
+            }
+        }
+    })?;
+    if let Some(bar) = &bar {
+        bar.finish_and_clear();
+    }
+    let summary = exp.summary();
+    if let Some(dir) = &args.out {
+        super::output::write_all(&exp, &summary, dir)
+            .with_context(|| format!("writing results to {}", dir.display()))?;
+    }
+    if args.json {
+        println!("{}", serde_json::to_string(&summary)?);
+    } else {
+        print_human(&summary, args.out.as_deref());
+    }
+    Ok(summary)
+}
+
+fn progress_message(exp: &Experiment) -> String {
+    let colours = exp.world().colours();
+    let mut msg = format!("tick {}", exp.tick());
+    for (id, b) in exp.world().robot_ids().iter().zip(exp.biases()) {
+        msg.push_str(&format!("  {id}:"));
+        for (c, v) in colours.iter().zip(b) {
+            msg.push_str(&format!(" {}={v:.1}", &c[..c.len().min(3)]));
+        }
+    }
+    msg
+}
+
+fn print_human(s: &RunSummary, out: Option<&Path>) {
+    println!("{} seed {}: {} rewards in {} robot steps", s.preset, s.seed, s.rewards, s.ticks);
+    for r in &s.robots {
+        let bias: Vec<String> = r.bias.iter().map(|(c, b)| format!("{c}={b:.1}")).collect();
+        println!("  {}: active {:?}  bias {}", r.id, r.active_colours, bias.join(" "));
+    }
+    match s.division_of_labour_at {
+        Some(at) if s.division_of_labour => {
+            println!("division of labour: yes (first reached after reward {at})")
+        }
+        Some(at) => println!("division of labour: not at the end (held after reward {at})"),
+        None => println!("division of labour: no"),
+    }
+    if let (Some(a), Some(b)) = (s.cycles.first5_mean, s.cycles.last5_mean) {
+        println!("robot steps per cycle: first 5 cycles {a:.1}, last 5 cycles {b:.1}");
+    }
+    println!("state hash {}", s.state_hash);
+    if let Some(dir) = out {
+        println!("results written to {}", dir.display());
+    }
+}
+
+/// Parse `A..B` (inclusive) or a single seed.
+pub fn parse_seed_range(text: &str) -> anyhow::Result<std::ops::RangeInclusive<u64>> {
+    let parse = |s: &str| {
+        s.trim().parse::<u64>().with_context(|| format!("--seeds: {s:?} is not a seed (want A..B)"))
+    };
+    let range = match text.split_once("..") {
+        Some((a, b)) => parse(a)?..=parse(b.trim_start_matches('='))?,
+        None => {
+            let s = parse(text)?;
+            s..=s
+        }
+    };
+    if range.is_empty() {
+        bail!("--seeds: {text:?} is empty (want A..B with A <= B)");
+    }
+    if range.end() - range.start() >= 100_000 {
+        bail!("--seeds: {text:?} has more than 100000 seeds");
+    }
+    Ok(range)
+}
+
+#[derive(Debug, serde::Serialize)]
+pub struct SweepSummary {
+    pub preset: String,
+    pub runs: Vec<RunSummary>,
+    /// How many runs ended in a full division of labour.
+    pub division_of_labour: usize,
+}
+
+pub fn sweep_command(args: &SweepArgs) -> anyhow::Result<SweepSummary> {
+    let cfg = load_scenario(&args.preset, args.config.as_deref())?;
+    let seeds: Vec<u64> = parse_seed_range(&args.seeds)?.collect();
+    let runs: Vec<RunSummary> = seeds
+        .par_iter()
+        .map(|&seed| {
+            run_experiment(cfg.clone(), seed, args.rewards, args.max_ticks, &[], |_| {})
+                .map(|e| e.summary())
+        })
+        .collect::<anyhow::Result<_>>()?;
+    let ok = runs.iter().filter(|r| r.division_of_labour).count();
+    let summary = SweepSummary { preset: cfg.name.clone(), runs, division_of_labour: ok };
+    if args.json {
+        println!("{}", serde_json::to_string(&summary)?);
+    } else {
+        println!("{}: {} of {} runs reached a full division of labour", summary.preset, ok, summary.runs.len());
+        for r in &summary.runs {
+            let at = r.division_of_labour_at.map_or("-".to_string(), |a| a.to_string());
+            let cyc = match (r.cycles.first5_mean, r.cycles.last5_mean) {
+                (Some(a), Some(b)) => format!("{a:.1} -> {b:.1}"),
+                _ => "-".into(),
+            };
+            println!(
+                "  seed {:>4}: division {:<5} first at reward {:>3}  steps/cycle {:<14} {}",
+                r.seed, r.division_of_labour, at, cyc, &r.state_hash[..16]
+            );
+        }
+    }
+    Ok(summary)
+}

@@ -1,0 +1,361 @@
+//! One tick of the lockstep (DESIGN.md): frames out, commands in, physics, chain, recording.
+
+use super::history::History;
+use crate::sim::{SimError, World};
+use std::collections::BTreeMap;
+use swarmstep_proto::summary::CycleStats;
+use swarmstep_proto::{
+    ConfigError, Event, MotorCommand, RobotSummary, RunSummary, ScenarioConfig, SignalRecord,
+};
+use swarmstep_sdk::{Brain, SpikingBrain, StateHasher};
+
+/// Why an experiment could not be built or advanced.
+#[derive(Debug, thiserror::Error)]
+pub enum ExperimentError {
+    #[error("invalid config: {0}")]
+    Config(#[from] ConfigError),
+    #[error("brain of robot {robot}: {message}")]
+    Brain { robot: String, message: String },
+    #[error("signal rejected: {0}")]
+    Signal(String),
+    #[error("simulation: {0}")]
+    Sim(#[from] SimError),
+}
+
+/// When a run stops.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StopCondition {
+    /// After this many rewards have been delivered to the brains.
+    Rewards(u32),
+    /// After this many ticks in total.
+    Ticks(u64),
+    /// As soon as a full division of labour holds after a reward.
+    DivisionOfLabour,
+}
+
+/// Seed of robot `index`'s brain, derived from the session seed (splitmix64), so that robots
+/// draw independent noise and adding a robot does not change the others' streams.
+pub fn robot_seed(seed: u64, index: usize) -> u64 {
+    let mut z = seed ^ (index as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// A session's world and brains, advanced in lockstep.
+pub struct Experiment {
+    config: ScenarioConfig,
+    seed: u64,
+    world: World,
+    brains: Vec<Box<dyn Brain>>,
+    /// Injected signals, ordered by tick (stable for equal ticks): part of the ground state.
+    signals: Vec<SignalRecord>,
+    /// Tick at which the automatic end-of-chain reward is delivered, with its reward index.
+    reward_due: Option<(u64, u32)>,
+    /// Rewards the brains have received (the world counts completed chains; the brains get each
+    /// reward one tick later).
+    rewards_delivered: u32,
+    history: History,
+    /// Module biases of every robot after the last tick, `[robot][colour]`.
+    biases: Vec<Vec<f64>>,
+    i_ina: f64,
+    division_at: Option<u32>,
+}
+
+impl Experiment {
+    /// Build the experiment with in-process reference brains for every robot.
+    pub fn new(config: ScenarioConfig, seed: u64) -> Result<Experiment, ExperimentError> {
+        let world = World::new(&config)?;
+        let colours = world.colours().to_vec();
+        let mut brains: Vec<Box<dyn Brain>> = Vec::with_capacity(config.robots.len());
+        for (i, robot) in config.robots.iter().enumerate() {
+            let brain = SpikingBrain::new(&config.brain, &colours, &robot.id, robot_seed(seed, i))
+                .map_err(|e| ExperimentError::Brain { robot: robot.id.clone(), message: e.to_string() })?;
+            brains.push(Box::new(brain));
+        }
+        Self::with_brains(config, seed, world, brains)
+    }
+
+    fn with_brains(
+        config: ScenarioConfig,
+        seed: u64,
+        world: World,
+        brains: Vec<Box<dyn Brain>>,
+    ) -> Result<Experiment, ExperimentError> {
+        let biases = brains.iter().map(|b| b.biases()).collect();
+        let history = History::new(&config, &world);
+        let i_ina = config.brain.i_ina;
+        let mut exp = Experiment {
+            config,
+            seed,
+            world,
+            brains,
+            signals: Vec::new(),
+            reward_due: None,
+            rewards_delivered: 0,
+            history,
+            biases,
+            i_ina,
+            division_at: None,
+        };
+        exp.history.record_pose(&exp.world.snapshot(), 0);
+        Ok(exp)
+    }
+
+    pub fn config(&self) -> &ScenarioConfig {
+        &self.config
+    }
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+    pub fn tick(&self) -> u64 {
+        self.world.tick()
+    }
+    /// Rewards delivered to the brains so far.
+    pub fn rewards(&self) -> u32 {
+        self.rewards_delivered
+    }
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+    pub fn history(&self) -> &History {
+        &self.history
+    }
+    pub fn signals(&self) -> &[SignalRecord] {
+        &self.signals
+    }
+    pub fn brain(&self, robot: &str) -> Option<&dyn Brain> {
+        let i = self.world.robot_ids().iter().position(|r| r == robot)?;
+        Some(self.brains[i].as_ref())
+    }
+    /// Current module biases, `[robot][colour]` in robot and colour order.
+    pub fn biases(&self) -> &[Vec<f64>] {
+        &self.biases
+    }
+
+    /// Schedule a signal. `tick` must not be in the past; robots must exist; value in [−1, 1].
+    pub fn inject(&mut self, signal: SignalRecord) -> Result<(), ExperimentError> {
+        if !signal.value.is_finite() || !(-1.0..=1.0).contains(&signal.value) {
+            return Err(ExperimentError::Signal(format!(
+                "value: must be a number in [-1, 1] (1 = reward, -1 = punishment), got {}",
+                signal.value
+            )));
+        }
+        if signal.tick < self.tick() {
+            return Err(ExperimentError::Signal(format!(
+                "at_tick: {} is in the past (the session is at tick {}); omit it to apply at the next tick",
+                signal.tick,
+                self.tick()
+            )));
+        }
+        for r in &signal.robots {
+            if !self.world.robot_ids().contains(r) {
+                return Err(ExperimentError::Signal(format!(
+                    "robots: unknown robot {r:?}; robots are {:?}",
+                    self.world.robot_ids()
+                )));
+            }
+        }
+        let pos = self.signals.partition_point(|s| s.tick <= signal.tick);
+        self.signals.insert(pos, signal);
+        Ok(())
+    }
+
+    /// Whether `stop` holds now.
+    pub fn reached(&self, stop: StopCondition) -> bool {
+        match stop {
+            StopCondition::Rewards(n) => self.rewards_delivered >= n,
+            StopCondition::Ticks(n) => self.tick() >= n,
+            StopCondition::DivisionOfLabour => self.division_at.is_some(),
+        }
+    }
+
+    /// Advance one tick; returns the events of that tick.
+    pub fn step(&mut self) -> Result<Vec<Event>, ExperimentError> {
+        let tick = self.world.tick();
+        let mut events = Vec::new();
+        let mut frames = self.world.sense();
+
+        let reward_now = match self.reward_due {
+            Some((t, index)) if t == tick => {
+                self.reward_due = None;
+                for f in &mut frames {
+                    f.signals.push(1.0);
+                }
+                Some(index)
+            }
+            _ => None,
+        };
+        let first = self.signals.partition_point(|s| s.tick < tick);
+        let last = self.signals.partition_point(|s| s.tick <= tick);
+        for s in &self.signals[first..last] {
+            for f in &mut frames {
+                if s.robots.is_empty() || s.robots.contains(&f.robot) {
+                    f.signals.push(s.value);
+                }
+            }
+            events.push(Event::Signal { tick, value: s.value, robots: s.robots.clone() });
+        }
+
+        let mut commands: Vec<MotorCommand> = Vec::with_capacity(frames.len());
+        for (brain, frame) in self.brains.iter_mut().zip(&frames) {
+            let cmd = brain.step(frame);
+            if cmd.tick != tick || cmd.robot != frame.robot {
+                return Err(ExperimentError::Brain {
+                    robot: frame.robot.clone(),
+                    message: format!(
+                        "answered for robot {:?} tick {} instead of robot {:?} tick {tick}",
+                        cmd.robot, cmd.tick, frame.robot
+                    ),
+                });
+            }
+            commands.push(cmd);
+        }
+
+        if let Some(index) = reward_now {
+            self.rewards_delivered = index;
+        }
+        self.update_biases(tick, &mut events);
+        if let Some(index) = reward_now {
+            self.history.record_reward(index, tick, &self.biases);
+            if self.division_at.is_none() && self.division_of_labour() {
+                self.division_at = Some(index);
+            }
+        }
+
+        let before = events.len();
+        self.world.advance(&commands, &mut events)?;
+        for ev in &events[before..] {
+            if let Event::Reward { tick, index, .. } = ev {
+                self.reward_due = Some((tick + 1, *index));
+            }
+            self.history.record_event(ev);
+        }
+        self.history.record_pose(&self.world.snapshot(), self.world.rewards());
+        Ok(events)
+    }
+
+    fn update_biases(&mut self, tick: u64, events: &mut Vec<Event>) {
+        let colours = self.world.colours();
+        for (r, brain) in self.brains.iter().enumerate() {
+            let now = brain.biases();
+            for (k, (&old, &new)) in self.biases[r].iter().zip(&now).enumerate() {
+                let was_below = old <= self.i_ina;
+                let is_below = new <= self.i_ina;
+                if was_below != is_below {
+                    let robot = self.world.robot_ids()[r].clone();
+                    events.push(Event::BiasCrossed {
+                        tick,
+                        robot: robot.clone(),
+                        colour: colours[k].clone(),
+                        reward_index: self.rewards_delivered,
+                        bias: new,
+                        below: is_below,
+                    });
+                    if is_below {
+                        self.history.record_inactivation(r, k, self.rewards_delivered);
+                    }
+                }
+            }
+            self.biases[r] = now;
+        }
+    }
+
+    /// Colours above I_ina, per robot.
+    pub fn active_colours(&self) -> Vec<Vec<usize>> {
+        self.biases
+            .iter()
+            .map(|b| (0..b.len()).filter(|&k| b[k] > self.i_ina).collect())
+            .collect()
+    }
+
+    /// MODEL.md §5: every robot has a non-empty active set, the sets are disjoint and together
+    /// cover every colour.
+    pub fn division_of_labour(&self) -> bool {
+        let n = self.world.colours().len();
+        let mut owner = vec![0u32; n];
+        for set in self.active_colours() {
+            if set.is_empty() {
+                return false;
+            }
+            for k in set {
+                owner[k] += 1;
+            }
+        }
+        owner.iter().all(|&c| c == 1)
+    }
+
+    /// SHA-256 over every bit of the state: world, brains, pending reward, signal log.
+    pub fn state_hash(&self) -> String {
+        let mut h = StateHasher::new();
+        h.u64(self.seed);
+        self.world.hash_state(&mut h);
+        for b in &self.brains {
+            b.hash_state(&mut h);
+        }
+        match self.reward_due {
+            Some((t, i)) => {
+                h.bool(true);
+                h.u64(t);
+                h.u64(i as u64);
+            }
+            None => h.bool(false),
+        }
+        h.u64(self.rewards_delivered as u64);
+        h.u64(self.signals.len() as u64);
+        for s in &self.signals {
+            h.u64(s.tick);
+            h.f32(s.value);
+            h.u64(s.robots.len() as u64);
+            for r in &s.robots {
+                h.str(r);
+            }
+        }
+        h.finish()
+    }
+
+    /// The run's result, as `swarmstep run --json` prints it.
+    pub fn summary(&self) -> RunSummary {
+        let colours = self.world.colours();
+        let active = self.active_colours();
+        let robots = self
+            .world
+            .robot_ids()
+            .iter()
+            .enumerate()
+            .map(|(r, id)| RobotSummary {
+                id: id.clone(),
+                active_colours: active[r].iter().map(|&k| colours[k].clone()).collect(),
+                bias: colours.iter().cloned().zip(self.biases[r].iter().copied()).collect(),
+                inactivated_at: self.history.inactivated_at(r, colours),
+                targets_reached: colours
+                    .iter()
+                    .enumerate()
+                    .map(|(k, c)| (c.clone(), self.history.reached(r, k)))
+                    .collect::<BTreeMap<_, _>>(),
+            })
+            .collect();
+        RunSummary {
+            preset: self.config.name.clone(),
+            seed: self.seed,
+            rewards: self.rewards_delivered,
+            ticks: self.tick(),
+            division_of_labour: self.division_of_labour(),
+            division_of_labour_at: self.division_at,
+            state_hash: self.state_hash(),
+            robots,
+            cycles: cycle_stats(self.history.cycle_lengths()),
+        }
+    }
+}
+
+fn cycle_stats(lengths: &[u64]) -> CycleStats {
+    let mean = |s: &[u64]| (!s.is_empty()).then(|| s.iter().sum::<u64>() as f64 / s.len() as f64);
+    let n = lengths.len();
+    CycleStats {
+        completed: n as u32,
+        first5_mean: mean(&lengths[..n.min(5)]),
+        last5_mean: mean(&lengths[n.saturating_sub(5)..]),
+        lengths: lengths.to_vec(),
+    }
+}

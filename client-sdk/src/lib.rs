@@ -3,9 +3,17 @@
 //! A brain turns the sensor frame of tick N into the motor command of tick N. The same brain
 //! runs in-process inside the server or remotely over Zenoh; nothing here does IO.
 
+pub mod adaptation;
+pub mod bench;
+pub mod brain;
 pub mod hash;
+pub mod network;
+pub mod neuron;
+pub mod pretrain;
 
+pub use brain::{BrainError, SpikingBrain};
 pub use hash::StateHasher;
+pub use pretrain::{PretrainConfig, PretrainedWeights, pretrain};
 
 use swarmstep_proto::{BrainSnapshot, MotorCommand, SensorFrame};
 

@@ -1,0 +1,565 @@
+//! `SpikingBrain`: the paper's reference brain (MODEL.md §2–4) behind the `Brain` trait —
+//! sensor encoding, the network window, transduction to wheel speeds, signals, snapshots and
+//! the state hash.
+//!
+//! # Frames that do not fit
+//! A frame whose protocol version, robot, colour list (names *and* order) or tick does not fit
+//! this brain, or whose values are out of range, is **rejected**: the brain's state is left
+//! untouched, `step` answers with a stopped robot (both wheels 0) and `bias: None`, the error is
+//! kept in [`SpikingBrain::last_error`] and counted in [`SpikingBrain::rejected_frames`]
+//! (which is part of the state hash, so a run that had rejections never hashes equal to one
+//! that had none). Callers that can handle an error use [`SpikingBrain::try_step`] instead.
+
+use crate::Brain;
+use crate::adaptation::Adaptation;
+use crate::hash::StateHasher;
+use crate::network::{self, CL, CR, CsInit, DL, DR, Network, Outputs, TLC, TRC, V0};
+use crate::pretrain::PretrainedWeights;
+use rand_chacha::ChaCha8Rng;
+use rand_core::{RngCore, SeedableRng};
+use sha2::{Digest, Sha256};
+use swarmstep_proto::brain::CsWeights;
+use swarmstep_proto::{
+    BrainParams, BrainSnapshot, ConfigError, MotorCommand, NeuronSnapshot, PROTOCOL_VERSION,
+    SensorFrame, SynapseSnapshot,
+};
+
+/// Why a brain could not be built or a frame was rejected.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum BrainError {
+    #[error("invalid brain parameters: {0}")]
+    Params(#[from] ConfigError),
+    #[error("colour names must be unique and non-empty; {0:?} is not")]
+    BadColour(String),
+    #[error("the checked-in pre-trained weights could not be read: {0}")]
+    PretrainedWeights(String),
+    #[error("frame has protocol version {got}, this brain speaks {expected}")]
+    ProtocolVersion { expected: u32, got: u32 },
+    #[error("frame is for robot {got:?}, this brain is {expected:?}")]
+    WrongRobot { expected: String, got: String },
+    #[error(
+        "frame colours {got:?} do not match the brain's modules {expected:?} (names and order)"
+    )]
+    ColourMismatch {
+        expected: Vec<String>,
+        got: Vec<String>,
+    },
+    #[error("frame tick {got} is not after the last processed tick {last}")]
+    StaleTick { last: u64, got: u64 },
+    #[error("frame field {field} = {value} is outside {range}")]
+    OutOfRange {
+        field: String,
+        value: f32,
+        range: &'static str,
+    },
+    #[error("pre-training did not reach its goal within {trials} trials (last probe: {probe})")]
+    PretrainDidNotConverge { trials: u32, probe: String },
+}
+
+/// Role names of NeuronSnapshot, in the stable neuron order.
+const ROLE_CONTACT: &str = "contact";
+const ROLE_DISTANCE: &str = "distance";
+const ROLE_TARGET: &str = "target";
+const ROLE_VISION: &str = "vision";
+const ROLE_ADAPTATION: &str = "adaptation";
+const ROLE_INTERNEURON: &str = "interneuron";
+const ROLE_MOTOR: &str = "motor";
+
+/// One entry of the stable neuron order: either an Izhikevich neuron of the network or the
+/// T_aN of a module.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Slot {
+    Net(usize),
+    TaN(usize),
+}
+
+#[derive(Debug, Clone)]
+struct NeuronInfo {
+    name: String,
+    role: &'static str,
+    module: Option<usize>,
+    slot: Slot,
+}
+
+/// The reference spiking brain of one robot.
+#[derive(Debug, Clone)]
+pub struct SpikingBrain {
+    params: BrainParams,
+    robot: String,
+    colours: Vec<String>,
+    net: Network,
+    adapt: Adaptation,
+    out: Outputs,
+    rng: ChaCha8Rng,
+    /// Noise currents of MLN / MRN held over the last window.
+    noise: [f64; 2],
+    tick: Option<u64>,
+    wheels: [f32; 2],
+    rejected: u64,
+    last_error: Option<BrainError>,
+    /// Stable neuron order of snapshots: CL, CR, DL, DR, per colour TLC, TRC, V0, V1, V2, TaN,
+    /// then VISLN, VISRN, MLN, MRN.
+    neurons: Vec<NeuronInfo>,
+    /// Internal network index → name (for synapse snapshots).
+    net_names: Vec<String>,
+}
+
+/// The RNG of a robot's exploration noise, keyed by the seed *and* the robot name so that
+/// robots given the same (session) seed still wander differently.
+fn noise_rng(seed: u64, robot: &str) -> ChaCha8Rng {
+    let mut h = Sha256::new();
+    h.update(b"swarmstep/brain-noise/v1");
+    h.update(seed.to_le_bytes());
+    h.update((robot.len() as u64).to_le_bytes());
+    h.update(robot.as_bytes());
+    ChaCha8Rng::from_seed(h.finalize().into())
+}
+
+/// Uniform in [−1, 1) from the top 53 bits of one RNG word: integer arithmetic and one exact
+/// scaling, identical on every platform.
+fn uniform_pm1(rng: &mut ChaCha8Rng) -> f64 {
+    let x = (rng.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64);
+    2.0 * x - 1.0
+}
+
+impl SpikingBrain {
+    /// A brain for `robot` with one module per colour in `colours` (the session's colour
+    /// order), its exploration noise seeded from `seed` and the robot name.
+    pub fn new(
+        params: &BrainParams,
+        colours: &[String],
+        robot: &str,
+        seed: u64,
+    ) -> Result<Self, BrainError> {
+        params.validate()?;
+        for (i, c) in colours.iter().enumerate() {
+            if c.is_empty() || colours[..i].contains(c) {
+                return Err(BrainError::BadColour(c.clone()));
+            }
+        }
+        let cs = match &params.cs_weights {
+            CsWeights::Pretrained => PretrainedWeights::checked_in()?.cs_init(),
+            CsWeights::Naive => CsInit {
+                to_visln: [params.cs_w_naive; 3],
+                to_visrn: [params.cs_w_naive; 3],
+            },
+            CsWeights::Explicit { to_visln, to_visrn } => CsInit {
+                to_visln: *to_visln,
+                to_visrn: *to_visrn,
+            },
+        };
+        let k = colours.len();
+        let net = Network::new(params, k, cs);
+        let out = Outputs::new(k);
+
+        let mut net_names = vec![String::new(); net.len()];
+        let mut neurons = Vec::with_capacity(net.len() + k);
+        let mut push = |name: String, role: &'static str, module: Option<usize>, slot: Slot| {
+            if let Slot::Net(i) = slot {
+                net_names[i] = name.clone();
+            }
+            neurons.push(NeuronInfo {
+                name,
+                role,
+                module,
+                slot,
+            });
+        };
+        push("CL".into(), ROLE_CONTACT, None, Slot::Net(CL));
+        push("CR".into(), ROLE_CONTACT, None, Slot::Net(CR));
+        push("DL".into(), ROLE_DISTANCE, None, Slot::Net(DL));
+        push("DR".into(), ROLE_DISTANCE, None, Slot::Net(DR));
+        for (m, c) in colours.iter().enumerate() {
+            push(
+                format!("TLC_{c}"),
+                ROLE_TARGET,
+                Some(m),
+                Slot::Net(network::module_neuron(m, TLC)),
+            );
+            push(
+                format!("TRC_{c}"),
+                ROLE_TARGET,
+                Some(m),
+                Slot::Net(network::module_neuron(m, TRC)),
+            );
+            for j in 0..3 {
+                push(
+                    format!("V{j}_{c}"),
+                    ROLE_VISION,
+                    Some(m),
+                    Slot::Net(network::module_neuron(m, V0 + j)),
+                );
+            }
+            push(format!("TaN_{c}"), ROLE_ADAPTATION, Some(m), Slot::TaN(m));
+        }
+        push("VISLN".into(), ROLE_INTERNEURON, None, Slot::Net(out.visln));
+        push("VISRN".into(), ROLE_INTERNEURON, None, Slot::Net(out.visrn));
+        push("MLN".into(), ROLE_MOTOR, None, Slot::Net(out.mln));
+        push("MRN".into(), ROLE_MOTOR, None, Slot::Net(out.mrn));
+
+        Ok(SpikingBrain {
+            params: params.clone(),
+            robot: robot.to_owned(),
+            colours: colours.to_vec(),
+            net,
+            adapt: Adaptation::new(params, k),
+            out,
+            rng: noise_rng(seed, robot),
+            noise: [0.0; 2],
+            tick: None,
+            wheels: [0.0; 2],
+            rejected: 0,
+            last_error: None,
+            neurons,
+            net_names,
+        })
+    }
+
+    pub fn params(&self) -> &BrainParams {
+        &self.params
+    }
+
+    pub fn robot(&self) -> &str {
+        &self.robot
+    }
+
+    pub fn colours(&self) -> &[String] {
+        &self.colours
+    }
+
+    /// Module biases `B_k` in colour order.
+    pub fn bias(&self) -> &[f64] {
+        &self.adapt.bias
+    }
+
+    /// T_aN eligibility traces in colour order.
+    pub fn eligibility(&self) -> &[f64] {
+        &self.adapt.eligibility
+    }
+
+    /// Tick of the last processed frame.
+    pub fn tick(&self) -> Option<u64> {
+        self.tick
+    }
+
+    /// Frames rejected so far (see the module doc).
+    pub fn rejected_frames(&self) -> u64 {
+        self.rejected
+    }
+
+    /// Why the most recent rejected frame was rejected.
+    pub fn last_error(&self) -> Option<&BrainError> {
+        self.last_error.as_ref()
+    }
+
+    /// Stable neuron names in snapshot order.
+    pub fn neuron_names(&self) -> impl Iterator<Item = &str> {
+        self.neurons.iter().map(|n| n.name.as_str())
+    }
+
+    /// Izhikevich neuron updates per robot step (neurons × Euler steps): the bench's unit.
+    pub fn neuron_updates_per_step(&self) -> u64 {
+        (self.net.len() * self.net.steps_per_window()) as u64
+    }
+
+    /// Weight of the synapse between two named neurons, if it exists.
+    pub fn weight(&self, pre: &str, post: &str) -> Option<f64> {
+        let find = |name: &str| self.net_names.iter().position(|n| n == name);
+        self.net.weight(find(pre)?, find(post)?)
+    }
+
+    /// Current CS weights of module `k`: `[V0, V1, V2]` onto VISLN and onto VISRN.
+    pub fn cs_weights(&self, k: usize) -> Option<CsInit> {
+        if k >= self.colours.len() {
+            return None;
+        }
+        let mut cs = CsInit {
+            to_visln: [0.0; 3],
+            to_visrn: [0.0; 3],
+        };
+        for j in 0..3 {
+            let pre = network::module_neuron(k, V0 + j);
+            cs.to_visln[j] = self.net.weight(pre, self.out.visln)?;
+            cs.to_visrn[j] = self.net.weight(pre, self.out.visrn)?;
+        }
+        Some(cs)
+    }
+
+    /// Switch STDP on or off (pre-training probes; experiments that freeze the weights).
+    pub fn set_stdp(&mut self, enabled: bool) {
+        self.params.stdp_enabled = enabled;
+        self.net.set_stdp(enabled);
+    }
+
+    fn check(&self, f: &SensorFrame) -> Result<(), BrainError> {
+        if f.protocol_version != PROTOCOL_VERSION {
+            return Err(BrainError::ProtocolVersion {
+                expected: PROTOCOL_VERSION,
+                got: f.protocol_version,
+            });
+        }
+        if f.robot != self.robot {
+            return Err(BrainError::WrongRobot {
+                expected: self.robot.clone(),
+                got: f.robot.clone(),
+            });
+        }
+        if f.colours.len() != self.colours.len()
+            || f.colours
+                .iter()
+                .zip(&self.colours)
+                .any(|(s, c)| s.colour != *c)
+        {
+            return Err(BrainError::ColourMismatch {
+                expected: self.colours.clone(),
+                got: f.colours.iter().map(|s| s.colour.clone()).collect(),
+            });
+        }
+        if let Some(last) = self.tick
+            && f.tick <= last
+        {
+            return Err(BrainError::StaleTick { last, got: f.tick });
+        }
+        let unit = |field: String, x: f32| {
+            if (0.0..=1.0).contains(&x) {
+                Ok(())
+            } else {
+                Err(BrainError::OutOfRange {
+                    field,
+                    value: x,
+                    range: "[0, 1]",
+                })
+            }
+        };
+        for (i, &d) in f.distance.iter().enumerate() {
+            unit(format!("distance[{i}]"), d)?;
+        }
+        for (k, s) in f.colours.iter().enumerate() {
+            for (j, &x) in s.vision.iter().enumerate() {
+                unit(format!("colours[{k}].vision[{j}]"), x)?;
+            }
+        }
+        for (i, &r) in f.signals.iter().enumerate() {
+            if !(-1.0..=1.0).contains(&r) {
+                return Err(BrainError::OutOfRange {
+                    field: format!("signals[{i}]"),
+                    value: r,
+                    range: "[-1, 1]",
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// Process one frame, or say why it does not fit (state untouched then).
+    pub fn try_step(&mut self, f: &SensorFrame) -> Result<MotorCommand, BrainError> {
+        self.check(f)?;
+        let p = &self.params;
+        let o = self.out;
+        let on = |b: bool, i: f64| if b { i } else { 0.0 };
+        let ext = &mut self.net.ext;
+        ext[CL] = on(f.contact[0], p.contact_current);
+        ext[CR] = on(f.contact[1], p.contact_current);
+        ext[DL] = p.distance_gain * f64::from(f.distance[0]);
+        ext[DR] = p.distance_gain * f64::from(f.distance[1]);
+        for (k, s) in f.colours.iter().enumerate() {
+            ext[network::module_neuron(k, TLC)] = on(s.touch[0], p.touch_current);
+            ext[network::module_neuron(k, TRC)] = on(s.touch[1], p.touch_current);
+            for j in 0..3 {
+                ext[network::module_neuron(k, V0 + j)] = p.vision_gain * f64::from(s.vision[j]);
+            }
+        }
+        // Exploration: one noise sample per motor neuron per robot step, left first.
+        self.noise = [
+            p.motor_noise * uniform_pm1(&mut self.rng),
+            p.motor_noise * uniform_pm1(&mut self.rng),
+        ];
+        ext[o.mln] = self.noise[0];
+        ext[o.mrn] = self.noise[1];
+
+        self.net.run_window();
+
+        for k in 0..self.colours.len() {
+            let n = self.net.spikes_step[network::module_neuron(k, TLC)]
+                + self.net.spikes_step[network::module_neuron(k, TRC)];
+            for _ in 0..n {
+                self.adapt.on_target_spike(k);
+            }
+        }
+        let wheel = |n: u32| {
+            let s = p.wheel_base_speed + p.wheel_gain * f64::from(n);
+            s.clamp(-p.wheel_max_speed, p.wheel_max_speed) as f32
+        };
+        self.wheels = [
+            wheel(self.net.spikes_step[o.mln]),
+            wheel(self.net.spikes_step[o.mrn]),
+        ];
+
+        // Signals after the window: a target touched in this frame counts for a reward
+        // delivered with it.
+        let mut changed = false;
+        for &r in &f.signals {
+            changed |= self.adapt.apply_signal(f64::from(r));
+        }
+        if changed {
+            for (k, &b) in self.adapt.bias.iter().enumerate() {
+                for j in 0..3 {
+                    self.net.bias[network::module_neuron(k, V0 + j)] = b;
+                }
+            }
+        }
+        self.adapt.end_step();
+        self.tick = Some(f.tick);
+        Ok(MotorCommand {
+            protocol_version: PROTOCOL_VERSION,
+            tick: f.tick,
+            robot: self.robot.clone(),
+            left: self.wheels[0],
+            right: self.wheels[1],
+            bias: Some(self.adapt.bias.clone()),
+        })
+    }
+
+    /// Set every module bias (clamped to the bounds), e.g. to probe a partly adapted robot.
+    pub fn set_bias(&mut self, bias: &[f64]) {
+        for (k, (b, &x)) in self.adapt.bias.iter_mut().zip(bias).enumerate() {
+            *b = x.clamp(self.params.bias_min, self.params.bias_max);
+            for j in 0..3 {
+                self.net.bias[network::module_neuron(k, V0 + j)] = *b;
+            }
+        }
+    }
+
+    fn neuron_snapshot(&self, info: &NeuronInfo, with_trace: bool) -> NeuronSnapshot {
+        let module = info.module.map(|m| self.colours[m].clone());
+        match info.slot {
+            Slot::TaN(m) => NeuronSnapshot {
+                name: info.name.clone(),
+                role: info.role.into(),
+                module,
+                v: self.adapt.eligibility[m],
+                u: 0.0,
+                bias: 0.0,
+                input: 0.0,
+                spikes_last_step: 0,
+                spikes_total: 0,
+                spike_times_ms: Vec::new(),
+                trace: None,
+                trace_dt_ms: None,
+            },
+            Slot::Net(i) => {
+                let dt = self.net.dt();
+                let spike_times_ms = self
+                    .net
+                    .spike_log
+                    .iter()
+                    .filter(|&&(n, _)| n as usize == i)
+                    .map(|&(_, s)| (f64::from(s + 1) * dt) as f32)
+                    .collect();
+                let (trace, trace_dt_ms) = if with_trace && self.tick.is_some() {
+                    let n = self.net.len();
+                    let t: Vec<f32> = self.net.trace.chunks_exact(n).map(|row| row[i]).collect();
+                    (Some(t), Some(self.params.trace_dt_ms as f32))
+                } else {
+                    (None, None)
+                };
+                NeuronSnapshot {
+                    name: info.name.clone(),
+                    role: info.role.into(),
+                    module,
+                    v: self.net.v[i],
+                    u: self.net.u[i],
+                    bias: self.net.bias[i],
+                    input: self.net.input[i],
+                    spikes_last_step: self.net.spikes_step[i],
+                    spikes_total: self.net.spikes_total[i],
+                    spike_times_ms,
+                    trace,
+                    trace_dt_ms,
+                }
+            }
+        }
+    }
+}
+
+impl Brain for SpikingBrain {
+    /// See the module doc for what happens to a frame that does not fit.
+    fn step(&mut self, frame: &SensorFrame) -> MotorCommand {
+        match self.try_step(frame) {
+            Ok(cmd) => cmd,
+            Err(e) => {
+                self.rejected += 1;
+                self.last_error = Some(e);
+                MotorCommand {
+                    protocol_version: PROTOCOL_VERSION,
+                    tick: frame.tick,
+                    robot: self.robot.clone(),
+                    left: 0.0,
+                    right: 0.0,
+                    bias: None,
+                }
+            }
+        }
+    }
+
+    fn biases(&self) -> Vec<f64> {
+        self.adapt.bias.clone()
+    }
+
+    /// `trace_of` names any Izhikevich neuron: its membrane potential over the last step, one
+    /// sample per `trace_dt_ms` (the value at the end of each interval, or `v_peak` if it spiked
+    /// within it). T_aN neurons and unknown names get no trace.
+    fn snapshot(&self, trace_of: Option<&str>) -> BrainSnapshot {
+        BrainSnapshot {
+            tick: self.tick,
+            colours: self.colours.clone(),
+            bias: self.adapt.bias.clone(),
+            neurons: self
+                .neurons
+                .iter()
+                .map(|n| self.neuron_snapshot(n, trace_of == Some(n.name.as_str())))
+                .collect(),
+            synapses: (0..self.net.syn_w.len())
+                .map(|s| SynapseSnapshot {
+                    pre: self.net_names[self.net.syn_pre[s] as usize].clone(),
+                    post: self.net_names[self.net.syn_post[s] as usize].clone(),
+                    weight: self.net.syn_w[s],
+                    plastic: self.net.syn_plastic[s],
+                })
+                .collect(),
+        }
+    }
+
+    fn hash_state(&self, h: &mut StateHasher) {
+        h.str("swarmstep-sdk/SpikingBrain/v1");
+        // Parameters shape every future step; serde_json prints floats exactly (shortest
+        // round-trip form), so equal params give equal text.
+        h.str(&serde_json::to_string(&self.params).unwrap_or_default());
+        h.str(&self.robot);
+        h.u64(self.colours.len() as u64);
+        for c in &self.colours {
+            h.str(c);
+        }
+        h.bool(self.tick.is_some());
+        h.u64(self.tick.unwrap_or(0));
+        let n = &self.net;
+        for xs in [
+            &n.v, &n.u, &n.bias, &n.ext, &n.syn, &n.input, &n.x_pre, &n.x_post, &n.syn_w,
+        ] {
+            h.u64(xs.len() as u64);
+            xs.iter().for_each(|&x| h.f64(x));
+        }
+        n.spikes_step.iter().for_each(|&c| h.u64(u64::from(c)));
+        n.spikes_total.iter().for_each(|&c| h.u64(c));
+        self.adapt.bias.iter().for_each(|&x| h.f64(x));
+        self.adapt.eligibility.iter().for_each(|&x| h.f64(x));
+        h.bytes(&self.rng.get_seed());
+        h.u64(self.rng.get_stream());
+        let pos = self.rng.get_word_pos();
+        h.u64(pos as u64);
+        h.u64((pos >> 64) as u64);
+        self.noise.iter().for_each(|&x| h.f64(x));
+        self.wheels.iter().for_each(|&x| h.f32(x));
+        h.u64(self.rejected);
+    }
+}

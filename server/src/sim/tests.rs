@@ -481,6 +481,43 @@ fn same_commands_same_bits() {
     assert_ne!(hash(&a), hash(&fresh));
 }
 
+#[test]
+fn a_vision_steered_robot_completes_paper_chains() {
+    // Steering towards the fuller side sector closes the loop on the camera's sign convention
+    // (left = counter-clockwise) and on the chain in a real preset.
+    let c = crate::presets::get("paper-sim1").expect("preset exists");
+    let mut w = world(&c);
+    let mut events = Vec::new();
+    for _ in 0..400 {
+        let wheels: Vec<(f32, f32)> = w
+            .sense()
+            .iter()
+            .map(|f| {
+                let v = f.colours.iter().fold([0.0f32; 3], |a, c| {
+                    [a[0] + c.vision[0], a[1] + c.vision[1], a[2] + c.vision[2]]
+                });
+                if v == [0.0; 3] {
+                    (-0.1, 0.1) // search: turn left on the spot
+                } else {
+                    let turn = 0.15 * (v[0] - v[2]);
+                    (0.15 - turn, 0.15 + turn)
+                }
+            })
+            .collect();
+        let cmds = commands(&w, &wheels);
+        w.advance(&cmds, &mut events).expect("valid commands");
+    }
+    let cycles: Vec<u64> = events
+        .iter()
+        .filter_map(|e| match e {
+            Event::Reward { cycle_ticks, .. } => Some(*cycle_ticks),
+            _ => None,
+        })
+        .collect();
+    assert!(cycles.len() >= 3, "chains completed: {cycles:?}");
+    assert_eq!(cycles.iter().sum::<u64>(), w.cycle_start_tick());
+}
+
 /// Per-tick cost of `sense` + `advance`: `cargo test -p swarmstep-server --lib
 /// sim::tests::tick_cost -- --ignored --nocapture`.
 #[test]

@@ -12,10 +12,22 @@ use swarmstep_proto::RunSummary;
 
 /// Files written by [`write_all`], with what each holds (also listed in `manifest.json`).
 pub const FILES: &[(&str, &str)] = &[
-    ("bias.csv", "bias of every (robot, colour) after every reward (Fig. 5/7)"),
-    ("targets.csv", "cumulative targets reached per robot and colour at every reach (Fig. 8)"),
-    ("trajectories.csv", "pose of every robot at the end of every tick, with its cycle (Fig. 9)"),
-    ("cycles.csv", "length of every completed cycle in robot steps"),
+    (
+        "bias.csv",
+        "bias of every (robot, colour) after every reward (Fig. 5/7)",
+    ),
+    (
+        "targets.csv",
+        "cumulative targets reached per robot and colour at every reach (Fig. 8)",
+    ),
+    (
+        "trajectories.csv",
+        "pose of every robot at the end of every tick, with its cycle (Fig. 9)",
+    ),
+    (
+        "cycles.csv",
+        "length of every completed cycle in robot steps",
+    ),
     ("signals.csv", "the injected signal log"),
     ("bias.svg", "plot of bias.csv with the I_ina line"),
     ("targets.svg", "plot of targets.csv"),
@@ -37,7 +49,10 @@ pub enum OutputError {
 
 /// Every file of an export, in the order [`write_all`] writes them.
 pub fn file_names() -> impl Iterator<Item = &'static str> {
-    FILES.iter().map(|(f, _)| *f).chain(std::iter::once(MANIFEST))
+    FILES
+        .iter()
+        .map(|(f, _)| *f)
+        .chain(std::iter::once(MANIFEST))
 }
 
 /// Media type of an export file, by extension.
@@ -62,7 +77,10 @@ pub fn write_all(exp: &Experiment, summary: &RunSummary, dir: &Path) -> anyhow::
 
 /// One export file as bytes: the single code path behind `--out DIR` and the HTTP export.
 pub fn render(exp: &Experiment, summary: &RunSummary, file: &str) -> Result<Vec<u8>, OutputError> {
-    let fail = |message: String| OutputError::Render { file: file.to_string(), message };
+    let fail = |message: String| OutputError::Render {
+        file: file.to_string(),
+        message,
+    };
     let h = exp.history();
     let robots = h.robots();
     let colours = h.colours();
@@ -86,7 +104,10 @@ pub fn render(exp: &Experiment, summary: &RunSummary, file: &str) -> Result<Vec<
                 let _ = writeln!(
                     s,
                     "{},{},{},{}",
-                    reach.tick, robots[reach.robot], colours[reach.colour], counts[reach.robot][reach.colour]
+                    reach.tick,
+                    robots[reach.robot],
+                    colours[reach.colour],
+                    counts[reach.robot][reach.colour]
                 );
             }
             s
@@ -94,7 +115,11 @@ pub fn render(exp: &Experiment, summary: &RunSummary, file: &str) -> Result<Vec<
         "trajectories.csv" => {
             let mut s = String::from("cycle,tick,robot,x,y,heading\n");
             for p in h.poses() {
-                let _ = writeln!(s, "{},{},{},{},{},{}", p.cycle, p.tick, robots[p.robot as usize], p.x, p.y, p.heading);
+                let _ = writeln!(
+                    s,
+                    "{},{},{},{},{},{}",
+                    p.cycle, p.tick, robots[p.robot as usize], p.x, p.y, p.heading
+                );
             }
             s
         }
@@ -132,8 +157,10 @@ pub fn render(exp: &Experiment, summary: &RunSummary, file: &str) -> Result<Vec<
 }
 
 fn pretty<T: serde::Serialize>(value: &T, file: &str) -> Result<String, OutputError> {
-    serde_json::to_string_pretty(value)
-        .map_err(|e| OutputError::Render { file: file.to_string(), message: e.to_string() })
+    serde_json::to_string_pretty(value).map_err(|e| OutputError::Render {
+        file: file.to_string(),
+        message: e.to_string(),
+    })
 }
 
 /// Plot colour of a target colour name (falls back to a palette for unknown names).
@@ -145,7 +172,10 @@ pub fn colour_of(name: &str, i: usize) -> RGBColor {
         "violet" => RGBColor(140, 60, 200),
         "green" => RGBColor(30, 160, 60),
         "orange" => RGBColor(240, 130, 20),
-        _ => Palette99::pick(i).to_rgba().rgb().into(),
+        _ => {
+            let (r, g, b) = Palette99::pick(i).to_rgba().rgb();
+            RGBColor(r, g, b)
+        }
     }
 }
 
@@ -160,32 +190,52 @@ fn plot_bias(exp: &Experiment) -> PlotResult {
     let h = exp.history();
     let (rows, cols) = panels(h.robots().len());
     let mut svg = String::new();
-    let root = SVGBackend::with_string(&mut svg, (480 * cols as u32, 320 * rows as u32)).into_drawing_area();
+    let root = SVGBackend::with_string(&mut svg, (480 * cols as u32, 320 * rows as u32))
+        .into_drawing_area();
     root.fill(&WHITE)?;
     let max_x = h.rewards().last().map_or(1, |r| r.index).max(1);
     let i_ina = exp.config().brain.i_ina;
-    for (r, area) in root.split_evenly((rows, cols)).iter().enumerate().take(h.robots().len()) {
+    for (r, area) in root
+        .split_evenly((rows, cols))
+        .iter()
+        .enumerate()
+        .take(h.robots().len())
+    {
         let mut chart = ChartBuilder::on(area)
-            .caption(format!("{}: bias current per colour", h.robots()[r]), ("sans-serif", 16))
+            .caption(
+                format!("{}: bias current per colour", h.robots()[r]),
+                ("sans-serif", 16),
+            )
             .margin(10)
             .x_label_area_size(30)
             .y_label_area_size(40)
             .build_cartesian_2d(0u32..max_x, 0f64..23f64)?;
-        chart.configure_mesh().x_desc("reward e_r").y_desc("g_A V_thresh").draw()?;
         chart
-            .draw_series(LineSeries::new([(0, i_ina), (max_x, i_ina)], BLACK.stroke_width(1)))?
+            .configure_mesh()
+            .x_desc("reward e_r")
+            .y_desc("g_A V_thresh")
+            .draw()?;
+        chart
+            .draw_series(LineSeries::new(
+                [(0, i_ina), (max_x, i_ina)],
+                BLACK.stroke_width(1),
+            ))?
             .label("I_ina")
             .legend(|(x, y)| PathElement::new([(x, y), (x + 15, y)], BLACK));
         for (k, c) in h.colours().iter().enumerate() {
             let col = colour_of(c, k);
-            let start = std::iter::once((0u32, exp.config().brain.bias_start));
+            let start = std::iter::once((0u32, exp.config().brain.bias_init));
             let pts = start.chain(h.rewards().iter().map(|row| (row.index, row.bias[r][k])));
             chart
                 .draw_series(LineSeries::new(pts, col.stroke_width(2)))?
                 .label(c.as_str())
                 .legend(move |(x, y)| PathElement::new([(x, y), (x + 15, y)], col.stroke_width(2)));
         }
-        chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw()?;
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()?;
     }
     root.present()?;
     drop(root);
@@ -196,7 +246,8 @@ fn plot_targets(exp: &Experiment) -> PlotResult {
     let h = exp.history();
     let (rows, cols) = panels(h.robots().len());
     let mut svg = String::new();
-    let root = SVGBackend::with_string(&mut svg, (480 * cols as u32, 320 * rows as u32)).into_drawing_area();
+    let root = SVGBackend::with_string(&mut svg, (480 * cols as u32, 320 * rows as u32))
+        .into_drawing_area();
     root.fill(&WHITE)?;
     let max_x = exp.tick().max(1);
     let max_y = (0..h.robots().len())
@@ -205,14 +256,26 @@ fn plot_targets(exp: &Experiment) -> PlotResult {
         .max()
         .unwrap_or(0)
         .max(1);
-    for (r, area) in root.split_evenly((rows, cols)).iter().enumerate().take(h.robots().len()) {
+    for (r, area) in root
+        .split_evenly((rows, cols))
+        .iter()
+        .enumerate()
+        .take(h.robots().len())
+    {
         let mut chart = ChartBuilder::on(area)
-            .caption(format!("{}: targets reached (cumulative)", h.robots()[r]), ("sans-serif", 16))
+            .caption(
+                format!("{}: targets reached (cumulative)", h.robots()[r]),
+                ("sans-serif", 16),
+            )
             .margin(10)
             .x_label_area_size(30)
             .y_label_area_size(40)
             .build_cartesian_2d(0u64..max_x, 0u32..max_y)?;
-        chart.configure_mesh().x_desc("robot step").y_desc("targets").draw()?;
+        chart
+            .configure_mesh()
+            .x_desc("robot step")
+            .y_desc("targets")
+            .draw()?;
         for (k, c) in h.colours().iter().enumerate() {
             let col = colour_of(c, k);
             let mut n = 0;
@@ -228,7 +291,11 @@ fn plot_targets(exp: &Experiment) -> PlotResult {
                 .label(c.as_str())
                 .legend(move |(x, y)| PathElement::new([(x, y), (x + 15, y)], col.stroke_width(2)));
         }
-        chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw()?;
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()?;
     }
     root.present()?;
     drop(root);

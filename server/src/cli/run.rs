@@ -73,7 +73,10 @@ pub fn load_scenario(preset: &str, config: Option<&Path>) -> anyhow::Result<Scen
         }
         None => match presets::get(preset) {
             Some(cfg) => Ok(cfg),
-            None => bail!("unknown preset {preset:?}; known presets: {}", presets::names().join(", ")),
+            None => bail!(
+                "unknown preset {preset:?}; known presets: {}",
+                presets::names().join(", ")
+            ),
         },
     }
 }
@@ -97,7 +100,9 @@ pub fn run_experiment(
     for s in signals {
         exp.inject(s.clone())?;
     }
-    while !exp.reached(StopCondition::Rewards(rewards)) && !exp.reached(StopCondition::Ticks(max_ticks)) {
+    while !exp.reached(StopCondition::Rewards(rewards))
+        && !exp.reached(StopCondition::Ticks(max_ticks))
+    {
         exp.step()?;
         progress(&exp);
     }
@@ -156,10 +161,18 @@ fn progress_message(exp: &Experiment) -> String {
 }
 
 fn print_human(s: &RunSummary, out: Option<&Path>) {
-    println!("{} seed {}: {} rewards in {} robot steps", s.preset, s.seed, s.rewards, s.ticks);
+    println!(
+        "{} seed {}: {} rewards in {} robot steps",
+        s.preset, s.seed, s.rewards, s.ticks
+    );
     for r in &s.robots {
         let bias: Vec<String> = r.bias.iter().map(|(c, b)| format!("{c}={b:.1}")).collect();
-        println!("  {}: active {:?}  bias {}", r.id, r.active_colours, bias.join(" "));
+        println!(
+            "  {}: active {:?}  bias {}",
+            r.id,
+            r.active_colours,
+            bias.join(" ")
+        );
     }
     match s.division_of_labour_at {
         Some(at) if s.division_of_labour => {
@@ -180,7 +193,9 @@ fn print_human(s: &RunSummary, out: Option<&Path>) {
 /// Parse `A..B` (inclusive) or a single seed.
 pub fn parse_seed_range(text: &str) -> anyhow::Result<std::ops::RangeInclusive<u64>> {
     let parse = |s: &str| {
-        s.trim().parse::<u64>().with_context(|| format!("--seeds: {s:?} is not a seed (want A..B)"))
+        s.trim()
+            .parse::<u64>()
+            .with_context(|| format!("--seeds: {s:?} is not a seed (want A..B)"))
     };
     let range = match text.split_once("..") {
         Some((a, b)) => parse(a)?..=parse(b.trim_start_matches('='))?,
@@ -217,20 +232,35 @@ pub fn sweep_command(args: &SweepArgs) -> anyhow::Result<SweepSummary> {
         })
         .collect::<anyhow::Result<_>>()?;
     let ok = runs.iter().filter(|r| r.division_of_labour).count();
-    let summary = SweepSummary { preset: cfg.name.clone(), runs, division_of_labour: ok };
+    let summary = SweepSummary {
+        preset: cfg.name.clone(),
+        runs,
+        division_of_labour: ok,
+    };
     if args.json {
         println!("{}", serde_json::to_string(&summary)?);
     } else {
-        println!("{}: {} of {} runs reached a full division of labour", summary.preset, ok, summary.runs.len());
+        println!(
+            "{}: {} of {} runs reached a full division of labour",
+            summary.preset,
+            ok,
+            summary.runs.len()
+        );
         for r in &summary.runs {
-            let at = r.division_of_labour_at.map_or("-".to_string(), |a| a.to_string());
+            let at = r
+                .division_of_labour_at
+                .map_or("-".to_string(), |a| a.to_string());
             let cyc = match (r.cycles.first5_mean, r.cycles.last5_mean) {
                 (Some(a), Some(b)) => format!("{a:.1} -> {b:.1}"),
                 _ => "-".into(),
             };
             println!(
                 "  seed {:>4}: division {:<5} first at reward {:>3}  steps/cycle {:<14} {}",
-                r.seed, r.division_of_labour, at, cyc, &r.state_hash[..16]
+                r.seed,
+                r.division_of_labour,
+                at,
+                cyc,
+                &r.state_hash[..16]
             );
         }
     }

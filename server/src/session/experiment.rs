@@ -70,7 +70,10 @@ impl Experiment {
         let mut brains: Vec<Box<dyn Brain>> = Vec::with_capacity(config.robots.len());
         for (i, robot) in config.robots.iter().enumerate() {
             let brain = SpikingBrain::new(&config.brain, &colours, &robot.id, robot_seed(seed, i))
-                .map_err(|e| ExperimentError::Brain { robot: robot.id.clone(), message: e.to_string() })?;
+                .map_err(|e| ExperimentError::Brain {
+                    robot: robot.id.clone(),
+                    message: e.to_string(),
+                })?;
             brains.push(Box::new(brain));
         }
         Self::with_brains(config, seed, world, brains)
@@ -194,7 +197,11 @@ impl Experiment {
                     f.signals.push(s.value);
                 }
             }
-            events.push(Event::Signal { tick, value: s.value, robots: s.robots.clone() });
+            events.push(Event::Signal {
+                tick,
+                value: s.value,
+                robots: s.robots.clone(),
+            });
         }
 
         let mut commands: Vec<MotorCommand> = Vec::with_capacity(frames.len());
@@ -224,15 +231,28 @@ impl Experiment {
         }
 
         let before = events.len();
-        self.world.advance(&commands, &mut events)?;
-        for ev in &events[before..] {
+        let advanced = self.world.advance(&commands, &mut events);
+        if let Err(e) = advanced {
+            if !e.applied() {
+                return Err(e.into());
+            }
+            // The tick happened (with the offending wheels stopped): record it, then report.
+            self.record_tick(before, &events);
+            return Err(e.into());
+        }
+        self.record_tick(before, &events);
+        Ok(events)
+    }
+
+    fn record_tick(&mut self, first_new: usize, events: &[Event]) {
+        for ev in &events[first_new..] {
             if let Event::Reward { tick, index, .. } = ev {
                 self.reward_due = Some((tick + 1, *index));
             }
             self.history.record_event(ev);
         }
-        self.history.record_pose(&self.world.snapshot(), self.world.rewards());
-        Ok(events)
+        self.history
+            .record_pose(&self.world.snapshot(), self.world.rewards());
     }
 
     fn update_biases(&mut self, tick: u64, events: &mut Vec<Event>) {
@@ -253,7 +273,8 @@ impl Experiment {
                         below: is_below,
                     });
                     if is_below {
-                        self.history.record_inactivation(r, k, self.rewards_delivered);
+                        self.history
+                            .record_inactivation(r, k, self.rewards_delivered);
                     }
                 }
             }
@@ -326,7 +347,11 @@ impl Experiment {
             .map(|(r, id)| RobotSummary {
                 id: id.clone(),
                 active_colours: active[r].iter().map(|&k| colours[k].clone()).collect(),
-                bias: colours.iter().cloned().zip(self.biases[r].iter().copied()).collect(),
+                bias: colours
+                    .iter()
+                    .cloned()
+                    .zip(self.biases[r].iter().copied())
+                    .collect(),
                 inactivated_at: self.history.inactivated_at(r, colours),
                 targets_reached: colours
                     .iter()

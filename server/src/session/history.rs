@@ -109,7 +109,11 @@ impl History {
     }
 
     pub(crate) fn record_reward(&mut self, index: u32, tick: u64, bias: &[Vec<f64>]) {
-        self.rewards.push(RewardRow { index, tick, bias: bias.to_vec() });
+        self.rewards.push(RewardRow {
+            index,
+            tick,
+            bias: bias.to_vec(),
+        });
     }
 
     pub(crate) fn record_inactivation(&mut self, robot: usize, colour: usize, reward: u32) {
@@ -121,12 +125,21 @@ impl History {
 
     pub(crate) fn record_event(&mut self, ev: &Event) {
         match ev {
-            Event::TargetReached { tick, robot, colour, .. } => {
+            Event::TargetReached {
+                tick,
+                robot,
+                colour,
+                ..
+            } => {
                 let r = self.robots.iter().position(|x| x == robot);
                 let k = self.colours.iter().position(|x| x == colour);
                 if let (Some(r), Some(k)) = (r, k) {
                     self.reached[r][k] += 1;
-                    self.reaches.push(Reach { tick: *tick, robot: r, colour: k });
+                    self.reaches.push(Reach {
+                        tick: *tick,
+                        robot: r,
+                        colour: k,
+                    });
                 }
             }
             Event::Reward { cycle_ticks, .. } => self.cycle_lengths.push(*cycle_ticks),

@@ -1,7 +1,13 @@
 //! The swarmstep server: the arena (`sim`), the lockstep session driver (`session`), the shipped
-//! scenarios (`presets`) and the command-line front end (`cli`).
+//! scenarios (`presets`), the command-line front end (`cli`), and the co-simulation server:
+//! session hosting (`hosting`), the HTTP API (`api`) and its entry point (`server`).
 
+pub mod api;
 pub mod cli;
+pub mod hosting;
 pub mod presets;
+pub mod server;
 pub mod session;
 pub mod sim;
+
+pub use server::{ServeConfig, run};

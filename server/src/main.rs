@@ -1,7 +1,12 @@
 //! The `swarmstep` binary: argument parsing and dispatch only; the work lives in the library.
 
+use anyhow::Context;
 use clap::{Parser, Subcommand};
+use std::io::IsTerminal;
+use std::net::SocketAddr;
+use std::path::PathBuf;
 use swarmstep_server::cli;
+use swarmstep_server::hosting::Limits;
 
 #[derive(Debug, Parser)]
 #[command(
@@ -26,10 +31,67 @@ enum Command {
     Run(cli::RunArgs),
     /// Run many seeds on all cores and count divisions of labour.
     Sweep(cli::SweepArgs),
+    /// Serve the HTTP API: create, drive and inspect sessions with REST calls (docs/API.md).
+    Serve(ServeArgs),
 }
 
-fn main() -> anyhow::Result<()> {
+#[derive(Debug, clap::Args)]
+struct ServeArgs {
+    /// Address to listen on (loopback by default; port 0 picks a free port).
+    #[arg(long, default_value = "127.0.0.1:8080")]
+    http: SocketAddr,
+    /// On shutdown, write each session's config, seed, signal log, tick and summary under
+    /// DIR/sessions/<id>/.
+    #[arg(long, value_name = "DIR")]
+    data_dir: Option<PathBuf>,
+    /// Most sessions hosted at once.
+    #[arg(long, default_value_t = Limits::default().max_sessions)]
+    max_sessions: usize,
+}
+
+/// Bind, announce the address, and serve until Ctrl-C or SIGTERM.
+fn serve(args: ServeArgs) -> anyhow::Result<()> {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_ansi(std::io::stderr().is_terminal())
+        .init();
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()?;
+    runtime.block_on(async {
+        let listener = tokio::net::TcpListener::bind(args.http)
+            .await
+            .with_context(|| format!("cannot listen on {}", args.http))?;
+        // Scripts and tests that start the server on port 0 read the address from this line.
+        println!("listening on http://{}", listener.local_addr()?);
+        let config = swarmstep_server::ServeConfig {
+            data_dir: args.data_dir,
+            limits: Limits {
+                max_sessions: args.max_sessions,
+                ..Limits::default()
+            },
+        };
+        let shutdown = swarmstep_server::server::shutdown_signal();
+        swarmstep_server::run(listener, config, shutdown).await?;
+        Ok(())
+    })
+}
+
+fn main() -> std::process::ExitCode {
     let args = Cli::parse();
+    match dispatch(args) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn dispatch(args: Cli) -> anyhow::Result<()> {
     match args.command {
         Command::Presets { show: Some(name) } => {
             let cfg = cli::load_scenario(&name, None)?;
@@ -51,6 +113,7 @@ fn main() -> anyhow::Result<()> {
         Command::Sweep(a) => {
             cli::sweep_command(&a)?;
         }
+        Command::Serve(a) => serve(a)?,
     }
     Ok(())
 }

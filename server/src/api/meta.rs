@@ -1,0 +1,29 @@
+//! `GET /healthz` and `GET /openapi.json`.
+
+use super::AppState;
+use super::extract::Json;
+use super::types::Health;
+use axum::extract::State;
+use std::sync::OnceLock;
+
+/// Liveness, the version, and how many sessions are hosted.
+#[utoipa::path(get, path = "/healthz", tag = "meta", responses((status = 200, body = Health)))]
+pub async fn healthz(State(app): State<AppState>) -> Json<Health> {
+    let status = if app.registry.is_shutting_down() {
+        "shutting_down"
+    } else {
+        "ok"
+    };
+    Json(Health {
+        status: status.into(),
+        version: env!("CARGO_PKG_VERSION").into(),
+        sessions: app.registry.len(),
+    })
+}
+
+/// This server's OpenAPI 3.1 document: every route, its parameters and bodies.
+#[utoipa::path(get, path = "/openapi.json", tag = "meta", responses((status = 200, description = "OpenAPI document", body = Object)))]
+pub async fn openapi_json() -> Json<&'static serde_json::Value> {
+    static DOC: OnceLock<serde_json::Value> = OnceLock::new();
+    Json(DOC.get_or_init(|| serde_json::to_value(super::openapi()).unwrap_or_default()))
+}

@@ -1,0 +1,213 @@
+//! The HTTP API: JSON routes under `/v1` over the session registry, the live stream, `/healthz`
+//! and the OpenAPI document. [`app`] builds the router (tested without a socket); the socket
+//! itself belongs to [`crate::server`].
+//!
+//! Every route is registered through `utoipa_axum::routes!`, so the router and the OpenAPI
+//! document come from the same list and cannot drift apart.
+
+pub mod error;
+pub mod extract;
+mod inspect;
+mod meta;
+mod presets;
+mod sessions;
+mod stream;
+pub mod types;
+
+pub use error::{ApiError, ErrorBody};
+
+use crate::hosting::Registry;
+use axum::Router;
+use axum::extract::DefaultBodyLimit;
+use axum::http::{Method, Uri};
+use std::sync::Arc;
+use utoipa::OpenApi as _;
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
+
+/// What every handler can reach.
+#[derive(Clone)]
+pub struct AppState {
+    pub registry: Arc<Registry>,
+}
+
+#[derive(utoipa::OpenApi)]
+#[openapi(
+    info(
+        title = "swarmstep",
+        description = "Co-simulation server for swarm-robotics experiments with spiking-neural-network brains. \
+                       Errors are `{\"error\": {\"code\", \"message\"}}`; see docs/API.md."
+    ),
+    components(schemas(ErrorBody)),
+    tags(
+        (name = "presets", description = "Shipped scenarios"),
+        (name = "sessions", description = "Create, drive and delete sessions"),
+        (name = "inspect", description = "World, robots, neurons, synapses, summary, history, events, exports"),
+        (name = "stream", description = "Live server-sent events"),
+        (name = "meta", description = "Health and this document"),
+    )
+)]
+struct ApiDoc;
+
+/// Every route, with its OpenAPI description.
+fn routes() -> OpenApiRouter<AppState> {
+    OpenApiRouter::with_openapi(ApiDoc::openapi())
+        .routes(routes!(meta::healthz))
+        .routes(routes!(meta::openapi_json))
+        .routes(routes!(presets::list_presets))
+        .routes(routes!(presets::get_preset))
+        .routes(routes!(sessions::list_sessions, sessions::create_session))
+        .routes(routes!(sessions::get_session, sessions::delete_session))
+        .routes(routes!(sessions::step))
+        .routes(routes!(sessions::run))
+        .routes(routes!(sessions::pause))
+        .routes(routes!(sessions::reset))
+        .routes(routes!(sessions::list_signals, sessions::post_signal))
+        .routes(routes!(sessions::get_config))
+        .routes(routes!(inspect::world))
+        .routes(routes!(inspect::robots))
+        .routes(routes!(inspect::robot))
+        .routes(routes!(inspect::neurons))
+        .routes(routes!(inspect::neuron))
+        .routes(routes!(inspect::synapses))
+        .routes(routes!(inspect::summary))
+        .routes(routes!(inspect::history))
+        .routes(routes!(inspect::events))
+        .routes(routes!(inspect::export_list))
+        .routes(routes!(inspect::export_file))
+        .routes(routes!(stream::stream))
+}
+
+/// The OpenAPI document of every route.
+pub fn openapi() -> utoipa::openapi::OpenApi {
+    routes().into_openapi()
+}
+
+/// The API's router over `state`.
+pub fn app(state: AppState) -> Router {
+    let limit = state.registry.limits().max_body_bytes;
+    let (router, _) = routes().split_for_parts();
+    router
+        .fallback(no_route)
+        .method_not_allowed_fallback(wrong_method)
+        .layer(DefaultBodyLimit::max(limit))
+        .layer(tower_http::trace::TraceLayer::new_for_http())
+        .with_state(state)
+}
+
+async fn no_route(method: Method, uri: Uri) -> ApiError {
+    ApiError::not_found(format!(
+        "no route {method} {}; GET /openapi.json lists every route",
+        uri.path()
+    ))
+}
+
+async fn wrong_method(method: Method, uri: Uri) -> ApiError {
+    ApiError::new(
+        axum::http::StatusCode::METHOD_NOT_ALLOWED,
+        "method_not_allowed",
+        format!(
+            "{method} is not allowed on {}; GET /openapi.json lists the methods of every route",
+            uri.path()
+        ),
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::hosting::Limits;
+    use axum::body::Body;
+    use axum::http::{Request, StatusCode};
+    use tower::ServiceExt;
+
+    fn router() -> Router {
+        app(AppState {
+            registry: Arc::new(Registry::new(Limits::default(), None)),
+        })
+    }
+
+    async fn call(req: Request<Body>) -> (StatusCode, serde_json::Value) {
+        let res = router().oneshot(req).await.expect("infallible");
+        let status = res.status();
+        let bytes = axum::body::to_bytes(res.into_body(), 1 << 20)
+            .await
+            .expect("body");
+        (
+            status,
+            serde_json::from_slice(&bytes).unwrap_or(serde_json::Value::Null),
+        )
+    }
+
+    #[tokio::test]
+    async fn health_answers_without_a_socket() {
+        let (status, body) = call(
+            Request::get("/healthz")
+                .body(Body::empty())
+                .expect("request"),
+        )
+        .await;
+        assert_eq!(status, StatusCode::OK);
+        assert_eq!(body["status"], "ok");
+        assert_eq!(body["sessions"], 0);
+    }
+
+    #[tokio::test]
+    async fn framework_rejections_come_back_in_the_error_shape() {
+        let post = |body: &'static str, content_type: &str| {
+            Request::post("/v1/sessions")
+                .header("content-type", content_type)
+                .body(Body::from(body))
+                .expect("request")
+        };
+        let cases = [
+            (
+                post("{\"preset\": ", "application/json"),
+                StatusCode::BAD_REQUEST,
+                "invalid_json",
+            ),
+            (
+                post("{\"preset\": 3}", "application/json"),
+                StatusCode::UNPROCESSABLE_ENTITY,
+                "invalid_field",
+            ),
+            (
+                post("{}", "text/plain"),
+                StatusCode::UNSUPPORTED_MEDIA_TYPE,
+                "unsupported_media_type",
+            ),
+            (
+                Request::get("/v1/nothing")
+                    .body(Body::empty())
+                    .expect("request"),
+                StatusCode::NOT_FOUND,
+                "not_found",
+            ),
+            (
+                Request::delete("/v1/presets")
+                    .body(Body::empty())
+                    .expect("request"),
+                StatusCode::METHOD_NOT_ALLOWED,
+                "method_not_allowed",
+            ),
+        ];
+        for (req, want, code) in cases {
+            let (status, body) = call(req).await;
+            assert_eq!(status, want, "{body}");
+            assert_eq!(body["error"]["code"], code, "{body}");
+            assert!(
+                body["error"]["message"]
+                    .as_str()
+                    .is_some_and(|m| !m.is_empty()),
+                "{body}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_document_names_every_route_once() {
+        let doc = openapi();
+        assert!(doc.paths.paths.contains_key("/v1/sessions/{id}/stream"));
+        assert!(doc.paths.paths.len() >= 20);
+    }
+}

@@ -1,0 +1,247 @@
+//! Session lifecycle routes: create, list, get, delete, step, run, pause, reset, signals, config.
+
+use super::AppState;
+use super::error::{ApiError, ErrorBody};
+use super::extract::{Json, Path};
+use super::presets::unknown_preset;
+use super::types::{CreateSession, RunRequest, SignalRequest, StepRequest};
+use crate::hosting::{SessionInfo, StepOutcome};
+use crate::presets;
+use axum::extract::State;
+use axum::http::{StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use swarmstep_proto::{ScenarioConfig, SignalRecord};
+
+/// Every session, oldest first.
+#[utoipa::path(get, path = "/v1/sessions", tag = "sessions", responses((status = 200, body = [SessionInfo])))]
+pub async fn list_sessions(State(app): State<AppState>) -> Json<Vec<SessionInfo>> {
+    Json(app.registry.list())
+}
+
+/// Create a session from a preset or a full config, paused at tick 0.
+#[utoipa::path(
+    post,
+    path = "/v1/sessions",
+    tag = "sessions",
+    request_body = CreateSession,
+    responses(
+        (status = 201, description = "Created; `Location` names it", body = SessionInfo),
+        (status = 400, description = "Neither or both of `preset` and `config`, or bad JSON", body = ErrorBody),
+        (status = 409, description = "The server hosts its maximum of sessions", body = ErrorBody),
+        (status = 413, body = ErrorBody),
+        (status = 415, body = ErrorBody),
+        (status = 422, description = "Unknown preset or invalid config (the message names the field)", body = ErrorBody),
+    )
+)]
+pub async fn create_session(
+    State(app): State<AppState>,
+    Json(req): Json<CreateSession>,
+) -> Result<Response, ApiError> {
+    let (config, label) = match (req.preset, req.config) {
+        (Some(_), Some(_)) => {
+            return Err(ApiError::bad_request(
+                "give either \"preset\" or \"config\", not both (to change a preset, GET /v1/presets/{name}, edit it and send it as \"config\")",
+            ));
+        }
+        (None, None) => {
+            return Err(ApiError::bad_request(
+                "give \"preset\": NAME (GET /v1/presets lists them) or \"config\": {…} (a full scenario config)",
+            ));
+        }
+        (Some(name), None) => match presets::get(&name) {
+            Some(config) => (config, name),
+            None => return Err(unknown_preset(&name, Some("preset"))),
+        },
+        (None, Some(config)) => {
+            swarmstep_proto::validate(&config)
+                .map_err(|e| ApiError::invalid(format!("config.{}", e.field), e.message))?;
+            let label = config.name.clone();
+            (*config, label)
+        }
+    };
+    let seed = req.seed.unwrap_or(config.seed);
+    let info = app.registry.create(config, seed, label).await?;
+    let location = format!("/v1/sessions/{}", info.id);
+    Ok((
+        StatusCode::CREATED,
+        [(header::LOCATION, location)],
+        Json(info),
+    )
+        .into_response())
+}
+
+/// A session's status, tick and rewards (answered without waiting for its thread).
+#[utoipa::path(
+    get,
+    path = "/v1/sessions/{id}",
+    tag = "sessions",
+    params(("id" = String, Path, description = "Session id, e.g. `s1`")),
+    responses((status = 200, body = SessionInfo), (status = 404, body = ErrorBody))
+)]
+pub async fn get_session(
+    State(app): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<SessionInfo>, ApiError> {
+    Ok(Json(app.registry.get(&id)?.info()))
+}
+
+/// Delete a session (a running one stops after its tick in flight).
+#[utoipa::path(
+    delete,
+    path = "/v1/sessions/{id}",
+    tag = "sessions",
+    params(("id" = String, Path, description = "Session id")),
+    responses((status = 204, description = "Deleted"), (status = 404, body = ErrorBody))
+)]
+pub async fn delete_session(
+    State(app): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<StatusCode, ApiError> {
+    app.registry.delete(&id)?;
+    Ok(StatusCode::NO_CONTENT)
+}
+
+/// Advance a paused session by `ticks` ticks; answers when they are done, with their events.
+#[utoipa::path(
+    post,
+    path = "/v1/sessions/{id}/step",
+    tag = "sessions",
+    params(("id" = String, Path, description = "Session id")),
+    request_body = StepRequest,
+    responses(
+        (status = 200, body = StepOutcome),
+        (status = 404, body = ErrorBody),
+        (status = 409, description = "Running, finished or failed", body = ErrorBody),
+        (status = 422, description = "`ticks` out of range", body = ErrorBody),
+    )
+)]
+pub async fn step(
+    State(app): State<AppState>,
+    Path(id): Path<String>,
+    Json(req): Json<StepRequest>,
+) -> Result<Json<StepOutcome>, ApiError> {
+    let max = app.registry.limits().max_step_ticks;
+    if req.ticks == 0 || req.ticks > max {
+        return Err(ApiError::invalid(
+            "ticks",
+            format!(
+                "must be between 1 and {max}, got {}; for longer runs POST /v1/sessions/{id}/run",
+                req.ticks
+            ),
+        ));
+    }
+    let session = app.registry.get(&id)?;
+    Ok(Json(session.step(req.ticks).await?))
+}
+
+/// Run a paused session in the background until a condition holds; poll `GET /v1/sessions/{id}`.
+#[utoipa::path(
+    post,
+    path = "/v1/sessions/{id}/run",
+    tag = "sessions",
+    params(("id" = String, Path, description = "Session id")),
+    request_body = RunRequest,
+    responses(
+        (status = 202, description = "Running", body = SessionInfo),
+        (status = 404, body = ErrorBody),
+        (status = 409, description = "Running, finished, failed, or the condition already holds", body = ErrorBody),
+        (status = 422, body = ErrorBody),
+    )
+)]
+pub async fn run(
+    State(app): State<AppState>,
+    Path(id): Path<String>,
+    Json(req): Json<RunRequest>,
+) -> Result<(StatusCode, Json<SessionInfo>), ApiError> {
+    let session = app.registry.get(&id)?;
+    let info = session.run(req.until, req.max_ticks).await?;
+    Ok((StatusCode::ACCEPTED, Json(info)))
+}
+
+/// Pause a running session after its tick in flight (a step in progress answers early).
+#[utoipa::path(
+    post,
+    path = "/v1/sessions/{id}/pause",
+    tag = "sessions",
+    params(("id" = String, Path, description = "Session id")),
+    responses((status = 200, body = SessionInfo), (status = 404, body = ErrorBody), (status = 409, description = "Not running", body = ErrorBody))
+)]
+pub async fn pause(
+    State(app): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<SessionInfo>, ApiError> {
+    Ok(Json(app.registry.get(&id)?.pause().await?))
+}
+
+/// Back to tick 0 with the same config and seed and an empty signal log.
+#[utoipa::path(
+    post,
+    path = "/v1/sessions/{id}/reset",
+    tag = "sessions",
+    params(("id" = String, Path, description = "Session id")),
+    responses((status = 200, body = SessionInfo), (status = 404, body = ErrorBody), (status = 409, description = "Running: pause first", body = ErrorBody))
+)]
+pub async fn reset(
+    State(app): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<SessionInfo>, ApiError> {
+    Ok(Json(app.registry.get(&id)?.reset().await?))
+}
+
+/// Inject a reward (+) or punishment (−), recorded in the session's signal log.
+#[utoipa::path(
+    post,
+    path = "/v1/sessions/{id}/signals",
+    tag = "sessions",
+    params(("id" = String, Path, description = "Session id")),
+    request_body = SignalRequest,
+    responses(
+        (status = 201, description = "Scheduled", body = Object),
+        (status = 404, body = ErrorBody),
+        (status = 409, description = "Finished or failed", body = ErrorBody),
+        (status = 422, description = "`value`, `robots` or `at_tick` invalid", body = ErrorBody),
+    )
+)]
+pub async fn post_signal(
+    State(app): State<AppState>,
+    Path(id): Path<String>,
+    Json(req): Json<SignalRequest>,
+) -> Result<(StatusCode, Json<SignalRecord>), ApiError> {
+    let session = app.registry.get(&id)?;
+    let record = session
+        .signal(req.value, req.robots.unwrap_or_default(), req.at_tick)
+        .await?;
+    Ok((StatusCode::CREATED, Json(record)))
+}
+
+/// The session's signal log: the JSON list `swarmstep run --signals FILE` replays.
+#[utoipa::path(
+    get,
+    path = "/v1/sessions/{id}/signals",
+    tag = "sessions",
+    params(("id" = String, Path, description = "Session id")),
+    responses((status = 200, description = "Signal log, ordered by tick", body = [Object]), (status = 404, body = ErrorBody))
+)]
+pub async fn list_signals(
+    State(app): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<Vec<SignalRecord>>, ApiError> {
+    let session = app.registry.get(&id)?;
+    Ok(Json(session.query(|exp, _| exp.signals().to_vec()).await?))
+}
+
+/// The scenario config the session runs.
+#[utoipa::path(
+    get,
+    path = "/v1/sessions/{id}/config",
+    tag = "sessions",
+    params(("id" = String, Path, description = "Session id")),
+    responses((status = 200, description = "Scenario config", body = Object), (status = 404, body = ErrorBody))
+)]
+pub async fn get_config(
+    State(app): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<ScenarioConfig>, ApiError> {
+    let session = app.registry.get(&id)?;
+    Ok(Json(session.query(|exp, _| exp.config().clone()).await?))
+}

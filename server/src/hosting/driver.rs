@@ -1,0 +1,686 @@
+//! The thread that owns one session's `Experiment`: it reads commands between ticks, advances the
+//! experiment with `Experiment::step` (the one code path for stepping and free-running), records
+//! numbered events, publishes the live stream and mirrors its status for the registry.
+
+use super::events::{EVENT_LOG_CAP, EventLog, SeqEvent};
+use super::{HostError, SessionInfo, Status, StreamItem, Until};
+use crate::session::{Experiment, ExperimentError};
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::path::{Path, PathBuf};
+use std::sync::mpsc::{Receiver, TryRecvError};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+use swarmstep_proto::{ScenarioConfig, SignalRecord, WorldSnapshot};
+use tokio::sync::{broadcast, oneshot};
+use utoipa::ToSchema;
+
+/// The live stream carries at most one tick frame per this interval (about 20 Hz): enough for a
+/// page to animate, and a free-running session does not spend its time serialising worlds.
+const FRAME_INTERVAL: Duration = Duration::from_millis(50);
+
+pub(crate) type Reply<T> = oneshot::Sender<Result<T, HostError>>;
+pub(crate) type QueryFn = Box<dyn FnOnce(&Experiment, &EventLog) + Send>;
+
+/// Why a driver stops for good.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum StopReason {
+    Deleted,
+    Shutdown,
+}
+
+/// A request to a session's thread. Every reply goes back on its own oneshot channel.
+pub(crate) enum Command {
+    Step {
+        ticks: u64,
+        reply: Reply<StepOutcome>,
+    },
+    Run {
+        until: Until,
+        max_ticks: Option<u64>,
+        reply: Reply<SessionInfo>,
+    },
+    Pause {
+        reply: Reply<SessionInfo>,
+    },
+    Reset {
+        reply: Reply<SessionInfo>,
+    },
+    Signal {
+        value: f32,
+        robots: Vec<String>,
+        at_tick: Option<u64>,
+        reply: Reply<SignalRecord>,
+    },
+    /// Read the experiment on its own thread (snapshots, summaries, exports).
+    Query(QueryFn),
+    /// End the thread after the tick in flight; with `write_to`, write the session's ground state
+    /// and summary there first.
+    Stop {
+        reason: StopReason,
+        write_to: Option<PathBuf>,
+    },
+}
+
+/// What the session's thread shares with the API: never the world, only a status mirror and the
+/// sending side of the live stream.
+pub(crate) struct Shared {
+    pub info: Mutex<SessionInfo>,
+    pub stream: broadcast::Sender<StreamItem>,
+}
+
+impl Shared {
+    pub fn info(&self) -> SessionInfo {
+        self.info.lock().unwrap_or_else(|e| e.into_inner()).clone()
+    }
+}
+
+/// The answer to `POST /v1/sessions/{id}/step`.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct StepOutcome {
+    /// The session's tick after the step.
+    pub tick: u64,
+    /// Ticks this request advanced (fewer than asked only if it was interrupted).
+    pub ticks: u64,
+    pub rewards: u32,
+    /// Events of those ticks, in order.
+    pub events: Vec<SeqEvent>,
+    /// Why the step ended early (`paused`, `deleted`, `shutdown`), if it did.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub interrupted: Option<String>,
+    pub session: SessionInfo,
+}
+
+/// One frame of the live stream: the world after a tick and every robot's module biases.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct TickFrame {
+    pub tick: u64,
+    pub rewards: u32,
+    #[schema(value_type = Object)]
+    pub world: WorldSnapshot,
+    /// `bias[robot][colour]`.
+    pub bias: BTreeMap<String, BTreeMap<String, f64>>,
+    /// Colours above I_ina, per robot.
+    pub active_colours: BTreeMap<String, Vec<String>>,
+}
+
+/// The frame of `exp` as it stands.
+pub fn frame_of(exp: &Experiment) -> TickFrame {
+    let colours = exp.world().colours();
+    let robots = exp.world().robot_ids();
+    let bias = robots
+        .iter()
+        .zip(exp.biases())
+        .map(|(r, b)| {
+            (
+                r.clone(),
+                colours.iter().cloned().zip(b.iter().copied()).collect(),
+            )
+        })
+        .collect();
+    let active_colours = robots
+        .iter()
+        .zip(exp.active_colours())
+        .map(|(r, ks)| (r.clone(), ks.iter().map(|&k| colours[k].clone()).collect()))
+        .collect();
+    TickFrame {
+        tick: exp.tick(),
+        rewards: exp.rewards(),
+        world: exp.world().snapshot(),
+        bias,
+        active_colours,
+    }
+}
+
+enum Job {
+    Step {
+        target: u64,
+        start: u64,
+        events: Vec<SeqEvent>,
+        reply: Reply<StepOutcome>,
+    },
+    Run {
+        until: Until,
+        max_ticks: Option<u64>,
+    },
+}
+
+/// Status while no job runs.
+enum Rest {
+    Paused(String),
+    Finished(Until, String),
+    Failed(String),
+}
+
+struct Driver {
+    exp: Experiment,
+    shared: Arc<Shared>,
+    log: EventLog,
+    job: Option<Job>,
+    rest: Rest,
+    last_frame: Option<Instant>,
+}
+
+/// Start the thread of a new session. It builds the experiment (reported on `ready`), then serves
+/// `commands` until told to stop or until every sender is gone.
+pub(crate) fn spawn(
+    id: &str,
+    config: ScenarioConfig,
+    seed: u64,
+    shared: Arc<Shared>,
+    commands: Receiver<Command>,
+    ready: oneshot::Sender<Result<(), HostError>>,
+) -> std::io::Result<std::thread::JoinHandle<()>> {
+    std::thread::Builder::new()
+        .name(format!("session-{id}"))
+        .spawn(move || {
+            let built = catch_unwind(AssertUnwindSafe(|| Experiment::new(config, seed)));
+            let exp = match built {
+                Ok(Ok(exp)) => exp,
+                Ok(Err(e)) => {
+                    let _ = ready.send(Err(build_error(e)));
+                    return;
+                }
+                Err(panic) => {
+                    let _ = ready.send(Err(HostError::Internal(format!(
+                        "building the experiment panicked: {}",
+                        panic_message(&panic)
+                    ))));
+                    return;
+                }
+            };
+            let driver = Driver {
+                exp,
+                shared,
+                log: EventLog::new(EVENT_LOG_CAP),
+                job: None,
+                rest: Rest::Paused("created".into()),
+                last_frame: None,
+            };
+            driver.mirror();
+            let _ = ready.send(Ok(()));
+            driver.serve(commands);
+        })
+}
+
+/// An error building an experiment, named after the request field that caused it.
+fn build_error(e: ExperimentError) -> HostError {
+    match e {
+        ExperimentError::Config(c) => HostError::Invalid {
+            field: format!("config.{}", c.field),
+            message: c.message,
+        },
+        ExperimentError::Brain { robot, message } => HostError::Invalid {
+            field: "config.brain".into(),
+            message: format!("robot {robot}: {message}"),
+        },
+        ExperimentError::Sim(e) => HostError::Invalid {
+            field: "config".into(),
+            message: e.to_string(),
+        },
+        ExperimentError::Signal(m) => HostError::Internal(m),
+    }
+}
+
+fn panic_message(panic: &(dyn std::any::Any + Send)) -> String {
+    panic
+        .downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| panic.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "unknown panic".into())
+}
+
+impl Driver {
+    fn serve(mut self, commands: Receiver<Command>) {
+        loop {
+            // Idle: sleep until asked. Busy: look for a command between every two ticks, so
+            // that queries, signals and pauses wait for at most one tick.
+            let command = if self.job.is_some() {
+                match commands.try_recv() {
+                    Ok(c) => Some(c),
+                    Err(TryRecvError::Empty) => None,
+                    Err(TryRecvError::Disconnected) => return,
+                }
+            } else {
+                match commands.recv() {
+                    Ok(c) => Some(c),
+                    Err(_) => return,
+                }
+            };
+            match command {
+                Some(Command::Stop { reason, write_to }) => {
+                    self.stop(reason, write_to.as_deref());
+                    return;
+                }
+                Some(c) => self.handle(c),
+                None => self.advance(),
+            }
+        }
+    }
+
+    fn handle(&mut self, command: Command) {
+        match command {
+            Command::Step { ticks, reply } => match self.startable("step") {
+                Ok(()) => {
+                    let start = self.exp.tick();
+                    self.job = Some(Job::Step {
+                        target: start + ticks,
+                        start,
+                        events: Vec::new(),
+                        reply,
+                    });
+                    self.changed();
+                }
+                Err(e) => {
+                    let _ = reply.send(Err(e));
+                }
+            },
+            Command::Run {
+                until,
+                max_ticks,
+                reply,
+            } => {
+                let r = self
+                    .startable("run")
+                    .and_then(|()| self.check_run(until, max_ticks))
+                    .map(|()| {
+                        self.job = Some(Job::Run { until, max_ticks });
+                        self.changed();
+                        self.info()
+                    });
+                let _ = reply.send(r);
+            }
+            Command::Pause { reply } => {
+                let r = match self.job.take() {
+                    None => Err(HostError::WrongState(format!(
+                        "session is {} ({}), not running: there is nothing to pause",
+                        status_word(self.status()),
+                        self.reason()
+                    ))),
+                    Some(job @ Job::Step { .. }) => {
+                        self.job = Some(job);
+                        self.finish_step(Some("paused"));
+                        Ok(self.info())
+                    }
+                    Some(Job::Run { .. }) => {
+                        self.rest =
+                            Rest::Paused(format!("paused by request at tick {}", self.exp.tick()));
+                        self.changed();
+                        Ok(self.info())
+                    }
+                };
+                let _ = reply.send(r);
+            }
+            Command::Reset { reply } => {
+                let r = if self.job.is_some() {
+                    Err(HostError::WrongState(format!(
+                        "session is running ({}); POST /v1/sessions/{{id}}/pause first, then reset",
+                        self.reason()
+                    )))
+                } else {
+                    self.reset()
+                };
+                let _ = reply.send(r);
+            }
+            Command::Signal {
+                value,
+                robots,
+                at_tick,
+                reply,
+            } => {
+                let _ = reply.send(self.signal(value, robots, at_tick));
+            }
+            Command::Query(f) => {
+                // A panicking query drops its reply channel (the caller sees an internal error);
+                // the session itself goes on.
+                let _ = catch_unwind(AssertUnwindSafe(|| f(&self.exp, &self.log)));
+            }
+            Command::Stop { .. } => {}
+        }
+    }
+
+    /// Whether a step or run may start now.
+    fn startable(&self, what: &str) -> Result<(), HostError> {
+        if self.job.is_some() {
+            return Err(HostError::WrongState(format!(
+                "session is running ({}); wait for it, or POST /v1/sessions/{{id}}/pause, before you {what} it",
+                self.reason()
+            )));
+        }
+        // A finished session may go on (a step, or a run to a condition that does not hold
+        // yet): training to 40 rewards, punishing, then training on is one experiment.
+        match &self.rest {
+            Rest::Paused(_) | Rest::Finished(..) => Ok(()),
+            Rest::Failed(why) => Err(HostError::WrongState(format!(
+                "session failed ({why}); POST /v1/sessions/{{id}}/reset to start it again"
+            ))),
+        }
+    }
+
+    fn check_run(&self, until: Until, max_ticks: Option<u64>) -> Result<(), HostError> {
+        if self.exp.reached(until.into()) {
+            return Err(HostError::WrongState(format!(
+                "until: {until} is already reached (tick {}, {} rewards); ask for more, or POST /v1/sessions/{{id}}/reset to start again",
+                self.exp.tick(),
+                self.exp.rewards()
+            )));
+        }
+        if let Some(m) = max_ticks
+            && self.exp.tick() >= m
+        {
+            return Err(HostError::WrongState(format!(
+                "max_ticks: the session is already at tick {}; give a larger max_ticks",
+                self.exp.tick()
+            )));
+        }
+        Ok(())
+    }
+
+    fn reset(&mut self) -> Result<SessionInfo, HostError> {
+        let config = self.exp.config().clone();
+        let seed = self.exp.seed();
+        match catch_unwind(AssertUnwindSafe(|| Experiment::new(config, seed))) {
+            Ok(Ok(exp)) => {
+                self.exp = exp;
+                self.log.clear();
+                self.rest = Rest::Paused("reset".into());
+                self.changed();
+                Ok(self.info())
+            }
+            Ok(Err(e)) => {
+                self.fail(format!("reset: {e}"));
+                Err(HostError::SessionFailed(format!("reset: {e}")))
+            }
+            Err(p) => {
+                let msg = format!("reset panicked: {}", panic_message(&p));
+                self.fail(msg.clone());
+                Err(HostError::SessionFailed(msg))
+            }
+        }
+    }
+
+    fn signal(
+        &mut self,
+        value: f32,
+        robots: Vec<String>,
+        at_tick: Option<u64>,
+    ) -> Result<SignalRecord, HostError> {
+        if let (None, Rest::Failed(why)) = (&self.job, &self.rest) {
+            return Err(HostError::WrongState(format!(
+                "session failed ({why}): a signal would never be delivered; POST /v1/sessions/{{id}}/reset first"
+            )));
+        }
+        let record = SignalRecord {
+            tick: at_tick.unwrap_or(self.exp.tick()),
+            value,
+            robots,
+        };
+        match self.exp.inject(record.clone()) {
+            Ok(()) => {
+                self.mirror();
+                Ok(record)
+            }
+            Err(ExperimentError::Signal(msg)) => Err(match msg.split_once(": ") {
+                Some((field, message)) if !field.contains(' ') => HostError::Invalid {
+                    field: field.to_string(),
+                    message: message.to_string(),
+                },
+                _ => HostError::Invalid {
+                    field: "signal".into(),
+                    message: msg,
+                },
+            }),
+            Err(e) => Err(HostError::Internal(e.to_string())),
+        }
+    }
+
+    /// One tick of the job in hand, or its end if its condition holds.
+    fn advance(&mut self) {
+        match &self.job {
+            None => return,
+            Some(Job::Step { target, .. }) if self.exp.tick() >= *target => {
+                self.finish_step(None);
+                return;
+            }
+            Some(Job::Run { until, max_ticks }) => {
+                let (until, max_ticks) = (*until, *max_ticks);
+                if self.exp.reached(until.into()) {
+                    self.finish_run(
+                        until,
+                        format!("reached {until} at tick {}", self.exp.tick()),
+                    );
+                    return;
+                }
+                if let Some(m) = max_ticks.filter(|&m| self.exp.tick() >= m) {
+                    self.finish_run(
+                        Until::Ticks(m),
+                        format!("reached max_ticks {m} before {until}"),
+                    );
+                    return;
+                }
+            }
+            Some(Job::Step { .. }) => {}
+        }
+        match catch_unwind(AssertUnwindSafe(|| self.exp.step())) {
+            Ok(Ok(events)) => {
+                for e in events {
+                    let e = self.log.push(e);
+                    if let Some(Job::Step { events, .. }) = &mut self.job {
+                        events.push((*e).clone());
+                    }
+                    self.publish(StreamItem::Event(e));
+                }
+                self.mirror();
+                self.maybe_frame();
+            }
+            Ok(Err(e)) => self.fail(format!("tick {}: {e}", self.exp.tick())),
+            Err(p) => self.fail(format!(
+                "tick {} panicked: {}",
+                self.exp.tick(),
+                panic_message(&p)
+            )),
+        }
+    }
+
+    fn finish_step(&mut self, interrupted: Option<&str>) {
+        let Some(Job::Step {
+            start,
+            events,
+            reply,
+            ..
+        }) = self.job.take()
+        else {
+            return;
+        };
+        let done = self.exp.tick() - start;
+        self.rest = Rest::Paused(match interrupted {
+            None => format!("stepped {done} ticks"),
+            Some(why) => format!("{why} during a step, after {done} ticks"),
+        });
+        self.changed();
+        let _ = reply.send(Ok(StepOutcome {
+            tick: self.exp.tick(),
+            ticks: done,
+            rewards: self.exp.rewards(),
+            events,
+            interrupted: interrupted.map(str::to_string),
+            session: self.info(),
+        }));
+    }
+
+    fn finish_run(&mut self, by: Until, why: String) {
+        self.job = None;
+        self.rest = Rest::Finished(by, why);
+        self.changed();
+    }
+
+    fn fail(&mut self, message: String) {
+        if let Some(Job::Step { reply, .. }) = self.job.take() {
+            let _ = reply.send(Err(HostError::SessionFailed(message.clone())));
+        }
+        self.rest = Rest::Failed(message);
+        self.changed();
+    }
+
+    fn stop(&mut self, reason: StopReason, write_to: Option<&Path>) {
+        let word = match reason {
+            StopReason::Deleted => "deleted",
+            StopReason::Shutdown => "shutdown",
+        };
+        match self.job {
+            Some(Job::Step { .. }) => self.finish_step(Some(word)),
+            Some(Job::Run { .. }) => {
+                self.job = None;
+                self.rest = Rest::Paused(format!("stopped by {word} at tick {}", self.exp.tick()));
+                self.changed();
+            }
+            None => {}
+        }
+        if let Some(dir) = write_to {
+            match write_ground_state(&self.exp, &self.info(), dir) {
+                Ok(()) => {
+                    tracing::info!(session = %self.info().id, dir = %dir.display(), "wrote session state")
+                }
+                Err(e) => {
+                    tracing::error!(session = %self.info().id, dir = %dir.display(), "writing session state: {e}")
+                }
+            }
+        }
+    }
+
+    fn status(&self) -> Status {
+        match (&self.job, &self.rest) {
+            (Some(_), _) => Status::Running,
+            (None, Rest::Paused(_)) => Status::Paused,
+            (None, Rest::Finished(..)) => Status::Finished,
+            (None, Rest::Failed(_)) => Status::Failed,
+        }
+    }
+
+    fn reason(&self) -> String {
+        match (&self.job, &self.rest) {
+            (Some(Job::Step { target, start, .. }), _) => {
+                format!("stepping {} ticks, to tick {target}", target - start)
+            }
+            (
+                Some(Job::Run {
+                    until,
+                    max_ticks: Some(m),
+                }),
+                _,
+            ) => format!("running until {until} or tick {m}"),
+            (
+                Some(Job::Run {
+                    until,
+                    max_ticks: None,
+                }),
+                _,
+            ) => format!("running until {until}"),
+            (None, Rest::Paused(why) | Rest::Finished(_, why) | Rest::Failed(why)) => why.clone(),
+        }
+    }
+
+    fn info(&self) -> SessionInfo {
+        let mut info = self.shared.info();
+        self.fill(&mut info);
+        info
+    }
+
+    fn fill(&self, info: &mut SessionInfo) {
+        info.status = self.status();
+        info.reason = self.reason();
+        info.tick = self.exp.tick();
+        info.rewards = self.exp.rewards();
+        info.signals = self.exp.signals().len();
+        info.division_of_labour = self.exp.division_of_labour();
+        (info.until, info.max_ticks) = match &self.job {
+            Some(Job::Step { target, .. }) => (Some(Until::Ticks(*target)), None),
+            Some(Job::Run { until, max_ticks }) => (Some(*until), *max_ticks),
+            None => (None, None),
+        };
+        info.stopped_by = match &self.rest {
+            Rest::Finished(by, _) if self.job.is_none() => Some(*by),
+            _ => None,
+        };
+        info.error = match &self.rest {
+            Rest::Failed(why) if self.job.is_none() => Some(why.clone()),
+            _ => None,
+        };
+    }
+
+    /// Bring the registry's mirror up to date (after every tick: cheap, a few fields).
+    fn mirror(&self) {
+        let mut info = self.shared.info.lock().unwrap_or_else(|e| e.into_inner());
+        self.fill(&mut info);
+    }
+
+    /// The status changed: mirror it and tell the stream, with a frame of where it stands.
+    fn changed(&mut self) {
+        self.mirror();
+        if self.shared.stream.receiver_count() > 0 {
+            self.publish(StreamItem::Status(Arc::new(self.info())));
+            self.publish_frame();
+        }
+    }
+
+    fn maybe_frame(&mut self) {
+        if self.shared.stream.receiver_count() > 0
+            && self
+                .last_frame
+                .is_none_or(|t| t.elapsed() >= FRAME_INTERVAL)
+        {
+            self.publish_frame();
+        }
+    }
+
+    fn publish_frame(&mut self) {
+        self.last_frame = Some(Instant::now());
+        self.publish(StreamItem::Frame(Arc::new(frame_of(&self.exp))));
+    }
+
+    fn publish(&self, item: StreamItem) {
+        // An error only means nobody is listening.
+        let _ = self.shared.stream.send(item);
+    }
+}
+
+fn status_word(s: Status) -> &'static str {
+    match s {
+        Status::Paused => "paused",
+        Status::Running => "running",
+        Status::Finished => "finished",
+        Status::Failed => "failed",
+    }
+}
+
+/// The session's ground state (config, seed, tick, signal log) and its summary, as files that
+/// `swarmstep run --config config.json --signals signals.json --seed S --max-ticks T` replays.
+pub(crate) fn write_ground_state(
+    exp: &Experiment,
+    info: &SessionInfo,
+    dir: &Path,
+) -> std::io::Result<()> {
+    std::fs::create_dir_all(dir)?;
+    let write = |name: &str, value: serde_json::Result<String>| -> std::io::Result<()> {
+        let text = value.map_err(std::io::Error::other)?;
+        std::fs::write(dir.join(name), text + "\n")
+    };
+    write("config.json", serde_json::to_string_pretty(exp.config()))?;
+    write("signals.json", serde_json::to_string_pretty(exp.signals()))?;
+    write(
+        "session.json",
+        serde_json::to_string_pretty(&serde_json::json!({
+            "id": info.id,
+            "preset": info.preset,
+            "seed": exp.seed(),
+            "tick": exp.tick(),
+            "rewards": exp.rewards(),
+            "status": info.status,
+            "reason": info.reason,
+            "signals": exp.signals().len(),
+        })),
+    )?;
+    write("summary.json", serde_json::to_string_pretty(&exp.summary()))?;
+    Ok(())
+}

@@ -1,0 +1,135 @@
+//! Session hosting: the registry of live sessions and the dedicated driver thread that owns each
+//! session's [`Experiment`](crate::session::Experiment).
+//!
+//! No lock is ever held around a world. Each session's thread owns its experiment outright and is
+//! reached only through a command channel, which it reads between ticks, so a query or a pause is
+//! answered within one tick while the session runs, and a slow session only ever slows itself.
+//! CPU-bound stepping therefore never runs on the tokio workers that serve HTTP. What the API
+//! needs without asking the thread (status, tick, rewards) is mirrored in a small per-session
+//! [`SessionInfo`] the thread updates after every tick.
+
+mod driver;
+mod events;
+mod registry;
+
+pub use driver::{StepOutcome, TickFrame, frame_of};
+pub use events::{EventLog, SeqEvent};
+pub use registry::{Limits, Registry, SessionHandle};
+
+use crate::session::StopCondition;
+use serde::{Deserialize, Serialize};
+use std::sync::Arc;
+use utoipa::ToSchema;
+
+/// Lifecycle of a session.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Status {
+    /// Created, paused, or done with a step: waits for a request.
+    Paused,
+    /// Advancing, for a `run` or a `step` request.
+    Running,
+    /// A run reached its stop condition (`stopped_by` says which). It may go on with a step
+    /// or a run to a condition that does not hold yet, or be reset.
+    Finished,
+    /// A tick failed (`error` says why). Reset to start again.
+    Failed,
+}
+
+/// When a run stops (`StopCondition` on the wire): `{"rewards": N}`, `{"ticks": N}` (total ticks
+/// since the start) or `"division_of_labour"`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum Until {
+    Rewards(u32),
+    Ticks(u64),
+    DivisionOfLabour,
+}
+
+impl From<Until> for StopCondition {
+    fn from(u: Until) -> StopCondition {
+        match u {
+            Until::Rewards(n) => StopCondition::Rewards(n),
+            Until::Ticks(n) => StopCondition::Ticks(n),
+            Until::DivisionOfLabour => StopCondition::DivisionOfLabour,
+        }
+    }
+}
+
+impl std::fmt::Display for Until {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Until::Rewards(n) => write!(f, "{n} rewards"),
+            Until::Ticks(n) => write!(f, "tick {n}"),
+            Until::DivisionOfLabour => write!(f, "a division of labour"),
+        }
+    }
+}
+
+/// A session as `GET /v1/sessions/{id}` shows it: readable at any time without asking the
+/// session's thread.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct SessionInfo {
+    pub id: String,
+    /// Preset name, or the `name` of the config the session was created from.
+    pub preset: String,
+    pub seed: u64,
+    pub status: Status,
+    /// Why the session is in its status, in words.
+    pub reason: String,
+    /// Ticks done so far (the next tick to run).
+    pub tick: u64,
+    /// Rewards delivered to the brains so far.
+    pub rewards: u32,
+    pub robots: Vec<String>,
+    /// Colour order of biases and modules (the chain order).
+    pub colours: Vec<String>,
+    /// While running: the condition it runs to (a step runs to a tick).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub until: Option<Until>,
+    /// While running: the tick budget of the run, if any.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_ticks: Option<u64>,
+    /// When finished: the condition that was reached.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stopped_by: Option<Until>,
+    /// When failed: what went wrong.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+    /// Signals in the session's signal log.
+    pub signals: usize,
+    /// Whether a full division of labour holds now (MODEL.md §5).
+    pub division_of_labour: bool,
+}
+
+/// Why a hosting request was refused; the API maps each to a status code.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum HostError {
+    #[error("no session {0:?}; GET /v1/sessions lists the sessions")]
+    NoSession(String),
+    /// The request does not fit the session's status (409).
+    #[error("{0}")]
+    WrongState(String),
+    /// A field of the request is invalid (422).
+    #[error("{field}: {message}")]
+    Invalid { field: String, message: String },
+    #[error("{0} sessions exist, the most this server hosts; DELETE /v1/sessions/{{id}} one first")]
+    TooManySessions(usize),
+    #[error("session {0:?} did not answer in time: it is inside a long tick; try again")]
+    Busy(String),
+    #[error("the server is shutting down")]
+    ShuttingDown,
+    /// A tick failed: the session is now `failed`.
+    #[error("session failed: {0}")]
+    SessionFailed(String),
+    #[error("internal error: {0}")]
+    Internal(String),
+}
+
+/// What a session's live stream carries.
+#[derive(Debug, Clone)]
+pub enum StreamItem {
+    Event(Arc<SeqEvent>),
+    Frame(Arc<TickFrame>),
+    Status(Arc<SessionInfo>),
+}

@@ -1,0 +1,371 @@
+//! The registry of live sessions: creation (with its limits), lookup, deletion, and shutdown of
+//! every session's thread.
+
+use super::driver::{self, Command, QueryFn, Reply, Shared, StepOutcome, StopReason};
+use super::events::EventLog;
+use super::{HostError, SessionInfo, Status, StreamItem, Until};
+use crate::session::Experiment;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc;
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::thread::JoinHandle;
+use std::time::Duration;
+use swarmstep_proto::{ScenarioConfig, SignalRecord};
+use tokio::sync::{broadcast, oneshot, watch};
+
+/// Limits of one server, each with a clear error when reached.
+#[derive(Debug, Clone)]
+pub struct Limits {
+    /// Sessions hosted at once.
+    pub max_sessions: usize,
+    /// Ticks one `step` request may ask for (longer runs use `run`).
+    pub max_step_ticks: u64,
+    /// Largest request body.
+    pub max_body_bytes: usize,
+    /// How long a request waits for a session's thread to answer between two ticks before it
+    /// gives up with 503 (a tick normally takes milliseconds).
+    pub reply_timeout: Duration,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Limits {
+            max_sessions: 64,
+            max_step_ticks: 100_000,
+            max_body_bytes: 1 << 20,
+            reply_timeout: Duration::from_secs(10),
+        }
+    }
+}
+
+/// Live-stream messages buffered per session; a listener further behind is told how many it
+/// missed.
+const STREAM_CAPACITY: usize = 1024;
+
+/// Every live session of a server.
+pub struct Registry {
+    sessions: Mutex<BTreeMap<u64, Arc<SessionHandle>>>,
+    next_id: AtomicU64,
+    limits: Limits,
+    data_dir: Option<PathBuf>,
+    shutdown: watch::Sender<bool>,
+    threads: Mutex<Vec<JoinHandle<()>>>,
+}
+
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    // A panic elsewhere never leaves these maps half-updated: use them as they are.
+    m.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+impl Registry {
+    /// A registry; with `data_dir`, session ids continue after those already written there so
+    /// that a restarted server does not overwrite them.
+    pub fn new(limits: Limits, data_dir: Option<PathBuf>) -> Registry {
+        let first = data_dir.as_deref().map_or(1, |d| highest_written(d) + 1);
+        Registry {
+            sessions: Mutex::new(BTreeMap::new()),
+            next_id: AtomicU64::new(first),
+            limits,
+            data_dir,
+            shutdown: watch::channel(false).0,
+            threads: Mutex::new(Vec::new()),
+        }
+    }
+
+    pub fn limits(&self) -> &Limits {
+        &self.limits
+    }
+
+    /// Resolves to `true` once shutdown has begun (for streams that must end then).
+    pub fn shutdown_signal(&self) -> watch::Receiver<bool> {
+        self.shutdown.subscribe()
+    }
+
+    pub fn is_shutting_down(&self) -> bool {
+        *self.shutdown.borrow()
+    }
+
+    pub fn len(&self) -> usize {
+        lock(&self.sessions).len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Every session, oldest first.
+    pub fn list(&self) -> Vec<SessionInfo> {
+        lock(&self.sessions).values().map(|s| s.info()).collect()
+    }
+
+    pub fn get(&self, id: &str) -> Result<Arc<SessionHandle>, HostError> {
+        parse_id(id)
+            .and_then(|n| lock(&self.sessions).get(&n).cloned())
+            .ok_or_else(|| HostError::NoSession(id.to_string()))
+    }
+
+    /// Create a session and start its thread; returns once the experiment is built.
+    pub async fn create(
+        &self,
+        config: ScenarioConfig,
+        seed: u64,
+        preset: String,
+    ) -> Result<SessionInfo, HostError> {
+        if self.is_shutting_down() {
+            return Err(HostError::ShuttingDown);
+        }
+        if self.len() >= self.limits.max_sessions {
+            return Err(HostError::TooManySessions(self.limits.max_sessions));
+        }
+        let n = self.next_id.fetch_add(1, Ordering::Relaxed);
+        let id = format!("s{n}");
+        let info = SessionInfo {
+            id: id.clone(),
+            preset,
+            seed,
+            status: Status::Paused,
+            reason: "created".into(),
+            tick: 0,
+            rewards: 0,
+            robots: config.robots.iter().map(|r| r.id.clone()).collect(),
+            colours: config.chain.clone(),
+            until: None,
+            max_ticks: None,
+            stopped_by: None,
+            error: None,
+            signals: 0,
+            division_of_labour: false,
+        };
+        let shared = Arc::new(Shared {
+            info: Mutex::new(info),
+            stream: broadcast::channel(STREAM_CAPACITY).0,
+        });
+        let (commands, inbox) = mpsc::channel();
+        let (ready_tx, ready) = oneshot::channel();
+        let thread = driver::spawn(&id, config, seed, shared.clone(), inbox, ready_tx)
+            .map_err(|e| HostError::Internal(format!("starting the session thread: {e}")))?;
+        match ready.await {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => return Err(e),
+            Err(_) => {
+                return Err(HostError::Internal(
+                    "the session thread ended while building".into(),
+                ));
+            }
+        }
+        let handle = Arc::new(SessionHandle {
+            id,
+            commands,
+            shared,
+            reply_timeout: self.limits.reply_timeout,
+            shutdown: self.shutdown.subscribe(),
+        });
+        let mut sessions = lock(&self.sessions);
+        // Checked again under the lock: another request may have filled the last place, or
+        // shutdown may have begun (it stops every session it finds in the map).
+        let refusal = if self.is_shutting_down() {
+            Some(HostError::ShuttingDown)
+        } else if sessions.len() >= self.limits.max_sessions {
+            Some(HostError::TooManySessions(self.limits.max_sessions))
+        } else {
+            None
+        };
+        if let Some(e) = refusal {
+            let _ = handle.commands.send(Command::Stop {
+                reason: StopReason::Deleted,
+                write_to: None,
+            });
+            return Err(e);
+        }
+        sessions.insert(n, handle.clone());
+        let mut threads = lock(&self.threads);
+        threads.retain(|t| !t.is_finished());
+        threads.push(thread);
+        Ok(handle.info())
+    }
+
+    /// Remove a session; its thread ends after the tick in flight.
+    pub fn delete(&self, id: &str) -> Result<(), HostError> {
+        let handle = parse_id(id)
+            .and_then(|n| lock(&self.sessions).remove(&n))
+            .ok_or_else(|| HostError::NoSession(id.to_string()))?;
+        let _ = handle.commands.send(Command::Stop {
+            reason: StopReason::Deleted,
+            write_to: None,
+        });
+        Ok(())
+    }
+
+    /// Begin shutdown: end the live streams, and tell every session to stop after the tick in
+    /// flight (writing its state to the data dir, if there is one). Idempotent.
+    pub fn begin_shutdown(&self) {
+        let sessions = lock(&self.sessions);
+        if self.shutdown.send_replace(true) {
+            return;
+        }
+        for (_, s) in sessions.iter() {
+            let write_to = self.data_dir.as_ref().map(|d| session_dir(d, &s.id));
+            let _ = s.commands.send(Command::Stop {
+                reason: StopReason::Shutdown,
+                write_to,
+            });
+        }
+    }
+
+    /// Wait until every session thread has ended (after [`Registry::begin_shutdown`]).
+    pub async fn wait_stopped(&self) {
+        let threads = std::mem::take(&mut *lock(&self.threads));
+        let joined = tokio::task::spawn_blocking(move || {
+            for t in threads {
+                if t.join().is_err() {
+                    tracing::error!("a session thread panicked while stopping");
+                }
+            }
+        });
+        if joined.await.is_err() {
+            tracing::error!("waiting for the session threads failed");
+        }
+    }
+}
+
+/// Where a session's files go under `--data-dir`.
+pub fn session_dir(data_dir: &Path, id: &str) -> PathBuf {
+    data_dir.join("sessions").join(id)
+}
+
+fn parse_id(id: &str) -> Option<u64> {
+    id.strip_prefix('s').and_then(|n| n.parse().ok())
+}
+
+fn highest_written(data_dir: &Path) -> u64 {
+    std::fs::read_dir(data_dir.join("sessions"))
+        .map(|entries| {
+            entries
+                .filter_map(|e| e.ok())
+                .filter_map(|e| e.file_name().to_str().and_then(parse_id))
+                .max()
+                .unwrap_or(0)
+        })
+        .unwrap_or(0)
+}
+
+/// One live session as the API holds it: a command channel to its thread, its status mirror and
+/// its live stream.
+pub struct SessionHandle {
+    id: String,
+    commands: mpsc::Sender<Command>,
+    shared: Arc<Shared>,
+    reply_timeout: Duration,
+    shutdown: watch::Receiver<bool>,
+}
+
+impl SessionHandle {
+    pub fn id(&self) -> &str {
+        &self.id
+    }
+
+    /// Current status, without asking the session's thread.
+    pub fn info(&self) -> SessionInfo {
+        self.shared.info()
+    }
+
+    pub fn subscribe(&self) -> broadcast::Receiver<StreamItem> {
+        self.shared.stream.subscribe()
+    }
+
+    /// Advance `ticks` ticks; resolves when they are done (or the step is interrupted).
+    pub async fn step(&self, ticks: u64) -> Result<StepOutcome, HostError> {
+        self.request(|reply| Command::Step { ticks, reply }, None)
+            .await
+    }
+
+    /// Start running in the background until `until` (or tick `max_ticks`).
+    pub async fn run(
+        &self,
+        until: Until,
+        max_ticks: Option<u64>,
+    ) -> Result<SessionInfo, HostError> {
+        self.request(
+            |reply| Command::Run {
+                until,
+                max_ticks,
+                reply,
+            },
+            Some(self.reply_timeout),
+        )
+        .await
+    }
+
+    pub async fn pause(&self) -> Result<SessionInfo, HostError> {
+        self.request(|reply| Command::Pause { reply }, Some(self.reply_timeout))
+            .await
+    }
+
+    /// Back to tick 0 with the same config and seed and an empty signal log.
+    pub async fn reset(&self) -> Result<SessionInfo, HostError> {
+        self.request(|reply| Command::Reset { reply }, Some(self.reply_timeout))
+            .await
+    }
+
+    /// Schedule a signal at `at_tick` (default: the next tick) for `robots` (empty: all).
+    pub async fn signal(
+        &self,
+        value: f32,
+        robots: Vec<String>,
+        at_tick: Option<u64>,
+    ) -> Result<SignalRecord, HostError> {
+        self.request(
+            |reply| Command::Signal {
+                value,
+                robots,
+                at_tick,
+                reply,
+            },
+            Some(self.reply_timeout),
+        )
+        .await
+    }
+
+    /// Run `f` on the session's thread, between two ticks, and return what it returns.
+    pub async fn query<R: Send + 'static>(
+        &self,
+        f: impl FnOnce(&Experiment, &EventLog) -> R + Send + 'static,
+    ) -> Result<R, HostError> {
+        let make = move |reply: Reply<R>| {
+            let q: QueryFn = Box::new(move |exp, log| {
+                let _ = reply.send(Ok(f(exp, log)));
+            });
+            Command::Query(q)
+        };
+        self.request(make, Some(self.reply_timeout)).await
+    }
+
+    async fn request<T>(
+        &self,
+        make: impl FnOnce(Reply<T>) -> Command,
+        timeout: Option<Duration>,
+    ) -> Result<T, HostError> {
+        let (tx, rx) = oneshot::channel();
+        if self.commands.send(make(tx)).is_err() {
+            return Err(self.gone());
+        }
+        let answer = match timeout {
+            Some(d) => tokio::time::timeout(d, rx)
+                .await
+                .map_err(|_| HostError::Busy(self.id.clone()))?,
+            None => rx.await,
+        };
+        answer.unwrap_or_else(|_| Err(self.gone()))
+    }
+
+    /// The thread no longer answers: it was deleted, the server is stopping, or it died.
+    fn gone(&self) -> HostError {
+        if *self.shutdown.borrow() {
+            HostError::ShuttingDown
+        } else {
+            HostError::NoSession(self.id.clone())
+        }
+    }
+}

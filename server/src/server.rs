@@ -1,0 +1,75 @@
+//! The server's entry point, mini-redis style: [`run`] serves the API on a bound listener until
+//! `shutdown` resolves, then lets every session finish its tick in flight, writes what each has
+//! recorded (with a data dir), and returns. `main.rs` only parses arguments and binds.
+
+use crate::api::{self, AppState};
+use crate::hosting::{Limits, Registry};
+use std::future::Future;
+use std::path::PathBuf;
+use std::sync::Arc;
+use tokio::net::TcpListener;
+
+/// How a server is run.
+#[derive(Debug, Clone, Default)]
+pub struct ServeConfig {
+    /// Where each session's ground state and summary are written on shutdown.
+    pub data_dir: Option<PathBuf>,
+    pub limits: Limits,
+}
+
+/// Serve the API on `listener` until `shutdown` resolves.
+///
+/// On shutdown: live streams end, in-flight step requests answer with what they did, running
+/// sessions stop after the tick in flight, and (with `data_dir`) each session's config, seed,
+/// signal log, tick and summary are written to `data_dir/sessions/<id>/`.
+pub async fn run(
+    listener: TcpListener,
+    config: ServeConfig,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> std::io::Result<()> {
+    let registry = Arc::new(Registry::new(config.limits, config.data_dir));
+    let app = api::app(AppState {
+        registry: registry.clone(),
+    });
+    let stopping = registry.clone();
+    let signal = async move {
+        shutdown.await;
+        tracing::info!("shutting down: stopping sessions after their tick in flight");
+        stopping.begin_shutdown();
+    };
+    let served = axum::serve(listener, app)
+        .with_graceful_shutdown(signal)
+        .await;
+    registry.begin_shutdown();
+    registry.wait_stopped().await;
+    tracing::info!("stopped");
+    served
+}
+
+/// Resolves on Ctrl-C, or on SIGTERM where there is one.
+pub async fn shutdown_signal() {
+    let ctrl_c = async {
+        if let Err(e) = tokio::signal::ctrl_c().await {
+            tracing::error!("cannot listen for Ctrl-C: {e}");
+            std::future::pending::<()>().await;
+        }
+    };
+    #[cfg(unix)]
+    let terminate = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(e) => {
+                tracing::error!("cannot listen for SIGTERM: {e}");
+                std::future::pending::<()>().await;
+            }
+        }
+    };
+    #[cfg(not(unix))]
+    let terminate = std::future::pending::<()>();
+    tokio::select! {
+        () = ctrl_c => {},
+        () = terminate => {},
+    }
+}

@@ -1,0 +1,19 @@
+#!/usr/bin/env bash
+# Run a session in the background until it has N rewards (default 40), polling its status.
+# Usage: SWARMSTEP_URL=... ./02-run-to-rewards.sh SESSION [REWARDS]
+set -euo pipefail
+source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
+ID=${1:?usage: $0 SESSION [REWARDS]}
+REWARDS=${2:-40}
+
+api POST "/v1/sessions/$ID/run" "{\"until\": {\"rewards\": $REWARDS}}" > /dev/null
+while :; do
+  session=$(api GET "/v1/sessions/$ID")
+  [ "$(jq -r .status <<<"$session")" = running ] || break
+  jq -r '"tick \(.tick): \(.rewards) rewards"' <<<"$session" >&2
+  sleep 0.5
+done
+
+# finished: 40 rewards at tick 3187 (reached 40 rewards at tick 3187)
+jq -r '"\(.status): \(.rewards) rewards at tick \(.tick) (\(.reason))"' <<<"$session"
+[ "$(jq -r .status <<<"$session")" = finished ]

@@ -18,7 +18,7 @@ use crate::pretrain::PretrainedWeights;
 use rand_chacha::ChaCha8Rng;
 use rand_core::{RngCore, SeedableRng};
 use sha2::{Digest, Sha256};
-use swarmstep_proto::brain::CsWeights;
+use swarmstep_proto::brain::{CsWeights, StdpGate};
 use swarmstep_proto::{
     BrainParams, BrainSnapshot, ConfigError, MotorCommand, NeuronSnapshot, PROTOCOL_VERSION,
     SensorFrame, SynapseSnapshot,
@@ -366,7 +366,14 @@ impl SpikingBrain {
             ext[network::module_neuron(k, TLC)] = on(s.touch[0], p.touch_current);
             ext[network::module_neuron(k, TRC)] = on(s.touch[1], p.touch_current);
             for j in 0..3 {
-                ext[network::module_neuron(k, V0 + j)] = p.vision_gain * f64::from(s.vision[j]);
+                ext[network::module_neuron(k, V0 + j)] = vision_current(p, s.vision[j]);
+            }
+            let learn = match p.stdp_gate {
+                StdpGate::Always => true,
+                StdpGate::TargetSensor => s.touch[0] || s.touch[1],
+            };
+            for j in 0..3 {
+                self.net.learn[network::module_neuron(k, V0 + j)] = learn;
             }
         }
         // Exploration: one noise sample per motor neuron per robot step, left first.
@@ -544,7 +551,8 @@ impl Brain for SpikingBrain {
         h.u64(self.tick.unwrap_or(0));
         let n = &self.net;
         for xs in [
-            &n.v, &n.u, &n.bias, &n.ext, &n.syn, &n.input, &n.x_pre, &n.x_post, &n.syn_w,
+            &n.v, &n.u, &n.bias, &n.ext, &n.syn, &n.syn_inh, &n.input, &n.x_pre, &n.x_post,
+            &n.syn_w,
         ] {
             h.u64(xs.len() as u64);
             xs.iter().for_each(|&x| h.f64(x));
@@ -561,5 +569,14 @@ impl Brain for SpikingBrain {
         self.noise.iter().for_each(|&x| h.f64(x));
         self.wheels.iter().for_each(|&x| h.f32(x));
         h.u64(self.rejected);
+    }
+}
+
+/// Input current of a vision neuron for a sector fill `f` (see `BrainParams::vision_floor`).
+pub fn vision_current(p: &BrainParams, f: f32) -> f64 {
+    if f > 0.0 {
+        p.vision_gain * (p.vision_floor + (1.0 - p.vision_floor) * f64::from(f))
+    } else {
+        0.0
     }
 }

@@ -88,6 +88,8 @@ pub struct Network {
     neuron: Izhikevich,
     stdp: Stdp,
     decay_syn: f64,
+    /// Per-step decay of the inhibitory synaptic current (`tau_syn_inh_ms`).
+    decay_inh: f64,
     steps_per_window: usize,
     steps_per_sample: usize,
 
@@ -99,6 +101,8 @@ pub struct Network {
     pub(crate) ext: Vec<f64>,
     /// Synaptic current.
     pub(crate) syn: Vec<f64>,
+    /// Inhibitory synaptic current (negative weights), decaying more slowly than `syn`.
+    pub(crate) syn_inh: Vec<f64>,
     /// `ext + syn` at the last Euler step (for snapshots).
     pub(crate) input: Vec<f64>,
     /// Presynaptic trace (decays with τ₊; read when the neuron's targets spike: LTP).
@@ -116,6 +120,9 @@ pub struct Network {
     pub(crate) syn_post: Vec<u32>,
     pub(crate) syn_w: Vec<f64>,
     pub(crate) syn_plastic: Vec<bool>,
+    /// Per presynaptic neuron: whether its plastic synapses learn in this window (the STDP
+    /// gate, set by the brain before each window).
+    pub(crate) learn: Vec<bool>,
     /// Plastic synapses grouped by postsynaptic neuron: `pin_syn[pin_start[q]..pin_start[q+1]]`.
     pin_start: Vec<u32>,
     pin_syn: Vec<u32>,
@@ -149,12 +156,26 @@ impl Network {
         // (pre, post, weight, plastic) in a fixed order: that order is the snapshot's.
         let mut edges: Vec<(usize, usize, f64, bool)> = Vec::new();
         // Obstacle avoidance: a left contact/obstacle turns the robot right (left wheel
-        // forward, right wheel back), and any of them silences target approach.
+        // forward, right wheel back), and any of them silences target approach. The right
+        // side's cross inhibition is weaker (`avoid_asymmetry`) so a head-on contact pivots
+        // the robot right rather than trapping it.
         for (pre, own, other, w_exc, w_inh) in [
             (CL, o.mln, o.mrn, p.w_contact_exc, p.w_contact_inh),
-            (CR, o.mrn, o.mln, p.w_contact_exc, p.w_contact_inh),
+            (
+                CR,
+                o.mrn,
+                o.mln,
+                p.w_contact_exc,
+                p.w_contact_inh * (1.0 - p.avoid_asymmetry),
+            ),
             (DL, o.mln, o.mrn, p.w_distance_exc, p.w_distance_inh),
-            (DR, o.mrn, o.mln, p.w_distance_exc, p.w_distance_inh),
+            (
+                DR,
+                o.mrn,
+                o.mln,
+                p.w_distance_exc,
+                p.w_distance_inh * (1.0 - p.avoid_asymmetry),
+            ),
         ] {
             edges.push((pre, own, w_exc, false));
             edges.push((pre, other, w_inh, false));
@@ -216,6 +237,7 @@ impl Network {
                 decay_minus: libm::exp(-p.dt_ms / p.stdp_tau_minus_ms),
             },
             decay_syn: libm::exp(-p.dt_ms / p.tau_syn_ms),
+            decay_inh: libm::exp(-p.dt_ms / p.tau_syn_inh_ms),
             steps_per_window,
             steps_per_sample,
             v,
@@ -223,6 +245,7 @@ impl Network {
             bias,
             ext: vec![0.0; n],
             syn: vec![0.0; n],
+            syn_inh: vec![0.0; n],
             input: vec![0.0; n],
             x_pre: vec![0.0; n],
             x_post: vec![0.0; n],
@@ -234,6 +257,7 @@ impl Network {
             syn_post: edges.iter().map(|e| e.1 as u32).collect(),
             syn_w: edges.iter().map(|e| e.2).collect(),
             syn_plastic: edges.iter().map(|e| e.3).collect(),
+            learn: vec![true; n],
             pin_start,
             pin_syn,
             // Generous: a neuron spikes at most every few steps; beyond this the log grows
@@ -287,6 +311,7 @@ impl Network {
         self.spike_log.clear();
         let nrn = self.neuron;
         let (ds, dp, dm) = (self.decay_syn, self.stdp.decay_plus, self.stdp.decay_minus);
+        let di = self.decay_inh;
         let sps = self.steps_per_sample;
         for s in 0..self.steps_per_window {
             self.fired.clear();
@@ -296,16 +321,18 @@ impl Network {
                 let bias = &self.bias[..n];
                 let ext = &self.ext[..n];
                 let syn = &mut self.syn[..n];
+                let syn_inh = &mut self.syn_inh[..n];
                 let input = &mut self.input[..n];
                 let x_pre = &mut self.x_pre[..n];
                 let x_post = &mut self.x_post[..n];
                 for i in 0..n {
-                    let inp = ext[i] + syn[i];
+                    let inp = ext[i] + syn[i] + syn_inh[i];
                     input[i] = inp;
                     if nrn.step(&mut v[i], &mut u[i], bias[i] + inp) {
                         self.fired.push(i as u32);
                     }
                     syn[i] *= ds;
+                    syn_inh[i] *= di;
                     x_pre[i] *= dp;
                     x_post[i] *= dm;
                 }
@@ -341,8 +368,13 @@ impl Network {
             self.spike_log.push((p as u32, s));
             for e in self.out_start[p] as usize..self.out_start[p + 1] as usize {
                 let q = self.syn_post[e] as usize;
-                self.syn[q] += self.syn_w[e];
-                if st.enabled && self.syn_plastic[e] {
+                let w = self.syn_w[e];
+                if w >= 0.0 {
+                    self.syn[q] += w;
+                } else {
+                    self.syn_inh[q] += w;
+                }
+                if st.enabled && self.syn_plastic[e] && self.learn[p] {
                     // Pre after post: depression by the postsynaptic trace.
                     self.syn_w[e] = f64::max(self.syn_w[e] - st.a_minus * self.x_post[q], 0.0);
                 }
@@ -352,6 +384,9 @@ impl Network {
                 {
                     let e = e as usize;
                     let pre = self.syn_pre[e] as usize;
+                    if !self.learn[pre] {
+                        continue;
+                    }
                     // Post after pre: potentiation by the presynaptic trace.
                     self.syn_w[e] = f64::min(self.syn_w[e] + st.a_plus * self.x_pre[pre], st.w_max);
                 }

@@ -16,6 +16,8 @@ pub struct Izhikevich {
     pub v_peak: f64,
     /// Euler step (ms).
     pub dt: f64,
+    /// Lowest membrane potential (mV): see `BrainParams::v_floor`.
+    pub v_floor: f64,
 }
 
 impl Izhikevich {
@@ -27,6 +29,7 @@ impl Izhikevich {
             d: p.izh_d,
             v_peak: p.v_peak,
             dt: p.dt_ms,
+            v_floor: p.v_floor,
         }
     }
 
@@ -57,7 +60,10 @@ impl Izhikevich {
     #[inline(always)]
     pub fn step(&self, v: &mut f64, u: &mut f64, i: f64) -> bool {
         let vv = *v;
-        let nv = vv + self.dt * (0.04 * vv * vv + 5.0 * vv + 140.0 - *u + i);
+        let nv = f64::max(
+            vv + self.dt * (0.04 * vv * vv + 5.0 * vv + 140.0 - *u + i),
+            self.v_floor,
+        );
         let nu = *u + self.dt * self.a * (self.b * nv - *u);
         if nv >= self.v_peak {
             *v = self.c;

@@ -64,8 +64,8 @@ impl Default for PretrainConfig {
             max_trials: 600,
             probe_fill: 0.6,
             probe_steps: 3,
-            goal_turn: 0.06,
-            goal_speedup: 0.03,
+            goal_turn: 0.1,
+            goal_speedup: 0.05,
         }
     }
 }

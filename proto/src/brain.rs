@@ -54,6 +54,13 @@ pub struct BrainParams {
     /// Spike cut-off (mV): a spike when `v ≥ v_peak` after both Euler updates. **Paper**
     /// prints 0.03; read 30 mV (MODEL.md §2).
     pub v_peak: f64,
+    /// Floor of the membrane potential (mV), an integration guard. **Assumed**: −100. Current-
+    /// based synapses have no reversal potential, so strong inhibition (several avoidance
+    /// synapses at once) can drive `v` so low that the quadratic term makes forward Euler at
+    /// 0.25 ms unstable: `v` overshoots past 30 mV and the *inhibited* neuron fires at full
+    /// rate. Below the lowest resting point of any bias in use (−87.5 mV at bias 0), so it
+    /// never touches the paper's dynamics.
+    pub v_floor: f64,
 
     // --- Threshold adaptation (MODEL.md §4) ------------------------------------------------
     /// Activation conductance: the module bias current is `g_a · V_thresh`. **Paper**: 1.
@@ -99,6 +106,14 @@ pub struct BrainParams {
     /// Input current of a vision neuron at full sector fill (`gain · f`). **Assumed**: 8; must
     /// stay below rheobase − `i_ina` (8.5625) so a bias at or below I_ina silences vision.
     pub vision_gain: f64,
+    /// Share of `vision_gain` given by the mere presence of the target in a sector: the input is
+    /// `gain · (floor + (1 − floor) · f)` for a fill `f > 0`, and 0 when the sector is empty.
+    /// **Assumed**, tuned: 0.4. With a purely linear encoding (floor 0) a robot at the start bias
+    /// 20 is blind to a target more than about 1.4 m away — it would find targets by wandering
+    /// alone, unlike the paper's Fig. 9a where both robots are drawn to every target across the
+    /// arena. With 0.4, bias 20 sees the target anywhere in range, bias 18 within about 1.6 m,
+    /// bias 16 within about 0.7 m, and bias 14 never: the reach of vision shrinks with the bias.
+    pub vision_floor: f64,
     /// Bias of the interneurons VISLN/VISRN. **Assumed**, tuned: 10 (a strong synaptic kick
     /// fires them, the naive CS weight does not).
     pub interneuron_bias: f64,
@@ -113,11 +128,21 @@ pub struct BrainParams {
     // --- Synapses (current-based, exponentially decaying; all assumed) --------------------
     /// Decay time constant of the synaptic current (ms). **Assumed**: 5.
     pub tau_syn_ms: f64,
+    /// Decay time constant of inhibitory synaptic currents (ms). **Assumed**, tuned: 20 (a
+    /// slow, GABA_B-like inhibition). With the excitatory 5 ms, an avoidance neuron's
+    /// inhibition arrives in short pulses between which the other side's excitation fires the
+    /// "inhibited" motor neuron anyway; the slower decay makes inhibition hold over a window.
+    pub tau_syn_inh_ms: f64,
     /// Contact neuron → motor neuron on its own side (CL → MLN): turns away. **Assumed**.
     pub w_contact_exc: f64,
     /// Contact neuron → motor neuron on the other side (CL → MRN), negative: the far wheel
     /// backs up. **Assumed**.
     pub w_contact_inh: f64,
+    /// Share of the cross inhibition that the RIGHT contact and distance sensors keep
+    /// (`1 − avoid_asymmetry`). **Assumed**, tuned: 0.7. With symmetric wiring a head-on
+    /// contact (both sides at once, as in a corner) inhibits both wheels equally and the robot
+    /// pushes or backs straight, trapped; the asymmetry makes it pivot right instead.
+    pub avoid_asymmetry: f64,
     /// Distance neuron → motor neuron on its own side (DL → MLN). **Assumed**.
     pub w_distance_exc: f64,
     /// Distance neuron → motor neuron on the other side (DL → MRN), negative. **Assumed**.
@@ -140,6 +165,15 @@ pub struct BrainParams {
     // --- STDP (MODEL.md §3) ---------------------------------------------------------------
     /// Whether STDP acts on the CS synapses during the experiment. **Assumed**: on.
     pub stdp_enabled: bool,
+    /// When STDP acts on module k's CS synapses. **Assumed**, tuned: `target_sensor` — only
+    /// during robot steps in which one of module k's target sensors (the US) is stimulated,
+    /// i.e. when the robot reaches a target of that colour; the vision spikes that preceded the
+    /// US (their traces carry over from the previous step) are then paired with the US-driven
+    /// interneuron burst. With `always`, vision that drives an interneuron by itself keeps
+    /// potentiating every co-active sector's synapses (a target straddling two sectors fires
+    /// both): after some tens of rewards all six CS weights of a favoured colour sit at
+    /// `cs_w_max` and the robot no longer steers toward it, only speeds up.
+    pub stdp_gate: StdpGate,
     /// A₊: potentiation amplitude (current units per pair). **Assumed**.
     pub stdp_a_plus: f64,
     /// A₋: depression amplitude, slightly above A₊ (MODEL.md §3). **Assumed**.
@@ -170,6 +204,7 @@ impl Default for BrainParams {
             izh_c: -55.0,
             izh_d: 6.0,
             v_peak: 30.0,
+            v_floor: -100.0,
             g_a: 1.0,
             bias_init: 20.0,
             bias_min: 0.0,
@@ -185,12 +220,15 @@ impl Default for BrainParams {
             distance_gain: 20.0,
             touch_current: 20.0,
             vision_gain: 8.0,
+            vision_floor: 0.4,
             interneuron_bias: 10.0,
             motor_tonic: 35.0,
             motor_noise: 1.5,
             tau_syn_ms: 5.0,
+            tau_syn_inh_ms: 20.0,
             w_contact_exc: 60.0,
             w_contact_inh: -200.0,
+            avoid_asymmetry: 0.7,
             w_distance_exc: 40.0,
             w_distance_inh: -100.0,
             w_avoid_vis: -150.0,
@@ -200,6 +238,7 @@ impl Default for BrainParams {
             cs_w_naive: 2.0,
             cs_w_max: 40.0,
             stdp_enabled: true,
+            stdp_gate: StdpGate::TargetSensor,
             stdp_a_plus: 0.5,
             stdp_a_minus: 0.55,
             stdp_tau_plus_ms: 20.0,
@@ -231,6 +270,17 @@ fn is_multiple(x: f64, step: f64) -> bool {
     n >= 1.0 && (n * step - x).abs() <= 1e-9 * x
 }
 
+/// When STDP is active on a module's CS synapses (see `BrainParams::stdp_gate`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StdpGate {
+    /// In every robot step.
+    Always,
+    /// Only in robot steps in which the module's target sensors are stimulated.
+    #[default]
+    TargetSensor,
+}
+
 impl BrainParams {
     /// The current at which a neuron of these parameters starts to fire:
     /// `(5 − b)² / 0.16 − 140` (22.5625 for b = −0.1). Below it the neuron has a stable
@@ -251,7 +301,7 @@ impl BrainParams {
 
     /// Check every field; errors name the field as `brain.<field>`.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        let finite: [(&str, f64); 44] = [
+        let finite: [(&str, f64); 48] = [
             ("window_ms", self.window_ms),
             ("dt_ms", self.dt_ms),
             ("trace_dt_ms", self.trace_dt_ms),
@@ -260,6 +310,7 @@ impl BrainParams {
             ("izh_c", self.izh_c),
             ("izh_d", self.izh_d),
             ("v_peak", self.v_peak),
+            ("v_floor", self.v_floor),
             ("g_a", self.g_a),
             ("bias_init", self.bias_init),
             ("bias_min", self.bias_min),
@@ -275,12 +326,15 @@ impl BrainParams {
             ("distance_gain", self.distance_gain),
             ("touch_current", self.touch_current),
             ("vision_gain", self.vision_gain),
+            ("vision_floor", self.vision_floor),
             ("interneuron_bias", self.interneuron_bias),
             ("motor_tonic", self.motor_tonic),
             ("motor_noise", self.motor_noise),
             ("tau_syn_ms", self.tau_syn_ms),
+            ("tau_syn_inh_ms", self.tau_syn_inh_ms),
             ("w_contact_exc", self.w_contact_exc),
             ("w_contact_inh", self.w_contact_inh),
+            ("avoid_asymmetry", self.avoid_asymmetry),
             ("w_distance_exc", self.w_distance_exc),
             ("w_distance_inh", self.w_distance_inh),
             ("w_avoid_vis", self.w_avoid_vis),
@@ -302,7 +356,8 @@ impl BrainParams {
                 return Err(err(field, format!("must be a finite number, got {x}")));
             }
         }
-        let positive: [(&str, f64); 9] = [
+        let positive: [(&str, f64); 10] = [
+            ("tau_syn_inh_ms", self.tau_syn_inh_ms),
             ("window_ms", self.window_ms),
             ("dt_ms", self.dt_ms),
             ("trace_dt_ms", self.trace_dt_ms),
@@ -397,6 +452,33 @@ impl BrainParams {
                     "{} is at or above the rheobase {:.4}: vision neurons would fire with nothing in view; keep it below (paper: 22)",
                     self.bias_max,
                     self.rheobase()
+                ),
+            ));
+        }
+        if !(0.0..=1.0).contains(&self.avoid_asymmetry) {
+            return Err(err(
+                "avoid_asymmetry",
+                format!(
+                    "{} must lie in [0, 1] (0 = symmetric avoidance)",
+                    self.avoid_asymmetry
+                ),
+            ));
+        }
+        if self.v_floor >= self.izh_c {
+            return Err(err(
+                "v_floor",
+                format!(
+                    "{} must lie below the reset potential izh_c = {}",
+                    self.v_floor, self.izh_c
+                ),
+            ));
+        }
+        if !(0.0..1.0).contains(&self.vision_floor) {
+            return Err(err(
+                "vision_floor",
+                format!(
+                    "{} must lie in [0, 1): the share of the vision input given by a target's mere presence",
+                    self.vision_floor
                 ),
             ));
         }

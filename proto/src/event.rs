@@ -7,16 +7,40 @@ use serde::{Deserialize, Serialize};
 #[serde(tag = "type", rename_all = "snake_case")]
 pub enum Event {
     /// `robot` reached the active target; `chain_index` is its place in the chain.
-    TargetReached { tick: u64, robot: String, colour: String, chain_index: usize },
+    TargetReached {
+        tick: u64,
+        robot: String,
+        colour: String,
+        chain_index: usize,
+    },
     /// The target of `colour` became active.
-    TargetActivated { tick: u64, colour: String, chain_index: usize },
+    TargetActivated {
+        tick: u64,
+        colour: String,
+        chain_index: usize,
+    },
     /// The chain was completed: the global reward (+1) goes to every robot at the next tick.
     /// `index` counts rewards from 1; `cycle_ticks` is the length of the cycle in robot steps.
-    Reward { tick: u64, index: u32, cycle_ticks: u64 },
+    Reward {
+        tick: u64,
+        index: u32,
+        cycle_ticks: u64,
+    },
     /// An injected signal was delivered.
-    Signal { tick: u64, value: f32, robots: Vec<String> },
+    Signal {
+        tick: u64,
+        value: f32,
+        robots: Vec<String>,
+    },
     /// A module bias crossed the inactivation current I_ina (`below` = it is now at or under it).
-    BiasCrossed { tick: u64, robot: String, colour: String, reward_index: u32, bias: f64, below: bool },
+    BiasCrossed {
+        tick: u64,
+        robot: String,
+        colour: String,
+        reward_index: u32,
+        bias: f64,
+        below: bool,
+    },
 }
 
 impl Event {

@@ -31,6 +31,10 @@ pub const FILES: &[(&str, &str)] = &[
     ("signals.csv", "the injected signal log"),
     ("bias.svg", "plot of bias.csv with the I_ina line"),
     ("targets.svg", "plot of targets.csv"),
+    (
+        "trajectories.svg",
+        "the arena with every robot's path during the first and the last cycle (Fig. 9)",
+    ),
     ("summary.json", "the run summary, as `run --json` prints it"),
     ("config.json", "the scenario that was run"),
 ];
@@ -141,6 +145,7 @@ pub fn render(exp: &Experiment, summary: &RunSummary, file: &str) -> Result<Vec<
         "config.json" => pretty(exp.config(), file)?,
         "bias.svg" => plot_bias(exp).map_err(|e| fail(e.to_string()))?,
         "targets.svg" => plot_targets(exp).map_err(|e| fail(e.to_string()))?,
+        "trajectories.svg" => plot_trajectories(exp).map_err(|e| fail(e.to_string()))?,
         MANIFEST => {
             let manifest = serde_json::json!({
                 "preset": summary.preset,
@@ -290,6 +295,96 @@ fn plot_targets(exp: &Experiment) -> PlotResult {
                 .draw_series(LineSeries::new(pts, col.stroke_width(2)))?
                 .label(c.as_str())
                 .legend(move |(x, y)| PathElement::new([(x, y), (x + 15, y)], col.stroke_width(2)));
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()?;
+    }
+    root.present()?;
+    drop(root);
+    Ok(svg)
+}
+
+/// Robot colours of trajectory plots (robot index modulo the list).
+const ROBOT_COLOURS: [RGBColor; 6] = [
+    RGBColor(20, 60, 200),
+    RGBColor(20, 150, 40),
+    RGBColor(200, 30, 30),
+    RGBColor(120, 40, 160),
+    RGBColor(230, 120, 0),
+    RGBColor(60, 60, 60),
+];
+
+fn plot_trajectories(exp: &Experiment) -> PlotResult {
+    let h = exp.history();
+    let cfg = exp.config();
+    let (w, ht) = (cfg.arena.width as f64, cfg.arena.height as f64);
+    let last = h.poses().last().map_or(0, |p| p.cycle);
+    // The last *completed* cycle is the one before the cycle now running.
+    let shown: Vec<u32> = if last == 0 {
+        vec![0]
+    } else {
+        vec![0, last - 1]
+    };
+    let px = 180.0;
+    let size = ((w * px) as u32 + 60, (ht * px) as u32 + 50);
+    let mut svg = String::new();
+    let root = SVGBackend::with_string(&mut svg, (size.0 * shown.len() as u32, size.1))
+        .into_drawing_area();
+    root.fill(&WHITE)?;
+    for (area, &cycle) in root.split_evenly((1, shown.len())).iter().zip(&shown) {
+        let mut chart = ChartBuilder::on(area)
+            .caption(
+                format!("cycle {} (reward {})", cycle + 1, cycle + 1),
+                ("sans-serif", 16),
+            )
+            .margin(10)
+            .x_label_area_size(20)
+            .y_label_area_size(30)
+            .build_cartesian_2d(0f64..w, 0f64..ht)?;
+        chart.configure_mesh().disable_mesh().draw()?;
+        for o in &cfg.obstacles {
+            let (hw, hh) = (o.width as f64 / 2.0, o.height as f64 / 2.0);
+            let (x, y) = (o.x as f64, o.y as f64);
+            chart.draw_series(std::iter::once(Rectangle::new(
+                [(x - hw, y - hh), (x + hw, y + hh)],
+                RGBColor(120, 120, 120).filled(),
+            )))?;
+        }
+        for (i, t) in cfg.targets.iter().enumerate() {
+            let k = cfg.chain.iter().position(|c| c == &t.colour).unwrap_or(i);
+            let col = colour_of(&t.colour, i);
+            let r = (t.radius as f64 * px) as i32;
+            chart.draw_series(std::iter::once(Circle::new(
+                (t.x as f64, t.y as f64),
+                r,
+                col.mix(0.5).filled(),
+            )))?;
+            chart.draw_series(std::iter::once(Text::new(
+                format!("{}", k + 1),
+                (t.x as f64, t.y as f64),
+                ("sans-serif", 14),
+            )))?;
+        }
+        for (r, id) in h.robots().iter().enumerate() {
+            let col = ROBOT_COLOURS[r % ROBOT_COLOURS.len()];
+            let pts: Vec<(f64, f64)> = h
+                .poses()
+                .iter()
+                .filter(|p| p.cycle == cycle && p.robot as usize == r)
+                .map(|p| (p.x as f64, p.y as f64))
+                .collect();
+            if let Some(&start) = pts.first() {
+                chart
+                    .draw_series(LineSeries::new(pts, col.stroke_width(2)))?
+                    .label(id.as_str())
+                    .legend(move |(x, y)| {
+                        PathElement::new([(x, y), (x + 15, y)], col.stroke_width(2))
+                    });
+                chart.draw_series(std::iter::once(Circle::new(start, 4, col.filled())))?;
+            }
         }
         chart
             .configure_series_labels()

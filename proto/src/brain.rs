@@ -139,9 +139,11 @@ pub struct BrainParams {
     /// backs up. **Assumed**.
     pub w_contact_inh: f64,
     /// Share of the cross inhibition that the RIGHT contact and distance sensors keep
-    /// (`1 − avoid_asymmetry`). **Assumed**, tuned: 0.7. With symmetric wiring a head-on
-    /// contact (both sides at once, as in a corner) inhibits both wheels equally and the robot
-    /// pushes or backs straight, trapped; the asymmetry makes it pivot right instead.
+    /// (`1 − avoid_asymmetry`). **Assumed**, tuned: 1.0 (the right sensors only excite the
+    /// right wheel). With symmetric wiring a head-on contact (both sides at once, as in a
+    /// corner) inhibits both wheels equally and the robot backs straight, then drives straight
+    /// back in, trapped; the asymmetry makes it pivot right instead. A right contact alone still
+    /// turns the robot left, by speeding up its right wheel.
     pub avoid_asymmetry: f64,
     /// Distance neuron → motor neuron on its own side (DL → MLN). **Assumed**.
     pub w_distance_exc: f64,
@@ -228,7 +230,7 @@ impl Default for BrainParams {
             tau_syn_inh_ms: 20.0,
             w_contact_exc: 60.0,
             w_contact_inh: -200.0,
-            avoid_asymmetry: 0.7,
+            avoid_asymmetry: 1.0,
             w_distance_exc: 40.0,
             w_distance_inh: -100.0,
             w_avoid_vis: -150.0,

@@ -201,8 +201,8 @@ pub struct Sensors {
     /// A wall, obstacle or robot closer to the body surface than this (m) counts as a contact.
     /// Must be below the body radius. Default 0.005. **(assumed)**
     pub contact_margin: f32,
-    /// A contact within this angle (rad) of the heading line, ahead or behind, is head-on and
-    /// sets both contact sensors. Default 0.2, in [0, π/2]. **(assumed)**
+    /// A contact within this angle (rad) of the heading, ahead, is head-on and sets both contact
+    /// sensors. The contact sensors are front bumpers: contacts on the rear half are not sensed. Default 0.2, in [0, π/2]. **(assumed)**
     pub contact_head_on: f32,
 }
 

@@ -13,15 +13,18 @@ use rapier3d::parry::query::Ray;
 use rapier3d::prelude::{PhysicsWorld, QueryFilter, RigidBodyHandle};
 use swarmstep_proto::{ColourSense, PROTOCOL_VERSION, SensorFrame};
 
-/// What touches the robot now: `[left, right]` relative to its heading; head-on (or dead
-/// astern) sets both.
+/// What touches the robot's front now: `[left, right]` relative to its heading; head-on sets
+/// both. The contact sensors are front bumpers: a contact on the rear half of the body is not
+/// sensed (a robot backing into a wall must not read it as an obstacle ahead, or its avoidance
+/// reflex — back up — would pin it there).
 pub(super) fn contact(physics: &PhysicsWorld, params: &Params, body: RigidBodyHandle) -> [bool; 2] {
     let Some(rb) = physics.bodies.get(body) else {
         return [false; 2];
     };
     let centre3 = rb.translation();
     let centre = to_2d(centre3);
-    let left = left_of(super::geometry::forward(*rb.rotation()));
+    let fwd = super::geometry::forward(*rb.rotation());
+    let left = left_of(fwd);
     let filter = QueryFilter::default()
         .exclude_sensors()
         .exclude_rigid_body(body);
@@ -33,6 +36,9 @@ pub(super) fn contact(physics: &PhysicsWorld, params: &Params, body: RigidBodyHa
         let len = d.length();
         if proj.is_inside || len <= f32::EPSILON {
             return [true; 2];
+        }
+        if d.dot(fwd) < 0.0 {
+            continue;
         }
         let lateral = d.dot(left);
         if lateral.abs() <= len * params.head_on_sin {

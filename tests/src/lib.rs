@@ -12,7 +12,10 @@ pub fn swarmstep_bin() -> PathBuf {
         return PathBuf::from(p);
     }
     let exe = std::env::current_exe().expect("current test executable");
-    let profile_dir = exe.parent().and_then(|deps| deps.parent()).expect("target/<profile>/deps");
+    let profile_dir = exe
+        .parent()
+        .and_then(|deps| deps.parent())
+        .expect("target/<profile>/deps");
     let bin = profile_dir.join(format!("swarmstep{}", std::env::consts::EXE_SUFFIX));
     assert!(
         bin.exists(),
@@ -42,6 +45,10 @@ pub fn run_ok(args: &[&str]) -> Output {
 /// The last line of stdout parsed as JSON (the `--json` contract).
 pub fn last_json_line(out: &Output) -> serde_json::Value {
     let text = String::from_utf8_lossy(&out.stdout);
-    let line = text.lines().rev().find(|l| !l.trim().is_empty()).expect("some stdout");
+    let line = text
+        .lines()
+        .rev()
+        .find(|l| !l.trim().is_empty())
+        .expect("some stdout");
     serde_json::from_str(line).unwrap_or_else(|e| panic!("last line is not JSON ({e}): {line}"))
 }

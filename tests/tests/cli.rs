@@ -19,9 +19,24 @@ fn presets_lists_the_paper_setups_and_a_swarm() {
 fn paper_sim1_reaches_a_division_of_labour_with_the_documented_json() {
     let dir = tempfile::tempdir().expect("tempdir");
     let out_dir = dir.path().join("out");
-    let out = run_ok(&["run", "--preset", "paper-sim1", "--json", "--out", out_dir.to_str().expect("utf8")]);
+    let out = run_ok(&[
+        "run",
+        "--preset",
+        "paper-sim1",
+        "--json",
+        "--out",
+        out_dir.to_str().expect("utf8"),
+    ]);
     let s = last_json_line(&out);
-    for key in ["preset", "seed", "rewards", "ticks", "division_of_labour", "state_hash", "robots"] {
+    for key in [
+        "preset",
+        "seed",
+        "rewards",
+        "ticks",
+        "division_of_labour",
+        "state_hash",
+        "robots",
+    ] {
         assert!(s.get(key).is_some(), "summary lacks {key}: {s}");
     }
     assert_eq!(s["preset"], "paper-sim1");
@@ -32,22 +47,42 @@ fn paper_sim1_reaches_a_division_of_labour_with_the_documented_json() {
     assert_eq!(robots.len(), 2);
     let mut seen = std::collections::BTreeSet::new();
     for r in robots {
-        for key in ["id", "active_colours", "bias", "inactivated_at", "targets_reached"] {
+        for key in [
+            "id",
+            "active_colours",
+            "bias",
+            "inactivated_at",
+            "targets_reached",
+        ] {
             assert!(r.get(key).is_some(), "robot lacks {key}: {r}");
         }
         let active = r["active_colours"].as_array().expect("active_colours");
         assert!(!active.is_empty());
         for c in active {
-            assert!(seen.insert(c.as_str().expect("colour").to_string()), "colour {c} shared");
+            assert!(
+                seen.insert(c.as_str().expect("colour").to_string()),
+                "colour {c} shared"
+            );
         }
         // Inactivation happens after tens of rewards, as in the paper, not after two.
         for (colour, at) in r["inactivated_at"].as_object().expect("inactivated_at") {
             let at = at.as_u64().expect("reward index");
-            assert!((3..=60).contains(&at), "{colour} inactivated at reward {at}");
+            assert!(
+                (3..=60).contains(&at),
+                "{colour} inactivated at reward {at}"
+            );
         }
     }
     assert_eq!(seen.len(), 4, "active colours do not cover the chain: {s}");
-    for f in ["bias.csv", "targets.csv", "trajectories.csv", "cycles.csv", "manifest.json", "bias.svg", "targets.svg"] {
+    for f in [
+        "bias.csv",
+        "targets.csv",
+        "trajectories.csv",
+        "cycles.csv",
+        "manifest.json",
+        "bias.svg",
+        "targets.svg",
+    ] {
         let p = out_dir.join(f);
         let meta = std::fs::metadata(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
         assert!(meta.len() > 0, "{f} is empty");
@@ -59,14 +94,28 @@ fn paper_sim1_reaches_a_division_of_labour_with_the_documented_json() {
 
 #[test]
 fn same_seed_same_hash_other_seed_other_hash() {
-    let args = |seed: &str| vec!["run", "--preset", "paper-sim2", "--seed", seed, "--rewards", "3", "--json"]
+    let args = |seed: &str| {
+        vec![
+            "run",
+            "--preset",
+            "paper-sim2",
+            "--seed",
+            seed,
+            "--rewards",
+            "3",
+            "--json",
+        ]
         .into_iter()
         .map(String::from)
-        .collect::<Vec<_>>();
+        .collect::<Vec<_>>()
+    };
     let hash = |seed: &str| {
         let a = args(seed);
         let out = run_ok(&a.iter().map(String::as_str).collect::<Vec<_>>());
-        last_json_line(&out)["state_hash"].as_str().expect("hash").to_string()
+        last_json_line(&out)["state_hash"]
+            .as_str()
+            .expect("hash")
+            .to_string()
     };
     let a = hash("7");
     assert_eq!(a, hash("7"));
@@ -77,9 +126,21 @@ fn same_seed_same_hash_other_seed_other_hash() {
 fn a_signal_log_changes_the_run_and_replays_exactly() {
     let dir = tempfile::tempdir().expect("tempdir");
     let log = dir.path().join("signals.json");
-    std::fs::write(&log, r#"[{"tick": 5, "value": -1.0}, {"tick": 9, "value": 0.5, "robots": ["r2"]}]"#)
-        .expect("write log");
-    let base = ["run", "--preset", "paper-sim1", "--rewards", "1000", "--max-ticks", "40", "--json"];
+    std::fs::write(
+        &log,
+        r#"[{"tick": 5, "value": -1.0}, {"tick": 9, "value": 0.5, "robots": ["r2"]}]"#,
+    )
+    .expect("write log");
+    let base = [
+        "run",
+        "--preset",
+        "paper-sim1",
+        "--rewards",
+        "1000",
+        "--max-ticks",
+        "40",
+        "--json",
+    ];
     let plain = last_json_line(&run_ok(&base));
     let mut with = base.to_vec();
     with.extend(["--signals", log.to_str().expect("utf8")]);
@@ -98,15 +159,24 @@ fn an_invalid_config_is_refused_naming_the_field() {
     cfg["targets"][1]["x"] = serde_json::json!(12.0);
     let path = dir.path().join("bad.json");
     std::fs::write(&path, cfg.to_string()).expect("write config");
-    let out = swarmstep().args(["run", "--config", path.to_str().expect("utf8")]).output().expect("spawn");
+    let out = swarmstep()
+        .args(["run", "--config", path.to_str().expect("utf8")])
+        .output()
+        .expect("spawn");
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("targets[1]"), "error does not name the field: {err}");
+    assert!(
+        err.contains("targets[1]"),
+        "error does not name the field: {err}"
+    );
 }
 
 #[test]
 fn unknown_preset_lists_the_known_ones() {
-    let out = swarmstep().args(["run", "--preset", "nope"]).output().expect("spawn");
+    let out = swarmstep()
+        .args(["run", "--preset", "nope"])
+        .output()
+        .expect("spawn");
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("paper-sim1"), "{err}");
@@ -114,14 +184,35 @@ fn unknown_preset_lists_the_known_ones() {
 
 #[test]
 fn sweep_reports_every_seed() {
-    let out = run_ok(&["sweep", "--preset", "paper-sim1", "--seeds", "1..3", "--rewards", "2", "--json"]);
+    let out = run_ok(&[
+        "sweep",
+        "--preset",
+        "paper-sim1",
+        "--seeds",
+        "1..3",
+        "--rewards",
+        "2",
+        "--json",
+    ]);
     let s = last_json_line(&out);
     let runs = s["runs"].as_array().expect("runs");
     assert_eq!(runs.len(), 3);
-    let seeds: Vec<u64> = runs.iter().map(|r| r["seed"].as_u64().expect("seed")).collect();
+    let seeds: Vec<u64> = runs
+        .iter()
+        .map(|r| r["seed"].as_u64().expect("seed"))
+        .collect();
     assert_eq!(seeds, [1, 2, 3]);
     assert!(s["division_of_labour"].as_u64().is_some());
     // A sweep run is the same run as `swarmstep run` with that seed.
-    let single = last_json_line(&run_ok(&["run", "--preset", "paper-sim1", "--seed", "2", "--rewards", "2", "--json"]));
+    let single = last_json_line(&run_ok(&[
+        "run",
+        "--preset",
+        "paper-sim1",
+        "--seed",
+        "2",
+        "--rewards",
+        "2",
+        "--json",
+    ]));
     assert_eq!(runs[1]["state_hash"], single["state_hash"]);
 }

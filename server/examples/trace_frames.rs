@@ -1,5 +1,10 @@
-//! Print the frames and commands of one robot over a tick range of a run: a debugging aid for
-//! tuning sensors and brains. `cargo run --example trace_frames -- PRESET SEED ROBOT FROM TO`
+//! Print the frames and commands of one robot over a tick range of a run, then the state of its
+//! avoidance and motor neurons (and, with `SYNAPSES=1`, its plastic weights): a debugging aid for
+//! tuning sensors and brains.
+//!
+//! `cargo run -p swarmstep-server --example trace_frames -- PRESET SEED ROBOT FROM TO`
+//!
+//! The frame printed is the arena's sensing for the tick (signals are attached by the session).
 use swarmstep_server::session::Experiment;
 
 fn main() -> anyhow::Result<()> {
@@ -61,11 +66,11 @@ fn main() -> anyhow::Result<()> {
             );
         }
     }
-    if std::env::var_os("SYNAPSES").is_some() {
-        if let Some(b) = exp.brain(&robot) {
-            for s in b.snapshot(None).synapses.iter().filter(|s| s.plastic) {
-                println!("{} -> {}: {:.2}", s.pre, s.post, s.weight);
-            }
+    if std::env::var_os("SYNAPSES").is_some()
+        && let Some(b) = exp.brain(&robot)
+    {
+        for s in b.snapshot(None).synapses.iter().filter(|s| s.plastic) {
+            println!("{} -> {}: {:.2}", s.pre, s.post, s.weight);
         }
     }
     Ok(())

@@ -125,11 +125,11 @@ pub fn run_command(args: &RunArgs) -> anyhow::Result<RunSummary> {
         bar
     });
     let exp = run_experiment(cfg, seed, args.rewards, args.max_ticks, &signals, |exp| {
-        if let Some(bar) = &bar {
-            if exp.tick() % 10 == 0 {
-                bar.set_position(exp.rewards() as u64);
-                bar.set_message(progress_message(exp));
-            }
+        if let Some(bar) = &bar
+            && exp.tick().is_multiple_of(10)
+        {
+            bar.set_position(exp.rewards() as u64);
+            bar.set_message(progress_message(exp));
         }
     })?;
     if let Some(bar) = &bar {

@@ -216,3 +216,61 @@ fn sweep_reports_every_seed() {
     ]));
     assert_eq!(runs[1]["state_hash"], single["state_hash"]);
 }
+
+/// MODEL.md §5 / the arena issue: over seeds 1..20 of each paper preset, at least 18 of 20 runs
+/// end in a full division of labour within 60 rewards, and biases cross I_ina after tens of
+/// rewards, not after two and not after hundreds.
+fn sweep_divides_labour(preset: &str) {
+    let out = run_ok(&[
+        "sweep",
+        "--preset",
+        preset,
+        "--seeds",
+        "1..20",
+        "--rewards",
+        "60",
+        "--json",
+    ]);
+    let s = last_json_line(&out);
+    let runs = s["runs"].as_array().expect("runs");
+    assert_eq!(runs.len(), 20);
+    let ok = s["division_of_labour"].as_u64().expect("count");
+    assert_eq!(
+        ok as usize,
+        runs.iter()
+            .filter(|r| r["division_of_labour"] == true)
+            .count()
+    );
+    assert!(
+        ok >= 18,
+        "{preset}: only {ok} of 20 runs divided the labour"
+    );
+    let mut crossings: Vec<u64> = runs
+        .iter()
+        .flat_map(|r| r["robots"].as_array().expect("robots").clone())
+        .flat_map(|rb| {
+            rb["inactivated_at"]
+                .as_object()
+                .expect("inactivated_at")
+                .values()
+                .map(|v| v.as_u64().expect("index"))
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    crossings.sort_unstable();
+    let median = crossings[crossings.len() / 2];
+    assert!(
+        (5..=40).contains(&median),
+        "{preset}: median crossing at reward {median}"
+    );
+}
+
+#[test]
+fn paper_sim1_sweep_divides_labour() {
+    sweep_divides_labour("paper-sim1");
+}
+
+#[test]
+fn paper_sim2_sweep_divides_labour() {
+    sweep_divides_labour("paper-sim2");
+}

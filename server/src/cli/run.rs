@@ -219,6 +219,8 @@ pub struct SweepSummary {
     pub runs: Vec<RunSummary>,
     /// How many runs ended in a full division of labour.
     pub division_of_labour: usize,
+    /// How many runs held a full division of labour after some reward (even if it did not last).
+    pub division_of_labour_reached: usize,
 }
 
 pub fn sweep_command(args: &SweepArgs) -> anyhow::Result<SweepSummary> {
@@ -232,20 +234,36 @@ pub fn sweep_command(args: &SweepArgs) -> anyhow::Result<SweepSummary> {
         })
         .collect::<anyhow::Result<_>>()?;
     let ok = runs.iter().filter(|r| r.division_of_labour).count();
+    let reached = runs
+        .iter()
+        .filter(|r| r.division_of_labour_at.is_some())
+        .count();
     let summary = SweepSummary {
         preset: cfg.name.clone(),
         runs,
         division_of_labour: ok,
+        division_of_labour_reached: reached,
     };
     if args.json {
         println!("{}", serde_json::to_string(&summary)?);
     } else {
         println!(
-            "{}: {} of {} runs reached a full division of labour",
+            "{}: {} of {} runs end in a full division of labour ({} held one at some reward)",
             summary.preset,
             ok,
-            summary.runs.len()
+            summary.runs.len(),
+            reached
         );
+        let mean = |f: fn(&RunSummary) -> Option<f64>| {
+            let v: Vec<f64> = summary.runs.iter().filter_map(f).collect();
+            (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+        };
+        if let (Some(a), Some(b)) = (
+            mean(|r| r.cycles.first5_mean),
+            mean(|r| r.cycles.last5_mean),
+        ) {
+            println!("  mean robot steps per cycle: first 5 cycles {a:.1}, last 5 cycles {b:.1}");
+        }
         for r in &summary.runs {
             let at = r
                 .division_of_labour_at

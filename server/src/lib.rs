@@ -3,6 +3,7 @@
 //! session hosting (`hosting`), the HTTP API (`api`) and its entry point (`server`).
 
 pub mod api;
+pub mod bench;
 pub mod cli;
 pub mod hosting;
 pub mod presets;

@@ -33,6 +33,8 @@ enum Command {
     Sweep(cli::SweepArgs),
     /// Serve the HTTP API: create, drive and inspect sessions with REST calls (docs/API.md).
     Serve(ServeArgs),
+    /// Measure every performance figure (BENCHMARKS.md); `--quick` only proves it runs.
+    Bench(swarmstep_server::bench::BenchArgs),
 }
 
 #[derive(Debug, clap::Args)]
@@ -114,6 +116,9 @@ fn dispatch(args: Cli) -> anyhow::Result<()> {
             cli::sweep_command(&a)?;
         }
         Command::Serve(a) => serve(a)?,
+        Command::Bench(a) => {
+            swarmstep_server::bench::command(&a)?;
+        }
     }
     Ok(())
 }

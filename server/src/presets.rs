@@ -33,6 +33,53 @@ pub fn all() -> Vec<(&'static str, ScenarioConfig)> {
         .collect()
 }
 
+/// Area per robot (m²) in `paper-sim1`: its 3 m × 2 m arena holds two robots.
+const PAPER_AREA_PER_ROBOT: f32 = 3.0;
+
+/// `paper-sim1` scaled to `robots` robots at the paper's density, for the swarm-scale benchmark:
+/// the arena keeps its 3 : 2 shape and grows to 3 m² per robot, the four targets keep their
+/// relative positions and grow with the arena's side so that they cover the same share of the
+/// floor, and the robots start on a regular grid (headings spread evenly). The colours stay the
+/// paper's four: every brain has one module per colour of its session, so scaling the colour
+/// count with the swarm would make each brain grow with it and no longer be the paper's
+/// 32-neuron brain. `robots` must be at least 1; the result passes `swarmstep_proto::validate`.
+pub fn scaled_swarm(robots: usize) -> ScenarioConfig {
+    let mut c = get("paper-sim1").unwrap_or_else(|| unreachable!("paper-sim1 is tested to parse"));
+    let robots = robots.max(1);
+    let scale = (robots as f32 / c.robots.len() as f32).sqrt().max(1.0);
+    let (w0, h0) = (c.arena.width, c.arena.height);
+    let area = PAPER_AREA_PER_ROBOT * robots as f32;
+    let (w, h) = ((area * 1.5).sqrt().max(w0), (area / 1.5).sqrt().max(h0));
+    c.name = format!("swarm-scaled-{robots}");
+    c.description = format!(
+        "paper-sim1 scaled to {robots} robots at its density (3 m² per robot): {w:.1} m x {h:.1} m, \
+         four targets {scale:.2} times the paper's radius, robots on a grid"
+    );
+    c.arena.width = w;
+    c.arena.height = h;
+    for t in &mut c.targets {
+        t.x *= w / w0;
+        t.y *= h / h0;
+        t.radius *= scale;
+    }
+    // A grid of cells of 3 m² each (1.5 × 2 per paper pair): cols × rows ≥ robots.
+    let cols = ((robots as f32 * w / h).sqrt().ceil() as usize).max(1);
+    let rows = robots.div_ceil(cols);
+    let (dx, dy) = (w / cols as f32, h / rows as f32);
+    c.robots = (0..robots)
+        .map(|i| {
+            let (col, row) = (i % cols, i / cols);
+            swarmstep_proto::config::RobotStart {
+                id: format!("r{}", i + 1),
+                x: (col as f32 + 0.5) * dx,
+                y: (row as f32 + 0.5) * dy,
+                heading: (i as f32 * 2.399_963) % std::f32::consts::TAU,
+            }
+        })
+        .collect();
+    c
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -74,5 +121,24 @@ mod tests {
         assert_eq!(sim2.chain, ["blue", "red", "yellow", "violet"]);
         let swarm = get("swarm-6").expect("swarm-6");
         assert_eq!((swarm.robots.len(), swarm.chain.len()), (6, 6));
+    }
+
+    #[test]
+    fn scaled_swarms_validate_and_keep_the_density() {
+        for n in [1, 2, 3, 32, 256, 2048] {
+            let c = scaled_swarm(n);
+            assert_eq!(c.robots.len(), n);
+            if let Err(e) = swarmstep_proto::validate(&c) {
+                panic!("scaled swarm of {n} is invalid: {e}");
+            }
+            if n >= 2 {
+                let per_robot = c.arena.width * c.arena.height / n as f32;
+                assert!(
+                    (per_robot - 3.0).abs() < 0.01,
+                    "{n}: {per_robot} m² per robot"
+                );
+            }
+        }
+        crate::sim::World::new(&scaled_swarm(32)).expect("a world of 32");
     }
 }

@@ -1,0 +1,348 @@
+//! `swarmstep bench`: every figure of issue 8 in one run — neuron updates per second, one
+//! closed-loop robot step, the paper's experiment to 40 rewards, swarm scale, the HTTP API under
+//! load and peak memory — printed for people and, with `--json`, as one JSON object on the last
+//! line of stdout (the keys are a contract: scripts depend on them).
+//!
+//! Figures come from wall-clock timing of the real code paths (`SpikingBrain::step`,
+//! `Experiment::step`, the real server on loopback); `--quick` runs each of them briefly, to
+//! prove the harness works, and its figures are not benchmark figures.
+
+pub mod http;
+pub mod swarm;
+
+use crate::session::{Experiment, ExperimentError, StopCondition};
+use rayon::prelude::*;
+use serde::Serialize;
+use std::time::{Duration, Instant};
+use swarmstep_sdk::bench::{bench_neuron_updates, paper_brains, sample_frame};
+use swarmstep_sdk::{Brain, BrainError};
+
+/// Why a benchmark could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum BenchError {
+    #[error("brain: {0}")]
+    Brain(#[from] BrainError),
+    #[error("experiment: {0}")]
+    Experiment(#[from] ExperimentError),
+    #[error("the shipped preset {0} is missing")]
+    MissingPreset(&'static str),
+    #[error("io: {0}")]
+    Io(#[from] std::io::Error),
+    #[error("http: {0}")]
+    Http(String),
+    #[error("json: {0}")]
+    Json(#[from] serde_json::Error),
+}
+
+/// `swarmstep bench [--json] [--quick]`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct BenchArgs {
+    /// Print the figures as one JSON object on the last line of stdout.
+    #[arg(long)]
+    pub json: bool,
+    /// Run every figure briefly (seconds, not minutes): proves the harness works; the figures
+    /// are not benchmark figures.
+    #[arg(long)]
+    pub quick: bool,
+}
+
+/// How long and how large each figure's workload is.
+#[derive(Debug, Clone)]
+pub struct BenchPlan {
+    /// Robot steps of the single brain.
+    pub one_brain_steps: usize,
+    /// Robot steps of each of the 1000 brains (one core, then all cores).
+    pub thousand_brain_steps: usize,
+    /// Ticks of the one-robot closed loop.
+    pub robot_step_ticks: u64,
+    /// Rewards `paper-sim1` is run to; the figure is scaled to 40 when this is fewer.
+    pub paper_rewards: u32,
+    /// Swarm sizes, and the wall time and tick budget of each.
+    pub swarm_sizes: Vec<usize>,
+    pub swarm_budget: Duration,
+    pub swarm_max_ticks: u64,
+    pub http: http::HttpLoad,
+}
+
+impl BenchPlan {
+    pub fn full() -> BenchPlan {
+        BenchPlan {
+            one_brain_steps: 20_000,
+            thousand_brain_steps: 30,
+            robot_step_ticks: 1_000,
+            paper_rewards: 40,
+            swarm_sizes: vec![2, 32, 256, 2048],
+            swarm_budget: Duration::from_secs(15),
+            swarm_max_ticks: 2_000,
+            http: http::HttpLoad::full(),
+        }
+    }
+
+    pub fn quick() -> BenchPlan {
+        BenchPlan {
+            one_brain_steps: 300,
+            thousand_brain_steps: 1,
+            robot_step_ticks: 30,
+            paper_rewards: 2,
+            swarm_sizes: vec![2, 32],
+            swarm_budget: Duration::from_millis(500),
+            swarm_max_ticks: 20,
+            http: http::HttpLoad::quick(),
+        }
+    }
+}
+
+/// Neuron updates per second (neurons × Euler steps × robot steps / wall time).
+#[derive(Debug, Clone, Serialize)]
+pub struct NeuronUpdates {
+    #[serde(rename = "1")]
+    pub one: f64,
+    #[serde(rename = "1000_one_core")]
+    pub thousand_one_core: f64,
+    #[serde(rename = "1000_all_cores")]
+    pub thousand_all_cores: f64,
+}
+
+/// One swarm size.
+#[derive(Debug, Clone, Serialize)]
+pub struct SwarmFigure {
+    pub robots: usize,
+    pub ticks_per_s: f64,
+    /// Simulated robot time (`timing.step_seconds` per tick) over wall time.
+    pub real_time_factor: f64,
+}
+
+/// Median and 99th percentile (nearest rank).
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Percentiles {
+    pub p50: f64,
+    pub p99: f64,
+}
+
+impl Percentiles {
+    /// Nearest-rank percentiles of `samples` (`None` if there are none).
+    pub fn of(samples: &mut [f64]) -> Option<Percentiles> {
+        if samples.is_empty() {
+            return None;
+        }
+        samples.sort_by(f64::total_cmp);
+        let rank = |p: f64| {
+            let k = (p / 100.0 * samples.len() as f64).ceil() as usize;
+            samples[k.clamp(1, samples.len()) - 1]
+        };
+        Some(Percentiles {
+            p50: rank(50.0),
+            p99: rank(99.0),
+        })
+    }
+}
+
+/// Every figure; the field names are the JSON keys of `--json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct Report {
+    pub neuron_updates_per_s: NeuronUpdates,
+    pub robot_step_us: f64,
+    pub paper_sim1_40_rewards_s: f64,
+    pub swarm: Vec<SwarmFigure>,
+    /// `None` (JSON `null`): remote brains are not measured by this harness yet.
+    pub remote_tick_overhead_us: Option<Percentiles>,
+    pub http_neuron_query_ms: Option<Percentiles>,
+    pub peak_rss_mb: f64,
+}
+
+/// Run every figure of `plan`, reporting progress (one line per figure, for people) to `note`.
+pub fn run(plan: &BenchPlan, note: &mut dyn FnMut(String)) -> Result<Report, BenchError> {
+    let one = bench_neuron_updates(1, plan.one_brain_steps)?;
+    note(format!(
+        "neuron updates/s, 1 brain:             {}",
+        giga(one)
+    ));
+    let thousand_one_core = bench_neuron_updates(1000, plan.thousand_brain_steps)?;
+    note(format!(
+        "neuron updates/s, 1000 brains, 1 core:  {}",
+        giga(thousand_one_core)
+    ));
+    let thousand_all_cores = neuron_updates_parallel(1000, plan.thousand_brain_steps)?;
+    note(format!(
+        "neuron updates/s, 1000 brains, {} cores: {}",
+        rayon::current_num_threads(),
+        giga(thousand_all_cores)
+    ));
+
+    let robot_step_us = robot_step_us(plan.robot_step_ticks)?;
+    note(format!(
+        "closed-loop robot step (1 robot, sense + brain + physics): {robot_step_us:.1} µs"
+    ));
+
+    let (paper_s, paper_ticks) = paper_sim1_to_rewards(plan.paper_rewards)?;
+    let paper_sim1_40_rewards_s = paper_s * 40.0 / f64::from(plan.paper_rewards);
+    note(format!(
+        "paper-sim1 to {} rewards: {paper_s:.2} s, {paper_ticks} ticks (real-time factor {:.0}){}",
+        plan.paper_rewards,
+        paper_ticks as f64 / paper_s.max(1e-9),
+        if plan.paper_rewards == 40 {
+            String::new()
+        } else {
+            format!(", scaled to 40 rewards: {paper_sim1_40_rewards_s:.2} s")
+        }
+    ));
+
+    let mut swarm = Vec::new();
+    for &n in &plan.swarm_sizes {
+        let s = swarm::measure(n, plan.swarm_budget, plan.swarm_max_ticks)?;
+        note(format!(
+            "swarm of {:>4}: {:>9.2} ticks/s, real-time factor {:>8.2}, {} ticks, build {:.2} s, \
+             {:.1} µs per robot-tick, RSS {:.0} MB",
+            n,
+            s.figure.ticks_per_s,
+            s.figure.real_time_factor,
+            s.ticks,
+            s.build_s,
+            1e6 / s.figure.ticks_per_s / n as f64,
+            rss_mb("VmRSS:").unwrap_or(f64::NAN),
+        ));
+        swarm.push(s.figure);
+    }
+
+    let load = http::neuron_query_latency(&plan.http)?;
+    note(format!(
+        "HTTP neuron queries: {} requests from {} clients while {} sessions free-run: p50 {:.2} ms, \
+         p99 {:.2} ms; sessions unchanged by the load: {}",
+        load.requests,
+        plan.http.clients,
+        plan.http.sessions,
+        load.latency.map_or(f64::NAN, |p| p.p50),
+        load.latency.map_or(f64::NAN, |p| p.p99),
+        load.sessions_unchanged,
+    ));
+
+    let peak_rss_mb = rss_mb("VmHWM:").unwrap_or(f64::NAN);
+    note(format!("peak RSS: {peak_rss_mb:.0} MB"));
+    note("remote tick overhead: not measured (null)".into());
+    Ok(Report {
+        neuron_updates_per_s: NeuronUpdates {
+            one,
+            thousand_one_core,
+            thousand_all_cores,
+        },
+        robot_step_us,
+        paper_sim1_40_rewards_s,
+        swarm,
+        remote_tick_overhead_us: None,
+        http_neuron_query_ms: load.latency,
+        peak_rss_mb,
+    })
+}
+
+/// `swarmstep bench`: progress on stderr, the figures on stdout.
+pub fn command(args: &BenchArgs) -> Result<Report, BenchError> {
+    let plan = if args.quick {
+        BenchPlan::quick()
+    } else {
+        BenchPlan::full()
+    };
+    let human = !args.json;
+    let report = run(&plan, &mut |line| {
+        if human {
+            println!("{line}");
+        } else {
+            eprintln!("{line}");
+        }
+    })?;
+    if args.json {
+        println!("{}", serde_json::to_string(&report)?);
+    }
+    Ok(report)
+}
+
+fn giga(x: f64) -> String {
+    format!("{:.3} G", x / 1e9)
+}
+
+/// Like `swarmstep_sdk::bench::bench_neuron_updates`, with the brains of each robot step spread
+/// over rayon's pool (all cores).
+fn neuron_updates_parallel(brains: usize, steps: usize) -> Result<f64, BenchError> {
+    let mut bs = paper_brains(brains)?;
+    let mut frames: Vec<_> = bs.iter().map(|b| sample_frame(b.robot(), 0)).collect();
+    let per_step = bs.first().map_or(0, |b| b.neuron_updates_per_step());
+    let start = Instant::now();
+    for t in 0..steps {
+        bs.par_iter_mut()
+            .zip(frames.par_iter_mut())
+            .for_each(|(b, f)| {
+                f.tick = t as u64;
+                std::hint::black_box(b.step(f));
+            });
+    }
+    let secs = start.elapsed().as_secs_f64().max(1e-9);
+    Ok(per_step as f64 * (brains * steps) as f64 / secs)
+}
+
+fn paper_sim1() -> Result<swarmstep_proto::ScenarioConfig, BenchError> {
+    crate::presets::get("paper-sim1").ok_or(BenchError::MissingPreset("paper-sim1"))
+}
+
+/// Mean wall time (µs) of one tick of `paper-sim1` with its first robot only: one robot step of
+/// one paper brain in closed loop (sensor frame from the arena, brain, wheels, physics).
+fn robot_step_us(ticks: u64) -> Result<f64, BenchError> {
+    let mut cfg = paper_sim1()?;
+    cfg.robots.truncate(1);
+    let mut exp = Experiment::new(cfg, 1)?;
+    for _ in 0..5 {
+        exp.step()?;
+    }
+    let start = Instant::now();
+    for _ in 0..ticks {
+        exp.step()?;
+    }
+    Ok(start.elapsed().as_secs_f64() * 1e6 / ticks.max(1) as f64)
+}
+
+/// Wall time (s) and ticks of `paper-sim1` (its own seed) to `rewards` rewards.
+fn paper_sim1_to_rewards(rewards: u32) -> Result<(f64, u64), BenchError> {
+    let cfg = paper_sim1()?;
+    let seed = cfg.seed;
+    let start = Instant::now();
+    let mut exp = Experiment::new(cfg, seed)?;
+    while !exp.reached(StopCondition::Rewards(rewards))
+        && !exp.reached(StopCondition::Ticks(crate::cli::run::DEFAULT_MAX_TICKS))
+    {
+        exp.step()?;
+    }
+    Ok((start.elapsed().as_secs_f64(), exp.tick()))
+}
+
+/// A `kB` line of /proc/self/status (`VmHWM:` peak, `VmRSS:` now) in MB; `None` off Linux.
+pub fn rss_mb(key: &str) -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with(key))?;
+    let kb: f64 = line[key.len()..]
+        .trim()
+        .trim_end_matches("kB")
+        .trim()
+        .parse()
+        .ok()?;
+    Some(kb / 1024.0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn percentiles_are_nearest_rank() {
+        let mut v: Vec<f64> = (1..=100).rev().map(f64::from).collect();
+        let p = Percentiles::of(&mut v).expect("some");
+        assert_eq!((p.p50, p.p99), (50.0, 99.0));
+        let p = Percentiles::of(&mut [3.0]).expect("one");
+        assert_eq!((p.p50, p.p99), (3.0, 3.0));
+        assert!(Percentiles::of(&mut []).is_none());
+    }
+
+    #[test]
+    fn peak_rss_is_read_on_linux() {
+        if cfg!(target_os = "linux") {
+            assert!(rss_mb("VmHWM:").is_some_and(|mb| mb > 0.0));
+        }
+    }
+}

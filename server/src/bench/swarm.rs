@@ -1,0 +1,44 @@
+//! Swarm scale: ticks per second and real-time factor of `presets::scaled_swarm(n)` with every
+//! brain in-process, using every core rayon has (brains are stepped in parallel within a tick).
+
+use super::{BenchError, SwarmFigure};
+use crate::presets::scaled_swarm;
+use crate::session::Experiment;
+use std::time::{Duration, Instant};
+
+/// One swarm measurement: the figure, and what it took.
+#[derive(Debug, Clone)]
+pub struct SwarmRun {
+    pub figure: SwarmFigure,
+    /// Ticks timed (after one warm-up tick).
+    pub ticks: u64,
+    /// Wall time to build the world and the brains (s).
+    pub build_s: f64,
+}
+
+/// Build a swarm of `robots`, step it once to warm up, then time ticks until `budget` has
+/// passed or `max_ticks` are done (at least one).
+pub fn measure(robots: usize, budget: Duration, max_ticks: u64) -> Result<SwarmRun, BenchError> {
+    let cfg = scaled_swarm(robots);
+    let step_seconds = f64::from(cfg.timing.step_seconds);
+    let built = Instant::now();
+    let mut exp = Experiment::new(cfg, 1)?;
+    let build_s = built.elapsed().as_secs_f64();
+    exp.step()?;
+    let start = Instant::now();
+    let mut ticks = 0;
+    while ticks == 0 || (ticks < max_ticks && start.elapsed() < budget) {
+        exp.step()?;
+        ticks += 1;
+    }
+    let ticks_per_s = ticks as f64 / start.elapsed().as_secs_f64().max(1e-9);
+    Ok(SwarmRun {
+        figure: SwarmFigure {
+            robots,
+            ticks_per_s,
+            real_time_factor: ticks_per_s * step_seconds,
+        },
+        ticks,
+        build_s,
+    })
+}

@@ -42,3 +42,29 @@ pub fn measure(robots: usize, budget: Duration, max_ticks: u64) -> Result<SwarmR
         build_s,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// State hash of a 32-robot scaled swarm after `ticks` ticks, stepped on a pool of
+    /// `threads` threads.
+    fn hash_with_threads(threads: usize, ticks: u64) -> String {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("a thread pool");
+        pool.install(|| {
+            let mut exp = Experiment::new(scaled_swarm(32), 7).expect("a swarm of 32");
+            for _ in 0..ticks {
+                exp.step().expect("a tick");
+            }
+            exp.state_hash()
+        })
+    }
+
+    #[test]
+    fn a_swarm_is_bit_identical_whatever_the_thread_count() {
+        assert_eq!(hash_with_threads(1, 12), hash_with_threads(2, 12));
+    }
+}

@@ -2,6 +2,7 @@
 
 use super::history::History;
 use crate::sim::{SimError, World};
+use rayon::prelude::*;
 use std::collections::BTreeMap;
 use swarmstep_proto::summary::CycleStats;
 use swarmstep_proto::{
@@ -204,9 +205,16 @@ impl Experiment {
             });
         }
 
+        // Local brains are independent (own state, own seeded RNG): stepping them in parallel
+        // gives the same commands, bit for bit, whatever rayon's thread count.
+        let answers: Vec<MotorCommand> = self
+            .brains
+            .par_iter_mut()
+            .zip(frames.par_iter())
+            .map(|(brain, frame)| brain.step(frame))
+            .collect();
         let mut commands: Vec<MotorCommand> = Vec::with_capacity(frames.len());
-        for (brain, frame) in self.brains.iter_mut().zip(&frames) {
-            let cmd = brain.step(frame);
+        for (cmd, frame) in answers.into_iter().zip(&frames) {
             if cmd.tick != tick || cmd.robot != frame.robot {
                 return Err(ExperimentError::Brain {
                     robot: frame.robot.clone(),

@@ -1,0 +1,62 @@
+//! `swarmstep bench --quick --json` runs end to end and prints every figure with a sane type.
+//! No thresholds: a slow machine must never fail this test.
+
+use swarmstep_tests::{last_json_line, run_ok};
+
+fn number(v: &serde_json::Value, path: &str) -> f64 {
+    let x = v
+        .as_f64()
+        .unwrap_or_else(|| panic!("{path} is not a number: {v}"));
+    assert!(x.is_finite() && x >= 0.0, "{path} = {x}");
+    x
+}
+
+fn percentiles(v: &serde_json::Value, path: &str) {
+    let p50 = number(&v["p50"], &format!("{path}.p50"));
+    let p99 = number(&v["p99"], &format!("{path}.p99"));
+    assert!(p50 <= p99, "{path}: p50 {p50} > p99 {p99}");
+}
+
+#[test]
+fn quick_bench_prints_every_figure() {
+    let out = run_ok(&["bench", "--quick", "--json"]);
+    let r = last_json_line(&out);
+    let keys: Vec<&str> = r
+        .as_object()
+        .expect("a JSON object")
+        .keys()
+        .map(String::as_str)
+        .collect();
+    let mut expected = vec![
+        "neuron_updates_per_s",
+        "robot_step_us",
+        "paper_sim1_40_rewards_s",
+        "swarm",
+        "remote_tick_overhead_us",
+        "http_neuron_query_ms",
+        "peak_rss_mb",
+    ];
+    expected.sort_unstable();
+    let mut got = keys.clone();
+    got.sort_unstable();
+    assert_eq!(got, expected, "exactly the documented keys");
+
+    for k in ["1", "1000_one_core", "1000_all_cores"] {
+        assert!(number(&r["neuron_updates_per_s"][k], k) > 0.0);
+    }
+    number(&r["robot_step_us"], "robot_step_us");
+    number(&r["paper_sim1_40_rewards_s"], "paper_sim1_40_rewards_s");
+    number(&r["peak_rss_mb"], "peak_rss_mb");
+    let swarm = r["swarm"].as_array().expect("swarm is a list");
+    assert!(!swarm.is_empty());
+    for s in swarm {
+        assert!(s["robots"].as_u64().is_some_and(|n| n >= 1), "{s}");
+        number(&s["ticks_per_s"], "ticks_per_s");
+        number(&s["real_time_factor"], "real_time_factor");
+    }
+    percentiles(&r["http_neuron_query_ms"], "http_neuron_query_ms");
+    let remote = &r["remote_tick_overhead_us"];
+    if !remote.is_null() {
+        percentiles(remote, "remote_tick_overhead_us");
+    }
+}

@@ -49,6 +49,10 @@ struct ServeArgs {
     /// Most sessions hosted at once.
     #[arg(long, default_value_t = Limits::default().max_sessions)]
     max_sessions: usize,
+    /// Serve the web page from DIR (e.g. web-ui-static/, to edit it without rebuilding) instead of
+    /// the copy built into the binary.
+    #[arg(long, value_name = "DIR")]
+    web_dir: Option<PathBuf>,
 }
 
 /// Bind, announce the address, and serve until Ctrl-C or SIGTERM.
@@ -71,6 +75,7 @@ fn serve(args: ServeArgs) -> anyhow::Result<()> {
         println!("listening on http://{}", listener.local_addr()?);
         let config = swarmstep_server::ServeConfig {
             data_dir: args.data_dir,
+            web_dir: args.web_dir,
             limits: Limits {
                 max_sessions: args.max_sessions,
                 ..Limits::default()

@@ -2,7 +2,7 @@
 //! `shutdown` resolves, then lets every session finish its tick in flight, writes what each has
 //! recorded (with a data dir), and returns. `main.rs` only parses arguments and binds.
 
-use crate::api::{self, AppState};
+use crate::api::{self, AppState, WebSource};
 use crate::hosting::{Limits, Registry};
 use std::future::Future;
 use std::path::PathBuf;
@@ -15,6 +15,8 @@ pub struct ServeConfig {
     /// Where each session's ground state and summary are written on shutdown.
     pub data_dir: Option<PathBuf>,
     pub limits: Limits,
+    /// Serve the web page from this directory instead of the copy built into the binary.
+    pub web_dir: Option<PathBuf>,
 }
 
 /// Serve the API on `listener` until `shutdown` resolves.
@@ -30,6 +32,7 @@ pub async fn run(
     let registry = Arc::new(Registry::new(config.limits, config.data_dir));
     let app = api::app(AppState {
         registry: registry.clone(),
+        web: config.web_dir.map(WebSource::dir).unwrap_or_default(),
     });
     let stopping = registry.clone();
     let signal = async move {

@@ -1,6 +1,6 @@
-//! The HTTP API: JSON routes under `/v1` over the session registry, the live stream, `/healthz`
-//! and the OpenAPI document. [`app`] builds the router (tested without a socket); the socket
-//! itself belongs to [`crate::server`].
+//! The HTTP API: JSON routes under `/v1` over the session registry, the live stream, `/healthz`,
+//! the OpenAPI document and the web page at `/`. [`app`] builds the router (tested without a
+//! socket); the socket itself belongs to [`crate::server`].
 //!
 //! Every route is registered through `utoipa_axum::routes!`, so the router and the OpenAPI
 //! document come from the same list and cannot drift apart.
@@ -13,8 +13,10 @@ mod presets;
 mod sessions;
 mod stream;
 pub mod types;
+mod web;
 
 pub use error::{ApiError, ErrorBody};
+pub use web::WebSource;
 
 use crate::hosting::Registry;
 use axum::Router;
@@ -29,6 +31,8 @@ use utoipa_axum::routes;
 #[derive(Clone)]
 pub struct AppState {
     pub registry: Arc<Registry>,
+    /// Where the web page's files come from.
+    pub web: WebSource,
 }
 
 #[derive(utoipa::OpenApi)]
@@ -45,6 +49,7 @@ pub struct AppState {
         (name = "inspect", description = "World, robots, neurons, synapses, summary, history, events, exports"),
         (name = "stream", description = "Live server-sent events"),
         (name = "meta", description = "Health and this document"),
+        (name = "web", description = "The web page (docs/WEB.md)"),
     )
 )]
 struct ApiDoc;
@@ -76,6 +81,8 @@ fn routes() -> OpenApiRouter<AppState> {
         .routes(routes!(inspect::export_list))
         .routes(routes!(inspect::export_file))
         .routes(routes!(stream::stream))
+        .routes(routes!(web::index))
+        .routes(routes!(web::file))
 }
 
 /// The OpenAPI document of every route.
@@ -124,6 +131,7 @@ mod tests {
     fn router() -> Router {
         app(AppState {
             registry: Arc::new(Registry::new(Limits::default(), None)),
+            web: WebSource::default(),
         })
     }
 
@@ -204,10 +212,76 @@ mod tests {
         }
     }
 
+    async fn get_raw(router: Router, path: &str) -> (StatusCode, String, String) {
+        let res = router
+            .oneshot(Request::get(path).body(Body::empty()).expect("request"))
+            .await
+            .expect("infallible");
+        let status = res.status();
+        let ty = res
+            .headers()
+            .get("content-type")
+            .and_then(|v| v.to_str().ok())
+            .unwrap_or_default()
+            .to_string();
+        let bytes = axum::body::to_bytes(res.into_body(), 1 << 22)
+            .await
+            .expect("body");
+        (status, ty, String::from_utf8_lossy(&bytes).into_owned())
+    }
+
+    #[tokio::test]
+    async fn the_built_in_page_is_served_at_the_root() {
+        let (status, ty, body) = get_raw(router(), "/").await;
+        assert_eq!(status, StatusCode::OK);
+        assert!(ty.starts_with("text/html"), "{ty}");
+        assert!(body.contains("web/app.js"), "{body}");
+        for (file, want) in [
+            ("app.js", "text/javascript"),
+            ("plots.js", "text/javascript"),
+            ("style.css", "text/css"),
+        ] {
+            let (status, ty, body) = get_raw(router(), &format!("/web/{file}")).await;
+            assert_eq!(status, StatusCode::OK, "{file}");
+            assert!(ty.starts_with(want), "{file}: {ty}");
+            assert!(!body.is_empty(), "{file}");
+        }
+        for bad in ["/web/nothing.js", "/web/..%2FCargo.toml", "/web/.hidden"] {
+            let (status, ty, body) = get_raw(router(), bad).await;
+            assert_eq!(status, StatusCode::NOT_FOUND, "{bad}");
+            assert!(ty.starts_with("application/json"), "{bad}: {ty}");
+            assert!(body.contains("not_found"), "{bad}: {body}");
+        }
+    }
+
+    #[tokio::test]
+    async fn a_web_dir_overrides_the_built_in_page() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        std::fs::write(dir.path().join("index.html"), "<p>edited</p>").expect("write");
+        std::fs::write(dir.path().join("extra.js"), "1;").expect("write");
+        let with_dir = app(AppState {
+            registry: Arc::new(Registry::new(Limits::default(), None)),
+            web: WebSource::dir(dir.path()),
+        });
+        let (status, _, body) = get_raw(with_dir.clone(), "/").await;
+        assert_eq!((status, body.as_str()), (StatusCode::OK, "<p>edited</p>"));
+        let (status, ty, _) = get_raw(with_dir.clone(), "/web/extra.js").await;
+        assert_eq!(status, StatusCode::OK);
+        assert!(ty.starts_with("text/javascript"), "{ty}");
+        let (status, _, _) = get_raw(with_dir, "/web/app.js").await;
+        assert_eq!(
+            status,
+            StatusCode::NOT_FOUND,
+            "only the directory is served"
+        );
+    }
+
     #[test]
     fn the_document_names_every_route_once() {
         let doc = openapi();
         assert!(doc.paths.paths.contains_key("/v1/sessions/{id}/stream"));
+        assert!(doc.paths.paths.contains_key("/"));
+        assert!(doc.paths.paths.contains_key("/web/{file}"));
         assert!(doc.paths.paths.len() >= 20);
     }
 }

@@ -79,17 +79,55 @@ struct Stdp {
     a_plus: f64,
     a_minus: f64,
     w_max: f64,
-    decay_plus: f64,
-    decay_minus: f64,
+    decay_plus: Decay,
+    decay_minus: Decay,
+}
+
+/// A per-Euler-step exponential decay `x ← x · factor` that skips the multiplication where it
+/// cannot change `x`: bit for bit the same result, without the subnormal arithmetic.
+///
+/// A trace or current that is not refreshed decays into the subnormal range and then sticks
+/// there: once `|x|` is a few dozen units of the last place, `x · factor` rounds back to `x`.
+/// x86 handles each subnormal multiplication in microcode (~100 cycles), so a quiet neuron's
+/// traces cost more than all of its other arithmetic together (80 % of the brain's time in
+/// closed loop, by `perf annotate`). `fixed_below` is the smallest positive magnitude whose
+/// product does change; every magnitude below it (zero included) is checked at construction to
+/// be a fixed point, and round-to-nearest is symmetric, so negative values behave the same.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Decay {
+    factor: f64,
+    fixed_below: f64,
+}
+
+impl Decay {
+    fn new(factor: f64) -> Decay {
+        // Subnormals are `k · 2⁻¹⁰⁷⁴` for bit patterns k = 1 …; the fixed ones come first.
+        let mut k = 1u64;
+        while k < 1 << 20 && f64::from_bits(k) * factor == f64::from_bits(k) {
+            k += 1;
+        }
+        Decay {
+            factor,
+            fixed_below: f64::from_bits(k),
+        }
+    }
+
+    #[inline(always)]
+    fn apply(self, x: &mut f64) {
+        // `!(a < b)` rather than `a >= b`: a NaN is multiplied, as it was before.
+        if !(x.abs() < self.fixed_below) {
+            *x *= self.factor;
+        }
+    }
 }
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct Network {
     neuron: Izhikevich,
     stdp: Stdp,
-    decay_syn: f64,
+    decay_syn: Decay,
     /// Per-step decay of the inhibitory synaptic current (`tau_syn_inh_ms`).
-    decay_inh: f64,
+    decay_inh: Decay,
     steps_per_window: usize,
     steps_per_sample: usize,
 
@@ -233,11 +271,11 @@ impl Network {
                 a_plus: p.stdp_a_plus,
                 a_minus: p.stdp_a_minus,
                 w_max: p.cs_w_max,
-                decay_plus: libm::exp(-p.dt_ms / p.stdp_tau_plus_ms),
-                decay_minus: libm::exp(-p.dt_ms / p.stdp_tau_minus_ms),
+                decay_plus: Decay::new(libm::exp(-p.dt_ms / p.stdp_tau_plus_ms)),
+                decay_minus: Decay::new(libm::exp(-p.dt_ms / p.stdp_tau_minus_ms)),
             },
-            decay_syn: libm::exp(-p.dt_ms / p.tau_syn_ms),
-            decay_inh: libm::exp(-p.dt_ms / p.tau_syn_inh_ms),
+            decay_syn: Decay::new(libm::exp(-p.dt_ms / p.tau_syn_ms)),
+            decay_inh: Decay::new(libm::exp(-p.dt_ms / p.tau_syn_inh_ms)),
             steps_per_window,
             steps_per_sample,
             v,
@@ -331,10 +369,10 @@ impl Network {
                     if nrn.step(&mut v[i], &mut u[i], bias[i] + inp) {
                         self.fired.push(i as u32);
                     }
-                    syn[i] *= ds;
-                    syn_inh[i] *= di;
-                    x_pre[i] *= dp;
-                    x_post[i] *= dm;
+                    ds.apply(&mut syn[i]);
+                    di.apply(&mut syn_inh[i]);
+                    dp.apply(&mut x_pre[i]);
+                    dm.apply(&mut x_post[i]);
                 }
             }
             if !self.fired.is_empty() {
@@ -395,6 +433,38 @@ impl Network {
         for &p in &self.fired {
             self.x_pre[p as usize] += 1.0;
             self.x_post[p as usize] += 1.0;
+        }
+    }
+}
+
+#[cfg(test)]
+mod decay_tests {
+    use super::Decay;
+
+    #[test]
+    fn skipping_fixed_points_gives_the_bits_of_the_multiplication() {
+        for tau in [1.0, 5.0, 10.0, 20.0, 40.0, 200.0, 1e6] {
+            let d = Decay::new(libm::exp(-0.25 / tau));
+            let mut samples: Vec<f64> = (0..5000u64).map(f64::from_bits).collect();
+            samples.extend([1.0, 1e-300, f64::MIN_POSITIVE, 3.5, f64::NAN, f64::INFINITY]);
+            for x in samples.clone() {
+                for x in [x, -x] {
+                    let mut fast = x;
+                    d.apply(&mut fast);
+                    assert_eq!(
+                        fast.to_bits(),
+                        (x * d.factor).to_bits(),
+                        "tau {tau}, x {x:e}"
+                    );
+                }
+            }
+            // A value decayed for long enough sticks above zero, as plain multiplication does.
+            let (mut a, mut b) = (1.0f64, 1.0f64);
+            for _ in 0..200_000 {
+                d.apply(&mut a);
+                b *= d.factor;
+                assert_eq!(a.to_bits(), b.to_bits());
+            }
         }
     }
 }

@@ -10,6 +10,8 @@ pub mod hash;
 pub mod network;
 pub mod neuron;
 pub mod pretrain;
+#[cfg(feature = "remote")]
+pub mod remote;
 
 pub use brain::{BrainError, SpikingBrain};
 pub use hash::StateHasher;
@@ -32,4 +34,17 @@ pub trait Brain: Send {
 
     /// Feed the complete state (every bit that influences the future) into `h`.
     fn hash_state(&self, h: &mut StateHasher);
+
+    /// SHA-256 (hex) over [`Brain::hash_state`]: what a session's `state_hash` takes of a brain,
+    /// so that a brain in another process contributes the same bits as one in the server.
+    fn state_digest(&self) -> Result<String, String> {
+        let mut h = StateHasher::new();
+        self.hash_state(&mut h);
+        Ok(h.finish())
+    }
+
+    /// [`Brain::snapshot`] for brains that may be unable to answer (a remote brain that is gone).
+    fn try_snapshot(&self, trace_of: Option<&str>) -> Result<BrainSnapshot, String> {
+        Ok(self.snapshot(trace_of))
+    }
 }

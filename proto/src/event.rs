@@ -41,6 +41,10 @@ pub enum Event {
         bias: f64,
         below: bool,
     },
+    /// A remote brain attached to `robot`; it serves frames from `tick` on.
+    BrainAttached { tick: u64, robot: String },
+    /// The remote brain of `robot` detached (closed, killed or lost) at `tick`.
+    BrainDetached { tick: u64, robot: String },
 }
 
 impl Event {
@@ -51,7 +55,9 @@ impl Event {
             | Event::TargetActivated { tick, .. }
             | Event::Reward { tick, .. }
             | Event::Signal { tick, .. }
-            | Event::BiasCrossed { tick, .. } => *tick,
+            | Event::BiasCrossed { tick, .. }
+            | Event::BrainAttached { tick, .. }
+            | Event::BrainDetached { tick, .. } => *tick,
         }
     }
 }

@@ -7,6 +7,7 @@ pub mod brain;
 pub mod config;
 pub mod event;
 pub mod frame;
+pub mod remote;
 pub mod snapshot;
 pub mod summary;
 pub mod validate;

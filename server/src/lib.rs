@@ -7,6 +7,7 @@ pub mod bench;
 pub mod cli;
 pub mod hosting;
 pub mod presets;
+pub mod remote;
 pub mod server;
 pub mod session;
 pub mod sim;

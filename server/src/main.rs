@@ -53,6 +53,10 @@ struct ServeArgs {
     /// the copy built into the binary.
     #[arg(long, value_name = "DIR")]
     web_dir: Option<PathBuf>,
+    /// Zenoh endpoint remote brains attach to (the server's embedded peer listens there, multicast
+    /// scouting off); `off` for none. Without this flag a busy default port only warns.
+    #[arg(long, value_name = "ENDPOINT")]
+    zenoh: Option<String>,
 }
 
 /// Bind, announce the address, and serve until Ctrl-C or SIGTERM.
@@ -79,6 +83,12 @@ fn serve(args: ServeArgs) -> anyhow::Result<()> {
             limits: Limits {
                 max_sessions: args.max_sessions,
                 ..Limits::default()
+            },
+            zenoh_required: args.zenoh.is_some(),
+            zenoh: match args.zenoh.as_deref() {
+                Some("off") => None,
+                Some(e) => Some(e.to_string()),
+                None => Some(swarmstep_server::remote::DEFAULT_ENDPOINT.to_string()),
             },
         };
         let shutdown = swarmstep_server::server::shutdown_signal();

@@ -17,6 +17,11 @@ pub struct ServeConfig {
     pub limits: Limits,
     /// Serve the web page from this directory instead of the copy built into the binary.
     pub web_dir: Option<PathBuf>,
+    /// The Zenoh endpoint remote brains attach to; `None`: no Zenoh side (remote brains are
+    /// refused).
+    pub zenoh: Option<String>,
+    /// Whether a Zenoh endpoint that cannot be opened is an error (else: a warning, no Zenoh).
+    pub zenoh_required: bool,
 }
 
 /// Serve the API on `listener` until `shutdown` resolves.
@@ -29,7 +34,20 @@ pub async fn run(
     config: ServeConfig,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> std::io::Result<()> {
-    let registry = Arc::new(Registry::new(config.limits, config.data_dir));
+    let mut registry = Registry::new(config.limits, config.data_dir);
+    let mut zenoh = None;
+    if let Some(endpoint) = &config.zenoh {
+        match crate::remote::open(endpoint).await {
+            Ok(z) => {
+                tracing::info!("remote brains attach over zenoh at {endpoint}");
+                registry = registry.with_zenoh(z.clone());
+                zenoh = Some(z);
+            }
+            Err(e) if config.zenoh_required => return Err(std::io::Error::other(e.to_string())),
+            Err(e) => tracing::warn!("{e}; remote brains are refused"),
+        }
+    }
+    let registry = Arc::new(registry);
     let app = api::app(AppState {
         registry: registry.clone(),
         web: config.web_dir.map(WebSource::dir).unwrap_or_default(),
@@ -45,6 +63,11 @@ pub async fn run(
         .await;
     registry.begin_shutdown();
     registry.wait_stopped().await;
+    if let Some(z) = zenoh
+        && let Err(e) = z.close().await
+    {
+        tracing::warn!("closing zenoh: {e}");
+    }
     tracing::info!("stopped");
     served
 }

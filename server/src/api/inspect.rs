@@ -32,6 +32,17 @@ fn brain_of<'a>(exp: &'a Experiment, robot: &str) -> Result<&'a dyn Brain, ApiEr
     exp.brain(robot).ok_or_else(|| no_robot(exp, robot))
 }
 
+/// `robot`'s brain state; a remote brain is asked over Zenoh and one that cannot answer is a 502.
+fn snapshot_of(
+    exp: &Experiment,
+    robot: &str,
+    trace_of: Option<&str>,
+) -> Result<swarmstep_proto::BrainSnapshot, ApiError> {
+    brain_of(exp, robot)?
+        .try_snapshot(trace_of)
+        .map_err(|e| ApiError::new(axum::http::StatusCode::BAD_GATEWAY, "brain_unavailable", e))
+}
+
 fn bias_of(colours: &[String], bias: &[f64]) -> BTreeMap<String, f64> {
     colours.iter().cloned().zip(bias.iter().copied()).collect()
 }
@@ -132,7 +143,7 @@ pub async fn neurons(
     let session = app.registry.get(&id)?;
     let list = session
         .query(move |exp, _| {
-            let snap = brain_of(exp, &robot)?.snapshot(None);
+            let snap = snapshot_of(exp, &robot, None)?;
             if let Some(m) = &filter.module
                 && !snap.colours.contains(m)
             {
@@ -188,7 +199,7 @@ pub async fn neuron(
     let session = app.registry.get(&id)?;
     let neuron = session
         .query(move |exp, _| {
-            let snap = brain_of(exp, &robot)?.snapshot(Some(&name));
+            let snap = snapshot_of(exp, &robot, Some(&name))?;
             let names: Vec<&str> = snap.neurons.iter().map(|n| n.name.as_str()).collect();
             let unknown = || {
                 ApiError::not_found(format!(
@@ -220,7 +231,7 @@ pub async fn synapses(
     let session = app.registry.get(&id)?;
     let list = session
         .query(move |exp, _| {
-            let snap = brain_of(exp, &robot)?.snapshot(None);
+            let snap = snapshot_of(exp, &robot, None)?;
             Ok::<_, ApiError>(SynapseList {
                 robot,
                 tick: snap.tick,

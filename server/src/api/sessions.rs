@@ -37,7 +37,7 @@ pub async fn create_session(
     State(app): State<AppState>,
     Json(req): Json<CreateSession>,
 ) -> Result<Response, ApiError> {
-    let (config, label) = match (req.preset, req.config) {
+    let (mut config, label) = match (req.preset, req.config) {
         (Some(_), Some(_)) => {
             return Err(ApiError::bad_request(
                 "give either \"preset\" or \"config\", not both (to change a preset, GET /v1/presets/{name}, edit it and send it as \"config\")",
@@ -59,8 +59,15 @@ pub async fn create_session(
             (*config, label)
         }
     };
+    if let Some(brains) = req.brains {
+        config.brains.extend(brains);
+        swarmstep_proto::validate(&config).map_err(|e| ApiError::invalid(e.field, e.message))?;
+    }
     let seed = req.seed.unwrap_or(config.seed);
-    let info = app.registry.create(config, seed, label).await?;
+    let info = app
+        .registry
+        .create(config, seed, label, req.remote.unwrap_or_default())
+        .await?;
     let location = format!("/v1/sessions/{}", info.id);
     Ok((
         StatusCode::CREATED,

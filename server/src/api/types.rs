@@ -20,6 +20,14 @@ pub struct CreateSession {
     /// Seed of the run; default: the scenario's own.
     #[serde(default)]
     pub seed: Option<u64>,
+    /// Where robots' brains run, merged over the scenario's own `brains`:
+    /// `{"r1": "remote"}` makes r1's brain attach over Zenoh (docs/PROTOCOL.md).
+    #[serde(default)]
+    #[schema(value_type = Option<Object>)]
+    pub brains: Option<std::collections::BTreeMap<String, swarmstep_proto::config::BrainHost>>,
+    /// Deadline policy of remote brains: `{"deadline": "wait" | "hold" | "fail", "timeout_ms": 1000}`.
+    #[serde(default)]
+    pub remote: Option<crate::hosting::RemoteOptions>,
 }
 
 /// `POST /v1/sessions/{id}/step`.

@@ -3,15 +3,22 @@
 //! numbered events, publishes the live stream and mirrors its status for the registry.
 
 use super::events::{EVENT_LOG_CAP, EventLog, SeqEvent};
-use super::{HostError, SessionInfo, Status, StreamItem, Until};
-use crate::session::{Experiment, ExperimentError};
+use super::{
+    BrainStatus, Deadline, HostError, RemoteOptions, SessionInfo, Status, StreamItem, Until,
+};
+use crate::remote::{Answer, Link, Liveliness, RemoteBrain};
+use crate::session::{Experiment, ExperimentError, PendingTick, robot_seed};
 use serde::Serialize;
 use std::collections::BTreeMap;
+use std::collections::VecDeque;
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, TryRecvError};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
+use swarmstep_proto::remote::BrainSetup;
+use swarmstep_proto::{Event, MotorCommand, PROTOCOL_VERSION};
 use swarmstep_proto::{ScenarioConfig, SignalRecord, WorldSnapshot};
 use tokio::sync::{broadcast, oneshot};
 use utoipa::ToSchema;
@@ -19,6 +26,10 @@ use utoipa::ToSchema;
 /// The live stream carries at most one tick frame per this interval (about 20 Hz): enough for a
 /// page to animate, and a free-running session does not spend its time serialising worlds.
 const FRAME_INTERVAL: Duration = Duration::from_millis(50);
+
+/// How often a session with remote brains looks for attaches while idle, and retries a tick
+/// that waits for a brain.
+const POLL: Duration = Duration::from_millis(20);
 
 pub(crate) type Reply<T> = oneshot::Sender<Result<T, HostError>>;
 pub(crate) type QueryFn = Box<dyn FnOnce(&Experiment, &EventLog) + Send>;
@@ -153,7 +164,256 @@ enum Rest {
     Failed(String),
 }
 
+/// What a session needs to host remote brains.
+pub(crate) struct RemoteSide {
+    pub zenoh: Option<zenoh::Session>,
+    pub options: RemoteOptions,
+}
+
+/// Build the experiment: remote robots get a [`RemoteBrain`] stand-in.
+fn build(
+    id: &str,
+    zenoh: Option<&zenoh::Session>,
+    config: ScenarioConfig,
+    seed: u64,
+) -> Result<Experiment, ExperimentError> {
+    match zenoh {
+        Some(z) => Experiment::with_remote(config, seed, |robot, _| {
+            Box::new(RemoteBrain::new(z, id, robot))
+        }),
+        None => Experiment::new(config, seed),
+    }
+}
+
+/// Round trips kept per robot for the percentiles.
+const RTT_WINDOW: usize = 1024;
+
+/// One remote robot's link state.
+#[derive(Default)]
+struct RobotLink {
+    status: BrainStatus,
+    /// Whether any brain has attached yet (the session starts only when every one has).
+    ever_attached: bool,
+    last: Option<MotorCommand>,
+    rtts: VecDeque<f64>,
+}
+
+/// The remote brains of a session.
+struct RemoteHost {
+    link: Link,
+    events: Receiver<Liveliness>,
+    options: RemoteOptions,
+    robots: BTreeMap<String, RobotLink>,
+    /// The tick in flight: its frames and the commands in so far.
+    pending: Option<(PendingTick, BTreeMap<String, MotorCommand>)>,
+    /// Why the tick in flight waits, if it does.
+    stall: Option<String>,
+    /// The session's tick, for setup replies.
+    tick: Arc<AtomicU64>,
+}
+
+impl RemoteHost {
+    fn start(
+        id: &str,
+        config: &ScenarioConfig,
+        seed: u64,
+        side: &RemoteSide,
+    ) -> Result<Option<RemoteHost>, HostError> {
+        let remote: Vec<(usize, String)> = config
+            .robots
+            .iter()
+            .enumerate()
+            .filter(|(_, r)| config.brain_host(&r.id) == swarmstep_proto::config::BrainHost::Remote)
+            .map(|(i, r)| (i, r.id.clone()))
+            .collect();
+        if remote.is_empty() {
+            return Ok(None);
+        }
+        let Some(zenoh) = &side.zenoh else {
+            return Err(HostError::Invalid {
+                field: "config.brains".into(),
+                message: "remote brains need the server's Zenoh side; start `swarmstep serve --zenoh ENDPOINT`".into(),
+            });
+        };
+        let tick = Arc::new(AtomicU64::new(0));
+        let setups: BTreeMap<String, BrainSetup> = remote
+            .iter()
+            .map(|(i, r)| {
+                (
+                    r.clone(),
+                    BrainSetup {
+                        protocol_version: PROTOCOL_VERSION,
+                        session: id.to_string(),
+                        robot: r.clone(),
+                        index: *i,
+                        seed: robot_seed(seed, *i),
+                        colours: config.colours().to_vec(),
+                        brain: config.brain.clone(),
+                        tick: 0,
+                    },
+                )
+            })
+            .collect();
+        let now = tick.clone();
+        let (tx, events) = std::sync::mpsc::channel();
+        let link = Link::declare(
+            zenoh,
+            id,
+            move |robot| {
+                let mut s = setups.get(robot)?.clone();
+                s.tick = now.load(Ordering::Relaxed);
+                Some(s)
+            },
+            tx,
+        )
+        .map_err(|e| HostError::Internal(e.to_string()))?;
+        Ok(Some(RemoteHost {
+            link,
+            events,
+            options: side.options,
+            robots: remote
+                .into_iter()
+                .map(|(_, r)| (r, RobotLink::default()))
+                .collect(),
+            pending: None,
+            stall: None,
+            tick,
+        }))
+    }
+
+    /// Robots whose brain has never attached.
+    fn never_attached(&self) -> Vec<&str> {
+        self.robots
+            .iter()
+            .filter(|(_, l)| !l.ever_attached)
+            .map(|(r, _)| r.as_str())
+            .collect()
+    }
+
+    /// Try to close the tick in flight: None while it waits (`stall` says why).
+    fn tick(&mut self, exp: &mut Experiment) -> Option<Result<Vec<Event>, ExperimentError>> {
+        let missing = self.never_attached();
+        if !missing.is_empty() {
+            self.stall = Some(format!("waiting for the brains of {missing:?} to attach"));
+            return None;
+        }
+        let options = self.options;
+        let (pending, got) = self
+            .pending
+            .get_or_insert_with(|| (exp.begin_tick(), BTreeMap::new()));
+        let tick = pending.tick;
+        let ask: Vec<&swarmstep_proto::SensorFrame> = pending
+            .frames
+            .iter()
+            .filter(|f| {
+                !got.contains_key(&f.robot)
+                    && self.robots.get(&f.robot).is_some_and(|l| l.status.attached)
+            })
+            .collect();
+        let answers = if ask.is_empty() {
+            Vec::new()
+        } else {
+            self.link
+                .exchange(&ask, Duration::from_millis(options.timeout_ms.max(1)))
+        };
+        for x in answers {
+            let Some(l) = self.robots.get_mut(&x.robot) else {
+                continue;
+            };
+            match x.answer {
+                Answer::Command(cmd) => {
+                    l.status.replies += 1;
+                    if l.rtts.len() == RTT_WINDOW {
+                        l.rtts.pop_front();
+                    }
+                    l.rtts.push_back(x.rtt.as_secs_f64() * 1e3);
+                    l.last = Some(cmd.clone());
+                    got.insert(x.robot, cmd);
+                }
+                Answer::Timeout | Answer::NoBrain => {
+                    l.status.timeouts += 1;
+                    l.status.last_error = Some(format!(
+                        "no command for tick {tick} within {} ms",
+                        options.timeout_ms
+                    ));
+                }
+                Answer::Rejected(why) => {
+                    l.status.rejects += 1;
+                    l.status.last_error = Some(format!("tick {tick}: {why}"));
+                }
+            }
+        }
+        let mut waiting = Vec::new();
+        for (robot, l) in &mut self.robots {
+            if got.contains_key(robot) {
+                continue;
+            }
+            let why = if l.status.attached {
+                l.status.last_error.clone().unwrap_or_default()
+            } else {
+                format!("its brain detached; no brain serves tick {tick}")
+            };
+            match options.deadline {
+                Deadline::Wait => waiting.push(format!("{robot} ({why})")),
+                Deadline::Hold => {
+                    l.status.holds += 1;
+                    let mut cmd = l.last.clone().unwrap_or(MotorCommand {
+                        protocol_version: PROTOCOL_VERSION,
+                        tick,
+                        robot: robot.clone(),
+                        left: 0.0,
+                        right: 0.0,
+                        bias: None,
+                    });
+                    cmd.tick = tick;
+                    got.insert(robot.clone(), cmd);
+                }
+                Deadline::Fail => {
+                    self.pending = None;
+                    return Some(Err(ExperimentError::Brain {
+                        robot: robot.clone(),
+                        message: format!("missed its deadline at tick {tick} (policy fail): {why}"),
+                    }));
+                }
+            }
+        }
+        if !waiting.is_empty() {
+            self.stall = Some(format!(
+                "tick {tick} waits for the brain of {}",
+                waiting.join(", ")
+            ));
+            return None;
+        }
+        self.stall = None;
+        let (pending, got) = self.pending.take()?;
+        Some(exp.finish_tick(pending, got))
+    }
+
+    fn fill(&self, info: &mut SessionInfo) {
+        info.remote = Some(self.options);
+        info.brains = self
+            .robots
+            .iter()
+            .map(|(r, l)| {
+                let mut s = l.status.clone();
+                let mut v: Vec<f64> = l.rtts.iter().copied().collect();
+                v.sort_by(f64::total_cmp);
+                let at = |q: f64| {
+                    v.get(((v.len() as f64 - 1.0) * q).round() as usize)
+                        .copied()
+                };
+                s.rtt_p50_ms = at(0.5);
+                s.rtt_p99_ms = at(0.99);
+                (r.clone(), s)
+            })
+            .collect();
+    }
+}
+
 struct Driver {
+    id: String,
+    zenoh: Option<zenoh::Session>,
+    remote: Option<RemoteHost>,
     exp: Experiment,
     shared: Arc<Shared>,
     log: EventLog,
@@ -171,11 +431,23 @@ pub(crate) fn spawn(
     shared: Arc<Shared>,
     commands: Receiver<Command>,
     ready: oneshot::Sender<Result<(), HostError>>,
+    side: RemoteSide,
 ) -> std::io::Result<std::thread::JoinHandle<()>> {
+    let id = id.to_string();
     std::thread::Builder::new()
         .name(format!("session-{id}"))
         .spawn(move || {
-            let built = catch_unwind(AssertUnwindSafe(|| Experiment::new(config, seed)));
+            let remote = match RemoteHost::start(&id, &config, seed, &side) {
+                Ok(r) => r,
+                Err(e) => {
+                    let _ = ready.send(Err(e));
+                    return;
+                }
+            };
+            let zenoh = side.zenoh.clone();
+            let built = catch_unwind(AssertUnwindSafe(|| {
+                build(&id, zenoh.as_ref(), config, seed)
+            }));
             let exp = match built {
                 Ok(Ok(exp)) => exp,
                 Ok(Err(e)) => {
@@ -197,6 +469,9 @@ pub(crate) fn spawn(
                 job: None,
                 rest: Rest::Paused("created".into()),
                 last_frame: None,
+                id,
+                zenoh,
+                remote,
             };
             driver.mirror();
             let _ = ready.send(Ok(()));
@@ -236,7 +511,15 @@ impl Driver {
         loop {
             // Idle: sleep until asked. Busy: look for a command between every two ticks, so
             // that queries, signals and pauses wait for at most one tick.
-            let command = if self.job.is_some() {
+            self.liveliness();
+            let command = if self.remote.is_some() && (self.job.is_none() || self.stalled()) {
+                // Remote brains attach while idle, and a stalled tick is retried: poll.
+                match commands.recv_timeout(POLL) {
+                    Ok(c) => Some(c),
+                    Err(std::sync::mpsc::RecvTimeoutError::Timeout) => None,
+                    Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => return,
+                }
+            } else if self.job.is_some() {
                 match commands.try_recv() {
                     Ok(c) => Some(c),
                     Err(TryRecvError::Empty) => None,
@@ -380,9 +663,16 @@ impl Driver {
     fn reset(&mut self) -> Result<SessionInfo, HostError> {
         let config = self.exp.config().clone();
         let seed = self.exp.seed();
-        match catch_unwind(AssertUnwindSafe(|| Experiment::new(config, seed))) {
+        let (id, zenoh) = (self.id.clone(), self.zenoh.clone());
+        match catch_unwind(AssertUnwindSafe(|| {
+            build(&id, zenoh.as_ref(), config, seed)
+        })) {
             Ok(Ok(exp)) => {
                 self.exp = exp;
+                if let Some(host) = &mut self.remote {
+                    host.pending = None;
+                    host.stall = None;
+                }
                 self.log.clear();
                 self.rest = Rest::Paused("reset".into());
                 self.changed();
@@ -411,8 +701,17 @@ impl Driver {
                 "session failed ({why}): a signal would never be delivered; POST /v1/sessions/{{id}}/reset first"
             )));
         }
+        let next = self.exp.tick() + u64::from(self.in_flight());
+        if let Some(t) = at_tick.filter(|&t| t < next && t >= self.exp.tick()) {
+            return Err(HostError::Invalid {
+                field: "at_tick".into(),
+                message: format!(
+                    "the frames of tick {t} are already with the remote brains; give {next} or later, or omit it"
+                ),
+            });
+        }
         let record = SignalRecord {
-            tick: at_tick.unwrap_or(self.exp.tick()),
+            tick: at_tick.unwrap_or(next),
             value,
             robots,
         };
@@ -462,7 +761,20 @@ impl Driver {
             }
             Some(Job::Step { .. }) => {}
         }
-        match catch_unwind(AssertUnwindSafe(|| self.exp.step())) {
+        let stalled = self.stalled();
+        let stepped = catch_unwind(AssertUnwindSafe(|| match &mut self.remote {
+            None => Some(self.exp.step()),
+            Some(host) => host.tick(&mut self.exp),
+        }));
+        if self.stalled() != stalled {
+            self.changed();
+        }
+        let stepped = match stepped {
+            Ok(None) => return,
+            Ok(Some(r)) => Ok(r),
+            Err(p) => Err(p),
+        };
+        match stepped {
             Ok(Ok(events)) => {
                 for e in events {
                     let e = self.log.push(e);
@@ -549,7 +861,81 @@ impl Driver {
         }
     }
 
+    /// Whether a tick's frames are out to remote brains.
+    fn in_flight(&self) -> bool {
+        self.remote.as_ref().is_some_and(|h| h.pending.is_some())
+    }
+
+    /// Whether the job waits for a remote brain.
+    fn stalled(&self) -> bool {
+        self.remote.as_ref().is_some_and(|h| h.stall.is_some())
+    }
+
+    /// Why the session waits for brains, if it does.
+    fn waiting(&self) -> Option<String> {
+        let host = self.remote.as_ref()?;
+        if self.job.is_some() {
+            return host.stall.clone();
+        }
+        if !matches!(self.rest, Rest::Paused(_)) {
+            return None;
+        }
+        let missing: Vec<&str> = host
+            .robots
+            .iter()
+            .filter(|(_, l)| !l.status.attached)
+            .map(|(r, _)| r.as_str())
+            .collect();
+        (!missing.is_empty()).then(|| format!("waiting for the brains of {missing:?} to attach"))
+    }
+
+    /// Take in attach/detach news from Zenoh liveliness: recorded as events at the current tick.
+    fn liveliness(&mut self) {
+        let Some(host) = &mut self.remote else {
+            return;
+        };
+        let tick = self.exp.tick();
+        let mut news = Vec::new();
+        while let Ok(l) = host.events.try_recv() {
+            let Some(link) = host.robots.get_mut(&l.robot) else {
+                continue;
+            };
+            if link.status.attached == l.alive {
+                continue;
+            }
+            link.status.attached = l.alive;
+            if l.alive {
+                link.ever_attached = true;
+                link.status.attached_at_tick = Some(tick);
+                news.push(Event::BrainAttached {
+                    tick,
+                    robot: l.robot,
+                });
+            } else {
+                news.push(Event::BrainDetached {
+                    tick,
+                    robot: l.robot,
+                });
+            }
+        }
+        if news.is_empty() {
+            return;
+        }
+        for e in news {
+            tracing::info!(session = %self.id, "{e:?}");
+            let e = self.log.push(e);
+            if let Some(Job::Step { events, .. }) = &mut self.job {
+                events.push((*e).clone());
+            }
+            self.publish(StreamItem::Event(e));
+        }
+        self.changed();
+    }
+
     fn status(&self) -> Status {
+        if self.waiting().is_some() {
+            return Status::WaitingForBrains;
+        }
         match (&self.job, &self.rest) {
             (Some(_), _) => Status::Running,
             (None, Rest::Paused(_)) => Status::Paused,
@@ -559,6 +945,9 @@ impl Driver {
     }
 
     fn reason(&self) -> String {
+        if let Some(why) = self.waiting() {
+            return why;
+        }
         match (&self.job, &self.rest) {
             (Some(Job::Step { target, start, .. }), _) => {
                 format!("stepping {} ticks, to tick {target}", target - start)
@@ -593,6 +982,10 @@ impl Driver {
         info.tick = self.exp.tick();
         info.rewards = self.exp.rewards();
         info.signals = self.exp.signals().len();
+        if let Some(host) = &self.remote {
+            host.tick.store(self.exp.tick(), Ordering::Relaxed);
+            host.fill(info);
+        }
         info.division_of_labour = self.exp.division_of_labour();
         (info.until, info.max_ticks) = match &self.job {
             Some(Job::Step { target, .. }) => (Some(Until::Ticks(*target)), None),
@@ -651,6 +1044,7 @@ fn status_word(s: Status) -> &'static str {
         Status::Running => "running",
         Status::Finished => "finished",
         Status::Failed => "failed",
+        Status::WaitingForBrains => "waiting for brains",
     }
 }
 

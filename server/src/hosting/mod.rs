@@ -18,6 +18,7 @@ pub use registry::{Limits, Registry, SessionHandle};
 
 use crate::session::StopCondition;
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use std::sync::Arc;
 use utoipa::ToSchema;
 
@@ -34,6 +35,65 @@ pub enum Status {
     Finished,
     /// A tick failed (`error` says why). Reset to start again.
     Failed,
+    /// A remote brain has not attached yet, has detached, or missed its deadline under the
+    /// `wait` policy (`reason` says which): the session goes on once it answers.
+    WaitingForBrains,
+}
+
+/// What a session does when a remote brain misses its deadline (or is detached).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Deadline {
+    /// Strict lockstep: the tick waits (status `waiting_for_brains`) until the brain answers.
+    #[default]
+    Wait,
+    /// Apply the brain's last command again (counted in `holds`).
+    Hold,
+    /// The session fails.
+    Fail,
+}
+
+/// How a session treats its remote brains (`"remote"` in `POST /v1/sessions`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct RemoteOptions {
+    pub deadline: Deadline,
+    /// How long the server waits for a motor command (ms) before the deadline policy applies.
+    pub timeout_ms: u64,
+}
+
+impl Default for RemoteOptions {
+    fn default() -> Self {
+        RemoteOptions {
+            deadline: Deadline::Wait,
+            timeout_ms: 1000,
+        }
+    }
+}
+
+/// A remote brain's attach state and counters, in `GET /v1/sessions/{id}`.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, ToSchema)]
+pub struct BrainStatus {
+    pub attached: bool,
+    /// Tick from which the brain now attached serves frames.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub attached_at_tick: Option<u64>,
+    /// Commands applied.
+    pub replies: u64,
+    /// Frames not answered within the deadline (or with no brain to answer).
+    pub timeouts: u64,
+    /// Replies refused: wrong tick, wrong robot, other protocol version, unparseable, refused.
+    pub rejects: u64,
+    /// Ticks that applied the last command again (`hold` policy).
+    pub holds: u64,
+    /// Round trip of the frame/command exchange over the last 1024 replies (ms).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rtt_p50_ms: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rtt_p99_ms: Option<f64>,
+    /// The last rejection or timeout, in words.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub last_error: Option<String>,
 }
 
 /// When a run stops (`StopCondition` on the wire): `{"rewards": N}`, `{"ticks": N}` (total ticks
@@ -100,6 +160,12 @@ pub struct SessionInfo {
     pub signals: usize,
     /// Whether a full division of labour holds now (MODEL.md §5).
     pub division_of_labour: bool,
+    /// Remote brains by robot (empty when every brain is local).
+    #[serde(skip_serializing_if = "BTreeMap::is_empty")]
+    pub brains: BTreeMap<String, BrainStatus>,
+    /// Deadline policy for remote brains (absent when every brain is local).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub remote: Option<RemoteOptions>,
 }
 
 /// Why a hosting request was refused; the API maps each to a status code.

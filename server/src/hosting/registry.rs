@@ -3,7 +3,7 @@
 
 use super::driver::{self, Command, QueryFn, Reply, Shared, StepOutcome, StopReason};
 use super::events::EventLog;
-use super::{HostError, SessionInfo, Status, StreamItem, Until};
+use super::{HostError, RemoteOptions, SessionInfo, Status, StreamItem, Until};
 use crate::session::Experiment;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -52,6 +52,8 @@ pub struct Registry {
     data_dir: Option<PathBuf>,
     shutdown: watch::Sender<bool>,
     threads: Mutex<Vec<JoinHandle<()>>>,
+    /// The server's Zenoh session, if it has one: sessions with remote brains need it.
+    zenoh: Option<zenoh::Session>,
 }
 
 fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
@@ -71,7 +73,14 @@ impl Registry {
             data_dir,
             shutdown: watch::channel(false).0,
             threads: Mutex::new(Vec::new()),
+            zenoh: None,
         }
+    }
+
+    /// Host remote brains over `session`.
+    pub fn with_zenoh(mut self, session: zenoh::Session) -> Registry {
+        self.zenoh = Some(session);
+        self
     }
 
     pub fn limits(&self) -> &Limits {
@@ -112,6 +121,7 @@ impl Registry {
         config: ScenarioConfig,
         seed: u64,
         preset: String,
+        remote: RemoteOptions,
     ) -> Result<SessionInfo, HostError> {
         if self.is_shutting_down() {
             return Err(HostError::ShuttingDown);
@@ -137,6 +147,8 @@ impl Registry {
             error: None,
             signals: 0,
             division_of_labour: false,
+            brains: BTreeMap::new(),
+            remote: None,
         };
         let shared = Arc::new(Shared {
             info: Mutex::new(info),
@@ -144,8 +156,19 @@ impl Registry {
         });
         let (commands, inbox) = mpsc::channel();
         let (ready_tx, ready) = oneshot::channel();
-        let thread = driver::spawn(&id, config, seed, shared.clone(), inbox, ready_tx)
-            .map_err(|e| HostError::Internal(format!("starting the session thread: {e}")))?;
+        let thread = driver::spawn(
+            &id,
+            config,
+            seed,
+            shared.clone(),
+            inbox,
+            ready_tx,
+            driver::RemoteSide {
+                zenoh: self.zenoh.clone(),
+                options: remote,
+            },
+        )
+        .map_err(|e| HostError::Internal(format!("starting the session thread: {e}")))?;
         match ready.await {
             Ok(Ok(())) => {}
             Ok(Err(e)) => return Err(e),

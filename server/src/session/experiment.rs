@@ -4,6 +4,7 @@ use super::history::History;
 use crate::sim::{SimError, World};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
+use swarmstep_proto::config::BrainHost;
 use swarmstep_proto::summary::CycleStats;
 use swarmstep_proto::{
     ConfigError, Event, MotorCommand, RobotSummary, RunSummary, ScenarioConfig, SignalRecord,
@@ -43,6 +44,16 @@ pub fn robot_seed(seed: u64, index: usize) -> u64 {
     z ^ (z >> 31)
 }
 
+/// The frames of a tick that has begun: what goes to the brains.
+#[derive(Debug, Clone)]
+pub struct PendingTick {
+    pub tick: u64,
+    /// One per robot, in robot order, signals attached.
+    pub frames: Vec<swarmstep_proto::SensorFrame>,
+    events: Vec<Event>,
+    reward_now: Option<u32>,
+}
+
 /// A session's world and brains, advanced in lockstep.
 pub struct Experiment {
     config: ScenarioConfig,
@@ -57,6 +68,10 @@ pub struct Experiment {
     /// reward one tick later).
     rewards_delivered: u32,
     history: History,
+    /// Per robot: its brain runs outside the server (`brains[i]` is then a proxy that asks it).
+    remote: Vec<bool>,
+    /// Biases of remote robots as their last command reported them.
+    remote_bias: Vec<Vec<f64>>,
     /// Module biases of every robot after the last tick, `[robot][colour]`.
     biases: Vec<Vec<f64>>,
     i_ina: f64,
@@ -80,6 +95,25 @@ impl Experiment {
         Self::with_brains(config, seed, world, brains)
     }
 
+    /// Build the experiment; `proxy(robot, index)` gives the stand-in of every robot whose
+    /// brain the config marks `remote` (its state is asked of the brain).
+    pub fn with_remote(
+        config: ScenarioConfig,
+        seed: u64,
+        mut proxy: impl FnMut(&str, usize) -> Box<dyn Brain>,
+    ) -> Result<Experiment, ExperimentError> {
+        let mut exp = Self::new(config, seed)?;
+        for i in 0..exp.brains.len() {
+            let id = exp.config.robots[i].id.clone();
+            if exp.config.brain_host(&id) == BrainHost::Remote {
+                exp.remote[i] = true;
+                exp.remote_bias[i] = exp.brains[i].biases();
+                exp.brains[i] = proxy(&id, i);
+            }
+        }
+        Ok(exp)
+    }
+
     fn with_brains(
         config: ScenarioConfig,
         seed: u64,
@@ -88,6 +122,7 @@ impl Experiment {
     ) -> Result<Experiment, ExperimentError> {
         let biases = brains.iter().map(|b| b.biases()).collect();
         let history = History::new(&config, &world);
+        let n = brains.len();
         let i_ina = config.brain.i_ina;
         let mut exp = Experiment {
             config,
@@ -98,6 +133,8 @@ impl Experiment {
             reward_due: None,
             rewards_delivered: 0,
             history,
+            remote: vec![false; n],
+            remote_bias: vec![Vec::new(); n],
             biases,
             i_ina,
             division_at: None,
@@ -174,15 +211,41 @@ impl Experiment {
         }
     }
 
-    /// Advance one tick; returns the events of that tick.
+    /// Advance one tick with every brain in-process (remote robots keep their wheels still);
+    /// returns the events of that tick.
     pub fn step(&mut self) -> Result<Vec<Event>, ExperimentError> {
+        let tick = self.begin_tick();
+        self.finish_tick(tick, BTreeMap::new())
+    }
+
+    /// Whether `robot`'s brain runs outside the server.
+    pub fn is_remote(&self, robot: &str) -> bool {
+        self.world
+            .robot_ids()
+            .iter()
+            .position(|r| r == robot)
+            .is_some_and(|i| self.remote[i])
+    }
+
+    /// Robots whose brains run outside the server, in robot order.
+    pub fn remote_robots(&self) -> Vec<String> {
+        self.world
+            .robot_ids()
+            .iter()
+            .zip(&self.remote)
+            .filter(|(_, r)| **r)
+            .map(|(id, _)| id.clone())
+            .collect()
+    }
+
+    /// The first half of a tick: every robot's sensor frame for the current tick with the signals
+    /// due at it. Changes nothing: the tick happens in [`Experiment::finish_tick`].
+    pub fn begin_tick(&self) -> PendingTick {
         let tick = self.world.tick();
         let mut events = Vec::new();
         let mut frames = self.world.sense();
-
         let reward_now = match self.reward_due {
             Some((t, index)) if t == tick => {
-                self.reward_due = None;
                 for f in &mut frames {
                     f.signals.push(1.0);
                 }
@@ -204,17 +267,67 @@ impl Experiment {
                 robots: s.robots.clone(),
             });
         }
+        PendingTick {
+            tick,
+            frames,
+            events,
+            reward_now,
+        }
+    }
 
+    /// The second half of a tick: local brains answer their frames, `remote` holds the commands
+    /// of remote robots (already checked by the hosting layer; a missing one stops the wheels),
+    /// then physics, chain and recording. Returns the events of the tick.
+    pub fn finish_tick(
+        &mut self,
+        pending: PendingTick,
+        mut remote: BTreeMap<String, MotorCommand>,
+    ) -> Result<Vec<Event>, ExperimentError> {
+        let PendingTick {
+            tick,
+            frames,
+            mut events,
+            reward_now,
+        } = pending;
+        if tick != self.world.tick() {
+            return Err(ExperimentError::Brain {
+                robot: String::new(),
+                message: format!(
+                    "frames of tick {tick} finished at tick {}",
+                    self.world.tick()
+                ),
+            });
+        }
+        if reward_now.is_some() {
+            self.reward_due = None;
+        }
         // Local brains are independent (own state, own seeded RNG): stepping them in parallel
         // gives the same commands, bit for bit, whatever rayon's thread count.
-        let answers: Vec<MotorCommand> = self
+        let mut local: Vec<Option<MotorCommand>> = self
             .brains
             .par_iter_mut()
             .zip(frames.par_iter())
-            .map(|(brain, frame)| brain.step(frame))
+            .zip(self.remote.par_iter())
+            .map(|((brain, frame), &remote)| (!remote).then(|| brain.step(frame)))
             .collect();
         let mut commands: Vec<MotorCommand> = Vec::with_capacity(frames.len());
-        for (cmd, frame) in answers.into_iter().zip(&frames) {
+        for (i, frame) in frames.iter().enumerate() {
+            let cmd = if self.remote[i] {
+                let cmd = remote.remove(&frame.robot).unwrap_or_else(|| MotorCommand {
+                    protocol_version: swarmstep_proto::PROTOCOL_VERSION,
+                    tick,
+                    robot: frame.robot.clone(),
+                    left: 0.0,
+                    right: 0.0,
+                    bias: None,
+                });
+                self.remote_bias[i] = cmd.bias.clone().unwrap_or_default();
+                cmd
+            } else {
+                local[i]
+                    .take()
+                    .unwrap_or_else(|| unreachable!("every local brain answered above"))
+            };
             if cmd.tick != tick || cmd.robot != frame.robot {
                 return Err(ExperimentError::Brain {
                     robot: frame.robot.clone(),
@@ -266,7 +379,11 @@ impl Experiment {
     fn update_biases(&mut self, tick: u64, events: &mut Vec<Event>) {
         let colours = self.world.colours();
         for (r, brain) in self.brains.iter().enumerate() {
-            let now = brain.biases();
+            let now = if self.remote[r] {
+                self.remote_bias[r].clone()
+            } else {
+                brain.biases()
+            };
             for (k, (&old, &new)) in self.biases[r].iter().zip(&now).enumerate() {
                 let was_below = old <= self.i_ina;
                 let is_below = new <= self.i_ina;
@@ -319,8 +436,13 @@ impl Experiment {
         let mut h = StateHasher::new();
         h.u64(self.seed);
         self.world.hash_state(&mut h);
+        // One digest per brain, so a remote brain (which sends its digest) contributes the same
+        // bits as the same brain in-process.
         for b in &self.brains {
-            b.hash_state(&mut h);
+            match b.state_digest() {
+                Ok(d) => h.str(&d),
+                Err(e) => h.str(&format!("unavailable: {e}")),
+            }
         }
         match self.reward_due {
             Some((t, i)) => {

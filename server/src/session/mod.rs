@@ -7,5 +7,5 @@
 mod experiment;
 pub mod history;
 
-pub use experiment::{Experiment, ExperimentError, StopCondition, robot_seed};
+pub use experiment::{Experiment, ExperimentError, PendingTick, StopCondition, robot_seed};
 pub use history::History;

@@ -1,0 +1,284 @@
+//! Remote brains over Zenoh on loopback: a real `swarmstep serve` with its embedded Zenoh peer
+//! (multicast off, free ports) and real `swarmstep-brain` processes.
+
+use anyhow::{Context, Result, bail};
+use serde_json::{Value, json};
+use std::io::{BufRead, BufReader};
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// Rewards of the runs compared here: 5 rather than the paper's 40 keeps this file well under a
+/// minute on two shared cores; the invariant (same bits local or remote) does not depend on it.
+const REWARDS: u32 = 5;
+
+struct Kill(Child);
+impl Drop for Kill {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn free_port() -> Result<u16> {
+    Ok(std::net::TcpListener::bind("127.0.0.1:0")?
+        .local_addr()?
+        .port())
+}
+
+fn brain_bin() -> Result<PathBuf> {
+    let p = swarmstep_tests::swarmstep_bin()
+        .with_file_name(format!("swarmstep-brain{}", std::env::consts::EXE_SUFFIX));
+    if !p.exists() {
+        bail!(
+            "{} not built (cargo test --workspace builds it)",
+            p.display()
+        );
+    }
+    Ok(p)
+}
+
+struct Server {
+    _child: Kill,
+    url: String,
+    zenoh: String,
+    http: reqwest::Client,
+}
+
+impl Server {
+    fn start() -> Result<Server> {
+        let zenoh = format!("tcp/127.0.0.1:{}", free_port()?);
+        let mut child = swarmstep_tests::swarmstep()
+            .args(["serve", "--http", "127.0.0.1:0", "--zenoh", &zenoh])
+            .env("RUST_LOG", "warn")
+            .stdout(Stdio::piped())
+            .spawn()
+            .context("spawn swarmstep serve")?;
+        let stdout = child.stdout.take().context("stdout")?;
+        let child = Kill(child);
+        let mut line = String::new();
+        BufReader::new(stdout).read_line(&mut line)?;
+        let url = line
+            .trim()
+            .strip_prefix("listening on ")
+            .with_context(|| format!("no address in {line:?}"))?
+            .to_string();
+        Ok(Server {
+            _child: child,
+            url,
+            zenoh,
+            http: reqwest::Client::new(),
+        })
+    }
+
+    async fn post(&self, path: &str, body: Value) -> Result<Value> {
+        let r = self
+            .http
+            .post(format!("{}{path}", self.url))
+            .json(&body)
+            .send()
+            .await?;
+        let status = r.status();
+        let v: Value = r.json().await?;
+        if !status.is_success() {
+            bail!("POST {path}: {status} {v}");
+        }
+        Ok(v)
+    }
+
+    async fn get(&self, path: &str) -> Result<Value> {
+        Ok(self
+            .http
+            .get(format!("{}{path}", self.url))
+            .send()
+            .await?
+            .json()
+            .await?)
+    }
+
+    /// Poll the session until `done(status)` holds (bounded, so a broken run fails, not hangs).
+    async fn wait_for(&self, id: &str, what: &str, done: impl Fn(&Value) -> bool) -> Result<Value> {
+        let start = Instant::now();
+        loop {
+            let s = self.get(&format!("/v1/sessions/{id}")).await?;
+            if done(&s) {
+                return Ok(s);
+            }
+            if start.elapsed() > Duration::from_secs(40) {
+                bail!("session {id} never got to {what}: {s}");
+            }
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+    }
+
+    fn brain(&self, session: &str, robot: &str) -> Result<Kill> {
+        Ok(Kill(
+            Command::new(brain_bin()?)
+                .args([
+                    "--connect",
+                    &self.zenoh,
+                    "--session",
+                    session,
+                    "--robot",
+                    robot,
+                ])
+                .env("RUST_LOG", "warn")
+                .spawn()
+                .context("spawn swarmstep-brain")?,
+        ))
+    }
+}
+
+fn status(s: &Value) -> &str {
+    s["status"].as_str().unwrap_or("")
+}
+
+async fn run_local(server: &Server) -> Result<Value> {
+    let s = server
+        .post("/v1/sessions", json!({"preset": "paper-sim1"}))
+        .await?;
+    let id = s["id"].as_str().context("id")?.to_string();
+    server
+        .post(
+            &format!("/v1/sessions/{id}/run"),
+            json!({"until": {"rewards": REWARDS}}),
+        )
+        .await?;
+    server
+        .wait_for(&id, "finished", |s| status(s) == "finished")
+        .await?;
+    server.get(&format!("/v1/sessions/{id}/summary")).await
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn paper_sim1_with_both_brains_remote_hashes_like_all_local() -> Result<()> {
+    let server = Server::start()?;
+    let s = server
+        .post(
+            "/v1/sessions",
+            json!({"preset": "paper-sim1", "brains": {"r1": "remote", "r2": "remote"}}),
+        )
+        .await?;
+    let id = s["id"].as_str().context("id")?.to_string();
+    assert_eq!(status(&s), "waiting_for_brains", "{s}");
+    let _b1 = server.brain(&id, "r1")?;
+    // One brain is not enough.
+    let half = server
+        .wait_for(&id, "r1 attached", |s| {
+            s["brains"]["r1"]["attached"] == true
+        })
+        .await?;
+    assert_eq!(status(&half), "waiting_for_brains", "{half}");
+    let _b2 = server.brain(&id, "r2")?;
+    let ready = server
+        .wait_for(&id, "paused", |s| status(s) == "paused")
+        .await?;
+    assert_eq!(ready["brains"]["r2"]["attached"], true, "{ready}");
+
+    server
+        .post(
+            &format!("/v1/sessions/{id}/run"),
+            json!({"until": {"rewards": REWARDS}}),
+        )
+        .await?;
+    let done = server
+        .wait_for(&id, "finished", |s| status(s) == "finished")
+        .await?;
+    let remote = server.get(&format!("/v1/sessions/{id}/summary")).await?;
+    let local = run_local(&server).await?;
+    assert_eq!(remote["rewards"], REWARDS);
+    assert_eq!(remote["ticks"], local["ticks"]);
+    assert_eq!(
+        remote["state_hash"], local["state_hash"],
+        "remote {remote}\nlocal {local}"
+    );
+    assert_eq!(remote["robots"], local["robots"]);
+
+    // The overhead figures, for the report (no assertion on timing).
+    for r in ["r1", "r2"] {
+        let b = &done["brains"][r];
+        assert_eq!(b["rejects"], 0, "{b}");
+        eprintln!(
+            "{r}: {} replies, rtt p50 {} ms, p99 {} ms, {} ticks",
+            b["replies"], b["rtt_p50_ms"], b["rtt_p99_ms"], done["tick"]
+        );
+    }
+    let events = server.get(&format!("/v1/sessions/{id}/events")).await?;
+    let text = events.to_string();
+    assert!(text.contains("brain_attached"), "{text:.400}");
+
+    // Neuron state of a remote brain through the same route as a local one.
+    let neurons = server
+        .get(&format!("/v1/sessions/{id}/robots/r1/neurons"))
+        .await?;
+    assert!(
+        neurons["neurons"].as_array().is_some_and(|n| !n.is_empty()),
+        "{neurons:.400}"
+    );
+    Ok(())
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_killed_brain_pauses_the_session_and_a_new_one_takes_over() -> Result<()> {
+    let server = Server::start()?;
+    let s = server
+        .post(
+            "/v1/sessions",
+            json!({"preset": "paper-sim1", "brains": {"r1": "remote"}}),
+        )
+        .await?;
+    let id = s["id"].as_str().context("id")?.to_string();
+    let mut first = server.brain(&id, "r1")?;
+    server
+        .wait_for(&id, "paused", |s| status(s) == "paused")
+        .await?;
+    server
+        .post(
+            &format!("/v1/sessions/{id}/run"),
+            json!({"until": {"ticks": 100_000}}),
+        )
+        .await?;
+    server
+        .wait_for(&id, "tick 50", |s| s["tick"].as_u64() > Some(50))
+        .await?;
+    first.0.kill()?;
+    first.0.wait()?;
+    let waiting = server
+        .wait_for(&id, "waiting", |s| {
+            status(s) == "waiting_for_brains" && s["brains"]["r1"]["attached"] == false
+        })
+        .await?;
+    assert!(
+        waiting["reason"].as_str().is_some_and(|r| r.contains("r1")),
+        "{waiting}"
+    );
+    let stuck = waiting["tick"].as_u64().context("tick")?;
+
+    // The server, the API and other sessions go on meanwhile.
+    let other = run_local(&server).await?;
+    assert_eq!(other["rewards"], REWARDS);
+    let still = server.get(&format!("/v1/sessions/{id}")).await?;
+    assert_eq!(
+        still["tick"].as_u64(),
+        Some(stuck),
+        "nothing applied for the dead brain"
+    );
+
+    let _second = server.brain(&id, "r1")?;
+    let moving = server
+        .wait_for(&id, "running again", |s| {
+            status(s) == "running" && s["tick"].as_u64() > Some(stuck + 10)
+        })
+        .await?;
+    assert_eq!(
+        moving["brains"]["r1"]["attached_at_tick"].as_u64(),
+        Some(stuck),
+        "{moving}"
+    );
+    let events = server
+        .get(&format!("/v1/sessions/{id}/events"))
+        .await?
+        .to_string();
+    assert!(events.contains("brain_detached"), "{events:.300}");
+    Ok(())
+}

@@ -114,8 +114,8 @@ impl Decay {
 
     #[inline(always)]
     fn apply(self, x: &mut f64) {
-        // `!(a < b)` rather than `a >= b`: a NaN is multiplied, as it was before.
-        if !(x.abs() < self.fixed_below) {
+        // A NaN is multiplied, as it was before (`abs() < …` is false for it).
+        if x.abs() >= self.fixed_below || x.is_nan() {
             *x *= self.factor;
         }
     }

@@ -168,13 +168,20 @@ fn contact_and_obstacles_turn_away_and_override_approach() {
     f.contact = [true, false];
     let (l, r) = mean_wheels(&mut brain(&p, 5), &f, 5);
     assert!(l - r > 0.25, "contact left turns right: {l} / {r}");
+    // The right-side reflexes only speed up the right wheel (`avoid_asymmetry` = 1): they turn
+    // the robot left, less sharply.
     f.contact = [false, true];
     let (l, r) = mean_wheels(&mut brain(&p, 5), &f, 5);
-    assert!(r - l > 0.25, "contact right turns left: {l} / {r}");
+    assert!(r - l > 0.08, "contact right turns left: {l} / {r}");
+    // Head-on (both bumpers, as in a corner): the robot pivots right instead of backing
+    // straight out and driving straight back in.
+    f.contact = [true, true];
+    let (l, r) = mean_wheels(&mut brain(&p, 5), &f, 5);
+    assert!(l - r > 0.25 && r < 0.0, "head-on contact pivots right: {l} / {r}");
     let mut f = blank(0);
     f.distance = [0.0, 0.8];
     let (l, r) = mean_wheels(&mut brain(&p, 5), &f, 5);
-    assert!(r - l > 0.15, "obstacle right turns left: {l} / {r}");
+    assert!(r - l > 0.08, "obstacle right turns left: {l} / {r}");
     // A target on the left does not pull the robot into a contact on the left.
     let mut f = seeing(0, 0, [1.0, 0.0, 0.0]);
     f.contact = [true, false];

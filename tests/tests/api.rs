@@ -1067,6 +1067,8 @@ async fn the_openapi_document_lists_every_route() {
         ("get", "/v1/sessions/{id}/export"),
         ("get", "/v1/sessions/{id}/export/{file}"),
         ("get", "/v1/sessions/{id}/stream"),
+        ("get", "/"),
+        ("get", "/web/{file}"),
     ];
     for (method, path) in expected {
         assert!(

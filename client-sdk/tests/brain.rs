@@ -177,7 +177,10 @@ fn contact_and_obstacles_turn_away_and_override_approach() {
     // straight out and driving straight back in.
     f.contact = [true, true];
     let (l, r) = mean_wheels(&mut brain(&p, 5), &f, 5);
-    assert!(l - r > 0.25 && r < 0.0, "head-on contact pivots right: {l} / {r}");
+    assert!(
+        l - r > 0.25 && r < 0.0,
+        "head-on contact pivots right: {l} / {r}"
+    );
     let mut f = blank(0);
     f.distance = [0.0, 0.8];
     let (l, r) = mean_wheels(&mut brain(&p, 5), &f, 5);

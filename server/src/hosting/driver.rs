@@ -770,7 +770,11 @@ impl Driver {
             self.changed();
         }
         let stepped = match stepped {
-            Ok(None) => return,
+            Ok(None) => {
+                // A stalled tick's counters (timeouts, rejects) change with every retry.
+                self.mirror();
+                return;
+            }
             Ok(Some(r)) => Ok(r),
             Err(p) => Err(p),
         };

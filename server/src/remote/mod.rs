@@ -177,6 +177,11 @@ impl Link {
                         Err(_) => Answer::NoBrain,
                         Ok(reply) => match reply.result() {
                             Ok(sample) => check(f, &sample.payload().to_bytes()),
+                            // A brain that does not reply in time (its queryable holds the
+                            // query) ends in an error reply from zenoh at the deadline.
+                            Err(_) if start.elapsed() + Duration::from_millis(1) >= deadline => {
+                                Answer::Timeout
+                            }
                             Err(e) => Answer::Rejected(format!(
                                 "the brain refused the frame: {}",
                                 e.payload().try_to_string().unwrap_or_default()

@@ -282,3 +282,102 @@ async fn a_killed_brain_pauses_the_session_and_a_new_one_takes_over() -> Result<
     assert!(events.contains("brain_detached"), "{events:.300}");
     Ok(())
 }
+
+/// The Python example brain (`client-sdk/examples/python/braitenberg.py`), for `robot`.
+fn python_brain(server: &Server, session: &str, robot: &str) -> Result<Child> {
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../client-sdk/examples/python/braitenberg.py");
+    let probe = Command::new("python3")
+        .args(["-c", "import zenoh"])
+        .output();
+    match probe {
+        Ok(out) if out.status.success() => {}
+        Ok(out) => bail!(
+            "the Python example needs the `eclipse-zenoh` package (.ci/run installs it: \
+             python3 -m pip install eclipse-zenoh==1.10.2): {}",
+            String::from_utf8_lossy(&out.stderr).trim()
+        ),
+        Err(e) => bail!("the Python example needs python3 on PATH: {e}"),
+    }
+    Command::new("python3")
+        .arg(&script)
+        .args([
+            "--connect",
+            &server.zenoh,
+            "--session",
+            session,
+            "--robot",
+            robot,
+        ])
+        .stdout(Stdio::piped())
+        .spawn()
+        .with_context(|| format!("spawn python3 {}", script.display()))
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn the_python_braitenberg_example_drives_a_robot() -> Result<()> {
+    let server = Server::start()?;
+    let s = server
+        .post(
+            "/v1/sessions",
+            json!({"preset": "paper-sim1", "brains": {"r1": "remote"}}),
+        )
+        .await?;
+    let id = s["id"].as_str().context("id")?.to_string();
+    let mut brain = Kill(python_brain(&server, &id, "r1")?);
+    server
+        .wait_for(&id, "the Python brain attached", |s| status(s) == "paused")
+        .await?;
+    let before = server.get(&format!("/v1/sessions/{id}/robots/r1")).await?;
+    let stepped = server
+        .post(&format!("/v1/sessions/{id}/step"), json!({"ticks": 20}))
+        .await?;
+    assert_eq!(stepped["tick"], 20, "{stepped:.400}");
+    let after_step = server.get(&format!("/v1/sessions/{id}")).await?;
+    let b = &after_step["brains"]["r1"];
+    assert_eq!(b["replies"], 20, "{after_step}");
+    assert_eq!(b["rejects"], 0, "{after_step}");
+    assert_eq!(b["timeouts"], 0, "{after_step}");
+    let after = server.get(&format!("/v1/sessions/{id}/robots/r1")).await?;
+    let dist = |a: &Value, b: &Value| -> Option<f64> {
+        let dx = a["x"].as_f64()? - b["x"].as_f64()?;
+        let dy = a["y"].as_f64()? - b["y"].as_f64()?;
+        Some(dx.hypot(dy))
+    };
+    let moved = dist(&before, &after).context("robot poses")?;
+    assert!(
+        moved > 0.01,
+        "the robot moved {moved} m: {before} then {after}"
+    );
+
+    // A brain without neurons says so through the neuron route; its digest feeds the summary.
+    let neurons = server
+        .get(&format!("/v1/sessions/{id}/robots/r1/neurons"))
+        .await?;
+    assert_eq!(neurons["error"]["code"], "brain_unavailable", "{neurons}");
+    let summary = server.get(&format!("/v1/sessions/{id}/summary")).await?;
+    assert!(summary["state_hash"].is_string(), "{summary:.400}");
+
+    // The session going away ends the brain, cleanly.
+    server
+        .http
+        .delete(format!("{}/v1/sessions/{id}", server.url))
+        .send()
+        .await?
+        .error_for_status()?;
+    let start = Instant::now();
+    let exit = loop {
+        if let Some(exit) = brain.0.try_wait()? {
+            break exit;
+        }
+        if start.elapsed() > Duration::from_secs(15) {
+            bail!("the Python brain did not exit when its session went away");
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    };
+    assert!(exit.success(), "the Python brain exited with {exit}");
+    let mut out = String::new();
+    std::io::Read::read_to_string(&mut brain.0.stdout.take().context("stdout")?, &mut out)?;
+    assert!(out.contains("detached after 20 frames"), "{out}");
+    Ok(())
+}

@@ -55,8 +55,5 @@ fn quick_bench_prints_every_figure() {
         number(&s["real_time_factor"], "real_time_factor");
     }
     percentiles(&r["http_neuron_query_ms"], "http_neuron_query_ms");
-    let remote = &r["remote_tick_overhead_us"];
-    if !remote.is_null() {
-        percentiles(remote, "remote_tick_overhead_us");
-    }
+    percentiles(&r["remote_tick_overhead_us"], "remote_tick_overhead_us");
 }

@@ -8,6 +8,7 @@
 //! prove the harness works, and its figures are not benchmark figures.
 
 pub mod http;
+pub mod remote;
 pub mod swarm;
 
 use crate::session::{Experiment, ExperimentError, StopCondition};
@@ -32,6 +33,8 @@ pub enum BenchError {
     Http(String),
     #[error("json: {0}")]
     Json(#[from] serde_json::Error),
+    #[error("remote brains: {0}")]
+    Remote(String),
 }
 
 /// `swarmstep bench [--json] [--quick]`.
@@ -61,6 +64,8 @@ pub struct BenchPlan {
     pub swarm_sizes: Vec<usize>,
     pub swarm_budget: Duration,
     pub swarm_max_ticks: u64,
+    /// Measured ticks of `paper-sim1` with both brains remote.
+    pub remote_ticks: u64,
     pub http: http::HttpLoad,
 }
 
@@ -74,6 +79,7 @@ impl BenchPlan {
             swarm_sizes: vec![2, 32, 256, 2048],
             swarm_budget: Duration::from_secs(15),
             swarm_max_ticks: 2_000,
+            remote_ticks: 2_000,
             http: http::HttpLoad::full(),
         }
     }
@@ -87,6 +93,7 @@ impl BenchPlan {
             swarm_sizes: vec![2, 32],
             swarm_budget: Duration::from_millis(500),
             swarm_max_ticks: 20,
+            remote_ticks: 30,
             http: http::HttpLoad::quick(),
         }
     }
@@ -144,7 +151,8 @@ pub struct Report {
     pub robot_step_us: f64,
     pub paper_sim1_40_rewards_s: f64,
     pub swarm: Vec<SwarmFigure>,
-    /// `None` (JSON `null`): remote brains are not measured by this harness yet.
+    /// Per tick of `paper-sim1`, wall time with both brains remote (Zenoh on loopback, brains
+    /// in this process) minus the same tick with both local (µs); see [`remote`].
     pub remote_tick_overhead_us: Option<Percentiles>,
     pub http_neuron_query_ms: Option<Percentiles>,
     pub peak_rss_mb: f64,
@@ -216,9 +224,19 @@ pub fn run(plan: &BenchPlan, note: &mut dyn FnMut(String)) -> Result<Report, Ben
         load.sessions_unchanged,
     ));
 
+    let remote = remote::tick_overhead(plan.remote_ticks)?;
+    note(format!(
+        "remote brains (paper-sim1, 2 brains over Zenoh on loopback, {} ticks): tick overhead \
+         p50 {:.0} µs, p99 {:.0} µs; round trip p50 {:.0} µs, p99 {:.0} µs",
+        plan.remote_ticks,
+        remote.overhead_us.p50,
+        remote.overhead_us.p99,
+        remote.round_trip_us.p50,
+        remote.round_trip_us.p99,
+    ));
+
     let peak_rss_mb = rss_mb("VmHWM:").unwrap_or(f64::NAN);
     note(format!("peak RSS: {peak_rss_mb:.0} MB"));
-    note("remote tick overhead: not measured (null)".into());
     Ok(Report {
         neuron_updates_per_s: NeuronUpdates {
             one,
@@ -228,7 +246,7 @@ pub fn run(plan: &BenchPlan, note: &mut dyn FnMut(String)) -> Result<Report, Ben
         robot_step_us,
         paper_sim1_40_rewards_s,
         swarm,
-        remote_tick_overhead_us: None,
+        remote_tick_overhead_us: Some(remote.overhead_us),
         http_neuron_query_ms: load.latency,
         peak_rss_mb,
     })

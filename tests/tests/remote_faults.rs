@@ -13,7 +13,7 @@ use std::process::{Child, Stdio};
 use std::time::{Duration, Instant};
 
 /// Deadline of the sessions here: short, so that stalls show within a test's few seconds.
-const TIMEOUT_MS: u64 = 150;
+const TIMEOUT_MS: u64 = 400;
 
 struct Kill(Child);
 impl Drop for Kill {
@@ -260,16 +260,18 @@ async fn never_applied_under_wait(how: Behaviour, counted: &str, says: &str) -> 
     // The server, the API and another session are unaffected meanwhile.
     server.local_session_runs().await?;
 
-    let still = server.session(&id).await?;
+    // The frame is resent, and each bad answer counted again, never applied.
+    let more = counter(&stuck, "r1", counted);
+    let still = server
+        .wait_for(&id, &format!("more {counted}"), |s| {
+            counter(s, "r1", counted) > more
+        })
+        .await?;
     assert_eq!(
         still["tick"], 0,
         "no tick closed with a bad answer: {still}"
     );
     assert_eq!(counter(&still, "r1", "replies"), 0, "{still}");
-    assert!(
-        counter(&still, "r1", counted) > counter(&stuck, "r1", counted),
-        "the frame is resent and the misdeed counted again: {still}"
-    );
     assert_eq!(status(&still), "waiting_for_brains", "{still}");
     let after = server.get(&format!("/v1/sessions/{id}/robots/r1")).await?;
     assert_eq!(

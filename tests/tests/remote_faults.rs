@@ -2,9 +2,10 @@
 //!
 //! The brains here are small stand-in peers written with the zenoh crate straight from
 //! docs/PROTOCOL.md (a client session, multicast scouting off, the `…/tick` queryable, then the
-//! `…/alive` token): they answer for the wrong tick, answer garbage, or stall. Each misdeed must
-//! be counted in `brains.<robot>` of the session status and never applied, while the server and
-//! a local session next to it keep running; `hold` and `fail` must do what PROTOCOL.md says.
+//! `…/alive` token): they answer for the wrong tick, answer garbage, answer late, or stall.
+//! Each misdeed must be counted in `brains.<robot>` of the session status and never applied,
+//! while the server and a local session next to it keep running; `hold` and `fail` must do what
+//! PROTOCOL.md says.
 
 use anyhow::{Context, Result, bail};
 use serde_json::{Value, json};
@@ -159,6 +160,8 @@ enum Behaviour {
     Garbage,
     /// Answers frames before this tick, then keeps every later query open without replying.
     StallFrom(u64),
+    /// The right command, sent twice the deadline after the frame.
+    Late,
 }
 
 /// Wheel speeds the stand-in brain answers with while it behaves.
@@ -218,6 +221,14 @@ impl FakeBrain {
                         continue;
                     }
                     Behaviour::StallFrom(_) => command(tick),
+                    Behaviour::Late => {
+                        let text = command(tick);
+                        tokio::spawn(async move {
+                            tokio::time::sleep(Duration::from_millis(2 * TIMEOUT_MS)).await;
+                            let _ = q.reply(q.key_expr().clone(), text).await;
+                        });
+                        continue;
+                    }
                 };
                 let _ = q.reply(q.key_expr().clone(), payload).await;
             }
@@ -296,6 +307,11 @@ async fn a_brain_answering_garbage_is_rejected_and_never_applied() -> Result<()>
 #[tokio::test(flavor = "multi_thread")]
 async fn a_stalling_brain_times_out_and_the_tick_waits() -> Result<()> {
     never_applied_under_wait(Behaviour::StallFrom(0), "timeouts", "within").await
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_brain_answering_late_times_out_and_its_late_command_is_never_applied() -> Result<()> {
+    never_applied_under_wait(Behaviour::Late, "timeouts", "within").await
 }
 
 #[tokio::test(flavor = "multi_thread")]

@@ -381,3 +381,135 @@ async fn the_python_braitenberg_example_drives_a_robot() -> Result<()> {
     assert!(out.contains("detached after 20 frames"), "{out}");
     Ok(())
 }
+
+/// A TCP forwarder on `port` to `to`: the brain's link to the server, cut and restored at will
+/// (as a router restart would do).
+struct Relay {
+    accept: tokio::task::JoinHandle<()>,
+    links: std::sync::Arc<std::sync::Mutex<tokio::task::JoinSet<()>>>,
+}
+
+impl Relay {
+    async fn start(port: u16, to: String) -> Result<Relay> {
+        let listener = tokio::net::TcpListener::bind(("127.0.0.1", port)).await?;
+        let links = std::sync::Arc::new(std::sync::Mutex::new(tokio::task::JoinSet::new()));
+        let set = links.clone();
+        let accept = tokio::spawn(async move {
+            while let Ok((mut inbound, _)) = listener.accept().await {
+                let to = to.clone();
+                set.lock().expect("links").spawn(async move {
+                    if let Ok(mut outbound) = tokio::net::TcpStream::connect(to).await {
+                        let _ = tokio::io::copy_bidirectional(&mut inbound, &mut outbound).await;
+                    }
+                });
+            }
+        });
+        Ok(Relay { accept, links })
+    }
+
+    /// Cut every link and stop listening.
+    async fn cut(self) {
+        self.accept.abort();
+        let _ = self.accept.await;
+        let mut set = std::mem::take(&mut *self.links.lock().expect("links"));
+        set.shutdown().await;
+    }
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_brain_whose_connection_drops_and_comes_back_continues_the_run() -> Result<()> {
+    const TICKS: u64 = 400;
+    let server = Server::start()?;
+    let s = server
+        .post(
+            "/v1/sessions",
+            json!({"preset": "paper-sim1", "brains": {"r1": "remote"}}),
+        )
+        .await?;
+    let id = s["id"].as_str().context("id")?.to_string();
+    let port = free_port()?;
+    let server_addr = server
+        .zenoh
+        .strip_prefix("tcp/")
+        .context("tcp endpoint")?
+        .to_string();
+    let relay = Relay::start(port, server_addr.clone()).await?;
+    let _brain = Kill(
+        Command::new(brain_bin()?)
+            .args([
+                "--connect",
+                &format!("tcp/127.0.0.1:{port}"),
+                "--session",
+                &id,
+                "--robot",
+                "r1",
+            ])
+            .env("RUST_LOG", "error")
+            .spawn()
+            .context("spawn swarmstep-brain")?,
+    );
+    server
+        .wait_for(&id, "paused", |s| status(s) == "paused")
+        .await?;
+    server
+        .post(
+            &format!("/v1/sessions/{id}/run"),
+            json!({"until": {"ticks": TICKS}}),
+        )
+        .await?;
+    server
+        .wait_for(&id, "tick 50", |s| s["tick"].as_u64() > Some(50))
+        .await?;
+    relay.cut().await;
+    let cut = server
+        .wait_for(&id, "r1 detached", |s| {
+            status(s) == "waiting_for_brains" && s["brains"]["r1"]["attached"] == false
+        })
+        .await?;
+    let relay = Relay::start(port, server_addr).await?;
+    let done = server
+        .wait_for(&id, "finished", |s| status(s) == "finished")
+        .await?;
+    assert!(
+        cut["tick"].as_u64() < Some(TICKS),
+        "the cut came before the end: {cut}"
+    );
+    let remote = server.get(&format!("/v1/sessions/{id}/summary")).await?;
+
+    let s = server
+        .post("/v1/sessions", json!({"preset": "paper-sim1"}))
+        .await?;
+    let local_id = s["id"].as_str().context("id")?.to_string();
+    server
+        .post(
+            &format!("/v1/sessions/{local_id}/run"),
+            json!({"until": {"ticks": TICKS}}),
+        )
+        .await?;
+    server
+        .wait_for(&local_id, "finished", |s| status(s) == "finished")
+        .await?;
+    let local = server
+        .get(&format!("/v1/sessions/{local_id}/summary"))
+        .await?;
+    assert_eq!(remote["ticks"], TICKS, "{remote}");
+    assert_eq!(
+        remote["state_hash"], local["state_hash"],
+        "the interrupted run ends like an uninterrupted one\nremote {remote}\nlocal {local}"
+    );
+    assert_eq!(done["brains"]["r1"]["rejects"], 0, "{done}");
+    let events = server
+        .get(&format!("/v1/sessions/{id}/events"))
+        .await?
+        .to_string();
+    assert_eq!(
+        (
+            events.matches("brain_attached").count(),
+            events.matches("brain_detached").count()
+        ),
+        (2, 1),
+        "attached, detached at the cut, attached again: {events:.600}"
+    );
+    relay.cut().await;
+    Ok(())
+}

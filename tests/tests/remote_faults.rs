@@ -2,10 +2,10 @@
 //!
 //! The brains here are small stand-in peers written with the zenoh crate straight from
 //! docs/PROTOCOL.md (a client session, multicast scouting off, the `…/tick` queryable, then the
-//! `…/alive` token): they answer for the wrong tick, answer garbage, answer late, or stall.
-//! Each misdeed must be counted in `brains.<robot>` of the session status and never applied,
-//! while the server and a local session next to it keep running; `hold` and `fail` must do what
-//! PROTOCOL.md says.
+//! `…/alive` token): they answer for the wrong tick, robot or protocol version, answer garbage,
+//! answer late, or stall. Each misdeed must be counted in `brains.<robot>` of the session status
+//! and never applied, while the server and a local session next to it keep running; `hold` and
+//! `fail` must do what PROTOCOL.md says.
 
 use anyhow::{Context, Result, bail};
 use serde_json::{Value, json};
@@ -158,6 +158,10 @@ enum Behaviour {
     WrongTick,
     /// A payload that is not JSON.
     Garbage,
+    /// A well-formed command for the frame's tick, in the name of another robot.
+    WrongRobot,
+    /// A well-formed command for the frame, of another protocol version.
+    OtherVersion,
     /// Answers frames before this tick, then keeps every later query open without replying.
     StallFrom(u64),
     /// The right command, sent twice the deadline after the frame.
@@ -216,6 +220,16 @@ impl FakeBrain {
                 let payload = match how {
                     Behaviour::WrongTick => command(tick + 1),
                     Behaviour::Garbage => "{\"tick\": 0, \"left\": ".to_string(),
+                    Behaviour::WrongRobot => {
+                        let mut c: Value = serde_json::from_str(&command(tick)).unwrap_or_default();
+                        c["robot"] = json!("r2");
+                        c.to_string()
+                    }
+                    Behaviour::OtherVersion => {
+                        let mut c: Value = serde_json::from_str(&command(tick)).unwrap_or_default();
+                        c["protocol_version"] = json!(99);
+                        c.to_string()
+                    }
                     Behaviour::StallFrom(from) if tick >= from => {
                         held.push(q);
                         continue;
@@ -302,6 +316,16 @@ async fn a_brain_answering_for_the_wrong_tick_is_rejected_and_never_applied() ->
 #[tokio::test(flavor = "multi_thread")]
 async fn a_brain_answering_garbage_is_rejected_and_never_applied() -> Result<()> {
     never_applied_under_wait(Behaviour::Garbage, "rejects", "unparseable").await
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_command_in_the_name_of_another_robot_is_rejected_and_never_applied() -> Result<()> {
+    never_applied_under_wait(Behaviour::WrongRobot, "rejects", "\"r2\"").await
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_command_of_another_protocol_version_is_rejected_and_never_applied() -> Result<()> {
+    never_applied_under_wait(Behaviour::OtherVersion, "rejects", "protocol version 99").await
 }
 
 #[tokio::test(flavor = "multi_thread")]

@@ -151,8 +151,8 @@ pub struct Report {
     pub robot_step_us: f64,
     pub paper_sim1_40_rewards_s: f64,
     pub swarm: Vec<SwarmFigure>,
-    /// Per tick of `paper-sim1`, wall time with both brains remote (Zenoh on loopback, brains
-    /// in this process) minus the same tick with both local (µs); see [`remote`].
+    /// Per tick of `paper-sim1` with both brains remote (Zenoh on loopback, brains in this
+    /// process): the round trip minus the longest brain step in it (µs); see [`remote`].
     pub remote_tick_overhead_us: Option<Percentiles>,
     pub http_neuron_query_ms: Option<Percentiles>,
     pub peak_rss_mb: f64,
@@ -226,8 +226,9 @@ pub fn run(plan: &BenchPlan, note: &mut dyn FnMut(String)) -> Result<Report, Ben
 
     let remote = remote::tick_overhead(plan.remote_ticks)?;
     note(format!(
-        "remote brains (paper-sim1, 2 brains over Zenoh on loopback, {} ticks): tick overhead \
-         p50 {:.0} µs, p99 {:.0} µs; round trip p50 {:.0} µs, p99 {:.0} µs",
+        "remote brains (paper-sim1, 2 brains over Zenoh on loopback, {} ticks): overhead \
+         (round trip − longest brain step) p50 {:.0} µs, p99 {:.0} µs; round trip p50 {:.0} µs, \
+         p99 {:.0} µs",
         plan.remote_ticks,
         remote.overhead_us.p50,
         remote.overhead_us.p99,

@@ -3,20 +3,24 @@
 //! all in this process, each runner with its own client session), against the same ticks with
 //! both brains local.
 //!
-//! Both runs are the same computation (remote brains give the same bits, checked through the
-//! state hash at the end), so tick `i` of one is tick `i` of the other; the figure is, per tick,
-//! remote wall time minus local wall time: frames out, brain steps in the runners, commands
-//! back, in place of the in-process brain steps.
+//! The figure is, per tick, the round trip the server waits for (every frame out to the last
+//! command in) minus the longest brain step inside it (timed in the runners): what the link —
+//! JSON, Zenoh, loopback TCP, scheduling — adds to a tick beyond the brains' own work. It cannot
+//! go negative, however loaded the machine, since every step lies within its round trip. A
+//! local run of the same ticks checks that the remote brains computed the same bits.
 
 use super::{BenchError, Percentiles};
 use crate::remote::{Answer, Link, Liveliness};
 use crate::session::{Experiment, robot_seed};
 use std::collections::{BTreeMap, BTreeSet};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use swarmstep_proto::PROTOCOL_VERSION;
 use swarmstep_proto::config::BrainHost;
 use swarmstep_proto::remote::BrainSetup;
+use swarmstep_proto::{BrainSnapshot, MotorCommand, SensorFrame};
 use swarmstep_sdk::remote::{AttachConfig, reference_brain};
+use swarmstep_sdk::{Brain, StateHasher};
 
 /// Ticks before the measured ones: the first operations on a Zenoh session are slower.
 const WARM_UP: u64 = 20;
@@ -27,12 +31,48 @@ const PATIENCE: Duration = Duration::from_secs(10);
 /// Session id of the measurement on the bench's own Zenoh peer.
 const SESSION: &str = "bench";
 
-/// Per-tick overhead (µs) of remote brains over `ticks` ticks, and the round trip the server
-/// sees (µs, frames out to the last command in).
+/// Per-tick overhead (µs) of remote brains over `ticks` ticks (round trip minus the longest
+/// brain step), and the round trip itself (µs, frames out to the last command in).
 #[derive(Debug, Clone, Copy)]
 pub struct RemoteFigure {
     pub overhead_us: Percentiles,
     pub round_trip_us: Percentiles,
+}
+
+/// Longest brain step (µs) of each tick, over the brains of the measurement.
+type Steps = Arc<Mutex<BTreeMap<u64, f64>>>;
+
+/// A brain that records how long each of its steps takes.
+struct Timed<B> {
+    brain: B,
+    steps: Steps,
+}
+
+impl<B: Brain> Brain for Timed<B> {
+    fn step(&mut self, frame: &SensorFrame) -> MotorCommand {
+        let start = Instant::now();
+        let cmd = self.brain.step(frame);
+        let us = start.elapsed().as_secs_f64() * 1e6;
+        let mut steps = self.steps.lock().unwrap_or_else(|e| e.into_inner());
+        let longest = steps.entry(frame.tick).or_insert(0.0);
+        *longest = longest.max(us);
+        cmd
+    }
+    fn biases(&self) -> Vec<f64> {
+        self.brain.biases()
+    }
+    fn snapshot(&self, trace_of: Option<&str>) -> BrainSnapshot {
+        self.brain.snapshot(trace_of)
+    }
+    fn hash_state(&self, h: &mut StateHasher) {
+        self.brain.hash_state(h)
+    }
+    fn state_digest(&self) -> Result<String, String> {
+        self.brain.state_digest()
+    }
+    fn try_snapshot(&self, trace_of: Option<&str>) -> Result<BrainSnapshot, String> {
+        self.brain.try_snapshot(trace_of)
+    }
 }
 
 fn err(e: impl std::fmt::Display) -> BenchError {
@@ -97,6 +137,7 @@ fn measure(
     })?;
 
     // The brains, attached the way `swarmstep-brain` attaches.
+    let steps = Steps::default();
     let (stop, stopped) = tokio::sync::watch::channel(false);
     let brains: Vec<_> = robots
         .iter()
@@ -108,13 +149,18 @@ fn measure(
                 retry: Duration::from_millis(50),
             };
             let mut stopped = stopped.clone();
+            let steps = steps.clone();
             runtime.spawn(async move {
                 let stop = async move {
                     let _ = stopped.wait_for(|s| *s).await;
                 };
                 swarmstep_sdk::remote::run(
                     &attach,
-                    |s| reference_brain(s).map_err(|e| e.to_string()),
+                    |s| {
+                        reference_brain(s)
+                            .map(|brain| Timed { brain, steps })
+                            .map_err(|e| e.to_string())
+                    },
                     stop,
                 )
                 .await
@@ -138,8 +184,8 @@ fn measure(
         let mut overhead = Vec::new();
         let mut round_trip = Vec::new();
         for t in 0..WARM_UP + ticks {
-            let start = Instant::now();
             let pending = remote.begin_tick();
+            let pending_tick = pending.tick;
             let frames: Vec<_> = pending.frames.iter().collect();
             let sent = Instant::now();
             let mut got = BTreeMap::new();
@@ -155,13 +201,16 @@ fn measure(
             }
             let rtt = sent.elapsed();
             remote.finish_tick(pending, got)?;
-            let remote_us = start.elapsed().as_secs_f64() * 1e6;
-            let start = Instant::now();
             local.step()?;
-            let local_us = start.elapsed().as_secs_f64() * 1e6;
+            let rtt_us = rtt.as_secs_f64() * 1e6;
+            let step_us = steps
+                .lock()
+                .unwrap_or_else(|e| e.into_inner())
+                .remove(&pending_tick)
+                .ok_or_else(|| err(format!("no brain step was timed at tick {t}")))?;
             if t >= WARM_UP {
-                overhead.push(remote_us - local_us);
-                round_trip.push(rtt.as_secs_f64() * 1e6);
+                overhead.push((rtt_us - step_us).max(0.0));
+                round_trip.push(rtt_us);
             }
         }
         if remote.state_hash() != local.state_hash() {
@@ -195,6 +244,7 @@ mod tests {
     fn remote_ticks_are_measured_and_match_local_ones() {
         let f = tick_overhead(10).expect("measured");
         assert!(f.round_trip_us.p50 > 0.0 && f.round_trip_us.p50 <= f.round_trip_us.p99);
-        assert!(f.overhead_us.p50 <= f.overhead_us.p99);
+        assert!(f.overhead_us.p50 >= 0.0 && f.overhead_us.p50 <= f.overhead_us.p99);
+        assert!(f.overhead_us.p50 <= f.round_trip_us.p50);
     }
 }

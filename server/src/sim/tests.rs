@@ -517,30 +517,3 @@ fn a_vision_steered_robot_completes_paper_chains() {
     assert!(cycles.len() >= 3, "chains completed: {cycles:?}");
     assert_eq!(cycles.iter().sum::<u64>(), w.cycle_start_tick());
 }
-
-/// Per-tick cost of `sense` + `advance`: `cargo test -p swarmstep-server --lib
-/// sim::tests::tick_cost -- --ignored --nocapture`.
-#[test]
-#[ignore = "timing, run by hand"]
-fn tick_cost() {
-    for name in ["paper-sim1", "swarm-6"] {
-        let c = crate::presets::get(name).expect("preset exists");
-        let mut w = world(&c);
-        let mut events = Vec::new();
-        let n = 2000;
-        let start = std::time::Instant::now();
-        for i in 0..n {
-            let frames = w.sense();
-            let t = (i % 40) as f32 / 40.0;
-            let wheels = vec![(0.3 * t, 0.3 - 0.2 * t); frames.len()];
-            let cmds = commands(&w, &wheels);
-            w.advance(&cmds, &mut events).expect("valid commands");
-        }
-        let per_tick = start.elapsed() / n;
-        println!(
-            "{name}: {per_tick:?} per tick (sense + advance, {} robots, 50 substeps), {} events",
-            c.robots.len(),
-            events.len()
-        );
-    }
-}

@@ -7,6 +7,8 @@ pub mod adaptation;
 pub mod bench;
 pub mod brain;
 pub mod hash;
+#[cfg(feature = "http")]
+pub mod http;
 pub mod network;
 pub mod neuron;
 pub mod pretrain;

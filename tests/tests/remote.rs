@@ -3,28 +3,16 @@
 
 use anyhow::{Context, Result, bail};
 use serde_json::{Value, json};
-use std::io::{BufRead, BufReader};
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
+
+mod common;
+use common::{Kill, Server, free_port, status};
 use std::time::{Duration, Instant};
 
 /// Rewards of the runs compared here: 5 rather than the paper's 40 keeps this file well under a
 /// minute on two shared cores; the invariant (same bits local or remote) does not depend on it.
 const REWARDS: u32 = 5;
-
-struct Kill(Child);
-impl Drop for Kill {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-fn free_port() -> Result<u16> {
-    Ok(std::net::TcpListener::bind("127.0.0.1:0")?
-        .local_addr()?
-        .port())
-}
 
 fn brain_bin() -> Result<PathBuf> {
     let p = swarmstep_tests::swarmstep_bin()
@@ -38,79 +26,7 @@ fn brain_bin() -> Result<PathBuf> {
     Ok(p)
 }
 
-struct Server {
-    _child: Kill,
-    url: String,
-    zenoh: String,
-    http: reqwest::Client,
-}
-
 impl Server {
-    fn start() -> Result<Server> {
-        let zenoh = format!("tcp/127.0.0.1:{}", free_port()?);
-        let mut child = swarmstep_tests::swarmstep()
-            .args(["serve", "--http", "127.0.0.1:0", "--zenoh", &zenoh])
-            .env("RUST_LOG", "warn")
-            .stdout(Stdio::piped())
-            .spawn()
-            .context("spawn swarmstep serve")?;
-        let stdout = child.stdout.take().context("stdout")?;
-        let child = Kill(child);
-        let mut line = String::new();
-        BufReader::new(stdout).read_line(&mut line)?;
-        let url = line
-            .trim()
-            .strip_prefix("listening on ")
-            .with_context(|| format!("no address in {line:?}"))?
-            .to_string();
-        Ok(Server {
-            _child: child,
-            url,
-            zenoh,
-            http: reqwest::Client::new(),
-        })
-    }
-
-    async fn post(&self, path: &str, body: Value) -> Result<Value> {
-        let r = self
-            .http
-            .post(format!("{}{path}", self.url))
-            .json(&body)
-            .send()
-            .await?;
-        let status = r.status();
-        let v: Value = r.json().await?;
-        if !status.is_success() {
-            bail!("POST {path}: {status} {v}");
-        }
-        Ok(v)
-    }
-
-    async fn get(&self, path: &str) -> Result<Value> {
-        Ok(self
-            .http
-            .get(format!("{}{path}", self.url))
-            .send()
-            .await?
-            .json()
-            .await?)
-    }
-
-    /// Poll the session until `done(status)` holds (bounded, so a broken run fails, not hangs).
-    async fn wait_for(&self, id: &str, what: &str, done: impl Fn(&Value) -> bool) -> Result<Value> {
-        let start = Instant::now();
-        loop {
-            let s = self.get(&format!("/v1/sessions/{id}")).await?;
-            if done(&s) {
-                return Ok(s);
-            }
-            if start.elapsed() > Duration::from_secs(40) {
-                bail!("session {id} never got to {what}: {s}");
-            }
-            tokio::time::sleep(Duration::from_millis(20)).await;
-        }
-    }
-
     fn brain(&self, session: &str, robot: &str) -> Result<Kill> {
         Ok(Kill(
             Command::new(brain_bin()?)
@@ -127,10 +43,6 @@ impl Server {
                 .context("spawn swarmstep-brain")?,
         ))
     }
-}
-
-fn status(s: &Value) -> &str {
-    s["status"].as_str().unwrap_or("")
 }
 
 async fn run_local(server: &Server) -> Result<Value> {
@@ -352,7 +264,7 @@ async fn the_python_braitenberg_example_drives_a_robot() -> Result<()> {
 
     // A brain without neurons says so through the neuron route; its digest feeds the summary.
     let neurons = server
-        .get(&format!("/v1/sessions/{id}/robots/r1/neurons"))
+        .get_any(&format!("/v1/sessions/{id}/robots/r1/neurons"))
         .await?;
     assert_eq!(neurons["error"]["code"], "brain_unavailable", "{neurons}");
     let summary = server.get(&format!("/v1/sessions/{id}/summary")).await?;

@@ -7,106 +7,17 @@
 //! and never applied, while the server and a local session next to it keep running; `hold` and
 //! `fail` must do what PROTOCOL.md says.
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use serde_json::{Value, json};
-use std::io::{BufRead, BufReader};
-use std::process::{Child, Stdio};
-use std::time::{Duration, Instant};
+
+mod common;
+use common::{Server, status};
+use std::time::Duration;
 
 /// Deadline of the sessions here: short, so that stalls show within a test's few seconds.
 const TIMEOUT_MS: u64 = 400;
 
-struct Kill(Child);
-impl Drop for Kill {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-fn free_port() -> Result<u16> {
-    Ok(std::net::TcpListener::bind("127.0.0.1:0")?
-        .local_addr()?
-        .port())
-}
-
-struct Server {
-    _child: Kill,
-    url: String,
-    zenoh: String,
-    http: reqwest::Client,
-}
-
 impl Server {
-    fn start() -> Result<Server> {
-        let zenoh = format!("tcp/127.0.0.1:{}", free_port()?);
-        let mut child = swarmstep_tests::swarmstep()
-            .args(["serve", "--http", "127.0.0.1:0", "--zenoh", &zenoh])
-            .env("RUST_LOG", "error")
-            .stdout(Stdio::piped())
-            .spawn()
-            .context("spawn swarmstep serve")?;
-        let stdout = child.stdout.take().context("stdout")?;
-        let child = Kill(child);
-        let mut line = String::new();
-        BufReader::new(stdout).read_line(&mut line)?;
-        let url = line
-            .trim()
-            .strip_prefix("listening on ")
-            .with_context(|| format!("no address in {line:?}"))?
-            .to_string();
-        Ok(Server {
-            _child: child,
-            url,
-            zenoh,
-            http: reqwest::Client::new(),
-        })
-    }
-
-    async fn post(&self, path: &str, body: Value) -> Result<Value> {
-        let r = self
-            .http
-            .post(format!("{}{path}", self.url))
-            .json(&body)
-            .send()
-            .await?;
-        let status = r.status();
-        let v: Value = r.json().await?;
-        if !status.is_success() {
-            bail!("POST {path}: {status} {v}");
-        }
-        Ok(v)
-    }
-
-    async fn get(&self, path: &str) -> Result<Value> {
-        let r = self.http.get(format!("{}{path}", self.url)).send().await?;
-        let status = r.status();
-        let v: Value = r.json().await?;
-        if !status.is_success() {
-            bail!("GET {path}: {status} {v}");
-        }
-        Ok(v)
-    }
-
-    async fn session(&self, id: &str) -> Result<Value> {
-        self.get(&format!("/v1/sessions/{id}")).await
-    }
-
-    /// Poll the session until `done(status)` holds (bounded, so a broken run fails, not hangs).
-    async fn wait_for(&self, id: &str, what: &str, done: impl Fn(&Value) -> bool) -> Result<Value> {
-        let start = Instant::now();
-        loop {
-            let s = self.session(id).await?;
-            if done(&s) {
-                return Ok(s);
-            }
-            if start.elapsed() > Duration::from_secs(15) {
-                bail!("session {id} never got to {what}: {s}");
-            }
-            tokio::time::sleep(Duration::from_millis(20)).await;
-        }
-    }
-
     /// A session whose robot r1 has a remote brain under `deadline`; returns its id.
     async fn remote_session(&self, deadline: &str) -> Result<String> {
         let s = self
@@ -141,10 +52,6 @@ impl Server {
         assert_eq!(done["tick"], 300, "{done}");
         Ok(())
     }
-}
-
-fn status(s: &Value) -> &str {
-    s["status"].as_str().unwrap_or("")
 }
 
 fn counter(s: &Value, robot: &str, name: &str) -> u64 {

@@ -497,14 +497,7 @@ impl Brain for SpikingBrain {
             Err(e) => {
                 self.rejected += 1;
                 self.last_error = Some(e);
-                MotorCommand {
-                    protocol_version: PROTOCOL_VERSION,
-                    tick: frame.tick,
-                    robot: self.robot.clone(),
-                    left: 0.0,
-                    right: 0.0,
-                    bias: None,
-                }
+                MotorCommand::stopped(frame.tick, &self.robot)
             }
         }
     }

@@ -51,6 +51,20 @@ pub struct MotorCommand {
     pub bias: Option<Vec<f64>>,
 }
 
+impl MotorCommand {
+    /// Both wheels stopped: what is applied for a robot whose brain gave no usable answer.
+    pub fn stopped(tick: u64, robot: &str) -> MotorCommand {
+        MotorCommand {
+            protocol_version: crate::PROTOCOL_VERSION,
+            tick,
+            robot: robot.to_string(),
+            left: 0.0,
+            right: 0.0,
+            bias: None,
+        }
+    }
+}
+
 /// One injected signal in a session's signal log: part of the session's ground state.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SignalRecord {

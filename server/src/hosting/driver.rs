@@ -357,14 +357,10 @@ impl RemoteHost {
                 Deadline::Wait => waiting.push(format!("{robot} ({why})")),
                 Deadline::Hold => {
                     l.status.holds += 1;
-                    let mut cmd = l.last.clone().unwrap_or(MotorCommand {
-                        protocol_version: PROTOCOL_VERSION,
-                        tick,
-                        robot: robot.clone(),
-                        left: 0.0,
-                        right: 0.0,
-                        bias: None,
-                    });
+                    let mut cmd = l
+                        .last
+                        .clone()
+                        .unwrap_or_else(|| MotorCommand::stopped(tick, robot));
                     cmd.tick = tick;
                     got.insert(robot.clone(), cmd);
                 }

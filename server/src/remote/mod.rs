@@ -268,14 +268,7 @@ impl RemoteBrain {
 impl Brain for RemoteBrain {
     fn step(&mut self, frame: &SensorFrame) -> MotorCommand {
         // Never called: remote commands come through the session's link.
-        MotorCommand {
-            protocol_version: PROTOCOL_VERSION,
-            tick: frame.tick,
-            robot: self.robot.clone(),
-            left: 0.0,
-            right: 0.0,
-            bias: None,
-        }
+        MotorCommand::stopped(frame.tick, &self.robot)
     }
 
     fn biases(&self) -> Vec<f64> {

@@ -313,14 +313,9 @@ impl Experiment {
         let mut commands: Vec<MotorCommand> = Vec::with_capacity(frames.len());
         for (i, frame) in frames.iter().enumerate() {
             let cmd = if self.remote[i] {
-                let cmd = remote.remove(&frame.robot).unwrap_or_else(|| MotorCommand {
-                    protocol_version: swarmstep_proto::PROTOCOL_VERSION,
-                    tick,
-                    robot: frame.robot.clone(),
-                    left: 0.0,
-                    right: 0.0,
-                    bias: None,
-                });
+                let cmd = remote
+                    .remove(&frame.robot)
+                    .unwrap_or_else(|| MotorCommand::stopped(tick, &frame.robot));
                 self.remote_bias[i] = cmd.bias.clone().unwrap_or_default();
                 cmd
             } else {

@@ -139,7 +139,7 @@ impl Experiment {
             i_ina,
             division_at: None,
         };
-        exp.history.record_pose(&exp.world.snapshot(), 0);
+        exp.history.record_pose(&exp.world, 0);
         Ok(exp)
     }
 
@@ -367,8 +367,7 @@ impl Experiment {
             }
             self.history.record_event(ev);
         }
-        self.history
-            .record_pose(&self.world.snapshot(), self.world.rewards());
+        self.history.record_pose(&self.world, self.world.rewards());
     }
 
     fn update_biases(&mut self, tick: u64, events: &mut Vec<Event>) {

@@ -2,7 +2,7 @@
 //! targets reached, trajectories per cycle, cycle lengths).
 
 use std::collections::BTreeMap;
-use swarmstep_proto::{Event, ScenarioConfig, WorldSnapshot};
+use swarmstep_proto::{Event, ScenarioConfig};
 
 use crate::sim::World;
 
@@ -147,19 +147,22 @@ impl History {
         }
     }
 
-    pub(crate) fn record_pose(&mut self, world: &WorldSnapshot, cycle: u32) {
-        if self.poses.len() + world.robots.len() > self.pose_limit {
+    /// Record every robot's pose at the end of the current tick.
+    pub(crate) fn record_pose(&mut self, world: &World, cycle: u32) {
+        let poses = world.poses();
+        if self.poses.len() + poses.len() > self.pose_limit {
             self.poses_truncated = true;
             return;
         }
-        for (i, r) in world.robots.iter().enumerate() {
+        let tick = world.tick();
+        for (i, (x, y, heading)) in poses.enumerate() {
             self.poses.push(PosePoint {
-                tick: world.tick,
+                tick,
                 cycle,
                 robot: i as u32,
-                x: r.x,
-                y: r.y,
-                heading: r.heading,
+                x,
+                y,
+                heading,
             });
         }
     }

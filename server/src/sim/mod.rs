@@ -337,20 +337,27 @@ impl World {
     }
 
     /// The arena now: poses, wheel speeds, targets and chain state.
+    /// Every robot's `(x, y, heading)` in robot order, without building a snapshot (the session
+    /// records poses every tick).
+    pub fn poses(&self) -> impl ExactSizeIterator<Item = (f32, f32, f32)> + '_ {
+        self.robots.iter().map(|r| {
+            let (p, fwd) = self.pose2(r.body);
+            (p.x, p.y, geometry::heading_of(fwd))
+        })
+    }
+
     pub fn snapshot(&self) -> WorldSnapshot {
         let robots = self
             .robots
             .iter()
-            .map(|r| {
-                let (p, fwd) = self.pose2(r.body);
-                RobotPose {
-                    id: r.id.clone(),
-                    x: p.x,
-                    y: p.y,
-                    heading: geometry::heading_of(fwd),
-                    left: r.wheels[0],
-                    right: r.wheels[1],
-                }
+            .zip(self.poses())
+            .map(|(r, (x, y, heading))| RobotPose {
+                id: r.id.clone(),
+                x,
+                y,
+                heading,
+                left: r.wheels[0],
+                right: r.wheels[1],
             })
             .collect();
         let targets = self

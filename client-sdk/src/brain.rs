@@ -573,3 +573,158 @@ pub fn vision_current(p: &BrainParams, f: f32) -> f64 {
         0.0
     }
 }
+
+/// Pinned digests of whole runs: every state variable, command, spike, trace sample and input
+/// current of every robot step, for several parameter sets and colour counts. The digests were
+/// taken from the plain one-neuron-at-a-time integration; any change to the network's
+/// arithmetic that moves a single bit fails here.
+#[cfg(test)]
+mod golden_tests {
+    use super::*;
+    use swarmstep_proto::ColourSense;
+
+    const COLOURS: [&str; 6] = ["blue", "red", "yellow", "violet", "green", "cyan"];
+
+    fn frame(robot: &str, colours: usize, t: u64) -> SensorFrame {
+        // A deterministic script exercising vision, touches (and so STDP), obstacles, contacts,
+        // rewards, punishments and long quiet stretches (traces and currents decay into the
+        // subnormal range and stick there).
+        let quiet = (120..260).contains(&t) || (400..470).contains(&t);
+        let k = (t / 5 % colours as u64) as usize;
+        let fill = (t % 5) as f32 * 0.25;
+        let colours = (0..colours)
+            .map(|c| ColourSense {
+                colour: COLOURS[c].to_string(),
+                vision: if quiet || c != k {
+                    [0.0; 3]
+                } else {
+                    [fill, 1.0 - fill, (t % 3) as f32 * 0.3]
+                },
+                touch: if !quiet && c == k && t % 5 == 4 {
+                    [true, t.is_multiple_of(2)]
+                } else {
+                    [false; 2]
+                },
+            })
+            .collect();
+        let mut signals = Vec::new();
+        if t % 20 == 19 {
+            signals.push(1.0);
+        }
+        if t % 37 == 0 {
+            signals.extend([-0.5, 1.0]);
+        }
+        SensorFrame {
+            protocol_version: PROTOCOL_VERSION,
+            tick: t,
+            robot: robot.into(),
+            contact: if quiet {
+                [false; 2]
+            } else {
+                [t.is_multiple_of(11), t.is_multiple_of(13)]
+            },
+            distance: if quiet {
+                [0.0; 2]
+            } else {
+                [
+                    if t.is_multiple_of(7) { 0.9 } else { 0.0 },
+                    (t % 3) as f32 * 0.2,
+                ]
+            },
+            colours,
+            signals,
+        }
+    }
+
+    /// SHA-256 over everything the brain exposes after every step of the script.
+    fn run_digest(params: &BrainParams, colours: usize, seed: u64, steps: u64) -> String {
+        let names: Vec<String> = COLOURS[..colours].iter().map(|c| c.to_string()).collect();
+        let mut b = SpikingBrain::new(params, &names, "g1", seed).expect("valid brain");
+        let mut h = Sha256::new();
+        for t in 0..steps {
+            let cmd = b.step(&frame("g1", colours, t));
+            h.update(cmd.left.to_bits().to_le_bytes());
+            h.update(cmd.right.to_bits().to_le_bytes());
+            h.update(b.state_digest().expect("local").as_bytes());
+            for &(n, s) in &b.net.spike_log {
+                h.update(n.to_le_bytes());
+                h.update(s.to_le_bytes());
+            }
+            for x in &b.net.trace {
+                h.update(x.to_bits().to_le_bytes());
+            }
+        }
+        hex::encode(h.finalize())
+    }
+
+    fn variants() -> Vec<(&'static str, BrainParams, usize)> {
+        let d = BrainParams::default;
+        vec![
+            ("default, 4 colours", d(), 4),
+            (
+                "naive, STDP always, tau+ != tau-",
+                BrainParams {
+                    cs_weights: CsWeights::Naive,
+                    stdp_gate: StdpGate::Always,
+                    stdp_tau_plus_ms: 15.0,
+                    stdp_tau_minus_ms: 25.0,
+                    ..d()
+                },
+                4,
+            ),
+            (
+                "strong inhibition onto the v floor, 3 colours",
+                BrainParams {
+                    w_contact_inh: -900.0,
+                    w_distance_inh: -700.0,
+                    v_floor: -80.0,
+                    motor_noise: 6.0,
+                    ..d()
+                },
+                3,
+            ),
+            (
+                "coarse step, 1 colour",
+                BrainParams {
+                    dt_ms: 0.5,
+                    trace_dt_ms: 2.0,
+                    window_ms: 200.0,
+                    stdp_gate: StdpGate::Always,
+                    ..d()
+                },
+                1,
+            ),
+            ("six colours", d(), 6),
+            (
+                "STDP off",
+                BrainParams {
+                    stdp_enabled: false,
+                    ..d()
+                },
+                2,
+            ),
+        ]
+    }
+
+    #[test]
+    fn runs_reproduce_their_pinned_digests() {
+        let pinned = PINNED;
+        let got: Vec<String> = variants()
+            .iter()
+            .enumerate()
+            .map(|(i, (_, p, k))| run_digest(p, *k, 11 + i as u64, 520))
+            .collect();
+        for (i, (name, _, _)) in variants().iter().enumerate() {
+            assert_eq!(got[i], pinned[i], "{name}");
+        }
+    }
+
+    const PINNED: [&str; 6] = [
+        "6cf12bd5cc2dadfc61791f5db50150ccbde13dff15fa4f9c9deba047c5c50abf",
+        "b0b7684d107a37cf1bca8c4f90699294bb0d029f2d76be581d80145965abfaa7",
+        "4f39107a5bfc68b70ec452aada793c6280c79ab56a013d5482d1675f51b4ffe9",
+        "676b51f3aa659b9408abb8d28884ec9ee252f2dcbb941076e5b54e51b92301ec",
+        "7e2ed8de7a71892432705a7c5343112f0ba819f9041224c7c4274176ce554034",
+        "634bd884f5d7c2034ec70868b52b2657f581fcb6e1b48095a24040fe35267bb2",
+    ];
+}

@@ -5,6 +5,7 @@
 
 pub mod brain;
 pub mod config;
+pub mod decode;
 pub mod event;
 pub mod frame;
 pub mod remote;

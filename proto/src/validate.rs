@@ -25,6 +25,18 @@ pub struct ConfigError {
 
 /// Longest robot id or colour name.
 pub const MAX_NAME_LEN: usize = 64;
+/// Longest scenario name (it labels sessions and summaries).
+pub const MAX_TITLE_LEN: usize = 256;
+/// Largest arena side, wall thickness, obstacle extent and sensor range (m). At 1 km an `f32`
+/// coordinate still resolves 0.1 mm, well below what a robot moves in one physics substep;
+/// much farther out, positions lose the precision the physics needs.
+pub const MAX_LENGTH: f32 = 1000.0;
+/// Most robots in one scenario (the largest benchmarked swarm is 2048).
+pub const MAX_ROBOTS: usize = 4096;
+/// Most targets (and so colours, and brain modules per robot) in one scenario.
+pub const MAX_TARGETS: usize = 256;
+/// Most obstacles in one scenario.
+pub const MAX_OBSTACLES: usize = 4096;
 /// Most camera rays per sector: more buys no precision and costs time every tick.
 pub const MAX_RAYS_PER_SECTOR: u32 = 1024;
 /// Most physics substeps per robot step.
@@ -32,6 +44,8 @@ pub const MAX_SUBSTEPS: u64 = 100_000;
 
 /// Check every rule; returns the first broken one.
 pub fn validate(config: &ScenarioConfig) -> Result<(), ConfigError> {
+    check_counts(config)?;
+    check_title(config)?;
     check_body(config)?;
     check_arena(config)?;
     check_sensors(config)?;
@@ -51,14 +65,14 @@ pub fn substeps(step_seconds: f32, physics_dt: f32) -> u64 {
     ratio.round() as u64
 }
 
-fn err(field: impl Into<String>, message: impl Into<String>) -> ConfigError {
+pub(crate) fn err(field: impl Into<String>, message: impl Into<String>) -> ConfigError {
     ConfigError {
         field: field.into(),
         message: message.into(),
     }
 }
 
-fn finite(field: &str, value: f32) -> Result<(), ConfigError> {
+pub(crate) fn finite(field: &str, value: f32) -> Result<(), ConfigError> {
     if value.is_finite() {
         Ok(())
     } else {
@@ -78,7 +92,13 @@ fn positive(field: &str, value: f32, unit: &str) -> Result<(), ConfigError> {
     }
 }
 
-fn in_range(field: &str, value: f32, lo: f32, hi: f32, what: &str) -> Result<(), ConfigError> {
+pub(crate) fn in_range(
+    field: &str,
+    value: f32,
+    lo: f32,
+    hi: f32,
+    what: &str,
+) -> Result<(), ConfigError> {
     finite(field, value)?;
     if (lo..=hi).contains(&value) {
         Ok(())
@@ -87,7 +107,7 @@ fn in_range(field: &str, value: f32, lo: f32, hi: f32, what: &str) -> Result<(),
     }
 }
 
-fn name(field: &str, value: &str, what: &str) -> Result<(), ConfigError> {
+pub(crate) fn name(field: &str, value: &str, what: &str) -> Result<(), ConfigError> {
     if value.is_empty() {
         return Err(err(field, format!("{what} must not be empty")));
     }
@@ -129,17 +149,81 @@ fn obstacle_hits_disc(o: &Obstacle, px: f32, py: f32, r: f32) -> bool {
     (lx - cx).powi(2) + (ly - cy).powi(2) < r * r
 }
 
+/// A length that must be positive and at most [`MAX_LENGTH`].
+fn length(field: &str, value: f32) -> Result<(), ConfigError> {
+    positive(field, value, "m")?;
+    if value > MAX_LENGTH {
+        return Err(err(
+            field,
+            format!("{value} m is more than {MAX_LENGTH} m, beyond what the simulation resolves"),
+        ));
+    }
+    Ok(())
+}
+
+/// Counts first: every later rule walks the lists, some of them pairwise.
+fn check_counts(c: &ScenarioConfig) -> Result<(), ConfigError> {
+    let counts = [
+        ("robots", c.robots.len(), MAX_ROBOTS),
+        ("targets", c.targets.len(), MAX_TARGETS),
+        ("chain", c.chain.len(), MAX_TARGETS),
+        ("obstacles", c.obstacles.len(), MAX_OBSTACLES),
+        ("brains", c.brains.len(), MAX_ROBOTS),
+    ];
+    for (field, n, max) in counts {
+        if n > max {
+            return Err(err(
+                field,
+                format!("{n} entries, more than the {max} a scenario may have: remove some"),
+            ));
+        }
+    }
+    Ok(())
+}
+
+fn check_title(c: &ScenarioConfig) -> Result<(), ConfigError> {
+    if c.name.trim().is_empty() {
+        return Err(err(
+            "name",
+            "must not be empty: name the scenario (it labels sessions and summaries)",
+        ));
+    }
+    if c.name.chars().count() > MAX_TITLE_LEN {
+        return Err(err(
+            "name",
+            format!("is longer than {MAX_TITLE_LEN} characters: shorten it"),
+        ));
+    }
+    if c.name.chars().any(char::is_control) {
+        return Err(err(
+            "name",
+            "must not contain control characters (newlines, tabs, ...)",
+        ));
+    }
+    Ok(())
+}
+
 fn check_body(c: &ScenarioConfig) -> Result<(), ConfigError> {
     positive("body.radius", c.body.radius, "m")?;
     positive("body.wheel_base", c.body.wheel_base, "m")?;
+    if c.body.wheel_base > 2.0 * c.body.radius {
+        return Err(err(
+            "body.wheel_base",
+            format!(
+                "{} m is wider than the body (2 × body.radius = {} m): the wheels sit on the body",
+                c.body.wheel_base,
+                2.0 * c.body.radius
+            ),
+        ));
+    }
     positive("body.max_speed", c.body.max_speed, "m/s")
 }
 
 fn check_arena(c: &ScenarioConfig) -> Result<(), ConfigError> {
     let a = &c.arena;
-    positive("arena.width", a.width, "m")?;
-    positive("arena.height", a.height, "m")?;
-    positive("arena.wall_thickness", a.wall_thickness, "m")?;
+    length("arena.width", a.width)?;
+    length("arena.height", a.height)?;
+    length("arena.wall_thickness", a.wall_thickness)?;
     // Two body diameters: room for a robot to turn and for another to pass it.
     let min = 4.0 * c.body.radius;
     for (field, v) in [("arena.width", a.width), ("arena.height", a.height)] {
@@ -162,7 +246,7 @@ fn check_sensors(c: &ScenarioConfig) -> Result<(), ConfigError> {
         PI,
         "[0, π] rad",
     )?;
-    positive("sensors.distance_range", s.distance_range, "m")?;
+    length("sensors.distance_range", s.distance_range)?;
     positive("sensors.camera_fov", s.camera_fov, "rad")?;
     if s.camera_fov >= TAU {
         return Err(err(
@@ -170,7 +254,7 @@ fn check_sensors(c: &ScenarioConfig) -> Result<(), ConfigError> {
             format!("must be below 2π rad (a full circle), got {}", s.camera_fov),
         ));
     }
-    positive("sensors.camera_range", s.camera_range, "m")?;
+    length("sensors.camera_range", s.camera_range)?;
     if s.camera_rays_per_sector == 0 || s.camera_rays_per_sector > MAX_RAYS_PER_SECTOR {
         return Err(err(
             "sensors.camera_rays_per_sector",
@@ -180,13 +264,30 @@ fn check_sensors(c: &ScenarioConfig) -> Result<(), ConfigError> {
             ),
         ));
     }
-    finite("sensors.target_sensor_forward", s.target_sensor_forward)?;
+    // The target sensors look at the floor under the body: they must lie on it.
+    let r = c.body.radius;
+    in_range(
+        "sensors.target_sensor_forward",
+        s.target_sensor_forward,
+        -r,
+        r,
+        &format!(
+            "[-body.radius, body.radius] = [{}, {r}] m (on the body)",
+            -r
+        ),
+    )?;
+    let room = (r * r - s.target_sensor_forward * s.target_sensor_forward)
+        .max(0.0)
+        .sqrt();
     in_range(
         "sensors.target_sensor_lateral",
         s.target_sensor_lateral,
         0.0,
-        f32::MAX,
-        "[0, ∞) m",
+        room,
+        &format!(
+            "[0, {room}] m, so that both target sensors lie on the body (radius {r} m, {} m ahead)",
+            s.target_sensor_forward
+        ),
     )?;
     finite("sensors.contact_margin", s.contact_margin)?;
     if s.contact_margin < 0.0 || s.contact_margin >= c.body.radius {
@@ -249,8 +350,8 @@ fn check_obstacles(c: &ScenarioConfig) -> Result<(), ConfigError> {
         let f = |k: &str| format!("obstacles[{i}].{k}");
         finite(&f("x"), o.x)?;
         finite(&f("y"), o.y)?;
-        positive(&f("width"), o.width, "m")?;
-        positive(&f("height"), o.height, "m")?;
+        length(&f("width"), o.width)?;
+        length(&f("height"), o.height)?;
         finite(&f("angle"), o.angle)?;
         if !(0.0..=c.arena.width).contains(&o.x) {
             return Err(err(
@@ -741,6 +842,107 @@ mod tests {
         assert_eq!(validate(&c), Ok(()));
         c.brains.insert("r9".into(), BrainHost::Remote);
         fails(&c, "brains.r9");
+    }
+
+    #[test]
+    fn scenario_name() {
+        let mut c = base();
+        c.name = "  ".into();
+        fails(&c, "name");
+        c.name = "n".repeat(MAX_TITLE_LEN + 1);
+        fails(&c, "name");
+        c.name = "two\nlines".into();
+        fails(&c, "name");
+        c.name = "Paper, simulation 1 (é)".into();
+        assert_eq!(validate(&c), Ok(()));
+    }
+
+    #[test]
+    fn huge_counts_are_refused_before_anything_else() {
+        let mut c = base();
+        let r = c.robots[0].clone();
+        c.robots = vec![r; MAX_ROBOTS + 1];
+        fails(&c, "robots");
+        let mut c = base();
+        c.chain = vec!["blue".into(); MAX_TARGETS + 1];
+        fails(&c, "chain");
+        let mut c = base();
+        let t = c.targets[0].clone();
+        c.targets = vec![t; MAX_TARGETS + 1];
+        fails(&c, "targets");
+        let mut c = base();
+        let o = Obstacle {
+            x: 1.5,
+            y: 1.5,
+            width: 0.1,
+            height: 0.1,
+            angle: 0.0,
+        };
+        c.obstacles = vec![o; MAX_OBSTACLES + 1];
+        fails(&c, "obstacles");
+        let mut c = base();
+        c.brains = (0..=MAX_ROBOTS)
+            .map(|i| (format!("r{i}"), BrainHost::Remote))
+            .collect();
+        fails(&c, "brains");
+    }
+
+    #[test]
+    fn lengths_beyond_what_f32_resolves() {
+        type Edit = fn(&mut ScenarioConfig);
+        let cases: [(&str, Edit); 6] = [
+            ("arena.width", |c| c.arena.width = 1.0e6),
+            ("arena.height", |c| c.arena.height = 1.0e30),
+            ("arena.wall_thickness", |c| c.arena.wall_thickness = 2.0e3),
+            ("sensors.camera_range", |c| c.sensors.camera_range = 1.0e38),
+            ("sensors.distance_range", |c| {
+                c.sensors.distance_range = 1.0e4
+            }),
+            ("obstacles[0].height", |c| {
+                c.obstacles.push(Obstacle {
+                    x: 1.5,
+                    y: 1.5,
+                    width: 0.1,
+                    height: 3.0e38,
+                    angle: 0.0,
+                })
+            }),
+        ];
+        for (field, edit) in cases {
+            let mut c = base();
+            edit(&mut c);
+            fails(&c, field);
+        }
+        let mut c = base();
+        c.arena.width = MAX_LENGTH;
+        c.arena.height = MAX_LENGTH;
+        assert_eq!(validate(&c), Ok(()));
+    }
+
+    #[test]
+    fn wheels_sit_on_the_body() {
+        let mut c = base();
+        c.body.wheel_base = 0.25;
+        fails(&c, "body.wheel_base");
+        c.body.wheel_base = 0.2;
+        assert_eq!(validate(&c), Ok(()));
+    }
+
+    #[test]
+    fn target_sensors_lie_on_the_body() {
+        let mut c = base();
+        c.sensors.target_sensor_forward = 0.5;
+        fails(&c, "sensors.target_sensor_forward");
+        let mut c = base();
+        c.sensors.target_sensor_forward = -1.0e30;
+        fails(&c, "sensors.target_sensor_forward");
+        let mut c = base();
+        c.sensors.target_sensor_lateral = 0.07; // 0.08² + 0.07² > 0.1²
+        fails(&c, "sensors.target_sensor_lateral");
+        let mut c = base();
+        c.sensors.target_sensor_forward = -0.05;
+        c.sensors.target_sensor_lateral = 0.08;
+        assert_eq!(validate(&c), Ok(()));
     }
 
     #[test]

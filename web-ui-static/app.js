@@ -75,14 +75,42 @@ class ApiError extends Error {
   }
 }
 
+// A server started with --token asks for it on every API call: it comes from the page's address
+// (`/#token=...`) or a prompt after the first 401, and is kept for this tab only.
+const TOKEN_KEY = "swarmstep-token";
+{
+  const m = /[#&]token=([^&]+)/.exec(location.hash);
+  if (m) {
+    sessionStorage.setItem(TOKEN_KEY, decodeURIComponent(m[1]));
+    history.replaceState(null, "", location.pathname + location.search);
+  }
+}
+function token() {
+  return sessionStorage.getItem(TOKEN_KEY);
+}
+// EventSource cannot send a header: the stream takes the token as `access_token`.
+function withToken(path) {
+  const t = token();
+  if (!t) return path;
+  return path + (path.includes("?") ? "&" : "?") + "access_token=" + encodeURIComponent(t);
+}
+
 // Paths are relative to the page, so it also works behind a proxy that mounts it under a prefix.
-async function api(method, path, body) {
+async function api(method, path, body, retried) {
   const opts = { method, headers: {} };
   if (body !== undefined) {
     opts.headers["Content-Type"] = "application/json";
     opts.body = JSON.stringify(body);
   }
+  if (token()) opts.headers["Authorization"] = "Bearer " + token();
   const res = await fetch(path, opts);
+  if (res.status === 401 && !retried) {
+    const t = window.prompt("This swarmstep server needs its access token:");
+    if (t) {
+      sessionStorage.setItem(TOKEN_KEY, t.trim());
+      return api(method, path, body, true);
+    }
+  }
   const text = await res.text();
   if (!res.ok) {
     let code = "http_" + res.status;
@@ -258,7 +286,7 @@ function openStream() {
   if (S.es) S.es.close();
   clearTimeout(reopenTimer);
   const id = S.sel;
-  const es = new EventSource(sessionPath("/stream"));
+  const es = new EventSource(withToken(sessionPath("/stream")));
   S.es = es;
   S.stream = "reconnecting";
   es.addEventListener("status", (m) => {

@@ -46,21 +46,55 @@ struct ServeArgs {
     /// DIR/sessions/<id>/.
     #[arg(long, value_name = "DIR")]
     data_dir: Option<PathBuf>,
+    /// Bearer token: every route but /healthz and the web page's files then asks for
+    /// `Authorization: Bearer TOKEN`. Without one, bind a non-loopback address only on a
+    /// trusted network.
+    #[arg(long, env = "SWARMSTEP_TOKEN", hide_env_values = true)]
+    token: Option<String>,
     /// Most sessions hosted at once.
     #[arg(long, default_value_t = Limits::default().max_sessions)]
     max_sessions: usize,
+    /// Most robots in one session.
+    #[arg(long, default_value_t = Limits::default().max_robots)]
+    max_robots: usize,
+    /// Most neurons in one robot's brain (it grows with the number of colours).
+    #[arg(long = "max-neurons", default_value_t = Limits::default().max_neurons_per_brain)]
+    max_neurons_per_brain: usize,
+    /// Most remote brains across every session at once.
+    #[arg(long, default_value_t = Limits::default().max_remote_brains)]
+    max_remote_brains: usize,
+    /// Most live streams open at once on one session.
+    #[arg(long, default_value_t = Limits::default().max_subscribers)]
+    max_subscribers: usize,
+    /// Most ticks one step request may ask for (longer runs use `run`).
+    #[arg(long, default_value_t = Limits::default().max_step_ticks)]
+    max_step_ticks: u64,
+    /// Largest request body, in bytes.
+    #[arg(long, default_value_t = Limits::default().max_body_bytes)]
+    max_body_bytes: usize,
     /// Serve the web page from DIR (e.g. web-ui-static/, to edit it without rebuilding) instead of
     /// the copy built into the binary.
     #[arg(long, value_name = "DIR")]
     web_dir: Option<PathBuf>,
     /// Zenoh endpoint remote brains attach to (the server's embedded peer listens there, multicast
-    /// scouting off); `off` for none. Without this flag a busy default port only warns.
+    /// scouting off); `off` for no Zenoh at all. Default: tcp/127.0.0.1:7447, or no listening
+    /// when --zenoh-connect is given. Without this flag a busy default port only warns.
     #[arg(long, value_name = "ENDPOINT")]
     zenoh: Option<String>,
+    /// Zenoh router to connect to, e.g. tcp/10.0.0.5:7447 (repeatable): brains then attach
+    /// through the router. Retried until the router answers, and again whenever the link drops.
+    /// Alone, the peer only connects; with --zenoh it also listens.
+    #[arg(long, value_name = "ENDPOINT")]
+    zenoh_connect: Vec<String>,
 }
 
 /// Bind, announce the address, and serve until Ctrl-C or SIGTERM.
 fn serve(args: ServeArgs) -> anyhow::Result<()> {
+    if args.zenoh.as_deref() == Some("off") && !args.zenoh_connect.is_empty() {
+        anyhow::bail!(
+            "--zenoh off turns Zenoh off, so there is nothing to --zenoh-connect with; drop one of them"
+        );
+    }
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
     tracing_subscriber::fmt()
@@ -75,6 +109,13 @@ fn serve(args: ServeArgs) -> anyhow::Result<()> {
         let listener = tokio::net::TcpListener::bind(args.http)
             .await
             .with_context(|| format!("cannot listen on {}", args.http))?;
+        let token = args.token.filter(|t| !t.is_empty());
+        if token.is_none() && !args.http.ip().is_loopback() {
+            tracing::warn!(
+                "listening on {} without a token: anyone who reaches this address can create, drive and delete sessions; give --token (or SWARMSTEP_TOKEN)",
+                args.http
+            );
+        }
         // Scripts and tests that start the server on port 0 read the address from this line.
         println!("listening on http://{}", listener.local_addr()?);
         let config = swarmstep_server::ServeConfig {
@@ -82,14 +123,25 @@ fn serve(args: ServeArgs) -> anyhow::Result<()> {
             web_dir: args.web_dir,
             limits: Limits {
                 max_sessions: args.max_sessions,
+                max_robots: args.max_robots,
+                max_neurons_per_brain: args.max_neurons_per_brain,
+                max_remote_brains: args.max_remote_brains,
+                max_subscribers: args.max_subscribers,
+                max_step_ticks: args.max_step_ticks,
+                max_body_bytes: args.max_body_bytes,
                 ..Limits::default()
             },
-            zenoh_required: args.zenoh.is_some(),
+            token,
+            zenoh_required: args.zenoh.is_some() || !args.zenoh_connect.is_empty(),
             zenoh: match args.zenoh.as_deref() {
                 Some("off") => None,
                 Some(e) => Some(e.to_string()),
-                None => Some(swarmstep_server::remote::DEFAULT_ENDPOINT.to_string()),
+                None if args.zenoh_connect.is_empty() => {
+                    Some(swarmstep_server::remote::DEFAULT_ENDPOINT.to_string())
+                }
+                None => None,
             },
+            zenoh_connect: args.zenoh_connect,
         };
         let shutdown = swarmstep_server::server::shutdown_signal();
         swarmstep_server::run(listener, config, shutdown).await?;

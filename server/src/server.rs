@@ -17,11 +17,16 @@ pub struct ServeConfig {
     pub limits: Limits,
     /// Serve the web page from this directory instead of the copy built into the binary.
     pub web_dir: Option<PathBuf>,
-    /// The Zenoh endpoint remote brains attach to; `None`: no Zenoh side (remote brains are
-    /// refused).
+    /// The Zenoh endpoint the embedded peer listens on for remote brains; `None` and no
+    /// `zenoh_connect`: no Zenoh side (remote brains are refused).
     pub zenoh: Option<String>,
+    /// Zenoh routers the embedded peer connects to (retried until they answer, and again
+    /// whenever a link drops); brains then attach through them.
+    pub zenoh_connect: Vec<String>,
     /// Whether a Zenoh endpoint that cannot be opened is an error (else: a warning, no Zenoh).
     pub zenoh_required: bool,
+    /// Bearer token every route but `/healthz` and the web page's files asks for.
+    pub token: Option<String>,
 }
 
 /// Serve the API on `listener` until `shutdown` resolves.
@@ -36,10 +41,14 @@ pub async fn run(
 ) -> std::io::Result<()> {
     let mut registry = Registry::new(config.limits, config.data_dir);
     let mut zenoh = None;
-    if let Some(endpoint) = &config.zenoh {
-        match crate::remote::open(endpoint).await {
+    if config.zenoh.is_some() || !config.zenoh_connect.is_empty() {
+        let listen: Vec<String> = config.zenoh.iter().cloned().collect();
+        match crate::remote::open(&listen, &config.zenoh_connect).await {
             Ok(z) => {
-                tracing::info!("remote brains attach over zenoh at {endpoint}");
+                tracing::info!(
+                    "remote brains attach over zenoh: listening on {listen:?}, connected to routers {:?}",
+                    config.zenoh_connect
+                );
                 registry = registry.with_zenoh(z.clone());
                 zenoh = Some(z);
             }
@@ -51,6 +60,7 @@ pub async fn run(
     let app = api::app(AppState {
         registry: registry.clone(),
         web: config.web_dir.map(WebSource::dir).unwrap_or_default(),
+        token: config.token.map(Arc::from),
     });
     let stopping = registry.clone();
     let signal = async move {

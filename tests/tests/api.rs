@@ -912,7 +912,7 @@ async fn sessions_are_limited_and_can_be_deleted() {
     let r = s
         .post("/v1/sessions", json!({"preset": "paper-sim1"}))
         .await;
-    assert_eq!(r.status, StatusCode::CONFLICT);
+    assert_eq!(r.status, StatusCode::TOO_MANY_REQUESTS);
     assert_eq!(r.code(), "too_many_sessions");
     assert!(r.message().contains("DELETE"), "{}", r.message());
 

@@ -28,8 +28,9 @@ pub struct ErrorBody {
 #[derive(Debug, Serialize, ToSchema)]
 pub struct ErrorDetail {
     /// Stable code: `bad_request`, `invalid_json`, `unsupported_media_type`, `payload_too_large`,
-    /// `invalid_field`, `not_found`, `method_not_allowed`, `wrong_state`, `too_many_sessions`,
-    /// `busy`, `shutting_down`, `session_failed`, `internal`.
+    /// `invalid_field`, `not_found`, `method_not_allowed`, `unauthorized`, `wrong_state`,
+    /// `too_many_sessions`, `too_many_subscribers`, `too_large`, `limit`, `busy`, `shutting_down`, `session_failed`,
+    /// `internal`.
     pub code: String,
     /// What went wrong and what to do about it; names the field at fault.
     pub message: String,
@@ -88,8 +89,13 @@ impl From<HostError> for ApiError {
             HostError::WrongState(_) => ApiError::new(StatusCode::CONFLICT, "wrong_state", message),
             HostError::Invalid { field, message } => ApiError::invalid(field, message),
             HostError::TooManySessions(_) => {
-                ApiError::new(StatusCode::CONFLICT, "too_many_sessions", message)
+                ApiError::new(StatusCode::TOO_MANY_REQUESTS, "too_many_sessions", message)
             }
+            HostError::TooLarge { field, .. } => ApiError {
+                field: Some(field),
+                ..ApiError::new(StatusCode::PAYLOAD_TOO_LARGE, "too_large", message)
+            },
+            HostError::Limit(_) => ApiError::new(StatusCode::TOO_MANY_REQUESTS, "limit", message),
             HostError::Busy(_) => ApiError::new(StatusCode::SERVICE_UNAVAILABLE, "busy", message),
             HostError::ShuttingDown => {
                 ApiError::new(StatusCode::SERVICE_UNAVAILABLE, "shutting_down", message)

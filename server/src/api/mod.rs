@@ -5,6 +5,7 @@
 //! Every route is registered through `utoipa_axum::routes!`, so the router and the OpenAPI
 //! document come from the same list and cannot drift apart.
 
+mod auth;
 pub mod error;
 pub mod extract;
 mod inspect;
@@ -33,6 +34,8 @@ pub struct AppState {
     pub registry: Arc<Registry>,
     /// Where the web page's files come from.
     pub web: WebSource,
+    /// With a token, every route but `/healthz` and the page's files asks for it (`api::auth`).
+    pub token: Option<Arc<str>>,
 }
 
 #[derive(utoipa::OpenApi)]
@@ -98,6 +101,10 @@ pub fn app(state: AppState) -> Router {
         .fallback(no_route)
         .method_not_allowed_fallback(wrong_method)
         .layer(DefaultBodyLimit::max(limit))
+        .layer(axum::middleware::from_fn_with_state(
+            state.clone(),
+            auth::require_token,
+        ))
         .layer(tower_http::trace::TraceLayer::new_for_http())
         .with_state(state)
 }
@@ -132,6 +139,7 @@ mod tests {
         app(AppState {
             registry: Arc::new(Registry::new(Limits::default(), None)),
             web: WebSource::default(),
+            token: None,
         })
     }
 
@@ -262,6 +270,7 @@ mod tests {
         let with_dir = app(AppState {
             registry: Arc::new(Registry::new(Limits::default(), None)),
             web: WebSource::dir(dir.path()),
+            token: None,
         });
         let (status, _, body) = get_raw(with_dir.clone(), "/").await;
         assert_eq!((status, body.as_str()), (StatusCode::OK, "<p>edited</p>"));

@@ -4,7 +4,9 @@ use super::AppState;
 use super::error::{ApiError, ErrorBody};
 use super::extract::{Json, Path};
 use super::presets::unknown_preset;
-use super::types::{CreateSession, RunRequest, SignalRequest, StepRequest};
+use super::types::{
+    BodyErrors, CreateSession, LookupErrors, RunRequest, SessionErrors, SignalRequest, StepRequest,
+};
 use crate::hosting::{SessionInfo, StepOutcome};
 use crate::presets;
 use axum::extract::State;
@@ -27,10 +29,10 @@ pub async fn list_sessions(State(app): State<AppState>) -> Json<Vec<SessionInfo>
     responses(
         (status = 201, description = "Created; `Location` names it", body = SessionInfo),
         (status = 400, description = "Neither or both of `preset` and `config`, or bad JSON", body = ErrorBody),
-        (status = 409, description = "The server hosts its maximum of sessions", body = ErrorBody),
-        (status = 413, body = ErrorBody),
+        (status = 413, description = "Body too large, or more robots or neurons than the server allows", body = ErrorBody),
         (status = 415, body = ErrorBody),
         (status = 422, description = "Unknown preset or invalid config (the message names the field)", body = ErrorBody),
+        (status = 429, description = "The server hosts its maximum of sessions or of remote brains", body = ErrorBody),
     )
 )]
 pub async fn create_session(
@@ -83,7 +85,7 @@ pub async fn create_session(
     path = "/v1/sessions/{id}",
     tag = "sessions",
     params(("id" = String, Path, description = "Session id, e.g. `s1`")),
-    responses((status = 200, body = SessionInfo), (status = 404, body = ErrorBody))
+    responses((status = 200, body = SessionInfo), LookupErrors)
 )]
 pub async fn get_session(
     State(app): State<AppState>,
@@ -98,7 +100,7 @@ pub async fn get_session(
     path = "/v1/sessions/{id}",
     tag = "sessions",
     params(("id" = String, Path, description = "Session id")),
-    responses((status = 204, description = "Deleted"), (status = 404, body = ErrorBody))
+    responses((status = 204, description = "Deleted"), LookupErrors)
 )]
 pub async fn delete_session(
     State(app): State<AppState>,
@@ -117,9 +119,9 @@ pub async fn delete_session(
     request_body = StepRequest,
     responses(
         (status = 200, body = StepOutcome),
-        (status = 404, body = ErrorBody),
-        (status = 409, description = "Running, finished or failed", body = ErrorBody),
-        (status = 422, description = "`ticks` out of range", body = ErrorBody),
+        BodyErrors,
+        (status = 409, description = "Running, or failed: reset it (`wrong_state`)", body = ErrorBody),
+        (status = 500, description = "A tick failed; the session is now `failed` (`session_failed`)", body = ErrorBody),
     )
 )]
 pub async fn step(
@@ -150,9 +152,8 @@ pub async fn step(
     request_body = RunRequest,
     responses(
         (status = 202, description = "Running", body = SessionInfo),
-        (status = 404, body = ErrorBody),
-        (status = 409, description = "Running, finished, failed, or the condition already holds", body = ErrorBody),
-        (status = 422, body = ErrorBody),
+        BodyErrors,
+        (status = 409, description = "Running, failed, or the condition (or `max_ticks`) already reached (`wrong_state`)", body = ErrorBody),
     )
 )]
 pub async fn run(
@@ -171,7 +172,11 @@ pub async fn run(
     path = "/v1/sessions/{id}/pause",
     tag = "sessions",
     params(("id" = String, Path, description = "Session id")),
-    responses((status = 200, body = SessionInfo), (status = 404, body = ErrorBody), (status = 409, description = "Not running", body = ErrorBody))
+    responses(
+        (status = 200, body = SessionInfo),
+        SessionErrors,
+        (status = 409, description = "Not running (`wrong_state`)", body = ErrorBody),
+    )
 )]
 pub async fn pause(
     State(app): State<AppState>,
@@ -186,7 +191,11 @@ pub async fn pause(
     path = "/v1/sessions/{id}/reset",
     tag = "sessions",
     params(("id" = String, Path, description = "Session id")),
-    responses((status = 200, body = SessionInfo), (status = 404, body = ErrorBody), (status = 409, description = "Running: pause first", body = ErrorBody))
+    responses(
+        (status = 200, body = SessionInfo),
+        SessionErrors,
+        (status = 409, description = "Running: pause first (`wrong_state`)", body = ErrorBody),
+    )
 )]
 pub async fn reset(
     State(app): State<AppState>,
@@ -204,9 +213,8 @@ pub async fn reset(
     request_body = SignalRequest,
     responses(
         (status = 201, description = "Scheduled", body = Object),
-        (status = 404, body = ErrorBody),
-        (status = 409, description = "Finished or failed", body = ErrorBody),
-        (status = 422, description = "`value`, `robots` or `at_tick` invalid", body = ErrorBody),
+        BodyErrors,
+        (status = 409, description = "Failed: reset it (`wrong_state`)", body = ErrorBody),
     )
 )]
 pub async fn post_signal(
@@ -227,7 +235,7 @@ pub async fn post_signal(
     path = "/v1/sessions/{id}/signals",
     tag = "sessions",
     params(("id" = String, Path, description = "Session id")),
-    responses((status = 200, description = "Signal log, ordered by tick", body = [Object]), (status = 404, body = ErrorBody))
+    responses((status = 200, description = "Signal log, ordered by tick", body = [Object]), SessionErrors)
 )]
 pub async fn list_signals(
     State(app): State<AppState>,
@@ -243,7 +251,7 @@ pub async fn list_signals(
     path = "/v1/sessions/{id}/config",
     tag = "sessions",
     params(("id" = String, Path, description = "Session id")),
-    responses((status = 200, description = "Scenario config", body = Object), (status = 404, body = ErrorBody))
+    responses((status = 200, description = "Scenario config", body = Object), SessionErrors)
 )]
 pub async fn get_config(
     State(app): State<AppState>,

@@ -50,7 +50,10 @@ fn item_sse(item: &StreamItem) -> SseEvent {
     ),
     responses(
         (status = 200, description = "text/event-stream of `status`, `tick`, `event`, `lagged`", content_type = "text/event-stream"),
-        (status = 404, body = ErrorBody),
+        (status = 400, description = "`Last-Event-ID` or `since` is not a sequence number, or a query parameter is unknown (`bad_request`)", body = ErrorBody),
+        (status = 404, description = "No such session (`not_found`)", body = ErrorBody),
+        (status = 429, description = "Too many live streams on this session", body = ErrorBody),
+        (status = 503, description = "The session did not answer in time (`busy`), or the server is stopping (`shutting_down`)", body = ErrorBody),
     )
 )]
 pub async fn stream(
@@ -60,6 +63,16 @@ pub async fn stream(
     headers: HeaderMap,
 ) -> Result<Sse<impl Stream<Item = Result<SseEvent, Infallible>>>, ApiError> {
     let session = app.registry.get(&id)?;
+    let max = app.registry.limits().max_subscribers;
+    if session.subscribers() >= max {
+        return Err(ApiError::new(
+            axum::http::StatusCode::TOO_MANY_REQUESTS,
+            "too_many_subscribers",
+            format!(
+                "session {id} has {max} live streams open, the most this server allows (swarmstep serve --max-subscribers); close one first"
+            ),
+        ));
+    }
     let resume = match headers.get("last-event-id") {
         Some(v) => Some(
             v.to_str()

@@ -74,6 +74,8 @@ impl Default for RemoteOptions {
 /// A remote brain's attach state and counters, in `GET /v1/sessions/{id}`.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, ToSchema)]
 pub struct BrainStatus {
+    /// A brain serves the robot and has proved it holds the session's attach key (a liveliness
+    /// token alone does not attach).
     pub attached: bool,
     /// Tick from which the brain now attached serves frames.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -84,6 +86,9 @@ pub struct BrainStatus {
     pub timeouts: u64,
     /// Replies refused: wrong tick, wrong robot, other protocol version, unparseable, refused.
     pub rejects: u64,
+    /// Messages refused for a missing or wrong attach key: setup queries, answers to the attach
+    /// check, commands. Never applied; not in `rejects`.
+    pub rejected_key: u64,
     /// Ticks that applied the last command again (`hold` policy).
     pub holds: u64,
     /// Round trip of the frame/command exchange over the last 1024 replies (ms).
@@ -134,6 +139,9 @@ pub struct SessionInfo {
     /// Preset name, or the `name` of the config the session was created from.
     pub preset: String,
     pub seed: u64,
+    /// The session's attach key: a remote brain presents it (`swarmstep-brain --key`) to drive
+    /// a robot (docs/PROTOCOL.md). Random, 128 bits in hex; not part of the ground state.
+    pub attach_key: String,
     pub status: Status,
     /// Why the session is in its status, in words.
     pub reason: String,
@@ -181,6 +189,12 @@ pub enum HostError {
     Invalid { field: String, message: String },
     #[error("{0} sessions exist, the most this server hosts; DELETE /v1/sessions/{{id}} one first")]
     TooManySessions(usize),
+    /// A request asks for more than a limit of the server allows in one piece (413).
+    #[error("{field}: {message}")]
+    TooLarge { field: String, message: String },
+    /// A limit across the server is reached for now (429).
+    #[error("{0}")]
+    Limit(String),
     #[error("session {0:?} did not answer in time: it is inside a long tick; try again")]
     Busy(String),
     #[error("the server is shutting down")]

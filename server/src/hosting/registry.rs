@@ -20,6 +20,14 @@ use tokio::sync::{broadcast, oneshot, watch};
 pub struct Limits {
     /// Sessions hosted at once.
     pub max_sessions: usize,
+    /// Robots in one session.
+    pub max_robots: usize,
+    /// Neurons in one robot's brain (the network grows with the number of colours).
+    pub max_neurons_per_brain: usize,
+    /// Remote brains across every session at once (robots whose config says `"remote"`).
+    pub max_remote_brains: usize,
+    /// Live streams open at once on one session.
+    pub max_subscribers: usize,
     /// Ticks one `step` request may ask for (longer runs use `run`).
     pub max_step_ticks: u64,
     /// Largest request body.
@@ -33,6 +41,10 @@ impl Default for Limits {
     fn default() -> Self {
         Limits {
             max_sessions: 64,
+            max_robots: 4096,
+            max_neurons_per_brain: 4096,
+            max_remote_brains: 256,
+            max_subscribers: 64,
             max_step_ticks: 100_000,
             max_body_bytes: 1 << 20,
             reply_timeout: Duration::from_secs(10),
@@ -129,12 +141,16 @@ impl Registry {
         if self.len() >= self.limits.max_sessions {
             return Err(HostError::TooManySessions(self.limits.max_sessions));
         }
+        let remote_brains = self.check_size(&config)?;
+        let attach_key =
+            crate::remote::new_attach_key().map_err(|e| HostError::Internal(e.to_string()))?;
         let n = self.next_id.fetch_add(1, Ordering::Relaxed);
         let id = format!("s{n}");
         let info = SessionInfo {
             id: id.clone(),
             preset,
             seed,
+            attach_key: attach_key.clone(),
             status: Status::Paused,
             reason: "created".into(),
             tick: 0,
@@ -166,6 +182,7 @@ impl Registry {
             driver::RemoteSide {
                 zenoh: self.zenoh.clone(),
                 options: remote,
+                key: attach_key,
             },
         )
         .map_err(|e| HostError::Internal(format!("starting the session thread: {e}")))?;
@@ -180,6 +197,7 @@ impl Registry {
         }
         let handle = Arc::new(SessionHandle {
             id,
+            remote_brains,
             commands,
             shared,
             reply_timeout: self.limits.reply_timeout,
@@ -193,7 +211,7 @@ impl Registry {
         } else if sessions.len() >= self.limits.max_sessions {
             Some(HostError::TooManySessions(self.limits.max_sessions))
         } else {
-            None
+            remote_brains_refusal(&sessions, remote_brains, self.limits.max_remote_brains)
         };
         if let Some(e) = refusal {
             let _ = handle.commands.send(Command::Stop {
@@ -253,6 +271,59 @@ impl Registry {
     }
 }
 
+impl Registry {
+    /// Check a new session's size against the limits; returns its number of remote brains.
+    fn check_size(&self, config: &ScenarioConfig) -> Result<usize, HostError> {
+        let l = &self.limits;
+        if config.robots.len() > l.max_robots {
+            return Err(HostError::TooLarge {
+                field: "config.robots".into(),
+                message: format!(
+                    "{} robots, more than the {} a session of this server may have (swarmstep serve --max-robots)",
+                    config.robots.len(),
+                    l.max_robots
+                ),
+            });
+        }
+        let neurons = swarmstep_sdk::network::neuron_count(config.colours().len());
+        if neurons > l.max_neurons_per_brain {
+            return Err(HostError::TooLarge {
+                field: "config.chain".into(),
+                message: format!(
+                    "{} colours make brains of {neurons} neurons, more than the {} this server allows (swarmstep serve --max-neurons)",
+                    config.colours().len(),
+                    l.max_neurons_per_brain
+                ),
+            });
+        }
+        let remote = config
+            .robots
+            .iter()
+            .filter(|r| config.brain_host(&r.id) == swarmstep_proto::config::BrainHost::Remote)
+            .count();
+        remote_brains_refusal(&lock(&self.sessions), remote, l.max_remote_brains)
+            .map_or(Ok(remote), Err)
+    }
+}
+
+/// Refusal of `more` remote brains when the live sessions already have some.
+fn remote_brains_refusal(
+    sessions: &BTreeMap<u64, Arc<SessionHandle>>,
+    more: usize,
+    max: usize,
+) -> Option<HostError> {
+    if more == 0 {
+        return None;
+    }
+    let now: usize = sessions.values().map(|s| s.remote_brains).sum();
+    (now + more > max).then(|| {
+        HostError::Limit(format!(
+            "config.brains: {more} more remote brains would make {}, more than the {max} this server hosts at once (swarmstep serve --max-remote-brains); delete a session with remote brains first",
+            now + more
+        ))
+    })
+}
+
 /// Where a session's files go under `--data-dir`.
 pub fn session_dir(data_dir: &Path, id: &str) -> PathBuf {
     data_dir.join("sessions").join(id)
@@ -278,6 +349,8 @@ fn highest_written(data_dir: &Path) -> u64 {
 /// its live stream.
 pub struct SessionHandle {
     id: String,
+    /// Robots of this session whose brains are remote.
+    remote_brains: usize,
     commands: mpsc::Sender<Command>,
     shared: Arc<Shared>,
     reply_timeout: Duration,
@@ -296,6 +369,11 @@ impl SessionHandle {
 
     pub fn subscribe(&self) -> broadcast::Receiver<StreamItem> {
         self.shared.stream.subscribe()
+    }
+
+    /// Live streams open on this session now.
+    pub fn subscribers(&self) -> usize {
+        self.shared.stream.receiver_count()
     }
 
     /// Advance `ticks` ticks; resolves when they are done (or the step is interrupted).

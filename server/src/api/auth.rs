@@ -1,0 +1,162 @@
+//! Bearer-token access to the API (`swarmstep serve --token`): every route but `/healthz` and the
+//! web page's static files asks for `Authorization: Bearer TOKEN`.
+//!
+//! Browsers cannot set a header on an `EventSource`, so the token is also taken from an
+//! `access_token` query parameter (RFC 6750 §2.3), which the web page uses for its live stream.
+//! The comparison takes the same time whatever the first wrong byte, so the token cannot be
+//! guessed byte by byte from response times.
+
+use super::{ApiError, AppState};
+use axum::extract::{Request, State};
+use axum::http::{StatusCode, header};
+use axum::middleware::Next;
+use axum::response::{IntoResponse, Response};
+
+/// Routes open without a token: the health probe, and the web page's files (they hold no data;
+/// the page asks for the token before it calls the API).
+fn is_open(path: &str) -> bool {
+    path == "/healthz" || path == "/" || path.starts_with("/web/")
+}
+
+/// The token a request presents, from its `Authorization` header or its `access_token` query
+/// parameter.
+fn presented(req: &Request) -> Option<String> {
+    if let Some(value) = req.headers().get(header::AUTHORIZATION) {
+        let value = value.to_str().ok()?;
+        let (scheme, token) = value.split_once(' ')?;
+        return scheme
+            .eq_ignore_ascii_case("bearer")
+            .then(|| token.trim().to_string());
+    }
+    let query = req.uri().query()?;
+    form_urlencoded(query).find_map(|(k, v)| (k == "access_token").then_some(v))
+}
+
+/// `k=v&k=v` pairs of a query string, percent-decoded.
+fn form_urlencoded(query: &str) -> impl Iterator<Item = (String, String)> + '_ {
+    query.split('&').filter_map(|pair| {
+        let (k, v) = pair.split_once('=').unwrap_or((pair, ""));
+        Some((decode(k)?, decode(v)?))
+    })
+}
+
+fn decode(s: &str) -> Option<String> {
+    let bytes = s.as_bytes();
+    let mut out = Vec::with_capacity(bytes.len());
+    let mut i = 0;
+    while i < bytes.len() {
+        match bytes[i] {
+            b'%' => {
+                let hex = std::str::from_utf8(bytes.get(i + 1..i + 3)?).ok()?;
+                out.push(u8::from_str_radix(hex, 16).ok()?);
+                i += 3;
+            }
+            b'+' => {
+                out.push(b' ');
+                i += 1;
+            }
+            b => {
+                out.push(b);
+                i += 1;
+            }
+        }
+    }
+    String::from_utf8(out).ok()
+}
+
+/// The request without its `access_token` query parameter, so that routes whose query
+/// parameters are checked strictly never see it.
+fn without_token(mut req: Request) -> Request {
+    let Some(query) = req.uri().query() else {
+        return req;
+    };
+    let kept: Vec<&str> = query
+        .split('&')
+        .filter(|pair| pair.split('=').next() != Some("access_token"))
+        .collect();
+    let path = req.uri().path();
+    let uri = if kept.is_empty() {
+        path.to_string()
+    } else {
+        format!("{path}?{}", kept.join("&"))
+    };
+    if let Ok(uri) = uri.parse() {
+        *req.uri_mut() = uri;
+    }
+    req
+}
+
+/// Equality in time that depends only on the lengths.
+fn same(a: &[u8], b: &[u8]) -> bool {
+    if a.len() != b.len() {
+        return false;
+    }
+    a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
+}
+
+/// The middleware: passes requests that present the server's token (or need none).
+pub async fn require_token(State(state): State<AppState>, req: Request, next: Next) -> Response {
+    let Some(token) = state.token.as_deref() else {
+        return next.run(req).await;
+    };
+    if is_open(req.uri().path()) {
+        return next.run(req).await;
+    }
+    match presented(&req) {
+        Some(t) if same(t.as_bytes(), token.as_bytes()) => next.run(without_token(req)).await,
+        Some(_) => unauthorized("the bearer token is wrong"),
+        None => unauthorized(
+            "this server needs a token: send `Authorization: Bearer TOKEN` (the token given to `swarmstep serve --token` or SWARMSTEP_TOKEN)",
+        ),
+    }
+}
+
+fn unauthorized(message: &str) -> Response {
+    let mut res = ApiError {
+        field: Some("authorization".into()),
+        ..ApiError::new(StatusCode::UNAUTHORIZED, "unauthorized", message)
+    }
+    .into_response();
+    res.headers_mut().insert(
+        header::WWW_AUTHENTICATE,
+        header::HeaderValue::from_static("Bearer realm=\"swarmstep\""),
+    );
+    res
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn equality_is_exact() {
+        assert!(same(b"abc", b"abc"));
+        assert!(!same(b"abc", b"abd"));
+        assert!(!same(b"abc", b"abcd"));
+        assert!(same(b"", b""));
+    }
+
+    #[test]
+    fn query_tokens_are_decoded() {
+        let pairs: Vec<_> = form_urlencoded("a=1&access_token=x%2By+z&b").collect();
+        assert_eq!(
+            pairs,
+            vec![
+                ("a".into(), "1".into()),
+                ("access_token".into(), "x+y z".into()),
+                ("b".into(), String::new())
+            ]
+        );
+        assert!(decode("%zz").is_none());
+        assert!(decode("%4").is_none());
+    }
+
+    #[test]
+    fn open_routes() {
+        assert!(is_open("/healthz"));
+        assert!(is_open("/"));
+        assert!(is_open("/web/app.js"));
+        assert!(!is_open("/v1/sessions"));
+        assert!(!is_open("/openapi.json"));
+    }
+}

@@ -5,8 +5,8 @@ use super::AppState;
 use super::error::{ApiError, ErrorBody};
 use super::extract::{Json, Path, Query};
 use super::types::{
-    EventsPage, EventsQuery, ExportFile, HistoryView, NeuronFilter, NeuronList, ReachView,
-    RewardBias, RobotView, SynapseList,
+    EventsPage, EventsQuery, ExportFile, HistoryView, LookupErrors, NeuronFilter, NeuronList,
+    ReachView, RewardBias, RobotView, SessionErrors, SynapseList,
 };
 use crate::cli::output;
 use crate::hosting::frame_of;
@@ -53,7 +53,7 @@ fn bias_of(colours: &[String], bias: &[f64]) -> BTreeMap<String, f64> {
     path = "/v1/sessions/{id}/world",
     tag = "inspect",
     params(("id" = String, Path, description = "Session id")),
-    responses((status = 200, description = "World snapshot", body = Object), (status = 404, body = ErrorBody))
+    responses((status = 200, description = "World snapshot", body = Object), SessionErrors)
 )]
 pub async fn world(
     State(app): State<AppState>,
@@ -88,7 +88,7 @@ fn robot_views(exp: &Experiment) -> Vec<RobotView> {
     path = "/v1/sessions/{id}/robots",
     tag = "inspect",
     params(("id" = String, Path, description = "Session id")),
-    responses((status = 200, body = [RobotView]), (status = 404, body = ErrorBody))
+    responses((status = 200, body = [RobotView]), SessionErrors)
 )]
 pub async fn robots(
     State(app): State<AppState>,
@@ -104,7 +104,7 @@ pub async fn robots(
     path = "/v1/sessions/{id}/robots/{robot}",
     tag = "inspect",
     params(("id" = String, Path, description = "Session id"), ("robot" = String, Path, description = "Robot id")),
-    responses((status = 200, body = RobotView), (status = 404, body = ErrorBody))
+    responses((status = 200, body = RobotView), SessionErrors)
 )]
 pub async fn robot(
     State(app): State<AppState>,
@@ -131,8 +131,9 @@ pub async fn robot(
     params(("id" = String, Path, description = "Session id"), ("robot" = String, Path, description = "Robot id"), NeuronFilter),
     responses(
         (status = 200, body = NeuronList),
-        (status = 404, body = ErrorBody),
-        (status = 422, description = "Unknown module or role", body = ErrorBody),
+        SessionErrors,
+        (status = 422, description = "Unknown module or role (`invalid_field`)", body = ErrorBody),
+        (status = 502, description = "A remote brain did not answer (`brain_unavailable`)", body = ErrorBody),
     )
 )]
 pub async fn neurons(
@@ -190,7 +191,11 @@ pub async fn neurons(
         ("robot" = String, Path, description = "Robot id"),
         ("name" = String, Path, description = "Neuron name, e.g. `V1_blue`"),
     ),
-    responses((status = 200, description = "Neuron snapshot with `trace`", body = Object), (status = 404, body = ErrorBody))
+    responses(
+        (status = 200, description = "Neuron snapshot with `trace`", body = Object),
+        SessionErrors,
+        (status = 502, description = "A remote brain did not answer (`brain_unavailable`)", body = ErrorBody),
+    )
 )]
 pub async fn neuron(
     State(app): State<AppState>,
@@ -222,7 +227,11 @@ pub async fn neuron(
     path = "/v1/sessions/{id}/robots/{robot}/synapses",
     tag = "inspect",
     params(("id" = String, Path, description = "Session id"), ("robot" = String, Path, description = "Robot id")),
-    responses((status = 200, body = SynapseList), (status = 404, body = ErrorBody))
+    responses(
+        (status = 200, body = SynapseList),
+        SessionErrors,
+        (status = 502, description = "A remote brain did not answer (`brain_unavailable`)", body = ErrorBody),
+    )
 )]
 pub async fn synapses(
     State(app): State<AppState>,
@@ -248,7 +257,7 @@ pub async fn synapses(
     path = "/v1/sessions/{id}/summary",
     tag = "inspect",
     params(("id" = String, Path, description = "Session id")),
-    responses((status = 200, description = "Run summary, with `state_hash`", body = Object), (status = 404, body = ErrorBody))
+    responses((status = 200, description = "Run summary, with `state_hash`", body = Object), SessionErrors)
 )]
 pub async fn summary(
     State(app): State<AppState>,
@@ -312,7 +321,7 @@ fn history_of(exp: &Experiment) -> HistoryView {
     path = "/v1/sessions/{id}/history",
     tag = "inspect",
     params(("id" = String, Path, description = "Session id")),
-    responses((status = 200, body = HistoryView), (status = 404, body = ErrorBody))
+    responses((status = 200, body = HistoryView), SessionErrors)
 )]
 pub async fn history(
     State(app): State<AppState>,
@@ -328,7 +337,11 @@ pub async fn history(
     path = "/v1/sessions/{id}/events",
     tag = "inspect",
     params(("id" = String, Path, description = "Session id"), EventsQuery),
-    responses((status = 200, body = EventsPage), (status = 404, body = ErrorBody))
+    responses(
+        (status = 200, body = EventsPage),
+        SessionErrors,
+        (status = 422, description = "`limit` out of range (`invalid_field`)", body = ErrorBody),
+    )
 )]
 pub async fn events(
     State(app): State<AppState>,
@@ -359,7 +372,7 @@ pub async fn events(
     path = "/v1/sessions/{id}/export",
     tag = "inspect",
     params(("id" = String, Path, description = "Session id")),
-    responses((status = 200, body = [ExportFile]), (status = 404, body = ErrorBody))
+    responses((status = 200, body = [ExportFile]), LookupErrors)
 )]
 pub async fn export_list(
     State(app): State<AppState>,
@@ -389,8 +402,15 @@ pub async fn export_list(
     tag = "inspect",
     params(("id" = String, Path, description = "Session id"), ("file" = String, Path, description = "File name, e.g. `bias.csv`")),
     responses(
-        (status = 200, description = "The file: text/csv, application/json or image/svg+xml by its extension", body = String),
-        (status = 404, body = ErrorBody),
+        (status = 200, description = "The file, typed by its extension: `.csv` as CSV, `.svg` as SVG, `.json` as JSON",
+            content(
+                (String = "text/csv"),
+                (String = "image/svg+xml"),
+                (Object = "application/json"),
+            )
+        ),
+        SessionErrors,
+        (status = 500, description = "The file could not be rendered (`internal`)", body = ErrorBody),
     )
 )]
 pub async fn export_file(

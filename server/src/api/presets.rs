@@ -31,7 +31,8 @@ pub async fn list_presets() -> Json<Vec<PresetInfo>> {
     params(("name" = String, Path, description = "Preset name, e.g. `paper-sim1`")),
     responses(
         (status = 200, description = "The scenario config", body = Object),
-        (status = 404, description = "No such preset", body = ErrorBody),
+        (status = 400, description = "The name is not valid UTF-8 (`bad_request`)", body = ErrorBody),
+        (status = 404, description = "No such preset (`not_found`)", body = ErrorBody),
     )
 )]
 pub async fn get_preset(Path(name): Path<String>) -> Result<Json<ScenarioConfig>, ApiError> {

@@ -1,17 +1,96 @@
-//! Request and response bodies of the API that are not wire types of `swarmstep-proto`.
+//! Request and response bodies of the API that are not wire types of `swarmstep-proto`, and the
+//! error responses the routes share in the OpenAPI document.
 
 use crate::hosting::{SeqEvent, Until};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use swarmstep_proto::{NeuronSnapshot, ScenarioConfig, SynapseSnapshot};
-use utoipa::{IntoParams, ToSchema};
+use utoipa::openapi::{ContentBuilder, Ref, RefOr, Response, ResponseBuilder};
+use utoipa::{IntoParams, IntoResponses, ToSchema};
+
+/// One error response: `description`, with the `ErrorBody` shape as JSON.
+pub fn error_response(description: &str) -> RefOr<Response> {
+    let content = ContentBuilder::new()
+        .schema(Some(Ref::from_schema_name("ErrorBody")))
+        .build();
+    RefOr::T(
+        ResponseBuilder::new()
+            .description(description)
+            .content("application/json", content)
+            .build(),
+    )
+}
+
+fn error_responses(list: &[(&str, &str)]) -> BTreeMap<String, RefOr<Response>> {
+    list.iter()
+        .map(|(status, description)| (status.to_string(), error_response(description)))
+        .collect()
+}
+
+const BAD_PATH: &str = "A path parameter is not valid UTF-8 (`bad_request`)";
+const BAD_PATH_OR_QUERY: &str = "A path parameter is not valid UTF-8, or (on a route with query parameters) a query parameter is unknown or malformed (`bad_request`)";
+const BAD_BODY: &str =
+    "The body is not JSON (`invalid_json`), or a path parameter is not valid UTF-8 (`bad_request`)";
+const NO_SESSION: &str = "No such session (or robot, neuron, file) (`not_found`)";
+const BUSY: &str = "The session did not answer between two ticks in time (`busy`), or the server is stopping (`shutting_down`)";
+
+/// The errors of a route that names a session and asks its thread: a bad path or query
+/// parameter (400), no such session or part of it (404), no answer in time (503).
+pub struct SessionErrors;
+
+impl IntoResponses for SessionErrors {
+    fn responses() -> BTreeMap<String, RefOr<Response>> {
+        error_responses(&[
+            ("400", BAD_PATH_OR_QUERY),
+            ("404", NO_SESSION),
+            ("503", BUSY),
+        ])
+    }
+}
+
+/// The errors of a route that names a session without asking its thread: 400 and 404.
+pub struct LookupErrors;
+
+impl IntoResponses for LookupErrors {
+    fn responses() -> BTreeMap<String, RefOr<Response>> {
+        error_responses(&[("400", BAD_PATH), ("404", NO_SESSION)])
+    }
+}
+
+/// The errors of a route that sends a session a JSON body: [`SessionErrors`] and those of the
+/// body (not JSON 400, too large 413, not sent as JSON 415, a field wrong 422).
+pub struct BodyErrors;
+
+impl IntoResponses for BodyErrors {
+    fn responses() -> BTreeMap<String, RefOr<Response>> {
+        error_responses(&[
+            ("400", BAD_BODY),
+            ("404", NO_SESSION),
+            (
+                "413",
+                "The body is larger than the server's limit (`payload_too_large`)",
+            ),
+            (
+                "415",
+                "The body is not sent as `Content-Type: application/json` (`unsupported_media_type`)",
+            ),
+            (
+                "422",
+                "A field is missing, unknown or of the wrong type, or its value is out of range (`invalid_field`; the message starts with its name)",
+            ),
+            ("503", BUSY),
+        ])
+    }
+}
 
 /// `POST /v1/sessions`: exactly one of `preset` and `config`.
 #[derive(Debug, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
+#[schema(example = json!({"preset": "paper-sim1", "seed": 7}))]
 pub struct CreateSession {
     /// A shipped scenario (`GET /v1/presets`).
     #[serde(default)]
+    #[schema(example = "paper-sim1")]
     pub preset: Option<String>,
     /// A full scenario config (start from `GET /v1/presets/{name}`).
     #[serde(default)]
@@ -33,14 +112,17 @@ pub struct CreateSession {
 /// `POST /v1/sessions/{id}/step`.
 #[derive(Debug, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
+#[schema(example = json!({"ticks": 50}))]
 pub struct StepRequest {
     /// Ticks (robot steps) to advance, 1 to the server's limit (100000 by default).
+    #[schema(minimum = 1)]
     pub ticks: u64,
 }
 
 /// `POST /v1/sessions/{id}/run`.
 #[derive(Debug, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
+#[schema(example = json!({"until": {"rewards": 40}, "max_ticks": 5000}))]
 pub struct RunRequest {
     /// `{"rewards": N}`, `{"ticks": N}` (total ticks) or `"division_of_labour"`.
     pub until: Until,
@@ -52,8 +134,10 @@ pub struct RunRequest {
 /// `POST /v1/sessions/{id}/signals`.
 #[derive(Debug, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
+#[schema(example = json!({"value": -1.0, "robots": ["r1"]}))]
 pub struct SignalRequest {
     /// In [-1, 1]: 1 is the paper's reward, -1 a punishment.
+    #[schema(minimum = -1.0, maximum = 1.0)]
     pub value: f32,
     /// Robots that receive it; default: every robot (as in the paper).
     #[serde(default)]
@@ -163,6 +247,7 @@ pub struct EventsQuery {
     /// Only events with a sequence number above this (default 0: from the oldest kept).
     pub since: Option<u64>,
     /// At most this many (default and maximum 10000).
+    #[param(minimum = 1, maximum = 10000)]
     pub limit: Option<usize>,
 }
 

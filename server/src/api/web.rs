@@ -105,7 +105,11 @@ async fn serve(app: &AppState, file: &str) -> Result<Response, ApiError> {
     get,
     path = "/",
     tag = "web",
-    responses((status = 200, description = "The web page (docs/WEB.md)", content_type = "text/html", body = String))
+    responses(
+        (status = 200, description = "The web page (docs/WEB.md)", content_type = "text/html", body = String),
+        (status = 404, description = "`--web-dir` has no `index.html` (`not_found`)", body = ErrorBody),
+        (status = 500, description = "`--web-dir` cannot be read (`internal`)", body = ErrorBody),
+    )
 )]
 pub async fn index(State(app): State<AppState>) -> Result<Response, ApiError> {
     serve(&app, "index.html").await
@@ -118,8 +122,20 @@ pub async fn index(State(app): State<AppState>) -> Result<Response, ApiError> {
     tag = "web",
     params(("file" = String, Path, description = "File name, e.g. `app.js`")),
     responses(
-        (status = 200, description = "The file, typed by its extension", body = String),
-        (status = 404, body = ErrorBody),
+        (status = 200, description = "The file, typed by its extension",
+            content(
+                (String = "text/javascript"),
+                (String = "text/css"),
+                (String = "text/html"),
+                (String = "image/svg+xml"),
+                (String = "image/png"),
+                (Object = "application/json"),
+                (String = "application/octet-stream"),
+            )
+        ),
+        (status = 400, description = "The file name is not valid UTF-8 (`bad_request`)", body = ErrorBody),
+        (status = 404, description = "The page has no such file (`not_found`)", body = ErrorBody),
+        (status = 500, description = "`--web-dir` cannot be read (`internal`)", body = ErrorBody),
     )
 )]
 pub async fn file(

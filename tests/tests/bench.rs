@@ -57,3 +57,16 @@ fn quick_bench_prints_every_figure() {
     percentiles(&r["http_neuron_query_ms"], "http_neuron_query_ms");
     percentiles(&r["remote_tick_overhead_us"], "remote_tick_overhead_us");
 }
+
+/// `--only neurons` (what `bench/peers/run.sh` compares with Brian2 and NEST) prints the
+/// neuron-update figures alone.
+#[test]
+fn only_neurons_prints_the_neuron_figures_alone() {
+    let out = run_ok(&["bench", "--quick", "--json", "--only", "neurons"]);
+    let r = last_json_line(&out);
+    let keys: Vec<&String> = r.as_object().expect("a JSON object").keys().collect();
+    assert_eq!(keys, ["neuron_updates_per_s"]);
+    for k in ["1", "1000_one_core", "1000_all_cores"] {
+        assert!(number(&r["neuron_updates_per_s"][k], k) > 0.0);
+    }
+}

@@ -37,7 +37,7 @@ pub enum BenchError {
     Remote(String),
 }
 
-/// `swarmstep bench [--json] [--quick]`.
+/// `swarmstep bench [--json] [--quick] [--only neurons]`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct BenchArgs {
     /// Print the figures as one JSON object on the last line of stdout.
@@ -47,6 +47,17 @@ pub struct BenchArgs {
     /// are not benchmark figures.
     #[arg(long)]
     pub quick: bool,
+    /// Run one group of figures only; the JSON object then holds only that group's key.
+    #[arg(long, value_enum)]
+    pub only: Option<Only>,
+}
+
+/// A group of figures `--only` can pick.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Only {
+    /// The neuron-update figures (`neuron_updates_per_s`), as compared with Brian2 and NEST
+    /// by `bench/peers/run.sh`.
+    Neurons,
 }
 
 /// How long and how large each figure's workload is.
@@ -158,8 +169,11 @@ pub struct Report {
     pub peak_rss_mb: f64,
 }
 
-/// Run every figure of `plan`, reporting progress (one line per figure, for people) to `note`.
-pub fn run(plan: &BenchPlan, note: &mut dyn FnMut(String)) -> Result<Report, BenchError> {
+/// The neuron-update figures of `plan` (figure 1).
+pub fn neuron_updates(
+    plan: &BenchPlan,
+    note: &mut dyn FnMut(String),
+) -> Result<NeuronUpdates, BenchError> {
     let one = bench_neuron_updates(1, plan.one_brain_steps)?;
     note(format!(
         "neuron updates/s, 1 brain:             {}",
@@ -176,6 +190,16 @@ pub fn run(plan: &BenchPlan, note: &mut dyn FnMut(String)) -> Result<Report, Ben
         rayon::current_num_threads(),
         giga(thousand_all_cores)
     ));
+    Ok(NeuronUpdates {
+        one,
+        thousand_one_core,
+        thousand_all_cores,
+    })
+}
+
+/// Run every figure of `plan`, reporting progress (one line per figure, for people) to `note`.
+pub fn run(plan: &BenchPlan, note: &mut dyn FnMut(String)) -> Result<Report, BenchError> {
+    let neuron_updates_per_s = neuron_updates(plan, note)?;
 
     let robot_step_us = robot_step_us(plan.robot_step_ticks)?;
     note(format!(
@@ -239,11 +263,7 @@ pub fn run(plan: &BenchPlan, note: &mut dyn FnMut(String)) -> Result<Report, Ben
     let peak_rss_mb = rss_mb("VmHWM:").unwrap_or(f64::NAN);
     note(format!("peak RSS: {peak_rss_mb:.0} MB"));
     Ok(Report {
-        neuron_updates_per_s: NeuronUpdates {
-            one,
-            thousand_one_core,
-            thousand_all_cores,
-        },
+        neuron_updates_per_s,
         robot_step_us,
         paper_sim1_40_rewards_s,
         swarm,
@@ -253,25 +273,35 @@ pub fn run(plan: &BenchPlan, note: &mut dyn FnMut(String)) -> Result<Report, Ben
     })
 }
 
-/// `swarmstep bench`: progress on stderr, the figures on stdout.
-pub fn command(args: &BenchArgs) -> Result<Report, BenchError> {
+/// `swarmstep bench`: progress on stderr, the figures on stdout. `None` when `--only` ran a
+/// part of the figures.
+pub fn command(args: &BenchArgs) -> Result<Option<Report>, BenchError> {
     let plan = if args.quick {
         BenchPlan::quick()
     } else {
         BenchPlan::full()
     };
     let human = !args.json;
-    let report = run(&plan, &mut |line| {
+    let mut note = |line: String| {
         if human {
             println!("{line}");
         } else {
             eprintln!("{line}");
         }
-    })?;
+    };
+    if args.only == Some(Only::Neurons) {
+        let neuron_updates_per_s = neuron_updates(&plan, &mut note)?;
+        if args.json {
+            let json = serde_json::json!({ "neuron_updates_per_s": neuron_updates_per_s });
+            println!("{json}");
+        }
+        return Ok(None);
+    }
+    let report = run(&plan, &mut note)?;
     if args.json {
         println!("{}", serde_json::to_string(&report)?);
     }
-    Ok(report)
+    Ok(Some(report))
 }
 
 fn giga(x: f64) -> String {

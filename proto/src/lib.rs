@@ -3,6 +3,7 @@
 //! This crate does no IO and knows nothing of physics, tokio or HTTP. The server, the SDK and any
 //! brain written in another language agree on these shapes; `PROTOCOL_VERSION` names them.
 
+pub mod attach;
 pub mod brain;
 pub mod config;
 pub mod decode;
@@ -22,5 +23,5 @@ pub use summary::{RobotSummary, RunSummary};
 pub use validate::{ConfigError, validate};
 
 /// Version of the wire protocol. Every frame and command carries it; a peer of another version
-/// is refused.
-pub const PROTOCOL_VERSION: u32 = 1;
+/// is refused. Version 2: every remote-brain message is signed with the session's attach key.
+pub const PROTOCOL_VERSION: u32 = 2;

@@ -1,5 +1,6 @@
 //! Zenoh key expressions and the messages of remote brains (docs/PROTOCOL.md): where a brain
 //! attaches, receives frames, answers state queries, and what the server tells it at attach.
+//! Every message is signed with the session's attach key ([`crate::attach`]).
 
 use crate::brain::BrainParams;
 use serde::{Deserialize, Serialize};
@@ -30,6 +31,12 @@ pub fn setup_key(session: &str, robot: &str) -> String {
     format!("swarmstep/{session}/{robot}/setup")
 }
 
+/// Queryable of the brain: the server's attach check ([`AttachCheck`] → [`AttachAnswer`]), by
+/// which a brain proves it holds the attach key before it counts as attached.
+pub fn attach_key(session: &str, robot: &str) -> String {
+    format!("swarmstep/{session}/{robot}/attach")
+}
+
 /// Liveliness token the server holds while the session exists.
 pub fn session_alive_key(session: &str) -> String {
     format!("swarmstep/{session}/session")
@@ -42,6 +49,35 @@ pub fn robot_of_key(key: &str) -> Option<&str> {
         (Some("swarmstep"), Some(_), Some(robot)) if !robot.is_empty() => Some(robot),
         _ => None,
     }
+}
+
+/// The payload of a brain's setup query (signed as [`crate::attach::Kind::Setup`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SetupRequest {
+    pub protocol_version: u32,
+    pub session: String,
+    pub robot: String,
+}
+
+/// The server's attach check (signed as [`crate::attach::Kind::Attach`]): a fresh challenge a
+/// brain answers to prove it holds the session's attach key.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AttachCheck {
+    pub protocol_version: u32,
+    pub session: String,
+    pub robot: String,
+    /// Random hex, new for every check.
+    pub challenge: String,
+}
+
+/// A brain's answer to an [`AttachCheck`] (signed as [`crate::attach::Kind::AttachReply`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AttachAnswer {
+    pub protocol_version: u32,
+    pub session: String,
+    pub robot: String,
+    /// The check's `challenge`.
+    pub answer: String,
 }
 
 /// What the server tells a brain about its robot before the first frame.
@@ -79,6 +115,7 @@ mod tests {
     #[test]
     fn keys_name_their_robot() {
         assert_eq!(robot_of_key(&alive_key("s1", "r2")), Some("r2"));
+        assert_eq!(robot_of_key(&attach_key("s1", "r2")), Some("r2"));
         assert_eq!(robot_of_key("other/s1/r2"), None);
         let setup = BrainSetup {
             protocol_version: crate::PROTOCOL_VERSION,

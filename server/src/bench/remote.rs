@@ -10,7 +10,7 @@
 //! local run of the same ticks checks that the remote brains computed the same bits.
 
 use super::{BenchError, Percentiles};
-use crate::remote::{Answer, Link, Liveliness};
+use crate::remote::{Answer, Link, LinkEvent};
 use crate::session::{Experiment, robot_seed};
 use std::collections::{BTreeMap, BTreeSet};
 use std::sync::{Arc, Mutex};
@@ -89,7 +89,7 @@ pub fn tick_overhead(ticks: u64) -> Result<RemoteFigure, BenchError> {
         .port();
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let zenoh = runtime
-        .block_on(crate::remote::open(&endpoint))
+        .block_on(crate::remote::open(std::slice::from_ref(&endpoint), &[]))
         .map_err(err)?;
     let result = measure(&runtime, &zenoh, &endpoint, ticks);
     runtime.block_on(async {
@@ -130,10 +130,12 @@ fn measure(
             (r.clone(), setup)
         })
         .collect();
-    let (tx, events) = std::sync::mpsc::channel::<Liveliness>();
-    let link = Link::declare(zenoh, SESSION, move |r| setups.get(r).cloned(), tx).map_err(err)?;
+    let key = crate::remote::new_attach_key().map_err(err)?;
+    let (tx, events) = std::sync::mpsc::channel::<LinkEvent>();
+    let link =
+        Link::declare(zenoh, SESSION, &key, move |r| setups.get(r).cloned(), tx).map_err(err)?;
     let mut remote = Experiment::with_remote(cfg, seed, |robot, _| {
-        Box::new(crate::remote::RemoteBrain::new(zenoh, SESSION, robot))
+        Box::new(crate::remote::RemoteBrain::new(zenoh, SESSION, robot, &key))
     })?;
 
     // The brains, attached the way `swarmstep-brain` attaches.
@@ -146,6 +148,7 @@ fn measure(
                 connect: vec![endpoint.to_string()],
                 session: SESSION.into(),
                 robot: r.clone(),
+                key: key.clone(),
                 retry: Duration::from_millis(50),
             };
             let mut stopped = stopped.clone();
@@ -176,8 +179,8 @@ fn measure(
             let ev = events
                 .recv_timeout(left)
                 .map_err(|_| err("the bench's brains did not attach"))?;
-            if ev.alive {
-                alive.insert(ev.robot);
+            if let LinkEvent::Liveliness { robot, alive: true } = ev {
+                alive.insert(robot);
             }
         }
         let mut local = Experiment::new(local_cfg, seed)?;

@@ -6,7 +6,7 @@ use super::events::{EVENT_LOG_CAP, EventLog, SeqEvent};
 use super::{
     BrainStatus, Deadline, HostError, RemoteOptions, SessionInfo, Status, StreamItem, Until,
 };
-use crate::remote::{Answer, Link, Liveliness, RemoteBrain};
+use crate::remote::{Answer, Check, CheckState, Link, LinkEvent, RemoteBrain};
 use crate::session::{Experiment, ExperimentError, PendingTick, robot_seed};
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -30,6 +30,9 @@ const FRAME_INTERVAL: Duration = Duration::from_millis(50);
 /// How often a session with remote brains looks for attaches while idle, and retries a tick
 /// that waits for a brain.
 const POLL: Duration = Duration::from_millis(20);
+
+/// Pause before a failed attach check of a brain whose liveliness token is there is tried again.
+const CHECK_RETRY: Duration = Duration::from_millis(200);
 
 pub(crate) type Reply<T> = oneshot::Sender<Result<T, HostError>>;
 pub(crate) type QueryFn = Box<dyn FnOnce(&Experiment, &EventLog) + Send>;
@@ -168,18 +171,21 @@ enum Rest {
 pub(crate) struct RemoteSide {
     pub zenoh: Option<zenoh::Session>,
     pub options: RemoteOptions,
+    /// The session's attach key.
+    pub key: String,
 }
 
 /// Build the experiment: remote robots get a [`RemoteBrain`] stand-in.
 fn build(
     id: &str,
     zenoh: Option<&zenoh::Session>,
+    key: &str,
     config: ScenarioConfig,
     seed: u64,
 ) -> Result<Experiment, ExperimentError> {
     match zenoh {
         Some(z) => Experiment::with_remote(config, seed, |robot, _| {
-            Box::new(RemoteBrain::new(z, id, robot))
+            Box::new(RemoteBrain::new(z, id, robot, key))
         }),
         None => Experiment::new(config, seed),
     }
@@ -192,6 +198,12 @@ const RTT_WINDOW: usize = 1024;
 #[derive(Default)]
 struct RobotLink {
     status: BrainStatus,
+    /// A liveliness token of the robot's brain is there (attached once the check passes).
+    present: bool,
+    /// The attach check in flight.
+    check: Option<Check>,
+    /// When to start the next attach check of a present, unattached brain.
+    next_check: Option<Instant>,
     /// Whether any brain has attached yet (the session starts only when every one has).
     ever_attached: bool,
     last: Option<MotorCommand>,
@@ -201,7 +213,7 @@ struct RobotLink {
 /// The remote brains of a session.
 struct RemoteHost {
     link: Link,
-    events: Receiver<Liveliness>,
+    events: Receiver<LinkEvent>,
     options: RemoteOptions,
     robots: BTreeMap<String, RobotLink>,
     /// The tick in flight: its frames and the commands in so far.
@@ -259,6 +271,7 @@ impl RemoteHost {
         let link = Link::declare(
             zenoh,
             id,
+            &side.key,
             move |robot| {
                 let mut s = setups.get(robot)?.clone();
                 s.tick = now.load(Ordering::Relaxed);
@@ -320,6 +333,7 @@ impl RemoteHost {
             let Some(l) = self.robots.get_mut(&x.robot) else {
                 continue;
             };
+            l.status.rejected_key += x.wrong_key;
             match x.answer {
                 Answer::Command(cmd) => {
                     l.status.replies += 1;
@@ -339,6 +353,9 @@ impl RemoteHost {
                 }
                 Answer::Rejected(why) => {
                     l.status.rejects += 1;
+                    l.status.last_error = Some(format!("tick {tick}: {why}"));
+                }
+                Answer::WrongKey(why) => {
                     l.status.last_error = Some(format!("tick {tick}: {why}"));
                 }
             }
@@ -442,7 +459,7 @@ pub(crate) fn spawn(
             };
             let zenoh = side.zenoh.clone();
             let built = catch_unwind(AssertUnwindSafe(|| {
-                build(&id, zenoh.as_ref(), config, seed)
+                build(&id, zenoh.as_ref(), &side.key, config, seed)
             }));
             let exp = match built {
                 Ok(Ok(exp)) => exp,
@@ -660,8 +677,9 @@ impl Driver {
         let config = self.exp.config().clone();
         let seed = self.exp.seed();
         let (id, zenoh) = (self.id.clone(), self.zenoh.clone());
+        let key = self.shared.info().attach_key;
         match catch_unwind(AssertUnwindSafe(|| {
-            build(&id, zenoh.as_ref(), config, seed)
+            build(&id, zenoh.as_ref(), &key, config, seed)
         })) {
             Ok(Ok(exp)) => {
                 self.exp = exp;
@@ -889,34 +907,85 @@ impl Driver {
         (!missing.is_empty()).then(|| format!("waiting for the brains of {missing:?} to attach"))
     }
 
-    /// Take in attach/detach news from Zenoh liveliness: recorded as events at the current tick.
+    /// Take in attach/detach news from the link: a brain's liveliness token starts an attach
+    /// check, a passed check attaches it, a token gone detaches it; attaches and detaches are
+    /// recorded as events at the current tick.
     fn liveliness(&mut self) {
         let Some(host) = &mut self.remote else {
             return;
         };
         let tick = self.exp.tick();
+        let now = Instant::now();
         let mut news = Vec::new();
-        while let Ok(l) = host.events.try_recv() {
-            let Some(link) = host.robots.get_mut(&l.robot) else {
-                continue;
-            };
-            if link.status.attached == l.alive {
+        let mut counted = false;
+        while let Ok(ev) = host.events.try_recv() {
+            match ev {
+                LinkEvent::SetupRefused { robot, why } => {
+                    if let Some(link) = host.robots.get_mut(&robot) {
+                        link.status.rejected_key += 1;
+                        link.status.last_error = Some(why);
+                        counted = true;
+                    }
+                }
+                LinkEvent::Liveliness { robot, alive } => {
+                    let Some(link) = host.robots.get_mut(&robot) else {
+                        continue;
+                    };
+                    link.present = alive;
+                    // A new brain, or the same one back after its link dropped: check it. A
+                    // token gone detaches the brain; one more check finds out whether another
+                    // token of the robot's brain (and a keyed brain behind it) is still there.
+                    link.check = None;
+                    link.next_check = Some(now);
+                    if !alive && link.status.attached {
+                        link.status.attached = false;
+                        news.push(Event::BrainDetached { tick, robot });
+                    }
+                }
+            }
+        }
+        for (robot, link) in &mut host.robots {
+            if link.status.attached {
                 continue;
             }
-            link.status.attached = l.alive;
-            if l.alive {
-                link.ever_attached = true;
-                link.status.attached_at_tick = Some(tick);
-                news.push(Event::BrainAttached {
-                    tick,
-                    robot: l.robot,
-                });
-            } else {
-                news.push(Event::BrainDetached {
-                    tick,
-                    robot: l.robot,
-                });
+            if let Some(check) = &mut link.check {
+                let state = host.link.poll_check(check);
+                if state == CheckState::Pending {
+                    continue;
+                }
+                link.status.rejected_key += check.wrong_key;
+                counted |= check.wrong_key > 0;
+                if state == CheckState::Passed {
+                    link.status.attached = true;
+                    link.ever_attached = true;
+                    link.status.attached_at_tick = Some(tick);
+                    news.push(Event::BrainAttached {
+                        tick,
+                        robot: robot.clone(),
+                    });
+                } else if link.present || check.wrong_key > 0 {
+                    link.status.last_error = check.why.clone();
+                    counted = true;
+                }
+                if state == CheckState::Failed && link.present {
+                    link.next_check = Some(now + CHECK_RETRY);
+                }
+                link.check = None;
+            } else if link.next_check.is_some_and(|t| now >= t) {
+                link.next_check = None;
+                match host.link.check(robot) {
+                    Ok(c) => link.check = Some(c),
+                    Err(e) => {
+                        link.status.last_error = Some(format!("attach check of {robot}: {e}"));
+                        if link.present {
+                            link.next_check = Some(now + CHECK_RETRY);
+                        }
+                    }
+                }
             }
+        }
+        if counted && news.is_empty() {
+            self.mirror();
         }
         if news.is_empty() {
             return;

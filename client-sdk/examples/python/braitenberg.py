@@ -8,16 +8,18 @@ It has no neurons and learns nothing: signals are accepted and ignored.
 
     pip install eclipse-zenoh==1.10.2
     swarmstep serve --zenoh tcp/127.0.0.1:7447 &
-    curl -s localhost:8080/v1/sessions -H 'content-type: application/json' \\
-      -d '{"preset":"paper-sim1","brains":{"r1":"remote"}}'
-    python3 braitenberg.py --connect tcp/127.0.0.1:7447 --session s1 --robot r1
+    key=$(curl -s localhost:8080/v1/sessions -H 'content-type: application/json' \\
+      -d '{"preset":"paper-sim1","brains":{"r1":"remote"}}' | jq -r .attach_key)
+    python3 braitenberg.py --connect tcp/127.0.0.1:7447 --session s1 --robot r1 --key "$key"
 
 It runs until the session goes away, `--ticks N` frames have been answered, or Ctrl-C.
 """
 
 import argparse
 import hashlib
+import hmac
 import json
+import os
 import sys
 import threading
 import time
@@ -27,7 +29,27 @@ try:
 except ImportError:
     sys.exit("braitenberg.py needs the Zenoh binding: pip install eclipse-zenoh")
 
-PROTOCOL_VERSION = 1
+PROTOCOL_VERSION = 2
+
+
+class Signer:
+    """Signatures under the session's attach key: HMAC-SHA256 over "<kind> <session>/<robot>\\n"
+    followed by the message's body, in hex, carried as the Zenoh attachment."""
+
+    def __init__(self, key, session, robot):
+        self.key = key.encode()
+        self.prefix = f"{session}/{robot}\n".encode()
+
+    def sign(self, kind, body):
+        if isinstance(body, str):
+            body = body.encode()
+        return hmac.new(self.key, kind.encode() + b" " + self.prefix + body, hashlib.sha256).hexdigest()
+
+    def valid(self, kind, body, attachment):
+        """Whether `attachment` (a ZBytes or None) is the signature of `body`."""
+        if attachment is None:
+            return False
+        return hmac.compare_digest(self.sign(kind, body).encode(), attachment.to_bytes().strip().lower())
 
 
 def client_config(endpoints):
@@ -55,22 +77,39 @@ def open_with_retry(endpoints, retry, give_up):
             time.sleep(retry)
 
 
-def fetch_setup(z, session, robot, retry, give_up):
-    """Get `swarmstep/<s>/<r>/setup` until the session answers; refuse another version."""
+def fetch_setup(z, signer, session, robot, retry, give_up):
+    """Get `swarmstep/<s>/<r>/setup` (signed) until the session answers; only a signed reply
+    counts; refuse another version."""
     key = f"swarmstep/{session}/{robot}/setup"
+    request = json.dumps({"protocol_version": PROTOCOL_VERSION, "session": session, "robot": robot})
     start = time.monotonic()
     while True:
-        for reply in z.get(key, timeout=2.0):
+        refused = None
+        replies = z.get(
+            key,
+            payload=request,
+            attachment=signer.sign("setup", request),
+            target=zenoh.QueryTarget.ALL,
+            consolidation=zenoh.ConsolidationMode.NONE,
+            timeout=2.0,
+        )
+        for reply in replies:
             if reply.ok is None:
-                message = reply.err.payload.to_string()
-                sys.exit(f"the server refused robot {robot}: {message}")
-            setup = json.loads(reply.ok.payload.to_string())
+                refused = reply.err.payload.to_string()
+                continue
+            body = reply.ok.payload.to_bytes()
+            if not signer.valid("setup-reply", body, reply.ok.attachment):
+                continue  # not the server's
+            setup = json.loads(body)
             if setup.get("protocol_version") != PROTOCOL_VERSION:
                 sys.exit(
                     f"the server speaks protocol version {setup.get('protocol_version')}, "
                     f"this brain {PROTOCOL_VERSION}"
                 )
             return setup
+        if refused is not None:
+            # "wrong attach key for session …", or the robot is not remote there.
+            sys.exit(refused if refused.startswith("wrong attach key") else f"the server refused robot {robot}: {refused}")
         if time.monotonic() - start > give_up:
             sys.exit(f"no session {session} answers {key}")
         time.sleep(retry)
@@ -144,12 +183,20 @@ def main():
     p.add_argument("--connect", action="append", required=True, help="Zenoh endpoint of the server")
     p.add_argument("--session", required=True)
     p.add_argument("--robot", required=True)
+    p.add_argument(
+        "--key",
+        default=os.environ.get("SWARMSTEP_ATTACH_KEY"),
+        help="the session's attach key (attach_key from POST /v1/sessions); default $SWARMSTEP_ATTACH_KEY",
+    )
     p.add_argument("--ticks", type=int, default=0, help="detach after answering this many frames")
     p.add_argument("--give-up", type=float, default=60.0, help="seconds to keep retrying to attach")
     args = p.parse_args()
+    if not args.key:
+        sys.exit("give the session's attach key with --key KEY or SWARMSTEP_ATTACH_KEY")
+    signer = Signer(args.key, args.session, args.robot)
 
     z = open_with_retry(args.connect, 0.2, args.give_up)
-    setup = fetch_setup(z, args.session, args.robot, 0.2, args.give_up)
+    setup = fetch_setup(z, signer, args.session, args.robot, 0.2, args.give_up)
     params = setup.get("brain", {})
     brain = Braitenberg(
         args.robot,
@@ -161,31 +208,61 @@ def main():
     prefix = f"swarmstep/{args.session}/{args.robot}"
 
     def on_tick(query):
+        body = query.payload.to_bytes() if query.payload is not None else b""
+        if not signer.valid("frame", body, query.attachment):
+            query.reply_err("refused: the frame is not signed with this brain's attach key")
+            return
         try:
-            frame = json.loads(query.payload.to_string())
-            command = brain.answer(frame)
+            command = brain.answer(json.loads(body))
         except (ValueError, KeyError, TypeError, AttributeError) as e:
             query.reply_err(f"cannot answer this frame: {e}")
             return
-        query.reply(query.key_expr, json.dumps(command))
+        text = json.dumps(command)
+        query.reply(query.key_expr, text, attachment=signer.sign("command", text))
         answered[0] += 1
         if args.ticks and answered[0] >= args.ticks:
             done.set()
 
     def on_state(query):
-        what = dict(kv.split("=", 1) for kv in str(query.parameters).replace("&", ";").split(";") if "=" in kv)
+        parameters = str(query.parameters)
+        if not signer.valid("state", parameters, query.attachment):
+            query.reply_err("refused: the state query is not signed with this brain's attach key")
+            return
+        what = dict(kv.split("=", 1) for kv in parameters.replace("&", ";").split(";") if "=" in kv)
         if what.get("what", "digest") == "digest":
             tick = brain.last["tick"] if brain.last else None
             reply = {"protocol_version": PROTOCOL_VERSION, "robot": args.robot, "tick": tick, "digest": brain.digest()}
-            query.reply(query.key_expr, json.dumps(reply))
+            text = json.dumps(reply)
+            query.reply(query.key_expr, text, attachment=signer.sign("state-reply", text))
         else:
             query.reply_err("a Braitenberg vehicle has no neurons or synapses to show")
+
+    def on_attach(query):
+        """The server's attach check: answer its challenge, signed, to count as attached."""
+        body = query.payload.to_bytes() if query.payload is not None else b""
+        if not signer.valid("attach", body, query.attachment):
+            query.reply_err("refused: the attach check is not signed with this brain's attach key")
+            return
+        check = json.loads(body)
+        if check.get("session") != args.session or check.get("robot") != args.robot:
+            query.reply_err(f"this brain serves {args.session}/{args.robot}")
+            return
+        answer = {
+            "protocol_version": PROTOCOL_VERSION,
+            "session": args.session,
+            "robot": args.robot,
+            "answer": check["challenge"],
+        }
+        text = json.dumps(answer)
+        query.reply(query.key_expr, text, attachment=signer.sign("attach-reply", text))
 
     def on_session(sample):
         if sample.kind == zenoh.SampleKind.DELETE:
             done.set()
 
-    # Queryables first, then the liveliness token: once the server sees it, frames come.
+    # Queryables first, then the liveliness token: once the server sees it, it checks the key,
+    # then frames come.
+    checks = z.declare_queryable(f"{prefix}/attach", on_attach)
     ticks = z.declare_queryable(f"{prefix}/tick", on_tick)
     state = z.declare_queryable(f"{prefix}/state", on_state)
     ended = z.liveliness().declare_subscriber(f"swarmstep/{args.session}/session", on_session)
@@ -197,7 +274,7 @@ def main():
     except KeyboardInterrupt:
         pass
     token.undeclare()
-    for d in (ended, state, ticks):
+    for d in (ended, state, ticks, checks):
         d.undeclare()
     z.close()
     print(f"braitenberg brain of {args.robot} detached after {answered[0]} frames", flush=True)

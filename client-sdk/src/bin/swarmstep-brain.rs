@@ -15,7 +15,8 @@ use swarmstep_sdk::remote::{self, AttachConfig};
     about = "Run the reference spiking brain of one robot over Zenoh"
 )]
 struct Args {
-    /// Zenoh endpoint of the server (or a router), e.g. tcp/127.0.0.1:7447.
+    /// Zenoh endpoint of the server (or of a router in between), e.g. tcp/127.0.0.1:7447
+    /// (repeatable). A dropped connection is retried until it is back.
     #[arg(long, default_value = "tcp/127.0.0.1:7447")]
     connect: Vec<String>,
     /// Session id, e.g. s1.
@@ -24,13 +25,26 @@ struct Args {
     /// Robot id, e.g. r1.
     #[arg(long)]
     robot: String,
+    /// The session's attach key (`attach_key` in the answer to POST /v1/sessions); default: the
+    /// SWARMSTEP_ATTACH_KEY environment variable.
+    #[arg(long, value_name = "KEY")]
+    key: Option<String>,
     /// Brain parameters (JSON, `BrainParams`) instead of the session's.
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
 }
 
-fn main() -> anyhow::Result<()> {
-    let args = Args::parse();
+fn main() -> std::process::ExitCode {
+    match brain(Args::parse()) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn brain(args: Args) -> anyhow::Result<()> {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
     tracing_subscriber::fmt()
@@ -46,10 +60,18 @@ fn main() -> anyhow::Result<()> {
         }
         None => None,
     };
+    let key = args
+        .key
+        .or_else(|| std::env::var("SWARMSTEP_ATTACH_KEY").ok())
+        .filter(|k| !k.is_empty())
+        .context(
+            "give the session's attach key with --key KEY or SWARMSTEP_ATTACH_KEY (it is `attach_key` in the answer to POST /v1/sessions)",
+        )?;
     let cfg = AttachConfig {
         connect: args.connect,
         session: args.session,
         robot: args.robot,
+        key,
         retry: Duration::from_millis(200),
     };
     let runtime = tokio::runtime::Builder::new_multi_thread()

@@ -1,11 +1,25 @@
 //! Remote attach over Zenoh (feature `remote`, docs/PROTOCOL.md): a runner that serves any
 //! [`Brain`] to one robot of a session — connect with retry, fetch the setup, declare liveliness,
-//! answer each tick's frame and state queries, detach cleanly.
+//! answer the attach check, each tick's frame and state queries (every message signed with the
+//! session's attach key), ride out a dropped connection, detach cleanly.
 
 use crate::{Brain, BrainError, SpikingBrain};
-use std::time::Duration;
-use swarmstep_proto::remote::{self as keys, BrainSetup, StateDigest};
+use std::time::{Duration, Instant};
+use swarmstep_proto::attach::{self, Kind};
+use swarmstep_proto::remote::{
+    self as keys, AttachAnswer, AttachCheck, BrainSetup, SetupRequest, StateDigest,
+};
 use swarmstep_proto::{MotorCommand, PROTOCOL_VERSION, SensorFrame};
+use zenoh::query::{ConsolidationMode, QueryTarget};
+
+/// How long the session's liveliness token may be gone, while this brain is connected, before
+/// the brain takes it that the session has ended (a router restart takes it away for a while).
+const SESSION_GONE_GRACE: Duration = Duration::from_secs(3);
+
+/// Retry of a dropped connection: first after this many ms, then twice as long each time up to
+/// [`RECONNECT_MAX_MS`].
+const RECONNECT_INIT_MS: u64 = 200;
+const RECONNECT_MAX_MS: u64 = 1000;
 
 /// Why a remote brain stopped.
 #[derive(Debug, thiserror::Error)]
@@ -16,6 +30,10 @@ pub enum RemoteError {
     Zenoh(String),
     #[error("setup of robot {robot} refused by the server: {message}")]
     Refused { robot: String, message: String },
+    /// The server refused the brain's attach key (the message starts "wrong attach key for
+    /// session …").
+    #[error("{0}")]
+    WrongKey(String),
     #[error("the server speaks protocol version {server}, this brain {ours}")]
     Version { server: u32, ours: u32 },
     #[error("building the brain: {0}")]
@@ -33,6 +51,8 @@ pub struct AttachConfig {
     pub connect: Vec<String>,
     pub session: String,
     pub robot: String,
+    /// The session's attach key (`attach_key` in the answer to `POST /v1/sessions`).
+    pub key: String,
     /// Pause between two connection or setup attempts.
     pub retry: Duration,
 }
@@ -48,12 +68,74 @@ pub struct RunReport {
 /// resends a frame it got no reply to), else a fresh step.
 struct Server<B> {
     brain: B,
+    session: String,
     robot: String,
+    key: String,
     last: Option<MotorCommand>,
     ticks: u64,
 }
 
 impl<B: Brain> Server<B> {
+    /// Whether a message from the server is signed with the session's key.
+    fn verify(&self, kind: Kind, body: &[u8], sig: Option<&[u8]>) -> Result<(), String> {
+        attach::verify(&self.key, kind, &self.session, &self.robot, body, sig).map_err(|e| {
+            format!(
+                "refused: {e}; this brain holds another attach key for session {}",
+                self.session
+            )
+        })
+    }
+
+    fn sign(&self, kind: Kind, body: &str) -> String {
+        attach::sign(&self.key, kind, &self.session, &self.robot, body.as_bytes())
+    }
+
+    /// The signed command for a signed frame.
+    fn tick(&mut self, payload: &[u8], sig: Option<&[u8]>) -> Result<(String, String), String> {
+        self.verify(Kind::Frame, payload, sig)?;
+        let cmd = self.answer(payload)?;
+        let text = serde_json::to_string(&cmd).map_err(|e| e.to_string())?;
+        let sig = self.sign(Kind::Command, &text);
+        Ok((text, sig))
+    }
+
+    /// The signed answer to a signed attach check.
+    fn attach(&self, payload: &[u8], sig: Option<&[u8]>) -> Result<(String, String), String> {
+        self.verify(Kind::Attach, payload, sig)?;
+        let check: AttachCheck = serde_json::from_slice(payload)
+            .map_err(|e| format!("unparseable attach check: {e}"))?;
+        if check.protocol_version != PROTOCOL_VERSION
+            || check.session != self.session
+            || check.robot != self.robot
+        {
+            return Err(format!(
+                "the attach check is for session {:?} robot {:?} (protocol version {}); this brain serves {:?} {:?} (version {PROTOCOL_VERSION})",
+                check.session, check.robot, check.protocol_version, self.session, self.robot
+            ));
+        }
+        let text = serde_json::to_string(&AttachAnswer {
+            protocol_version: PROTOCOL_VERSION,
+            session: self.session.clone(),
+            robot: self.robot.clone(),
+            answer: check.challenge,
+        })
+        .map_err(|e| e.to_string())?;
+        let sig = self.sign(Kind::AttachReply, &text);
+        Ok((text, sig))
+    }
+
+    /// The signed answer to a signed state query.
+    fn signed_state(
+        &self,
+        parameters: &str,
+        sig: Option<&[u8]>,
+    ) -> Result<(String, String), String> {
+        self.verify(Kind::State, parameters.as_bytes(), sig)?;
+        let text = self.state(parameters)?;
+        let sig = self.sign(Kind::StateReply, &text);
+        Ok((text, sig))
+    }
+
     fn answer(&mut self, payload: &[u8]) -> Result<MotorCommand, String> {
         let frame: SensorFrame = serde_json::from_slice(payload)
             .map_err(|e| format!("unparseable sensor frame: {e}"))?;
@@ -115,7 +197,9 @@ impl<B: Brain> Server<B> {
     }
 }
 
-/// A client-mode Zenoh config for `connect`, multicast scouting off.
+/// A client-mode Zenoh config for `connect`, multicast scouting off. A connection that drops
+/// (the server or a router in between restarted) is retried by zenoh itself, every
+/// 0.2 s at first and at least every second, until it is back.
 pub fn client_config(connect: &[String]) -> Result<zenoh::Config, RemoteError> {
     let mut c = zenoh::Config::default();
     let mut set = |k: &str, v: String| {
@@ -124,6 +208,15 @@ pub fn client_config(connect: &[String]) -> Result<zenoh::Config, RemoteError> {
     };
     set("mode", "\"client\"".into())?;
     set("connect/endpoints", serde_json::json!(connect).to_string())?;
+    set(
+        "connect/retry",
+        serde_json::json!({
+            "period_init_ms": RECONNECT_INIT_MS,
+            "period_max_ms": RECONNECT_MAX_MS,
+            "period_increase_factor": 2.0,
+        })
+        .to_string(),
+    )?;
     set("scouting/multicast/enabled", "false".into())?;
     Ok(c)
 }
@@ -141,22 +234,54 @@ pub async fn connect(cfg: &AttachConfig) -> Result<zenoh::Session, RemoteError> 
     }
 }
 
-/// Ask the server for the robot's setup, retrying until the session exists.
+/// Ask the server for the robot's setup (a signed query; only a signed reply counts), retrying
+/// until the session exists.
 pub async fn fetch_setup(
     z: &zenoh::Session,
     cfg: &AttachConfig,
 ) -> Result<BrainSetup, RemoteError> {
     let key = keys::setup_key(&cfg.session, &cfg.robot);
+    let request = serde_json::to_string(&SetupRequest {
+        protocol_version: PROTOCOL_VERSION,
+        session: cfg.session.clone(),
+        robot: cfg.robot.clone(),
+    })
+    .map_err(zerr)?;
+    let sig = attach::sign(
+        &cfg.key,
+        Kind::Setup,
+        &cfg.session,
+        &cfg.robot,
+        request.as_bytes(),
+    );
     loop {
         let replies = z
             .get(&key)
+            .payload(request.clone())
+            .attachment(sig.clone())
+            .target(QueryTarget::All)
+            .consolidation(ConsolidationMode::None)
             .timeout(Duration::from_secs(2))
             .await
             .map_err(zerr)?;
-        if let Ok(reply) = replies.recv_async().await {
+        let mut refusal = None;
+        while let Ok(reply) = replies.recv_async().await {
             match reply.result() {
                 Ok(sample) => {
-                    let setup: BrainSetup = serde_json::from_slice(&sample.payload().to_bytes())
+                    let bytes = sample.payload().to_bytes();
+                    let signed = sample.attachment().map(|a| a.to_bytes().into_owned());
+                    if let Err(e) = attach::verify(
+                        &cfg.key,
+                        Kind::SetupReply,
+                        &cfg.session,
+                        &cfg.robot,
+                        &bytes,
+                        signed.as_deref(),
+                    ) {
+                        tracing::warn!("a setup reply was ignored: {e}");
+                        continue;
+                    }
+                    let setup: BrainSetup = serde_json::from_slice(&bytes)
                         .map_err(|e| RemoteError::Zenoh(format!("unparseable setup: {e}")))?;
                     if setup.protocol_version != PROTOCOL_VERSION {
                         return Err(RemoteError::Version {
@@ -167,15 +292,49 @@ pub async fn fetch_setup(
                     return Ok(setup);
                 }
                 Err(e) => {
-                    return Err(RemoteError::Refused {
-                        robot: cfg.robot.clone(),
-                        message: e.payload().try_to_string().unwrap_or_default().into_owned(),
+                    let message = e.payload().try_to_string().unwrap_or_default().into_owned();
+                    refusal = Some(if message.starts_with("wrong attach key") {
+                        RemoteError::WrongKey(message)
+                    } else {
+                        RemoteError::Refused {
+                            robot: cfg.robot.clone(),
+                            message,
+                        }
                     });
                 }
             }
         }
+        if let Some(r) = refusal {
+            return Err(r);
+        }
         tracing::info!("no session {} answers {key} yet; retrying", cfg.session);
         tokio::time::sleep(cfg.retry).await;
+    }
+}
+
+/// Whether this client has a live connection (to the server's peer or to a router).
+async fn connected(z: &zenoh::Session) -> bool {
+    let info = z.info();
+    info.routers_zid().await.next().is_some() || info.peers_zid().await.next().is_some()
+}
+
+/// Whether the session's liveliness token is there now.
+async fn session_alive(z: &zenoh::Session, session: &str) -> bool {
+    match z
+        .liveliness()
+        .get(keys::session_alive_key(session))
+        .timeout(Duration::from_secs(1))
+        .await
+    {
+        Ok(replies) => {
+            while let Ok(r) = replies.recv_async().await {
+                if r.result().is_ok() {
+                    return true;
+                }
+            }
+            false
+        }
+        Err(_) => false,
     }
 }
 
@@ -216,7 +375,9 @@ where
     let brain = make(&setup).map_err(RemoteError::Brain)?;
     let mut server = Server {
         brain,
+        session: cfg.session.clone(),
         robot: cfg.robot.clone(),
+        key: cfg.key.clone(),
         last: None,
         ticks: 0,
     };
@@ -226,6 +387,10 @@ where
         .map_err(zerr)?;
     let state = z
         .declare_queryable(keys::state_key(&cfg.session, &cfg.robot))
+        .await
+        .map_err(zerr)?;
+    let check = z
+        .declare_queryable(keys::attach_key(&cfg.session, &cfg.robot))
         .await
         .map_err(zerr)?;
     let ended = z
@@ -246,13 +411,18 @@ where
         setup.tick
     );
     tokio::pin!(stop);
+    // The session's token went away: since when it has been missing while connected.
+    let mut gone = false;
+    let mut missing_since: Option<Instant> = None;
+    let mut watch = tokio::time::interval(Duration::from_millis(250));
     loop {
         tokio::select! {
             q = ticks.recv_async() => {
                 let Ok(q) = q else { break };
                 let payload = q.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
-                let sent = match server.answer(&payload).and_then(|c| serde_json::to_string(&c).map_err(|e| e.to_string())) {
-                    Ok(text) => q.reply(q.key_expr().clone(), text).await,
+                let sig = q.attachment().map(|a| a.to_bytes().into_owned());
+                let sent = match server.tick(&payload, sig.as_deref()) {
+                    Ok((text, sig)) => q.reply(q.key_expr().clone(), text).attachment(sig).await,
                     Err(why) => q.reply_err(why).await,
                 };
                 if let Err(e) = sent {
@@ -261,22 +431,47 @@ where
             }
             q = state.recv_async() => {
                 let Ok(q) = q else { break };
-                let sent = match server.state(q.parameters().as_str()) {
-                    Ok(text) => q.reply(q.key_expr().clone(), text).await,
+                let sig = q.attachment().map(|a| a.to_bytes().into_owned());
+                let sent = match server.signed_state(q.parameters().as_str(), sig.as_deref()) {
+                    Ok((text, sig)) => q.reply(q.key_expr().clone(), text).attachment(sig).await,
                     Err(why) => q.reply_err(why).await,
                 };
                 if let Err(e) = sent {
                     tracing::warn!("state reply: {e}");
                 }
             }
+            q = check.recv_async() => {
+                let Ok(q) = q else { break };
+                let payload = q.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
+                let sig = q.attachment().map(|a| a.to_bytes().into_owned());
+                let sent = match server.attach(&payload, sig.as_deref()) {
+                    Ok((text, sig)) => q.reply(q.key_expr().clone(), text).attachment(sig).await,
+                    Err(why) => q.reply_err(why).await,
+                };
+                if let Err(e) = sent {
+                    tracing::warn!("attach check reply: {e}");
+                }
+            }
             s = ended.recv_async() => {
                 match s {
-                    Ok(s) if s.kind() == zenoh::sample::SampleKind::Delete => {
-                        tracing::info!("session {} ended", cfg.session);
-                        break;
+                    // Gone: the session ended, or only the connection to it dropped (a router
+                    // in between restarted). The watch below tells which.
+                    Ok(s) => {
+                        gone = s.kind() == zenoh::sample::SampleKind::Delete;
+                        missing_since = None;
                     }
-                    Ok(_) => {}
                     Err(_) => break,
+                }
+            }
+            _ = watch.tick(), if gone => {
+                if !connected(z).await {
+                    missing_since = None;
+                } else if session_alive(z, &cfg.session).await {
+                    gone = false;
+                    missing_since = None;
+                } else if missing_since.get_or_insert_with(Instant::now).elapsed() >= SESSION_GONE_GRACE {
+                    tracing::info!("session {} ended", cfg.session);
+                    break;
                 }
             }
             () = &mut stop => break,

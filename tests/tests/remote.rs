@@ -7,59 +7,15 @@ use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 
 mod common;
-use common::{Kill, Server, free_port, status};
+use common::{Kill, Server, free_port, id_and_key, spawn_brain, status};
 use std::time::{Duration, Instant};
 
 /// Rewards of the runs compared here: 5 rather than the paper's 40 keeps this file well under a
 /// minute on two shared cores; the invariant (same bits local or remote) does not depend on it.
 const REWARDS: u32 = 5;
 
-fn brain_bin() -> Result<PathBuf> {
-    let p = swarmstep_tests::swarmstep_bin()
-        .with_file_name(format!("swarmstep-brain{}", std::env::consts::EXE_SUFFIX));
-    if !p.exists() {
-        bail!(
-            "{} not built (cargo test --workspace builds it)",
-            p.display()
-        );
-    }
-    Ok(p)
-}
-
-impl Server {
-    fn brain(&self, session: &str, robot: &str) -> Result<Kill> {
-        Ok(Kill(
-            Command::new(brain_bin()?)
-                .args([
-                    "--connect",
-                    &self.zenoh,
-                    "--session",
-                    session,
-                    "--robot",
-                    robot,
-                ])
-                .env("RUST_LOG", "warn")
-                .spawn()
-                .context("spawn swarmstep-brain")?,
-        ))
-    }
-}
-
 async fn run_local(server: &Server) -> Result<Value> {
-    let s = server
-        .post("/v1/sessions", json!({"preset": "paper-sim1"}))
-        .await?;
-    let id = s["id"].as_str().context("id")?.to_string();
-    server
-        .post(
-            &format!("/v1/sessions/{id}/run"),
-            json!({"until": {"rewards": REWARDS}}),
-        )
-        .await?;
-    server
-        .wait_for(&id, "finished", |s| status(s) == "finished")
-        .await?;
-    server.get(&format!("/v1/sessions/{id}/summary")).await
+    server.run_local(json!({ "rewards": REWARDS })).await
 }
 
 #[tokio::test(flavor = "multi_thread")]
@@ -71,9 +27,10 @@ async fn paper_sim1_with_both_brains_remote_hashes_like_all_local() -> Result<()
             json!({"preset": "paper-sim1", "brains": {"r1": "remote", "r2": "remote"}}),
         )
         .await?;
-    let id = s["id"].as_str().context("id")?.to_string();
+    let (id, key) = id_and_key(&s)?;
+    assert_eq!(key.len(), 32, "a 128-bit key in hex: {s}");
     assert_eq!(status(&s), "waiting_for_brains", "{s}");
-    let _b1 = server.brain(&id, "r1")?;
+    let b1 = server.brain(&id, &key, "r1")?;
     // One brain is not enough.
     let half = server
         .wait_for(&id, "r1 attached", |s| {
@@ -81,7 +38,7 @@ async fn paper_sim1_with_both_brains_remote_hashes_like_all_local() -> Result<()
         })
         .await?;
     assert_eq!(status(&half), "waiting_for_brains", "{half}");
-    let _b2 = server.brain(&id, "r2")?;
+    let b2 = server.brain(&id, &key, "r2")?;
     let ready = server
         .wait_for(&id, "paused", |s| status(s) == "paused")
         .await?;
@@ -110,6 +67,7 @@ async fn paper_sim1_with_both_brains_remote_hashes_like_all_local() -> Result<()
     for r in ["r1", "r2"] {
         let b = &done["brains"][r];
         assert_eq!(b["rejects"], 0, "{b}");
+        assert_eq!(b["rejected_key"], 0, "{b}");
         eprintln!(
             "{r}: {} replies, rtt p50 {} ms, p99 {} ms, {} ticks",
             b["replies"], b["rtt_p50_ms"], b["rtt_p99_ms"], done["tick"]
@@ -127,6 +85,27 @@ async fn paper_sim1_with_both_brains_remote_hashes_like_all_local() -> Result<()
         neurons["neurons"].as_array().is_some_and(|n| !n.is_empty()),
         "{neurons:.400}"
     );
+
+    // The session going away ends both brains, cleanly.
+    server
+        .http
+        .delete(format!("{}/v1/sessions/{id}", server.url))
+        .send()
+        .await?
+        .error_for_status()?;
+    for mut b in [b1, b2] {
+        let start = Instant::now();
+        let exit = loop {
+            if let Some(exit) = b.0.try_wait()? {
+                break exit;
+            }
+            if start.elapsed() > Duration::from_secs(20) {
+                bail!("a brain did not exit when its session went away");
+            }
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        };
+        assert!(exit.success(), "the brain exited with {exit}");
+    }
     Ok(())
 }
 
@@ -139,8 +118,8 @@ async fn a_killed_brain_pauses_the_session_and_a_new_one_takes_over() -> Result<
             json!({"preset": "paper-sim1", "brains": {"r1": "remote"}}),
         )
         .await?;
-    let id = s["id"].as_str().context("id")?.to_string();
-    let mut first = server.brain(&id, "r1")?;
+    let (id, key) = id_and_key(&s)?;
+    let mut first = server.brain(&id, &key, "r1")?;
     server
         .wait_for(&id, "paused", |s| status(s) == "paused")
         .await?;
@@ -176,7 +155,7 @@ async fn a_killed_brain_pauses_the_session_and_a_new_one_takes_over() -> Result<
         "nothing applied for the dead brain"
     );
 
-    let _second = server.brain(&id, "r1")?;
+    let _second = server.brain(&id, &key, "r1")?;
     let moving = server
         .wait_for(&id, "running again", |s| {
             status(s) == "running" && s["tick"].as_u64() > Some(stuck + 10)
@@ -196,7 +175,7 @@ async fn a_killed_brain_pauses_the_session_and_a_new_one_takes_over() -> Result<
 }
 
 /// The Python example brain (`client-sdk/examples/python/braitenberg.py`), for `robot`.
-fn python_brain(server: &Server, session: &str, robot: &str) -> Result<Child> {
+fn python_brain(server: &Server, session: &str, key: &str, robot: &str) -> Result<Child> {
     let script = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("../client-sdk/examples/python/braitenberg.py");
     let probe = Command::new("python3")
@@ -220,6 +199,8 @@ fn python_brain(server: &Server, session: &str, robot: &str) -> Result<Child> {
             session,
             "--robot",
             robot,
+            "--key",
+            key,
         ])
         .stdout(Stdio::piped())
         .spawn()
@@ -235,8 +216,8 @@ async fn the_python_braitenberg_example_drives_a_robot() -> Result<()> {
             json!({"preset": "paper-sim1", "brains": {"r1": "remote"}}),
         )
         .await?;
-    let id = s["id"].as_str().context("id")?.to_string();
-    let mut brain = Kill(python_brain(&server, &id, "r1")?);
+    let (id, key) = id_and_key(&s)?;
+    let mut brain = Kill(python_brain(&server, &id, &key, "r1")?);
     server
         .wait_for(&id, "the Python brain attached", |s| status(s) == "paused")
         .await?;
@@ -249,6 +230,7 @@ async fn the_python_braitenberg_example_drives_a_robot() -> Result<()> {
     let b = &after_step["brains"]["r1"];
     assert_eq!(b["replies"], 20, "{after_step}");
     assert_eq!(b["rejects"], 0, "{after_step}");
+    assert_eq!(b["rejected_key"], 0, "{after_step}");
     assert_eq!(b["timeouts"], 0, "{after_step}");
     let after = server.get(&format!("/v1/sessions/{id}/robots/r1")).await?;
     let dist = |a: &Value, b: &Value| -> Option<f64> {
@@ -267,6 +249,12 @@ async fn the_python_braitenberg_example_drives_a_robot() -> Result<()> {
         .get_any(&format!("/v1/sessions/{id}/robots/r1/neurons"))
         .await?;
     assert_eq!(neurons["error"]["code"], "brain_unavailable", "{neurons}");
+    assert!(
+        neurons["error"]["message"]
+            .as_str()
+            .is_some_and(|m| m.contains("no neurons")),
+        "the brain took the signed state query and answered it itself: {neurons}"
+    );
     let summary = server.get(&format!("/v1/sessions/{id}/summary")).await?;
     assert!(summary["state_hash"].is_string(), "{summary:.400}");
 
@@ -338,7 +326,7 @@ async fn a_brain_whose_connection_drops_and_comes_back_continues_the_run() -> Re
             json!({"preset": "paper-sim1", "brains": {"r1": "remote"}}),
         )
         .await?;
-    let id = s["id"].as_str().context("id")?.to_string();
+    let (id, key) = id_and_key(&s)?;
     let port = free_port()?;
     let server_addr = server
         .zenoh
@@ -346,20 +334,7 @@ async fn a_brain_whose_connection_drops_and_comes_back_continues_the_run() -> Re
         .context("tcp endpoint")?
         .to_string();
     let relay = Relay::start(port, server_addr.clone()).await?;
-    let _brain = Kill(
-        Command::new(brain_bin()?)
-            .args([
-                "--connect",
-                &format!("tcp/127.0.0.1:{port}"),
-                "--session",
-                &id,
-                "--robot",
-                "r1",
-            ])
-            .env("RUST_LOG", "error")
-            .spawn()
-            .context("spawn swarmstep-brain")?,
-    );
+    let _brain = spawn_brain(&format!("tcp/127.0.0.1:{port}"), &id, &key, "r1")?;
     server
         .wait_for(&id, "paused", |s| status(s) == "paused")
         .await?;

@@ -1,10 +1,14 @@
 //! What the remote-brain test files share: a real `swarmstep serve` with its embedded Zenoh peer
-//! on free loopback ports, and small JSON helpers over its HTTP API.
+//! on free loopback ports, real `swarmstep-brain` processes, and small JSON helpers over the
+//! HTTP API.
+
+#![allow(dead_code)] // each test file uses its own part of these helpers
 
 use anyhow::{Context, Result, bail};
-use serde_json::Value;
+use serde_json::{Value, json};
 use std::io::{BufRead, BufReader};
-use std::process::{Child, Stdio};
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 /// A child process killed (and reaped) when dropped, so a failing test leaves nothing behind.
@@ -27,6 +31,49 @@ pub fn status(s: &Value) -> &str {
     s["status"].as_str().unwrap_or("")
 }
 
+/// The id and attach key of a session, from the answer to `POST /v1/sessions`.
+pub fn id_and_key(created: &Value) -> Result<(String, String)> {
+    let id = created["id"].as_str().context("id")?.to_string();
+    let key = created["attach_key"]
+        .as_str()
+        .with_context(|| format!("no attach_key in {created}"))?
+        .to_string();
+    Ok((id, key))
+}
+
+/// The `swarmstep-brain` binary next to `swarmstep`.
+pub fn brain_bin() -> Result<PathBuf> {
+    let p = swarmstep_tests::swarmstep_bin()
+        .with_file_name(format!("swarmstep-brain{}", std::env::consts::EXE_SUFFIX));
+    if !p.exists() {
+        bail!(
+            "{} not built (cargo test --workspace builds it)",
+            p.display()
+        );
+    }
+    Ok(p)
+}
+
+/// A `swarmstep-brain` process serving `robot` of `session` through `connect`, with `key`.
+pub fn spawn_brain(connect: &str, session: &str, key: &str, robot: &str) -> Result<Kill> {
+    Ok(Kill(
+        Command::new(brain_bin()?)
+            .args([
+                "--connect",
+                connect,
+                "--session",
+                session,
+                "--robot",
+                robot,
+                "--key",
+                key,
+            ])
+            .env("RUST_LOG", "error")
+            .spawn()
+            .context("spawn swarmstep-brain")?,
+    ))
+}
+
 pub struct Server {
     _child: Kill,
     pub url: String,
@@ -36,10 +83,18 @@ pub struct Server {
 }
 
 impl Server {
+    /// A server whose Zenoh peer listens on a free loopback port.
     pub fn start() -> Result<Server> {
         let zenoh = format!("tcp/127.0.0.1:{}", free_port()?);
+        Server::start_with(&["--zenoh", &zenoh], &zenoh)
+    }
+
+    /// A server started with the Zenoh flags `zenoh_args`; brains attach through `brains_at`.
+    pub fn start_with(zenoh_args: &[&str], brains_at: &str) -> Result<Server> {
+        let zenoh = brains_at.to_string();
         let mut child = swarmstep_tests::swarmstep()
-            .args(["serve", "--http", "127.0.0.1:0", "--zenoh", &zenoh])
+            .args(["serve", "--http", "127.0.0.1:0"])
+            .args(zenoh_args)
             .env("RUST_LOG", "error")
             .stdout(Stdio::piped())
             .spawn()
@@ -88,8 +143,25 @@ impl Server {
         Ok(v)
     }
 
+    /// A `swarmstep-brain` for `robot` of `session`, attached with `key`.
+    pub fn brain(&self, session: &str, key: &str, robot: &str) -> Result<Kill> {
+        spawn_brain(&self.zenoh, session, key, robot)
+    }
+
+    /// An all-local paper-sim1 session run until `until`; returns its summary.
+    pub async fn run_local(&self, until: Value) -> Result<Value> {
+        let s = self
+            .post("/v1/sessions", json!({"preset": "paper-sim1"}))
+            .await?;
+        let id = s["id"].as_str().context("id")?.to_string();
+        self.post(&format!("/v1/sessions/{id}/run"), json!({ "until": until }))
+            .await?;
+        self.wait_for(&id, "finished", |s| status(s) == "finished")
+            .await?;
+        self.get(&format!("/v1/sessions/{id}/summary")).await
+    }
+
     /// GET JSON whatever the status (to read an error body).
-    #[allow(dead_code)] // used by one of the two test files only
     pub async fn get_any(&self, path: &str) -> Result<Value> {
         Ok(self
             .http

@@ -1,0 +1,179 @@
+//! Remote brains through a Zenoh router: a real `swarmstep serve --zenoh-connect ROUTER` (no
+//! listening of its own), real `swarmstep-brain` processes connected to the same router, and the
+//! router itself a separate process (`zenoh-router`, zenoh's own router in a session of mode
+//! `router`) on a free loopback port, multicast scouting off. The router is killed and restarted
+//! mid-run; the run must go on by itself and end with the uninterrupted run's state_hash.
+
+use anyhow::{Context, Result, bail};
+use serde_json::{Value, json};
+use std::io::{BufRead, BufReader};
+use std::process::{Command, Stdio};
+
+mod common;
+use common::{Kill, Server, free_port, id_and_key, status};
+
+/// Rewards of the compared runs: the count the other remote test files use (see remote.rs).
+const REWARDS: u32 = 5;
+
+/// The test-only router process, listening on `endpoint`.
+fn router(endpoint: &str) -> Result<Kill> {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_zenoh-router"))
+        .arg(endpoint)
+        .env("RUST_LOG", "error")
+        .stdout(Stdio::piped())
+        .spawn()
+        .context("spawn zenoh-router")?;
+    let stdout = child.stdout.take().context("stdout")?;
+    let child = Kill(child);
+    let mut line = String::new();
+    BufReader::new(stdout).read_line(&mut line)?;
+    if !line.starts_with("routing on") {
+        bail!("zenoh-router did not start on {endpoint}: {line:?}");
+    }
+    Ok(child)
+}
+
+/// A router on a free port, and a server connected to it (and to nothing else).
+fn server_behind_router() -> Result<(Kill, Server, String)> {
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port()?);
+    let r = router(&endpoint)?;
+    let server = Server::start_with(&["--zenoh-connect", &endpoint], &endpoint)?;
+    Ok((r, server, endpoint))
+}
+
+/// A paper-sim1 session with both brains remote, both attached through the router; returns its
+/// id once it is paused and ready.
+async fn both_brains_attached(server: &Server) -> Result<(String, Vec<Kill>)> {
+    let s = server
+        .post(
+            "/v1/sessions",
+            json!({"preset": "paper-sim1", "brains": {"r1": "remote", "r2": "remote"}}),
+        )
+        .await?;
+    let (id, key) = id_and_key(&s)?;
+    assert_eq!(status(&s), "waiting_for_brains", "{s}");
+    let brains = vec![
+        server.brain(&id, &key, "r1")?,
+        server.brain(&id, &key, "r2")?,
+    ];
+    let ready = server
+        .wait_for(&id, "both brains attached", |s| status(s) == "paused")
+        .await?;
+    for r in ["r1", "r2"] {
+        assert_eq!(ready["brains"][r]["attached"], true, "{ready}");
+    }
+    Ok((id, brains))
+}
+
+fn count(events: &str, what: &str) -> usize {
+    events.matches(what).count()
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn both_brains_through_a_router_hash_like_all_local() -> Result<()> {
+    let (_router, server, _) = server_behind_router()?;
+    let (id, _brains) = both_brains_attached(&server).await?;
+    server
+        .post(
+            &format!("/v1/sessions/{id}/run"),
+            json!({"until": {"rewards": REWARDS}}),
+        )
+        .await?;
+    let done = server
+        .wait_for(&id, "finished", |s| status(s) == "finished")
+        .await?;
+    let remote = server.get(&format!("/v1/sessions/{id}/summary")).await?;
+    let local = server.run_local(json!({ "rewards": REWARDS })).await?;
+    assert_eq!(remote["rewards"], REWARDS, "{remote}");
+    assert_eq!(remote["ticks"], local["ticks"]);
+    assert_eq!(
+        remote["state_hash"], local["state_hash"],
+        "through a router, the same bits as in-process\nremote {remote}\nlocal {local}"
+    );
+    for r in ["r1", "r2"] {
+        let b = &done["brains"][r];
+        assert_eq!(
+            (&b["rejects"], &b["rejected_key"]),
+            (&json!(0), &json!(0)),
+            "{b}"
+        );
+    }
+    Ok(())
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_router_killed_and_restarted_mid_run_the_run_goes_on_to_the_same_hash() -> Result<()> {
+    const TICKS: u64 = 600;
+    let (router_process, server, endpoint) = server_behind_router()?;
+    let (id, _brains) = both_brains_attached(&server).await?;
+    server
+        .post(
+            &format!("/v1/sessions/{id}/run"),
+            json!({"until": {"ticks": TICKS}}),
+        )
+        .await?;
+    server
+        .wait_for(&id, "tick 50", |s| s["tick"].as_u64() > Some(50))
+        .await?;
+
+    // kill -9: no goodbye to anyone; every link through the router drops at once.
+    let mut router_process = router_process;
+    router_process.0.kill()?;
+    router_process.0.wait()?;
+    let cut = server
+        .wait_for(&id, "both brains detached", |s| {
+            status(s) == "waiting_for_brains"
+                && s["brains"]["r1"]["attached"] == false
+                && s["brains"]["r2"]["attached"] == false
+        })
+        .await?;
+    let stuck = cut["tick"].as_u64().context("tick")?;
+    assert!(stuck < TICKS, "the cut came before the end: {cut}");
+    assert!(
+        cut["reason"].as_str().is_some_and(|r| r.contains("r1")),
+        "{cut}"
+    );
+
+    // Nothing moves while the router is away (polled, not slept: the status must stay).
+    let still = server.get(&format!("/v1/sessions/{id}")).await?;
+    assert_eq!(still["tick"].as_u64(), Some(stuck), "{still}");
+
+    // The same router, same port: the server and both brains reconnect by themselves.
+    let _router_again = router(&endpoint)?;
+    let done = server
+        .wait_for(&id, "finished", |s| status(s) == "finished")
+        .await?;
+    assert_eq!(done["tick"], TICKS, "{done}");
+    let remote = server.get(&format!("/v1/sessions/{id}/summary")).await?;
+    let local = server.run_local(json!({ "ticks": TICKS })).await?;
+    assert_eq!(
+        remote["state_hash"], local["state_hash"],
+        "the interrupted run ends like an uninterrupted one\nremote {remote}\nlocal {local}"
+    );
+    for r in ["r1", "r2"] {
+        let b: &Value = &done["brains"][r];
+        assert_eq!(b["attached"], true, "{b}");
+        assert_eq!(
+            (&b["rejects"], &b["rejected_key"]),
+            (&json!(0), &json!(0)),
+            "{b}"
+        );
+        assert!(
+            b["attached_at_tick"].as_u64() >= Some(stuck),
+            "attached again after the restart: {b}"
+        );
+    }
+    let events = server
+        .get(&format!("/v1/sessions/{id}/events"))
+        .await?
+        .to_string();
+    assert_eq!(
+        (
+            count(&events, "brain_attached"),
+            count(&events, "brain_detached")
+        ),
+        (4, 2),
+        "each brain attached, detached at the kill, attached again: {events:.800}"
+    );
+    Ok(())
+}

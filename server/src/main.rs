@@ -42,8 +42,10 @@ struct ServeArgs {
     /// Address to listen on (loopback by default; port 0 picks a free port).
     #[arg(long, default_value = "127.0.0.1:8080")]
     http: SocketAddr,
-    /// On shutdown, write each session's config, seed, signal log, tick and summary under
-    /// DIR/sessions/<id>/.
+    /// Keep every session durable under DIR/sessions/<id>/: its journal (config, seed, signals,
+    /// ticks, status) and events are written as they happen, and a server started again on
+    /// DIR restores every session by replaying them. On shutdown each session's config, seed,
+    /// signal log, tick and summary are also written there.
     #[arg(long, value_name = "DIR")]
     data_dir: Option<PathBuf>,
     /// Bearer token: every route but /healthz and the web page's files then asks for

@@ -12,7 +12,9 @@ use tokio::net::TcpListener;
 /// How a server is run.
 #[derive(Debug, Clone, Default)]
 pub struct ServeConfig {
-    /// Where each session's ground state and summary are written on shutdown.
+    /// Where each session's journal is kept as it goes (`hosting::journal`), and its ground
+    /// state and summary are written on shutdown; a server started on it again restores every
+    /// session.
     pub data_dir: Option<PathBuf>,
     pub limits: Limits,
     /// Serve the web page from this directory instead of the copy built into the binary.
@@ -57,6 +59,10 @@ pub async fn run(
         }
     }
     let registry = Arc::new(registry);
+    let restored = registry.restore().await;
+    if restored > 0 {
+        tracing::info!("restored {restored} sessions from the data dir");
+    }
     let app = api::app(AppState {
         registry: registry.clone(),
         web: config.web_dir.map(WebSource::dir).unwrap_or_default(),

@@ -34,6 +34,10 @@ const POLL: Duration = Duration::from_millis(20);
 /// Pause before a failed attach check of a brain whose liveliness token is there is tried again.
 const CHECK_RETRY: Duration = Duration::from_millis(200);
 
+mod replay;
+use super::journal::Entry;
+pub(crate) use replay::Plan;
+
 pub(crate) type Reply<T> = oneshot::Sender<Result<T, HostError>>;
 pub(crate) type QueryFn = Box<dyn FnOnce(&Experiment, &EventLog) + Send>;
 
@@ -218,6 +222,8 @@ struct RemoteHost {
     robots: BTreeMap<String, RobotLink>,
     /// The tick in flight: its frames and the commands in so far.
     pending: Option<(PendingTick, BTreeMap<String, MotorCommand>)>,
+    /// The commands the last tick applied (for the journal).
+    applied: Option<(u64, BTreeMap<String, MotorCommand>)>,
     /// Why the tick in flight waits, if it does.
     stall: Option<String>,
     /// The session's tick, for setup replies.
@@ -289,6 +295,7 @@ impl RemoteHost {
                 .map(|(_, r)| (r, RobotLink::default()))
                 .collect(),
             pending: None,
+            applied: None,
             stall: None,
             tick,
         }))
@@ -399,6 +406,7 @@ impl RemoteHost {
         }
         self.stall = None;
         let (pending, got) = self.pending.take()?;
+        self.applied = Some((pending.tick, got.clone()));
         Some(exp.finish_tick(pending, got))
     }
 
@@ -433,10 +441,15 @@ struct Driver {
     job: Option<Job>,
     rest: Rest,
     last_frame: Option<Instant>,
+    /// With a data dir: the session's journal (`hosting::journal`).
+    journal: Option<super::journal::Journal>,
+    /// Ticks run since the journal last recorded how far the session is.
+    since_advance: u64,
 }
 
 /// Start the thread of a new session. It builds the experiment (reported on `ready`), then serves
 /// `commands` until told to stop or until every sender is gone.
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn spawn(
     id: &str,
     config: ScenarioConfig,
@@ -445,6 +458,7 @@ pub(crate) fn spawn(
     commands: Receiver<Command>,
     ready: oneshot::Sender<Result<(), HostError>>,
     side: RemoteSide,
+    plan: Plan,
 ) -> std::io::Result<std::thread::JoinHandle<()>> {
     let id = id.to_string();
     std::thread::Builder::new()
@@ -475,7 +489,16 @@ pub(crate) fn spawn(
                     return;
                 }
             };
-            let driver = Driver {
+            let (journal, recovered) = match replay::open(plan) {
+                Ok(j) => j,
+                Err(e) => {
+                    let _ = ready.send(Err(e));
+                    return;
+                }
+            };
+            let mut driver = Driver {
+                journal,
+                since_advance: 0,
                 exp,
                 shared,
                 log: EventLog::new(EVENT_LOG_CAP),
@@ -488,6 +511,9 @@ pub(crate) fn spawn(
             };
             driver.mirror();
             let _ = ready.send(Ok(()));
+            if let Some(r) = recovered {
+                driver.replay(r);
+            }
             driver.serve(commands);
         })
 }
@@ -580,10 +606,13 @@ impl Driver {
                 let r = self
                     .startable("run")
                     .and_then(|()| self.check_run(until, max_ticks))
-                    .map(|()| {
+                    .and_then(|()| {
+                        if !self.note(Entry::Run { until, max_ticks }) {
+                            return Err(HostError::SessionFailed(self.reason()));
+                        }
                         self.job = Some(Job::Run { until, max_ticks });
                         self.changed();
-                        self.info()
+                        Ok(self.info())
                     });
                 let _ = reply.send(r);
             }
@@ -600,10 +629,19 @@ impl Driver {
                         Ok(self.info())
                     }
                     Some(Job::Run { .. }) => {
-                        self.rest =
-                            Rest::Paused(format!("paused by request at tick {}", self.exp.tick()));
-                        self.changed();
-                        Ok(self.info())
+                        let reason = format!("paused by request at tick {}", self.exp.tick());
+                        let tick = self.exp.tick();
+                        if self.note(Entry::Advanced { tick })
+                            && self.note(Entry::Paused {
+                                reason: reason.clone(),
+                            })
+                        {
+                            self.rest = Rest::Paused(reason);
+                            self.changed();
+                            Ok(self.info())
+                        } else {
+                            Err(HostError::SessionFailed(self.reason()))
+                        }
                     }
                 };
                 let _ = reply.send(r);
@@ -682,6 +720,9 @@ impl Driver {
             build(&id, zenoh.as_ref(), &key, config, seed)
         })) {
             Ok(Ok(exp)) => {
+                if !self.note(Entry::Reset) {
+                    return Err(HostError::SessionFailed(self.reason()));
+                }
                 self.exp = exp;
                 if let Some(host) = &mut self.remote {
                     host.pending = None;
@@ -731,6 +772,13 @@ impl Driver {
         };
         match self.exp.inject(record.clone()) {
             Ok(()) => {
+                let at = self.exp.tick();
+                if !self.note(Entry::Signal {
+                    at,
+                    record: record.clone(),
+                }) {
+                    return Err(HostError::SessionFailed(self.reason()));
+                }
                 self.mirror();
                 Ok(record)
             }
@@ -794,8 +842,15 @@ impl Driver {
         };
         match stepped {
             Ok(Ok(events)) => {
+                if let Some((tick, commands)) = self.remote.as_mut().and_then(|h| h.applied.take())
+                    && !self.note(Entry::Commands { tick, commands })
+                {
+                    return;
+                }
+                self.note_progress(&events);
                 for e in events {
                     let e = self.log.push(e);
+                    self.note_event(&e);
                     if let Some(Job::Step { events, .. }) = &mut self.job {
                         events.push((*e).clone());
                     }
@@ -824,6 +879,11 @@ impl Driver {
             return;
         };
         let done = self.exp.tick() - start;
+        let tick = self.exp.tick();
+        if !self.note(Entry::Advanced { tick }) {
+            let _ = reply.send(Err(HostError::SessionFailed(self.reason())));
+            return;
+        }
         self.rest = Rest::Paused(match interrupted {
             None => format!("stepped {done} ticks"),
             Some(why) => format!("{why} during a step, after {done} ticks"),
@@ -841,6 +901,15 @@ impl Driver {
 
     fn finish_run(&mut self, by: Until, why: String) {
         self.job = None;
+        let tick = self.exp.tick();
+        if !(self.note(Entry::Advanced { tick })
+            && self.note(Entry::Finished {
+                by,
+                reason: why.clone(),
+            }))
+        {
+            return;
+        }
         self.rest = Rest::Finished(by, why);
         self.changed();
     }
@@ -848,6 +917,13 @@ impl Driver {
     fn fail(&mut self, message: String) {
         if let Some(Job::Step { reply, .. }) = self.job.take() {
             let _ = reply.send(Err(HostError::SessionFailed(message.clone())));
+        }
+        if self.journal.is_some() {
+            let tick = self.exp.tick();
+            self.note(Entry::Failed {
+                tick,
+                message: message.clone(),
+            });
         }
         self.rest = Rest::Failed(message);
         self.changed();
@@ -867,6 +943,11 @@ impl Driver {
             }
             None => {}
         }
+        let tick = self.exp.tick();
+        self.note(match reason {
+            StopReason::Deleted => Entry::Deleted,
+            StopReason::Shutdown => Entry::Advanced { tick },
+        });
         if let Some(dir) = write_to {
             match write_ground_state(&self.exp, &self.info(), dir) {
                 Ok(()) => {
@@ -992,7 +1073,9 @@ impl Driver {
         }
         for e in news {
             tracing::info!(session = %self.id, "{e:?}");
+            self.note(Entry::Event { event: e.clone() });
             let e = self.log.push(e);
+            self.note_event(&e);
             if let Some(Job::Step { events, .. }) = &mut self.job {
                 events.push((*e).clone());
             }

@@ -55,6 +55,11 @@ impl EventLog {
         self.events.clear();
     }
 
+    /// The events kept, oldest first.
+    pub fn iter(&self) -> impl Iterator<Item = &SeqEvent> {
+        self.events.iter().map(|e| &**e)
+    }
+
     /// Sequence number of the last event pushed (0 before any).
     pub fn last_seq(&self) -> u64 {
         self.next_seq - 1

@@ -10,6 +10,7 @@
 
 mod driver;
 mod events;
+mod journal;
 mod registry;
 
 pub use driver::{StepOutcome, TickFrame, frame_of};

@@ -3,6 +3,7 @@
 
 use super::driver::{self, Command, QueryFn, Reply, Shared, StepOutcome, StopReason};
 use super::events::EventLog;
+use super::journal::{self, Created};
 use super::{HostError, RemoteOptions, SessionInfo, Status, StreamItem, Until};
 use crate::session::Experiment;
 use std::collections::BTreeMap;
@@ -146,13 +147,157 @@ impl Registry {
             crate::remote::new_attach_key().map_err(|e| HostError::Internal(e.to_string()))?;
         let n = self.next_id.fetch_add(1, Ordering::Relaxed);
         let id = format!("s{n}");
+        let plan = match &self.data_dir {
+            None => driver::Plan::None,
+            Some(d) => driver::Plan::New(
+                session_dir(d, &id),
+                Box::new(Created {
+                    id: id.clone(),
+                    preset: preset.clone(),
+                    seed,
+                    config: config.clone(),
+                    remote,
+                    attach_key: attach_key.clone(),
+                }),
+            ),
+        };
+        let (handle, thread) = self
+            .launch(
+                &id,
+                config,
+                seed,
+                preset,
+                remote,
+                attach_key,
+                remote_brains,
+                "created",
+                plan,
+            )
+            .await?;
+        let mut sessions = lock(&self.sessions);
+        // Checked again under the lock: another request may have filled the last place, or
+        // shutdown may have begun (it stops every session it finds in the map).
+        let refusal = if self.is_shutting_down() {
+            Some(HostError::ShuttingDown)
+        } else if sessions.len() >= self.limits.max_sessions {
+            Some(HostError::TooManySessions(self.limits.max_sessions))
+        } else {
+            remote_brains_refusal(&sessions, remote_brains, self.limits.max_remote_brains)
+        };
+        if let Some(e) = refusal {
+            let _ = handle.commands.send(Command::Stop {
+                reason: StopReason::Deleted,
+                write_to: None,
+            });
+            self.mark_deleted(&id);
+            return Err(e);
+        }
+        sessions.insert(n, handle.clone());
+        let mut threads = lock(&self.threads);
+        threads.retain(|t| !t.is_finished());
+        threads.push(thread);
+        Ok(handle.info())
+    }
+
+    /// Bring back every session a server with this data dir wrote, by replaying its journal in
+    /// the session's own thread (it answers requests once the replay is done). Deleted sessions
+    /// stay deleted; a directory that cannot be read is reported and left alone.
+    pub async fn restore(&self) -> usize {
+        let Some(data_dir) = self.data_dir.clone() else {
+            return 0;
+        };
+        let mut ids: Vec<u64> = std::fs::read_dir(data_dir.join("sessions"))
+            .map(|entries| {
+                entries
+                    .filter_map(|e| e.ok())
+                    .filter_map(|e| e.file_name().to_str().and_then(parse_id))
+                    .collect()
+            })
+            .unwrap_or_default();
+        ids.sort_unstable();
+        let mut restored = 0;
+        for n in ids {
+            let id = format!("s{n}");
+            let dir = session_dir(&data_dir, &id);
+            let recovered = match journal::read(&dir) {
+                Ok(Some(r)) if !r.deleted() => r,
+                Ok(_) => continue,
+                Err(e) => {
+                    tracing::error!(session = %id, dir = %dir.display(), "cannot read its journal: {e}");
+                    continue;
+                }
+            };
+            if recovered.torn {
+                tracing::warn!(session = %id, "its journal ended in a torn line (a crash while writing); dropped it");
+            }
+            let c = recovered.created.clone();
+            let remote_brains = c
+                .config
+                .robots
+                .iter()
+                .filter(|r| {
+                    c.config.brain_host(&r.id) == swarmstep_proto::config::BrainHost::Remote
+                })
+                .count();
+            let plan = driver::Plan::Restore(dir.clone(), Box::new(recovered));
+            match self
+                .launch(
+                    &id,
+                    c.config,
+                    c.seed,
+                    c.preset,
+                    c.remote,
+                    c.attach_key,
+                    remote_brains,
+                    "restoring: replaying its journal",
+                    plan,
+                )
+                .await
+            {
+                Ok((handle, thread)) => {
+                    lock(&self.sessions).insert(n, handle);
+                    lock(&self.threads).push(thread);
+                    restored += 1;
+                }
+                Err(e) => {
+                    tracing::error!(session = %id, dir = %dir.display(), "cannot restore it: {e}")
+                }
+            }
+        }
+        restored
+    }
+
+    /// Record in a session's journal that it is deleted (before the delete is answered).
+    fn mark_deleted(&self, id: &str) {
+        if let Some(d) = &self.data_dir {
+            let dir = session_dir(d, id);
+            if let Err(e) = journal::mark_deleted(&dir) {
+                tracing::error!(session = %id, dir = %dir.display(), "cannot mark it deleted: {e}");
+            }
+        }
+    }
+
+    /// Start a session's thread and wait until its experiment is built.
+    #[allow(clippy::too_many_arguments)]
+    async fn launch(
+        &self,
+        id: &str,
+        config: ScenarioConfig,
+        seed: u64,
+        preset: String,
+        remote: RemoteOptions,
+        attach_key: String,
+        remote_brains: usize,
+        reason: &str,
+        plan: driver::Plan,
+    ) -> Result<(Arc<SessionHandle>, JoinHandle<()>), HostError> {
         let info = SessionInfo {
-            id: id.clone(),
+            id: id.to_string(),
             preset,
             seed,
             attach_key: attach_key.clone(),
             status: Status::Paused,
-            reason: "created".into(),
+            reason: reason.into(),
             tick: 0,
             rewards: 0,
             robots: config.robots.iter().map(|r| r.id.clone()).collect(),
@@ -173,7 +318,7 @@ impl Registry {
         let (commands, inbox) = mpsc::channel();
         let (ready_tx, ready) = oneshot::channel();
         let thread = driver::spawn(
-            &id,
+            id,
             config,
             seed,
             shared.clone(),
@@ -184,6 +329,7 @@ impl Registry {
                 options: remote,
                 key: attach_key,
             },
+            plan,
         )
         .map_err(|e| HostError::Internal(format!("starting the session thread: {e}")))?;
         match ready.await {
@@ -196,35 +342,14 @@ impl Registry {
             }
         }
         let handle = Arc::new(SessionHandle {
-            id,
+            id: id.to_string(),
             remote_brains,
             commands,
             shared,
             reply_timeout: self.limits.reply_timeout,
             shutdown: self.shutdown.subscribe(),
         });
-        let mut sessions = lock(&self.sessions);
-        // Checked again under the lock: another request may have filled the last place, or
-        // shutdown may have begun (it stops every session it finds in the map).
-        let refusal = if self.is_shutting_down() {
-            Some(HostError::ShuttingDown)
-        } else if sessions.len() >= self.limits.max_sessions {
-            Some(HostError::TooManySessions(self.limits.max_sessions))
-        } else {
-            remote_brains_refusal(&sessions, remote_brains, self.limits.max_remote_brains)
-        };
-        if let Some(e) = refusal {
-            let _ = handle.commands.send(Command::Stop {
-                reason: StopReason::Deleted,
-                write_to: None,
-            });
-            return Err(e);
-        }
-        sessions.insert(n, handle.clone());
-        let mut threads = lock(&self.threads);
-        threads.retain(|t| !t.is_finished());
-        threads.push(thread);
-        Ok(handle.info())
+        Ok((handle, thread))
     }
 
     /// Remove a session; its thread ends after the tick in flight.
@@ -232,6 +357,7 @@ impl Registry {
         let handle = parse_id(id)
             .and_then(|n| lock(&self.sessions).remove(&n))
             .ok_or_else(|| HostError::NoSession(id.to_string()))?;
+        self.mark_deleted(id);
         let _ = handle.commands.send(Command::Stop {
             reason: StopReason::Deleted,
             write_to: None,

@@ -20,9 +20,10 @@ use serde_json::error::Category;
 /// Why a message was refused.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum DecodeError {
-    /// Not JSON, or cut short: the position where it broke is in `message`.
-    #[error("not valid JSON: {message}")]
-    Syntax { message: String },
+    /// Not JSON, or cut short: the position where it broke is in `message`, and `field` is the
+    /// path of the value being read there (empty: none yet).
+    #[error("not valid JSON{}: {message}", at(field))]
+    Syntax { field: String, message: String },
     /// JSON of the wrong shape: a missing or unknown field, or a value of the wrong type.
     /// `field` is the path of the value at fault (empty: the message as a whole).
     #[error("{}{message}", prefix(field))]
@@ -30,6 +31,14 @@ pub enum DecodeError {
     /// Well-formed, but a value breaks a rule of the message.
     #[error("{}{message}", prefix(field))]
     Invalid { field: String, message: String },
+}
+
+fn at(field: &str) -> String {
+    if field.is_empty() {
+        String::new()
+    } else {
+        format!(" at {field}")
+    }
 }
 
 fn prefix(field: &str) -> String {
@@ -44,10 +53,9 @@ impl DecodeError {
     /// The path of the field at fault, if the error has one.
     pub fn field(&self) -> Option<&str> {
         match self {
-            DecodeError::Syntax { .. } => None,
-            DecodeError::Shape { field, .. } | DecodeError::Invalid { field, .. } => {
-                Some(field.as_str()).filter(|f| !f.is_empty())
-            }
+            DecodeError::Syntax { field, .. }
+            | DecodeError::Shape { field, .. }
+            | DecodeError::Invalid { field, .. } => Some(field.as_str()).filter(|f| !f.is_empty()),
         }
     }
 }
@@ -67,18 +75,20 @@ pub fn json<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, DecodeError> {
     let mut de = serde_json::Deserializer::from_slice(bytes);
     let value: T = serde_path_to_error::deserialize(&mut de).map_err(|e| {
         let path = e.path().to_string();
+        let field = if path == "." { String::new() } else { path };
         let inner = e.into_inner();
+        let message = inner.to_string();
         match inner.classify() {
-            Category::Data => DecodeError::Shape {
-                field: if path == "." { String::new() } else { path },
-                message: inner.to_string(),
-            },
-            Category::Syntax | Category::Eof | Category::Io => DecodeError::Syntax {
-                message: inner.to_string(),
-            },
+            Category::Data => DecodeError::Shape { field, message },
+            // A value of the wrong kind for an enum is reported by the parser as a syntax error:
+            // the path still names the field.
+            Category::Syntax | Category::Eof | Category::Io => {
+                DecodeError::Syntax { field, message }
+            }
         }
     })?;
     de.end().map_err(|e| DecodeError::Syntax {
+        field: String::new(),
         message: e.to_string(),
     })?;
     Ok(value)

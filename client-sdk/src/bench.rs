@@ -45,6 +45,29 @@ pub fn sample_frame(robot: &str, tick: u64) -> SensorFrame {
     }
 }
 
+/// A worst case for the integration: every sensor neuron driven (both bumpers, both distance
+/// sensors, every sector of every colour, a target under each module's left sensor), so no
+/// neuron rests and every synapse, trace and STDP update is busy.
+pub fn busy_frame(robot: &str, tick: u64) -> SensorFrame {
+    SensorFrame {
+        protocol_version: PROTOCOL_VERSION,
+        tick,
+        robot: robot.into(),
+        contact: [true; 2],
+        distance: [0.4, 0.6],
+        colours: PAPER_COLOURS
+            .iter()
+            .enumerate()
+            .map(|(k, c)| ColourSense {
+                colour: c.to_string(),
+                vision: [0.2 + 0.1 * k as f32, 0.5, 0.9 - 0.1 * k as f32],
+                touch: [true, k % 2 == 0],
+            })
+            .collect(),
+        signals: Vec::new(),
+    }
+}
+
 /// Step `brains` 4-colour brains `steps` robot steps each, sequentially, and return neuron
 /// updates per second (neurons × Euler steps × robot steps × brains / wall time).
 pub fn bench_neuron_updates(brains: usize, steps: usize) -> Result<f64, BrainError> {

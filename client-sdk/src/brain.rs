@@ -13,7 +13,7 @@
 use crate::Brain;
 use crate::adaptation::Adaptation;
 use crate::hash::StateHasher;
-use crate::network::{self, CL, CR, CsInit, DL, DR, Network, Outputs, TLC, TRC, V0};
+use crate::network::{self, CL, CR, CsInit, DL, DR, Kernel, Network, Outputs, TLC, TRC, V0};
 use crate::pretrain::PretrainedWeights;
 use rand_chacha::ChaCha8Rng;
 use rand_core::{RngCore, SeedableRng};
@@ -285,6 +285,17 @@ impl SpikingBrain {
         Some(cs)
     }
 
+    /// The compiled version of the network integration in use (AVX2 where the CPU has it).
+    pub fn kernel(&self) -> Kernel {
+        self.net.kernel()
+    }
+
+    /// Use another compiled version of the network integration (the portable one, say, to
+    /// compare speeds): every result is the same bit for bit. Returns the kernel in use.
+    pub fn set_kernel(&mut self, kernel: Kernel) -> Kernel {
+        self.net.set_kernel(kernel)
+    }
+
     /// Switch STDP on or off (pre-training probes; experiments that freeze the weights).
     pub fn set_stdp(&mut self, enabled: bool) {
         self.params.stdp_enabled = enabled;
@@ -357,17 +368,35 @@ impl SpikingBrain {
         let p = &self.params;
         let o = self.out;
         let on = |b: bool, i: f64| if b { i } else { 0.0 };
-        let ext = &mut self.net.ext;
-        ext[CL] = on(f.contact[0], p.contact_current);
-        ext[CR] = on(f.contact[1], p.contact_current);
-        ext[DL] = p.distance_gain * f64::from(f.distance[0]);
-        ext[DR] = p.distance_gain * f64::from(f.distance[1]);
+        let net = &mut self.net;
+        net.set_ext(CL, on(f.contact[0], p.contact_current));
+        net.set_ext(CR, on(f.contact[1], p.contact_current));
+        net.set_ext(DL, p.distance_gain * f64::from(f.distance[0]));
+        net.set_ext(DR, p.distance_gain * f64::from(f.distance[1]));
         for (k, s) in f.colours.iter().enumerate() {
-            ext[network::module_neuron(k, TLC)] = on(s.touch[0], p.touch_current);
-            ext[network::module_neuron(k, TRC)] = on(s.touch[1], p.touch_current);
+            net.set_ext(
+                network::module_neuron(k, TLC),
+                on(s.touch[0], p.touch_current),
+            );
+            net.set_ext(
+                network::module_neuron(k, TRC),
+                on(s.touch[1], p.touch_current),
+            );
             for j in 0..3 {
-                ext[network::module_neuron(k, V0 + j)] = vision_current(p, s.vision[j]);
+                net.set_ext(
+                    network::module_neuron(k, V0 + j),
+                    vision_current(p, s.vision[j]),
+                );
             }
+        }
+        // Exploration: one noise sample per motor neuron per robot step, left first.
+        self.noise = [
+            p.motor_noise * uniform_pm1(&mut self.rng),
+            p.motor_noise * uniform_pm1(&mut self.rng),
+        ];
+        net.set_ext(o.mln, self.noise[0]);
+        net.set_ext(o.mrn, self.noise[1]);
+        for (k, s) in f.colours.iter().enumerate() {
             let learn = match p.stdp_gate {
                 StdpGate::Always => true,
                 StdpGate::TargetSensor => s.touch[0] || s.touch[1],
@@ -376,13 +405,6 @@ impl SpikingBrain {
                 self.net.learn[network::module_neuron(k, V0 + j)] = learn;
             }
         }
-        // Exploration: one noise sample per motor neuron per robot step, left first.
-        self.noise = [
-            p.motor_noise * uniform_pm1(&mut self.rng),
-            p.motor_noise * uniform_pm1(&mut self.rng),
-        ];
-        ext[o.mln] = self.noise[0];
-        ext[o.mrn] = self.noise[1];
 
         self.net.run_window();
 
@@ -411,7 +433,7 @@ impl SpikingBrain {
         if changed {
             for (k, &b) in self.adapt.bias.iter().enumerate() {
                 for j in 0..3 {
-                    self.net.bias[network::module_neuron(k, V0 + j)] = b;
+                    self.net.set_bias(network::module_neuron(k, V0 + j), b);
                 }
             }
         }
@@ -432,7 +454,7 @@ impl SpikingBrain {
         for (k, (b, &x)) in self.adapt.bias.iter_mut().zip(bias).enumerate() {
             *b = x.clamp(self.params.bias_min, self.params.bias_max);
             for j in 0..3 {
-                self.net.bias[network::module_neuron(k, V0 + j)] = *b;
+                self.net.set_bias(network::module_neuron(k, V0 + j), *b);
             }
         }
     }
@@ -465,7 +487,8 @@ impl SpikingBrain {
                     .collect();
                 let (trace, trace_dt_ms) = if with_trace && self.tick.is_some() {
                     let n = self.net.len();
-                    let t: Vec<f32> = self.net.trace.chunks_exact(n).map(|row| row[i]).collect();
+                    let trace = self.net.trace();
+                    let t: Vec<f32> = trace.chunks_exact(n).map(|row| row[i]).collect();
                     (Some(t), Some(self.params.trace_dt_ms as f32))
                 } else {
                     (None, None)
@@ -474,10 +497,10 @@ impl SpikingBrain {
                     name: info.name.clone(),
                     role: info.role.into(),
                     module,
-                    v: self.net.v[i],
-                    u: self.net.u[i],
-                    bias: self.net.bias[i],
-                    input: self.net.input[i],
+                    v: self.net.v().get(i),
+                    u: self.net.u().get(i),
+                    bias: self.net.bias().get(i),
+                    input: self.net.input().get(i),
                     spikes_last_step: self.net.spikes_step[i],
                     spikes_total: self.net.spikes_total[i],
                     spike_times_ms,
@@ -544,12 +567,21 @@ impl Brain for SpikingBrain {
         h.u64(self.tick.unwrap_or(0));
         let n = &self.net;
         for xs in [
-            &n.v, &n.u, &n.bias, &n.ext, &n.syn, &n.syn_inh, &n.input, &n.x_pre, &n.x_post,
-            &n.syn_w,
+            n.v(),
+            n.u(),
+            n.bias(),
+            n.ext(),
+            n.syn(),
+            n.syn_inh(),
+            n.input(),
+            n.x_pre(),
+            n.x_post(),
         ] {
             h.u64(xs.len() as u64);
-            xs.iter().for_each(|&x| h.f64(x));
+            xs.iter().for_each(|x| h.f64(x));
         }
+        h.u64(n.syn_w.len() as u64);
+        n.syn_w.iter().for_each(|&x| h.f64(x));
         n.spikes_step.iter().for_each(|&c| h.u64(u64::from(c)));
         n.spikes_total.iter().for_each(|&c| h.u64(c));
         self.adapt.bias.iter().for_each(|&x| h.f64(x));
@@ -611,7 +643,7 @@ mod golden_tests {
         if t % 20 == 19 {
             signals.push(1.0);
         }
-        if t % 37 == 0 {
+        if t.is_multiple_of(37) {
             signals.extend([-0.5, 1.0]);
         }
         SensorFrame {
@@ -650,7 +682,7 @@ mod golden_tests {
                 h.update(n.to_le_bytes());
                 h.update(s.to_le_bytes());
             }
-            for x in &b.net.trace {
+            for x in &b.net.trace() {
                 h.update(x.to_bits().to_le_bytes());
             }
         }

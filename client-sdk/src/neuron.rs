@@ -55,16 +55,28 @@ impl Izhikevich {
         (v, self.b * v)
     }
 
-    /// One Euler step with total current `i`: v first, then u with the new v; a spike when
-    /// `v ≥ v_peak` after both, with reset `v ← c`, `u ← u + d`. Returns whether it spiked.
+    /// The Euler update without the spike check: `(v', u')` from `(v, u)` with total current
+    /// `i` — v first (floored at `v_floor`), then u with the new v. The network's vectorised
+    /// window calls this per lane, so this is the one definition of the arithmetic.
+    ///
+    /// The floor is `if v' > v_floor { v' } else { v_floor }`, which is `f64::max(v', v_floor)`
+    /// for every `v'` (a NaN gives the floor) whenever the floor is not a zero (validation keeps
+    /// it below `izh_c`; the default is −100), and is a single `maxpd` on x86, where
+    /// `f64::max` needs three instructions to handle a NaN in either operand.
+    #[inline(always)]
+    pub fn euler(&self, v: f64, u: f64, i: f64) -> (f64, f64) {
+        let nv = v + self.dt * (0.04 * v * v + 5.0 * v + 140.0 - u + i);
+        let nv = if nv > self.v_floor { nv } else { self.v_floor };
+        let nu = u + self.dt * self.a * (self.b * nv - u);
+        (nv, nu)
+    }
+
+    /// One Euler step with total current `i` ([`Izhikevich::euler`]); a spike when
+    /// `v ≥ v_peak` after both updates, with reset `v ← c`, `u ← u + d`. Returns whether it
+    /// spiked.
     #[inline(always)]
     pub fn step(&self, v: &mut f64, u: &mut f64, i: f64) -> bool {
-        let vv = *v;
-        let nv = f64::max(
-            vv + self.dt * (0.04 * vv * vv + 5.0 * vv + 140.0 - *u + i),
-            self.v_floor,
-        );
-        let nu = *u + self.dt * self.a * (self.b * nv - *u);
+        let (nv, nu) = self.euler(*v, *u, i);
         if nv >= self.v_peak {
             *v = self.c;
             *u = nu + self.d;

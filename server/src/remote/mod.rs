@@ -15,7 +15,6 @@ use swarmstep_proto::remote::{
 use swarmstep_proto::{BrainSnapshot, MotorCommand, PROTOCOL_VERSION, SensorFrame};
 use swarmstep_sdk::{Brain, StateHasher};
 use zenoh::Wait;
-use zenoh::handlers::FifoChannelHandler;
 use zenoh::query::{ConsolidationMode, QueryTarget, Reply};
 use zenoh::sample::SampleKind;
 
@@ -106,6 +105,20 @@ pub async fn open(listen: &[String], connect: &[String]) -> Result<zenoh::Sessio
         })
 }
 
+/// The replies of a query, in a channel that closes when zenoh ends the query. Dropped early
+/// (the answer is in), later replies are dropped quietly.
+type Replies = mpsc::Receiver<Reply>;
+
+fn replies() -> (impl Fn(Reply) + Send + Sync + 'static, Replies) {
+    let (tx, rx) = mpsc::channel();
+    (
+        move |r| {
+            let _ = tx.send(r);
+        },
+        rx,
+    )
+}
+
 /// The bytes of a message's attachment (its signature), if it has one.
 fn signature_of(attachment: Option<&zenoh::bytes::ZBytes>) -> Option<Vec<u8>> {
     attachment.map(|a| a.to_bytes().into_owned())
@@ -149,7 +162,7 @@ pub struct Exchange {
 pub struct Check {
     pub robot: String,
     challenge: String,
-    replies: FifoChannelHandler<Reply>,
+    replies: Replies,
     /// Answers refused for a missing or wrong attach key so far.
     pub wrong_key: u64,
     /// Why the check has not passed, in words.
@@ -269,14 +282,15 @@ impl Link {
         })
         .map_err(zerr)?;
         let sig = attach::sign(&self.key, Kind::Attach, &self.id, robot, text.as_bytes());
-        let replies = self
-            .session
+        let (callback, replies) = replies();
+        self.session
             .get(keys::attach_key(&self.id, robot))
             .payload(text)
             .attachment(sig)
             .target(QueryTarget::All)
             .consolidation(ConsolidationMode::None)
             .timeout(CHECK_TIMEOUT)
+            .callback(callback)
             .wait()
             .map_err(zerr)?;
         Ok(Check {
@@ -292,9 +306,9 @@ impl Link {
     pub fn poll_check(&self, check: &mut Check) -> CheckState {
         loop {
             let reply = match check.replies.try_recv() {
-                Ok(Some(r)) => r,
-                Ok(None) => return CheckState::Pending,
-                Err(_) => {
+                Ok(r) => r,
+                Err(mpsc::TryRecvError::Empty) => return CheckState::Pending,
+                Err(mpsc::TryRecvError::Disconnected) => {
                     check.why.get_or_insert_with(|| {
                         format!(
                             "a liveliness token for {} appeared, but nothing answered the attach check",
@@ -372,6 +386,7 @@ impl Link {
                 let handler = serde_json::to_string(f).map_err(zerr).and_then(|text| {
                     let sig =
                         attach::sign(&self.key, Kind::Frame, &self.id, &f.robot, text.as_bytes());
+                    let (callback, replies) = replies();
                     self.session
                         .get(keys::tick_key(&self.id, &f.robot))
                         .payload(text)
@@ -381,8 +396,10 @@ impl Link {
                         .target(QueryTarget::All)
                         .consolidation(ConsolidationMode::None)
                         .timeout(deadline)
+                        .callback(callback)
                         .wait()
                         .map_err(zerr)
+                        .map(|()| replies)
                 });
                 (f, start, handler)
             })
@@ -408,7 +425,7 @@ impl Link {
     fn collect(
         &self,
         frame: &SensorFrame,
-        replies: &FifoChannelHandler<Reply>,
+        replies: &Replies,
         start: Instant,
         deadline: Duration,
         wrong_key: &mut u64,
@@ -569,13 +586,14 @@ impl RemoteBrain {
             &self.robot,
             parameters.as_bytes(),
         );
-        let replies = self
-            .session
+        let (callback, replies) = replies();
+        self.session
             .get(format!("{}?{parameters}", self.state_key))
             .attachment(sig)
             .target(QueryTarget::All)
             .consolidation(ConsolidationMode::None)
             .timeout(STATE_TIMEOUT)
+            .callback(callback)
             .wait()
             .map_err(|e| e.to_string())?;
         let mut why = None;

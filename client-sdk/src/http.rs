@@ -175,6 +175,10 @@ pub struct Session {
     /// Preset name, or the `name` of the config.
     pub preset: String,
     pub seed: u64,
+    /// The key a remote brain presents to drive a robot of this session
+    /// (`swarmstep_sdk::remote::AttachConfig::key`, docs/PROTOCOL.md).
+    #[serde(default)]
+    pub attach_key: String,
     #[serde(flatten)]
     pub extra: serde_json::Map<String, serde_json::Value>,
 }

@@ -86,6 +86,7 @@ async fn the_client_drives_a_session_end_to_end() {
     assert_eq!(s.preset, "paper-sim1");
     assert_eq!(s.seed, config.seed);
     assert!(s.extra.contains_key("robots"), "{:?}", s.extra);
+    assert_eq!(s.attach_key.len(), 32, "a 128-bit attach key in hex: {s:?}");
     let id = s.id.clone();
     assert!(
         client

@@ -469,5 +469,19 @@ async fn a_brain_with_the_wrong_key_is_refused_and_counted_and_the_right_one_dri
         "nothing of the intruder was applied\nremote {remote}\nlocal {local}"
     );
     intruder.detach().await;
+
+    // The OpenAPI document describes the key and its counter.
+    let doc = server.get("/openapi.json").await?;
+    let schemas = &doc["components"]["schemas"];
+    assert!(
+        schemas["SessionInfo"]["properties"]["attach_key"].is_object(),
+        "{:.300}",
+        schemas["SessionInfo"]
+    );
+    assert!(
+        schemas["BrainStatus"]["properties"]["rejected_key"].is_object(),
+        "{:.300}",
+        schemas["BrainStatus"]
+    );
     Ok(())
 }

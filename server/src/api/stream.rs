@@ -5,7 +5,7 @@
 use super::AppState;
 use super::error::{ApiError, ErrorBody};
 use super::extract::{Path, Query};
-use super::types::StreamQuery;
+use super::types::{StreamMessage, StreamQuery};
 use crate::hosting::{SeqEvent, StreamItem, frame_of};
 use axum::extract::State;
 use axum::http::HeaderMap;
@@ -49,7 +49,7 @@ fn item_sse(item: &StreamItem) -> SseEvent {
         ("Last-Event-ID" = Option<u64>, Header, description = "Resume after this event sequence number"),
     ),
     responses(
-        (status = 200, description = "text/event-stream of `status`, `tick`, `event`, `lagged`", content_type = "text/event-stream"),
+        (status = 200, description = "text/event-stream of `status`, `tick`, `event`, `lagged` messages", content_type = "text/event-stream", body = StreamMessage),
         (status = 400, description = "`Last-Event-ID` or `since` is not a sequence number, or a query parameter is unknown (`bad_request`)", body = ErrorBody),
         (status = 404, description = "No such session (`not_found`)", body = ErrorBody),
         (status = 429, description = "Too many live streams on this session", body = ErrorBody),

@@ -1,12 +1,15 @@
 //! Request and response bodies of the API that are not wire types of `swarmstep-proto`, and the
 //! error responses the routes share in the OpenAPI document.
 
-use crate::hosting::{SeqEvent, Until};
+use crate::hosting::{SeqEvent, SessionInfo, TickFrame, Until};
 use serde::{Deserialize, Serialize};
+use std::borrow::Cow;
 use std::collections::BTreeMap;
 use swarmstep_proto::{NeuronSnapshot, ScenarioConfig, SynapseSnapshot};
+use utoipa::openapi::extensions::Extensions;
+use utoipa::openapi::schema::{ObjectBuilder, OneOfBuilder, Schema, Type};
 use utoipa::openapi::{ContentBuilder, Ref, RefOr, Response, ResponseBuilder};
-use utoipa::{IntoParams, IntoResponses, ToSchema};
+use utoipa::{IntoParams, IntoResponses, PartialSchema, ToSchema};
 
 /// One error response: `description`, with the `ErrorBody` shape as JSON.
 pub fn error_response(description: &str) -> RefOr<Response> {
@@ -283,4 +286,93 @@ pub struct Health {
     pub status: String,
     pub version: String,
     pub sessions: usize,
+}
+
+/// One message of the live stream as an SSE client reads it: its `event` type, its `data`, and
+/// for an `event` its `id` (the sequence number). `data` is JSON for `status` (a session), `tick`
+/// (a frame) and `event` (a numbered event), and a count for `lagged`; the JSON's schema is the
+/// `contentSchema` of `data` (JSON Schema 2020-12, as OpenAPI 3.1 describes a string's content).
+pub struct StreamMessage;
+
+/// The string property `data`, holding JSON of the schema `name`.
+fn json_data(name: &str) -> Schema {
+    let mut content = Extensions::default();
+    content.insert(
+        "contentSchema".into(),
+        serde_json::json!({"$ref": format!("#/components/schemas/{name}")}),
+    );
+    ObjectBuilder::new()
+        .schema_type(Type::String)
+        .content_media_type("application/json")
+        .extensions(Some(content))
+        .into()
+}
+
+fn message(kind: &str, description: &str, data: Schema, with_id: bool) -> Schema {
+    let event = ObjectBuilder::new()
+        .schema_type(Type::String)
+        .enum_values(Some([kind]));
+    let mut m = ObjectBuilder::new()
+        .description(Some(description))
+        .property("event", event)
+        .required("event")
+        .property("data", data)
+        .required("data");
+    if with_id {
+        let id = ObjectBuilder::new()
+            .schema_type(Type::String)
+            .pattern(Some("^[0-9]+$"));
+        m = m.property("id", id).required("id");
+    }
+    m.into()
+}
+
+impl PartialSchema for StreamMessage {
+    fn schema() -> RefOr<Schema> {
+        let count = ObjectBuilder::new()
+            .schema_type(Type::String)
+            .pattern(Some("^[0-9]+$"))
+            .into();
+        OneOfBuilder::new()
+            .item(message(
+                "status",
+                "The session, on connect and on every change of status",
+                json_data(&SessionInfo::name()),
+                false,
+            ))
+            .item(message(
+                "tick",
+                "A frame: the world and every robot's biases",
+                json_data(&TickFrame::name()),
+                false,
+            ))
+            .item(message(
+                "event",
+                "A numbered event; `id` is its sequence number",
+                json_data(&SeqEvent::name()),
+                true,
+            ))
+            .item(message(
+                "lagged",
+                "How many messages this client was too slow to get",
+                count,
+                false,
+            ))
+            .into()
+    }
+}
+
+impl ToSchema for StreamMessage {
+    fn name() -> Cow<'static, str> {
+        Cow::Borrowed("StreamMessage")
+    }
+
+    fn schemas(schemas: &mut Vec<(String, RefOr<Schema>)>) {
+        schemas.push((SessionInfo::name().into(), SessionInfo::schema()));
+        SessionInfo::schemas(schemas);
+        schemas.push((TickFrame::name().into(), TickFrame::schema()));
+        TickFrame::schemas(schemas);
+        schemas.push((SeqEvent::name().into(), SeqEvent::schema()));
+        SeqEvent::schemas(schemas);
+    }
 }

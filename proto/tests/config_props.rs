@@ -378,7 +378,7 @@ fn keeps() -> impl Strategy<Value = Keep> {
             .prop_map(|(a, b)| Keep::GrowArena(a, b)),
         (
             0.0f32..=PI,
-            0.01f32..6.28,
+            0.01f32..TAU - 0.01,
             1u32..=1024,
             0.0f32..0.099,
             0.0f32..=std::f32::consts::FRAC_PI_2

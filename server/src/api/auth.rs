@@ -111,6 +111,56 @@ pub async fn require_token(State(state): State<AppState>, req: Request, next: Ne
     }
 }
 
+/// Document the token in the OpenAPI document: the two ways to present it, both optional (a
+/// server started without `--token` asks for none), and the 401 of every route that asks for it.
+pub fn document(doc: &mut utoipa::openapi::OpenApi) {
+    use utoipa::openapi::security::{
+        ApiKey, ApiKeyValue, HttpAuthScheme, HttpBuilder, SecurityRequirement, SecurityScheme,
+    };
+    let components = doc.components.get_or_insert_with(Default::default);
+    components.add_security_scheme(
+        "bearer",
+        SecurityScheme::Http(
+            HttpBuilder::new()
+                .scheme(HttpAuthScheme::Bearer)
+                .description(Some("The token of `swarmstep serve --token` (or SWARMSTEP_TOKEN)"))
+                .build(),
+        ),
+    );
+    components.add_security_scheme(
+        "access_token",
+        SecurityScheme::ApiKey(ApiKey::Query(ApiKeyValue::with_description(
+            "access_token",
+            "The same token as a query parameter, for clients that cannot set a header (EventSource)",
+        ))),
+    );
+    let unauthorized = super::types::error_response(
+        "The server has a token and the request presents none, or a wrong one (`unauthorized`)",
+    );
+    for (path, item) in doc.paths.paths.iter_mut() {
+        if is_open(path) {
+            continue;
+        }
+        let ops = [
+            &mut item.get,
+            &mut item.put,
+            &mut item.post,
+            &mut item.delete,
+            &mut item.patch,
+        ];
+        for op in ops.into_iter().flatten() {
+            op.responses
+                .responses
+                .insert("401".into(), unauthorized.clone());
+            op.security = Some(vec![
+                SecurityRequirement::default(),
+                SecurityRequirement::new("bearer", Vec::<String>::new()),
+                SecurityRequirement::new("access_token", Vec::<String>::new()),
+            ]);
+        }
+    }
+}
+
 fn unauthorized(message: &str) -> Response {
     let mut res = ApiError {
         field: Some("authorization".into()),

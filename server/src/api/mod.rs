@@ -90,7 +90,9 @@ fn routes() -> OpenApiRouter<AppState> {
 
 /// The OpenAPI document of every route.
 pub fn openapi() -> utoipa::openapi::OpenApi {
-    routes().into_openapi()
+    let mut doc = routes().into_openapi();
+    auth::document(&mut doc);
+    doc
 }
 
 /// The API's router over `state`.

@@ -33,6 +33,7 @@ pub async fn list_sessions(State(app): State<AppState>) -> Json<Vec<SessionInfo>
         (status = 415, body = ErrorBody),
         (status = 422, description = "Unknown preset or invalid config (the message names the field)", body = ErrorBody),
         (status = 429, description = "The server hosts its maximum of sessions or of remote brains", body = ErrorBody),
+        (status = 503, description = "The server is stopping (`shutting_down`)", body = ErrorBody),
     )
 )]
 pub async fn create_session(

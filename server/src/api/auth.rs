@@ -123,7 +123,9 @@ pub fn document(doc: &mut utoipa::openapi::OpenApi) {
         SecurityScheme::Http(
             HttpBuilder::new()
                 .scheme(HttpAuthScheme::Bearer)
-                .description(Some("The token of `swarmstep serve --token` (or SWARMSTEP_TOKEN)"))
+                .description(Some(
+                    "The token of `swarmstep serve --token` (or SWARMSTEP_TOKEN)",
+                ))
                 .build(),
         ),
     );

@@ -168,6 +168,30 @@ async fn the_token_can_come_from_the_environment() -> Result<()> {
     Ok(())
 }
 
+#[tokio::test]
+async fn a_server_without_a_token_ignores_one_presented() -> Result<()> {
+    let s = serve(&["--http", "127.0.0.1:0"], &[])?;
+    let (status, body) = s
+        .send(s.post("/v1/sessions", json!({"preset": "paper-sim1"})))
+        .await?;
+    assert_eq!(status, StatusCode::CREATED, "{body}");
+    let id = body["id"].as_str().context("id")?.to_string();
+    // Routes whose query parameters are checked strictly do not see `access_token` either.
+    for path in [
+        format!("/v1/sessions/{id}/events?access_token=x&limit=1"),
+        format!("/v1/sessions/{id}/robots/r1/neurons?access_token=x"),
+    ] {
+        let (status, body) = s.send(s.get(&path).bearer_auth("x")).await?;
+        assert_eq!(status, StatusCode::OK, "{path}: {body}");
+    }
+    let res = s
+        .get(&format!("/v1/sessions/{id}/stream?access_token=x"))
+        .send()
+        .await?;
+    assert_eq!(res.status(), StatusCode::OK);
+    Ok(())
+}
+
 /// Everything the server wrote to stderr, once it is stopped.
 fn stderr_of(mut s: Serve) -> Result<String> {
     let _ = s.child.kill();

@@ -97,7 +97,9 @@ fn same(a: &[u8], b: &[u8]) -> bool {
 /// The middleware: passes requests that present the server's token (or need none).
 pub async fn require_token(State(state): State<AppState>, req: Request, next: Next) -> Response {
     let Some(token) = state.token.as_deref() else {
-        return next.run(req).await;
+        // A server without a token ignores one presented, in the query string too: a client that
+        // always sends it (the web page's stream) must not meet a route's strict query check.
+        return next.run(without_token(req)).await;
     };
     if is_open(req.uri().path()) {
         return next.run(req).await;

@@ -530,29 +530,14 @@ fn setup_answer(
     Ok((text, sig))
 }
 
-/// Parse and check a reply to `frame`: only a command for the same tick, robot and protocol
-/// version with finite wheels is applied.
+/// Parse and check a reply to `frame` (`swarmstep_proto::decode::motor_reply`): only a command
+/// for the same tick, robot and protocol version, with finite wheels and, if it has biases, one
+/// finite bias per colour, is applied.
 pub fn check(frame: &SensorFrame, bytes: &[u8]) -> Answer {
-    let cmd: MotorCommand = match serde_json::from_slice(bytes) {
-        Ok(c) => c,
-        Err(e) => return Answer::Rejected(format!("unparseable motor command: {e}")),
-    };
-    if cmd.protocol_version != PROTOCOL_VERSION {
-        return Answer::Rejected(format!(
-            "command has protocol version {}, the server speaks {PROTOCOL_VERSION}",
-            cmd.protocol_version
-        ));
+    match swarmstep_proto::decode::motor_reply(frame, bytes) {
+        Ok(cmd) => Answer::Command(cmd),
+        Err(e) => Answer::Rejected(format!("motor command refused: {e}")),
     }
-    if cmd.robot != frame.robot || cmd.tick != frame.tick {
-        return Answer::Rejected(format!(
-            "command for robot {:?} tick {} answers the frame of robot {:?} tick {}",
-            cmd.robot, cmd.tick, frame.robot, frame.tick
-        ));
-    }
-    if !cmd.left.is_finite() || !cmd.right.is_finite() {
-        return Answer::Rejected("wheel speeds must be finite numbers".into());
-    }
-    Answer::Command(cmd)
 }
 
 /// The stand-in for a remote brain inside an `Experiment`: it never steps (the hosting layer

@@ -36,6 +36,10 @@
 //! operation to the hardware: the decay of a value that small is done in integer arithmetic
 //! (`Decay::mul_exact`, the correctly rounded product), and so is a sum of two such values
 //! (`add_exact`). Both are tested against the hardware's results.
+//!
+//! # The membrane trace
+//! Stepping does not record it; `Network::trace` runs the last window again from its saved
+//! start and samples it on the way (see there).
 
 use crate::neuron::Izhikevich;
 use swarmstep_proto::BrainParams;

@@ -1,7 +1,9 @@
 //! The Izhikevich neuron of MODEL.md §2: its constants, resting point and one forward-Euler step.
 //!
-//! The network integrates its neurons in structure-of-arrays form (see `network`); this module
-//! holds the single-neuron arithmetic both use, so there is one definition of the update.
+//! The network integrates its neurons four at a time (see `network`), with exactly the
+//! operations of [`Izhikevich::euler`] in the same order on each lane; a test steps the plain
+//! one-neuron-at-a-time integration built on [`Izhikevich::step`] beside it and compares every
+//! bit.
 
 use swarmstep_proto::BrainParams;
 
@@ -56,8 +58,8 @@ impl Izhikevich {
     }
 
     /// The Euler update without the spike check: `(v', u')` from `(v, u)` with total current
-    /// `i` — v first (floored at `v_floor`), then u with the new v. The network's vectorised
-    /// window calls this per lane, so this is the one definition of the arithmetic.
+    /// `i` — v first (floored at `v_floor`), then u with the new v. The network's window does
+    /// these operations, in this order, on four lanes at a time (`network::euler`).
     ///
     /// The floor is `if v' > v_floor { v' } else { v_floor }`, which is `f64::max(v', v_floor)`
     /// for every `v'` (a NaN gives the floor) whenever the floor is not a zero (validation keeps

@@ -317,3 +317,42 @@ async fn sizes_beyond_the_limits_are_refused_with_413_or_429() -> Result<()> {
     );
     Ok(())
 }
+
+#[tokio::test]
+async fn ticks_past_the_horizon_and_zero_timeouts_are_refused() -> Result<()> {
+    let s = serve(&["--http", "127.0.0.1:0"], &[])?;
+    let (status, body) = s
+        .send(s.post(
+            "/v1/sessions",
+            json!({"preset": "paper-sim1", "remote": {"deadline": "hold", "timeout_ms": 0}}),
+        ))
+        .await?;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{body}");
+    assert_eq!(field(&body), "remote.timeout_ms", "{body}");
+
+    let (_, body) = s
+        .send(s.post("/v1/sessions", json!({"preset": "paper-sim1"})))
+        .await?;
+    let id = body["id"].as_str().context("id")?.to_string();
+    let huge = 1_000_000_000_000u64;
+    for (path, req, name) in [
+        ("run", json!({"until": {"ticks": huge}}), "until.ticks"),
+        (
+            "run",
+            json!({"until": {"rewards": 3}, "max_ticks": huge}),
+            "max_ticks",
+        ),
+        ("signals", json!({"value": 1.0, "at_tick": huge}), "at_tick"),
+    ] {
+        let (status, body) = s
+            .send(s.post(&format!("/v1/sessions/{id}/{path}"), req))
+            .await?;
+        assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{path}: {body}");
+        assert_eq!(field(&body), name, "{body}");
+    }
+    // Nothing was applied: the session is as created.
+    let (_, info) = s.send(s.get(&format!("/v1/sessions/{id}"))).await?;
+    assert_eq!(info["status"], "paused", "{info}");
+    assert_eq!(info["signals"], 0, "{info}");
+    Ok(())
+}

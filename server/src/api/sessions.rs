@@ -7,7 +7,7 @@ use super::presets::unknown_preset;
 use super::types::{
     BodyErrors, CreateSession, LookupErrors, RunRequest, SessionErrors, SignalRequest, StepRequest,
 };
-use crate::hosting::{SessionInfo, StepOutcome};
+use crate::hosting::{MAX_TICK, SessionInfo, StepOutcome, Until};
 use crate::presets;
 use axum::extract::State;
 use axum::http::{StatusCode, header};
@@ -67,10 +67,17 @@ pub async fn create_session(
         swarmstep_proto::validate(&config).map_err(|e| ApiError::invalid(e.field, e.message))?;
     }
     let seed = req.seed.unwrap_or(config.seed);
-    let info = app
-        .registry
-        .create(config, seed, label, req.remote.unwrap_or_default())
-        .await?;
+    let remote = req.remote.unwrap_or_default();
+    if !(1..=MAX_TIMEOUT_MS).contains(&remote.timeout_ms) {
+        return Err(ApiError::invalid(
+            "remote.timeout_ms",
+            format!(
+                "must be between 1 and {MAX_TIMEOUT_MS} ms, got {}",
+                remote.timeout_ms
+            ),
+        ));
+    }
+    let info = app.registry.create(config, seed, label, remote).await?;
     let location = format!("/v1/sessions/{}", info.id);
     Ok((
         StatusCode::CREATED,
@@ -162,6 +169,12 @@ pub async fn run(
     Path(id): Path<String>,
     Json(req): Json<RunRequest>,
 ) -> Result<(StatusCode, Json<SessionInfo>), ApiError> {
+    if let Until::Ticks(t) = req.until {
+        horizon("until.ticks", t)?;
+    }
+    if let Some(t) = req.max_ticks {
+        horizon("max_ticks", t)?;
+    }
     let session = app.registry.get(&id)?;
     let info = session.run(req.until, req.max_ticks).await?;
     Ok((StatusCode::ACCEPTED, Json(info)))
@@ -223,6 +236,9 @@ pub async fn post_signal(
     Path(id): Path<String>,
     Json(req): Json<SignalRequest>,
 ) -> Result<(StatusCode, Json<SignalRecord>), ApiError> {
+    if let Some(t) = req.at_tick {
+        horizon("at_tick", t)?;
+    }
     let session = app.registry.get(&id)?;
     let record = session
         .signal(req.value, req.robots.unwrap_or_default(), req.at_tick)
@@ -260,4 +276,19 @@ pub async fn get_config(
 ) -> Result<Json<ScenarioConfig>, ApiError> {
     let session = app.registry.get(&id)?;
     Ok(Json(session.query(|exp, _| exp.config().clone()).await?))
+}
+
+/// The longest `remote.timeout_ms` (ten minutes): a brain slower than that is not answering.
+const MAX_TIMEOUT_MS: u64 = 600_000;
+
+/// Ticks past [`MAX_TICK`] are refused: at 0.3 s a tick that is over nine years of robot time,
+/// so a larger number is a mistake, not an experiment.
+fn horizon(field: &str, tick: u64) -> Result<(), ApiError> {
+    if tick > MAX_TICK {
+        return Err(ApiError::invalid(
+            field,
+            format!("{tick} is past the last tick a session may reach, {MAX_TICK}"),
+        ));
+    }
+    Ok(())
 }

@@ -17,8 +17,8 @@ use std::process::{Child, Command, Stdio};
 
 /// The schemathesis release `.ci/run` installs; a run is reproducible for one release and seed.
 const SCHEMATHESIS: &str = "4.32.5";
-/// Test cases per operation and phase: the whole run takes about a minute on two shared cores.
-const EXAMPLES: u32 = 50;
+/// Test cases per operation and phase: the whole run takes under a minute on two shared cores.
+const EXAMPLES: u32 = 100;
 /// Seed of the generated requests.
 const SEED: u64 = 1;
 /// The checks of the issue: no 5xx, and status, content type and body as documented.

@@ -268,7 +268,7 @@ async fn a_brain_answering_for_the_wrong_tick_is_rejected_and_never_applied() ->
 
 #[tokio::test(flavor = "multi_thread")]
 async fn a_brain_answering_garbage_is_rejected_and_never_applied() -> Result<()> {
-    never_applied_under_wait(Behaviour::Garbage, "rejects", "unparseable").await
+    never_applied_under_wait(Behaviour::Garbage, "rejects", "not valid JSON").await
 }
 
 #[tokio::test(flavor = "multi_thread")]
@@ -278,7 +278,12 @@ async fn a_command_in_the_name_of_another_robot_is_rejected_and_never_applied() 
 
 #[tokio::test(flavor = "multi_thread")]
 async fn a_command_of_another_protocol_version_is_rejected_and_never_applied() -> Result<()> {
-    never_applied_under_wait(Behaviour::OtherVersion, "rejects", "protocol version 99").await
+    never_applied_under_wait(
+        Behaviour::OtherVersion,
+        "rejects",
+        "protocol_version: is 99",
+    )
+    .await
 }
 
 #[tokio::test(flavor = "multi_thread")]

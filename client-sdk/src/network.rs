@@ -109,9 +109,13 @@ const EXP_ALL: u64 = 0x7ff << 52;
 /// Bits of 2⁻¹⁰²¹. Below it in magnitude a double lies on the grid of 2⁻¹⁰⁷⁴ (the subnormal
 /// spacing), and its bit pattern without the sign is that multiple of 2⁻¹⁰⁷⁴.
 const GRID_BELOW: u64 = 2 << 52;
-/// 2⁻⁹⁶⁸. Operands of at least this magnitude (or zeros) never sum to a subnormal: two such
-/// values are equal and opposite (sum 0) or differ by at least an ulp of 2⁻⁹⁶⁸, which is 2⁻¹⁰²⁰.
-const TINY: f64 = f64::from_bits(56 << 52);
+/// 2⁻¹⁰²¹. Sums of operands that are zero or at least this large in magnitude are left to the
+/// hardware. Such a sum is subnormal only if two of them cancel to within 2⁻¹⁰²² (say 2⁻¹⁰²¹
+/// and −(2⁻¹⁰²¹ − 2⁻¹⁰⁷³)): the hardware still gives the right bits, just slowly, and the
+/// currents and traces of a brain do not come that close. What does happen all the time — a
+/// current decaying through the subnormal range, or stuck there, added to zero or to another
+/// one — goes to `add_exact`.
+const TINY: f64 = f64::from_bits(GRID_BELOW);
 
 /// `a + b`, bit for bit, without subnormal arithmetic where both operands lie below 2⁻¹⁰²¹ in
 /// magnitude: such values are integer multiples of 2⁻¹⁰⁷⁴, and their sum, exact whenever it is
@@ -270,6 +274,7 @@ trait Simd: Copy {
     fn lt(self, a: Self::F, b: Self::F) -> Self::M;
     fn ge(self, a: Self::F, b: Self::F) -> Self::M;
     fn ne(self, a: Self::F, b: Self::F) -> Self::M;
+    fn eq(self, a: Self::F, b: Self::F) -> Self::M;
     fn same_bits(self, a: Self::F, b: Self::F) -> Self::M;
     fn and(self, a: Self::M, b: Self::M) -> Self::M;
     fn or(self, a: Self::M, b: Self::M) -> Self::M;
@@ -341,6 +346,10 @@ impl Simd for Portable {
         std::array::from_fn(|l| a[l] != b[l])
     }
     #[inline(always)]
+    fn eq(self, a: Lanes, b: Lanes) -> [bool; LANES] {
+        std::array::from_fn(|l| a[l] == b[l])
+    }
+    #[inline(always)]
     fn same_bits(self, a: Lanes, b: Lanes) -> [bool; LANES] {
         std::array::from_fn(|l| a[l].to_bits() == b[l].to_bits())
     }
@@ -391,7 +400,7 @@ impl Simd for Portable {
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
     use super::{LANES, Lanes, Simd};
-    use core::arch::x86_64::{__m256d, _CMP_GE_OQ, _CMP_LT_OQ, _CMP_NEQ_UQ};
+    use core::arch::x86_64::{__m256d, _CMP_EQ_OQ, _CMP_GE_OQ, _CMP_LT_OQ, _CMP_NEQ_UQ};
     use pulp::x86::V3;
 
     impl Simd for V3 {
@@ -442,6 +451,10 @@ mod avx2 {
         #[inline(always)]
         fn ne(self, a: __m256d, b: __m256d) -> __m256d {
             self.avx._mm256_cmp_pd::<_CMP_NEQ_UQ>(a, b)
+        }
+        #[inline(always)]
+        fn eq(self, a: __m256d, b: __m256d) -> __m256d {
+            self.avx._mm256_cmp_pd::<_CMP_EQ_OQ>(a, b)
         }
         #[inline(always)]
         fn same_bits(self, a: __m256d, b: __m256d) -> __m256d {
@@ -611,9 +624,12 @@ struct Chunk {
     /// Frozen with settled traces: nothing to do until a neuron of it spikes (it cannot: its
     /// state is a fixed point) or the window ends.
     idle: bool,
-    /// The window's external current or bias is so small (below 2⁻⁹⁶⁸, not 0) in some lane
-    /// that the input sums are always formed by `add_exact`.
+    /// The window's external current (not +0) or bias (also 0) is below 2⁻¹⁰²¹ in some lane,
+    /// so the input sums are always formed in `exact_inputs`.
     tiny_ext: bool,
+    /// Lanes (a bit each) whose `input` and `drive` still hold for their currents, which are
+    /// fixed points of the decays (see `exact_inputs`); cleared when a spike reaches the lane.
+    held: u8,
 }
 
 /// Pair-based additive STDP on traces; factors precomputed per Euler step.
@@ -842,6 +858,7 @@ impl Network {
                     traces_live: false,
                     idle: false,
                     tiny_ext: false,
+                    held: 0,
                 };
                 c.bias[..b.len()].copy_from_slice(b);
                 for l in 0..LANES {
@@ -1069,9 +1086,11 @@ impl Network {
             c.spiked = [0.0; LANES];
             c.constant = !c.has_input && ds.all_fixed(&c.syn) && di.all_fixed(&c.syn_inh);
             c.frozen = false;
+            // A bias below `TINY` (zero included) could meet a subnormal input; so could an
+            // external current of −0, which the window's `ext + syn` does not special-case.
             c.tiny_ext = (0..LANES).any(|l| {
                 let (e, b) = (c.ext[l], c.bias[l]);
-                (e != 0.0 && e.abs() < TINY) || (b != 0.0 && b.abs() < TINY)
+                (e != 0.0 && e.abs() < TINY) || e.to_bits() == SIGN || b.abs() < TINY
             });
             if c.constant {
                 for l in 0..LANES {
@@ -1081,6 +1100,7 @@ impl Network {
             }
             c.traces_live = !(dp.all_fixed(&c.x_pre) && (merged || dm.all_fixed(&c.x_post)));
             c.idle = false;
+            c.held = 0;
         }
         self.active.clear();
         self.active.extend(0..self.chunks.len() as u32);
@@ -1140,12 +1160,28 @@ impl Network {
                 }
             } else {
                 let (ext, syn, inh) = (s.load(&c.ext), s.load(&c.syn), s.load(&c.syn_inh));
-                let small = |x| s.and(s.lt(s.abs(x), k.tiny), s.ne(x, k.zero));
-                let (inp, drive) = if c.tiny_ext || s.any(s.or(small(syn), small(inh))) {
-                    exact_inputs(c);
+                // `ext + syn`: where `ext` is +0 (an interneuron's), that is `syn` itself (+0 for
+                // a zero `syn`), formed on the bits: the hardware would spend microcode on a
+                // `syn` that has decayed into the subnormal range. Elsewhere `ext` is at least
+                // `TINY` (`tiny_ext` sends the rest to `exact_inputs`) and the sum is normal.
+                // The two sides are put together with an or, not a select (see `decay`).
+                let ext0 = s.same_bits(ext, k.zero);
+                let syn_alone = s.zero_where(s.eq(syn, k.zero), syn);
+                let hw = s.add(ext, s.zero_where(ext0, syn));
+                let s1 = s.or_bits(s.keep_where(ext0, syn_alone), hw);
+                // `s1 + syn_inh` can only come out subnormal where both are below `TINY` and
+                // not both zero.
+                let small = |x| s.lt(s.abs(x), k.tiny);
+                let risky = s.and(
+                    s.and(small(s1), small(inh)),
+                    s.or(s.ne(s1, k.zero), s.ne(inh, k.zero)),
+                );
+                let (inp, drive) = if c.tiny_ext || s.any(risky) {
+                    exact_inputs(c, k.syn.d, k.inh.d);
                     (s.load(&c.input), s.load(&c.drive))
                 } else {
-                    let inp = s.add(s.add(ext, syn), inh);
+                    c.held = 0;
+                    let inp = s.add(s1, inh);
                     (inp, s.add(s.load(&c.bias), inp))
                 };
                 s.store(&mut c.input, inp);
@@ -1218,6 +1254,7 @@ impl Network {
             for e in self.out_start[p] as usize..self.out_start[p + 1] as usize {
                 let (c, l) = at(self.syn_post[e] as usize);
                 let w = self.syn_w[e];
+                chunks[c].held &= !(1 << l);
                 if w >= 0.0 {
                     chunks[c].syn[l] = add_exact(chunks[c].syn[l], w);
                 } else {
@@ -1289,14 +1326,39 @@ fn reset_spiking(nrn: &Izhikevich, c: &mut Chunk, ci: usize, n: usize, fired: &m
     }
 }
 
-/// `ext + syn + syn_inh` and `bias + input` of a chunk with `add_exact`, for chunks holding
-/// values so small that the hardware's sums could be subnormal.
+/// Whether `(ext + syn) + inh` could be subnormal on the way: a sum of two terms below `TINY`,
+/// not both zero. (If `ext` or `syn` is at least `TINY`, so is `ext + syn` but for a
+/// cancellation the currents of a brain do not come near, and a sum with a term at least that
+/// large is normal.)
+#[inline(always)]
+fn risky(ext: f64, syn: f64, inh: f64) -> bool {
+    let small = |x: f64| x.abs() < TINY;
+    small(ext) && small(syn) && (ext != 0.0 || syn != 0.0 || (inh != 0.0 && small(inh)))
+}
+
+/// `ext + syn + syn_inh` and `bias + input` of a chunk that holds values so small that the
+/// hardware's sums could be subnormal: `add_exact` in the lanes that have them, the hardware in
+/// the others. A lane whose currents are both fixed points of their decays keeps its sums
+/// until a spike reaches it (`Chunk::held`): they cannot change, and a quiet interneuron's
+/// currents sit there for as long as nothing reaches it.
 #[cold]
 #[inline(never)]
-fn exact_inputs(c: &mut Chunk) {
+fn exact_inputs(c: &mut Chunk, syn: Decay, inh: Decay) {
     for l in 0..LANES {
-        c.input[l] = add_exact(add_exact(c.ext[l], c.syn[l]), c.syn_inh[l]);
-        c.drive[l] = add_exact(c.bias[l], c.input[l]);
+        if c.held & (1 << l) != 0 {
+            continue;
+        }
+        let (e, sy, ih, b) = (c.ext[l], c.syn[l], c.syn_inh[l], c.bias[l]);
+        if c.tiny_ext || risky(e, sy, ih) {
+            c.input[l] = add_exact(add_exact(e, sy), ih);
+            c.drive[l] = add_exact(b, c.input[l]);
+        } else {
+            c.input[l] = e + sy + ih;
+            c.drive[l] = b + c.input[l];
+        }
+        if sy.abs() < syn.fixed_below && ih.abs() < inh.fixed_below {
+            c.held |= 1 << l;
+        }
     }
 }
 

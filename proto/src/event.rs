@@ -4,6 +4,7 @@ use serde::{Deserialize, Serialize};
 
 /// Something observable that happened at a tick.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(tag = "type", rename_all = "snake_case")]
 pub enum Event {
     /// `robot` reached the active target; `chain_index` is its place in the chain.

@@ -67,6 +67,7 @@ impl MotorCommand {
 
 /// One injected signal in a session's signal log: part of the session's ground state.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct SignalRecord {
     /// Tick whose frame carries the signal.
     pub tick: u64,

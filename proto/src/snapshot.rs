@@ -17,6 +17,7 @@ pub struct BrainSnapshot {
 
 /// One neuron's state at the end of the last step.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct NeuronSnapshot {
     /// Stable human-readable name, e.g. `V1_blue`, `MLN`.
     pub name: String,
@@ -47,6 +48,7 @@ pub struct NeuronSnapshot {
 
 /// One synapse.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct SynapseSnapshot {
     pub pre: String,
     pub post: String,
@@ -57,6 +59,7 @@ pub struct SynapseSnapshot {
 
 /// The arena at the end of a tick.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct WorldSnapshot {
     pub tick: u64,
     pub rewards: u32,
@@ -68,6 +71,7 @@ pub struct WorldSnapshot {
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct RobotPose {
     pub id: String,
     pub x: f32,
@@ -80,6 +84,7 @@ pub struct RobotPose {
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct TargetState {
     pub colour: String,
     pub x: f32,

@@ -53,7 +53,7 @@ fn bias_of(colours: &[String], bias: &[f64]) -> BTreeMap<String, f64> {
     path = "/v1/sessions/{id}/world",
     tag = "inspect",
     params(("id" = String, Path, description = "Session id")),
-    responses((status = 200, description = "World snapshot", body = Object), SessionErrors)
+    responses((status = 200, description = "World snapshot", body = WorldSnapshot), SessionErrors)
 )]
 pub async fn world(
     State(app): State<AppState>,
@@ -192,7 +192,7 @@ pub async fn neurons(
         ("name" = String, Path, description = "Neuron name, e.g. `V1_blue`"),
     ),
     responses(
-        (status = 200, description = "Neuron snapshot with `trace`", body = Object),
+        (status = 200, description = "Neuron snapshot with `trace`", body = NeuronSnapshot),
         SessionErrors,
         (status = 502, description = "A remote brain did not answer (`brain_unavailable`)", body = ErrorBody),
     )
@@ -257,7 +257,7 @@ pub async fn synapses(
     path = "/v1/sessions/{id}/summary",
     tag = "inspect",
     params(("id" = String, Path, description = "Session id")),
-    responses((status = 200, description = "Run summary, with `state_hash`", body = Object), SessionErrors)
+    responses((status = 200, description = "Run summary, with `state_hash`", body = RunSummary), SessionErrors)
 )]
 pub async fn summary(
     State(app): State<AppState>,

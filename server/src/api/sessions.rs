@@ -226,7 +226,7 @@ pub async fn reset(
     params(("id" = String, Path, description = "Session id")),
     request_body = SignalRequest,
     responses(
-        (status = 201, description = "Scheduled", body = Object),
+        (status = 201, description = "Scheduled", body = SignalRecord),
         BodyErrors,
         (status = 409, description = "Failed: reset it (`wrong_state`)", body = ErrorBody),
     )
@@ -252,7 +252,7 @@ pub async fn post_signal(
     path = "/v1/sessions/{id}/signals",
     tag = "sessions",
     params(("id" = String, Path, description = "Session id")),
-    responses((status = 200, description = "Signal log, ordered by tick", body = [Object]), SessionErrors)
+    responses((status = 200, description = "Signal log, ordered by tick", body = [SignalRecord]), SessionErrors)
 )]
 pub async fn list_signals(
     State(app): State<AppState>,

@@ -181,7 +181,6 @@ pub struct NeuronList {
     pub tick: Option<u64>,
     /// Module bias per colour.
     pub bias: BTreeMap<String, f64>,
-    #[schema(value_type = Vec<Object>)]
     pub neurons: Vec<NeuronSnapshot>,
 }
 
@@ -190,7 +189,6 @@ pub struct NeuronList {
 pub struct SynapseList {
     pub robot: String,
     pub tick: Option<u64>,
-    #[schema(value_type = Vec<Object>)]
     pub synapses: Vec<SynapseSnapshot>,
 }
 

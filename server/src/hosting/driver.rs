@@ -115,7 +115,6 @@ pub struct StepOutcome {
 pub struct TickFrame {
     pub tick: u64,
     pub rewards: u32,
-    #[schema(value_type = Object)]
     pub world: WorldSnapshot,
     /// `bias[robot][colour]`.
     pub bias: BTreeMap<String, BTreeMap<String, f64>>,

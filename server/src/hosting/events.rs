@@ -13,7 +13,6 @@ pub struct SeqEvent {
     pub seq: u64,
     /// The event itself, its fields inlined next to `seq` (`type`, `tick`, …).
     #[serde(flatten)]
-    #[schema(value_type = Object)]
     pub event: Event,
 }
 

@@ -199,6 +199,9 @@ struct Decay {
     factor: f64,
     fixed_below: f64,
     exact_below: f64,
+    /// For a factor in [0.5, 1) (every τ above dt / ln 2): its significand as an integer, with
+    /// which [`Decay::mul_small`] rounds a small product in a few integer instructions.
+    significand: Option<u64>,
 }
 
 impl Decay {
@@ -226,7 +229,24 @@ impl Decay {
             factor,
             fixed_below: f64::from_bits(k).min(exact_below),
             exact_below,
+            significand: (0.5..1.0)
+                .contains(&factor)
+                .then(|| (factor.to_bits() & MANTISSA) | (1 << 52)),
         }
+    }
+
+    /// `mul_exact(x, factor)` for `|x| < exact_below` (here 2⁻¹⁰²¹) and a factor
+    /// `m · 2⁻⁵³` in [0.5, 1): `x` is `|bits| · 2⁻¹⁰⁷⁴` (subnormal or not), so the product is
+    /// `|bits| · m · 2⁻⁵³` units of 2⁻¹⁰⁷⁴, rounded to nearest, ties to even.
+    #[inline]
+    fn mul_small(self, x: f64, m: u64) -> f64 {
+        let bits = x.to_bits();
+        let prod = u128::from(bits & !SIGN) * u128::from(m);
+        let q = (prod >> 53) as u64;
+        let rem = prod as u64 & ((1 << 53) - 1);
+        let half = 1 << 52;
+        let r = q + u64::from(rem > half || (rem == half && q & 1 == 1));
+        f64::from_bits((bits & SIGN) | r)
     }
 
     /// `x · factor` for one value, as the window computes it.
@@ -245,7 +265,10 @@ impl Decay {
     fn fix(self, x: &mut Lanes, small: u32) {
         for (l, xl) in x.iter_mut().enumerate() {
             if small & (1 << l) != 0 {
-                *xl = mul_exact(*xl, self.factor);
+                *xl = match self.significand {
+                    Some(m) => self.mul_small(*xl, m),
+                    None => mul_exact(*xl, self.factor),
+                };
             }
         }
     }
@@ -1419,6 +1442,9 @@ mod exact_tests {
                 let want = x * d.factor;
                 assert!(same(d.apply(x), want), "tau {tau}, x {x:e}");
                 assert!(same(mul_exact(x, d.factor), want), "tau {tau}, x {x:e}");
+                if let (Some(m), true) = (d.significand, x.abs() < d.exact_below) {
+                    assert!(same(d.mul_small(x, m), want), "tau {tau}, x {x:e}");
+                }
                 // The chunk path, also next to a lane that needs the exact product.
                 let pending = f64::from_bits(1 << 40);
                 let mut lanes = [x, 1.0, -x, pending];

@@ -1,7 +1,8 @@
 //! Shared helpers of the end-to-end tests: locating and running the real `swarmstep` binary.
 
+use std::io::{BufRead, BufReader};
 use std::path::PathBuf;
-use std::process::{Command, Output};
+use std::process::{Child, Command, Output, Stdio};
 
 /// Path of the `swarmstep` binary built by this `cargo test` run (`SWARMSTEP_BIN` overrides).
 ///
@@ -28,6 +29,30 @@ pub fn swarmstep_bin() -> PathBuf {
 /// A `Command` for the real binary.
 pub fn swarmstep() -> Command {
     Command::new(swarmstep_bin())
+}
+
+/// Spawn `cmd` — a `swarmstep serve …` — with its stdout piped, and read the address it
+/// announces on its first line (`listening on http://…`). Scripts and tests started on port 0
+/// learn the port this way.
+pub fn spawn_announced(mut cmd: Command) -> (Child, String) {
+    let mut child = cmd
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("spawn swarmstep serve");
+    let stdout = child.stdout.take().expect("stdout");
+    let mut line = String::new();
+    BufReader::new(stdout)
+        .read_line(&mut line)
+        .expect("read the first line");
+    let url = match line.trim().strip_prefix("listening on ") {
+        Some(url) => url.to_string(),
+        None => {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("serve did not announce its address: {line:?}")
+        }
+    };
+    (child, url)
 }
 
 /// Run the binary with `args`; returns its output, panicking with its stderr if it failed.

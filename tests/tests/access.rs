@@ -5,7 +5,7 @@
 use anyhow::{Context, Result};
 use reqwest::StatusCode;
 use serde_json::{Value, json};
-use std::io::{BufRead, BufReader, Read};
+use std::io::Read;
 use std::process::{Child, Stdio};
 use std::time::{Duration, Instant};
 
@@ -29,20 +29,11 @@ fn serve(args: &[&str], envs: &[(&str, &str)]) -> Result<Serve> {
         .args(args)
         .env_remove("SWARMSTEP_TOKEN")
         .env("RUST_LOG", "warn")
-        .stdout(Stdio::piped())
         .stderr(Stdio::piped());
     for (k, v) in envs {
         cmd.env(k, v);
     }
-    let mut child = cmd.spawn().context("spawn swarmstep serve")?;
-    let stdout = child.stdout.take().context("stdout")?;
-    let mut line = String::new();
-    BufReader::new(stdout).read_line(&mut line)?;
-    let url = line
-        .trim()
-        .strip_prefix("listening on ")
-        .with_context(|| format!("no address in {line:?}"))?
-        .to_string();
+    let (child, url) = swarmstep_tests::spawn_announced(cmd);
     Ok(Serve {
         child,
         url,

@@ -2,7 +2,6 @@
 //! binary on a free port, checking what they print against the API itself.
 
 use serde_json::Value;
-use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 
@@ -14,23 +13,11 @@ struct Served {
 
 impl Served {
     fn start(data_dir: &Path) -> Served {
-        let mut child = swarmstep_tests::swarmstep()
-            .args(["serve", "--http", "127.0.0.1:0", "--data-dir"])
+        let mut cmd = swarmstep_tests::swarmstep();
+        cmd.args(["serve", "--http", "127.0.0.1:0", "--data-dir"])
             .arg(data_dir)
-            .env("RUST_LOG", "warn")
-            .stdout(Stdio::piped())
-            .spawn()
-            .expect("spawn swarmstep serve");
-        let stdout = child.stdout.take().expect("stdout");
-        let mut line = String::new();
-        BufReader::new(stdout)
-            .read_line(&mut line)
-            .expect("read the first line");
-        let url = line
-            .trim()
-            .strip_prefix("listening on ")
-            .unwrap_or_else(|| panic!("serve did not announce its address: {line:?}"))
-            .to_string();
+            .env("RUST_LOG", "warn");
+        let (child, url) = swarmstep_tests::spawn_announced(cmd);
         assert!(url.starts_with("http://127.0.0.1:"), "{url}");
         Served { child, url }
     }

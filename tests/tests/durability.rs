@@ -4,9 +4,8 @@
 
 use anyhow::{Context, Result, bail};
 use serde_json::{Value, json};
-use std::io::{BufRead, BufReader};
 use std::path::Path;
-use std::process::{Child, Stdio};
+use std::process::Child;
 use std::time::{Duration, Instant};
 
 /// A `swarmstep serve` child; killed (SIGKILL) when dropped.
@@ -24,28 +23,18 @@ impl Drop for Serve {
 }
 
 fn serve(data_dir: &Path) -> Result<Serve> {
-    let mut child = swarmstep_tests::swarmstep()
-        .args([
-            "serve",
-            "--http",
-            "127.0.0.1:0",
-            "--zenoh",
-            "off",
-            "--data-dir",
-        ])
-        .arg(data_dir)
-        .env("RUST_LOG", "warn")
-        .stdout(Stdio::piped())
-        .spawn()
-        .context("spawn swarmstep serve")?;
-    let stdout = child.stdout.take().context("stdout")?;
-    let mut line = String::new();
-    BufReader::new(stdout).read_line(&mut line)?;
-    let url = line
-        .trim()
-        .strip_prefix("listening on ")
-        .with_context(|| format!("no address in {line:?}"))?
-        .to_string();
+    let mut cmd = swarmstep_tests::swarmstep();
+    cmd.args([
+        "serve",
+        "--http",
+        "127.0.0.1:0",
+        "--zenoh",
+        "off",
+        "--data-dir",
+    ])
+    .arg(data_dir)
+    .env("RUST_LOG", "warn");
+    let (child, url) = swarmstep_tests::spawn_announced(cmd);
     Ok(Serve {
         child,
         url,

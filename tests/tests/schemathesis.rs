@@ -11,9 +11,8 @@
 use serde_json::{Value, json};
 use std::collections::BTreeSet;
 use std::fmt::Write as _;
-use std::io::{BufRead, BufReader};
 use std::path::Path;
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Command};
 
 /// The schemathesis release `.ci/run` installs; a run is reproducible for one release and seed.
 const SCHEMATHESIS: &str = "4.32.5";
@@ -35,23 +34,11 @@ struct Served {
 impl Served {
     fn start() -> Served {
         let max_step = MAX_STEP_TICKS.to_string();
-        let mut child = swarmstep_tests::swarmstep()
-            .args(["serve", "--http", "127.0.0.1:0", "--zenoh", "off"])
+        let mut cmd = swarmstep_tests::swarmstep();
+        cmd.args(["serve", "--http", "127.0.0.1:0", "--zenoh", "off"])
             .args(["--max-sessions", "40", "--max-step-ticks", &max_step])
-            .env("RUST_LOG", "error")
-            .stdout(Stdio::piped())
-            .spawn()
-            .expect("spawn swarmstep serve");
-        let stdout = child.stdout.take().expect("stdout");
-        let mut line = String::new();
-        BufReader::new(stdout)
-            .read_line(&mut line)
-            .expect("read the first line");
-        let url = line
-            .trim()
-            .strip_prefix("listening on ")
-            .unwrap_or_else(|| panic!("serve did not announce its address: {line:?}"))
-            .to_string();
+            .env("RUST_LOG", "error");
+        let (child, url) = swarmstep_tests::spawn_announced(cmd);
         Served { child, url }
     }
 }

@@ -12,8 +12,7 @@
 
 use serde_json::{Value, json};
 use std::collections::BTreeMap;
-use std::io::{BufRead, BufReader};
-use std::process::{Child, Stdio};
+use std::process::Child;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -38,22 +37,10 @@ struct Served {
 
 impl Served {
     fn start() -> Served {
-        let mut child = swarmstep_tests::swarmstep()
-            .args(["serve", "--http", "127.0.0.1:0", "--zenoh", "off"])
-            .env("RUST_LOG", "error")
-            .stdout(Stdio::piped())
-            .spawn()
-            .expect("spawn swarmstep serve");
-        let stdout = child.stdout.take().expect("stdout");
-        let mut line = String::new();
-        BufReader::new(stdout)
-            .read_line(&mut line)
-            .expect("read the first line");
-        let url = line
-            .trim()
-            .strip_prefix("listening on ")
-            .unwrap_or_else(|| panic!("serve did not announce its address: {line:?}"))
-            .to_string();
+        let mut cmd = swarmstep_tests::swarmstep();
+        cmd.args(["serve", "--http", "127.0.0.1:0", "--zenoh", "off"])
+            .env("RUST_LOG", "error");
+        let (child, url) = swarmstep_tests::spawn_announced(cmd);
         Served { child, url }
     }
 

@@ -6,9 +6,8 @@
 
 use anyhow::{Context, Result, bail};
 use serde_json::{Value, json};
-use std::io::{BufRead, BufReader};
 use std::path::PathBuf;
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Command};
 use std::time::{Duration, Instant};
 
 /// A child process killed (and reaped) when dropped, so a failing test leaves nothing behind.
@@ -92,22 +91,12 @@ impl Server {
     /// A server started with the Zenoh flags `zenoh_args`; brains attach through `brains_at`.
     pub fn start_with(zenoh_args: &[&str], brains_at: &str) -> Result<Server> {
         let zenoh = brains_at.to_string();
-        let mut child = swarmstep_tests::swarmstep()
-            .args(["serve", "--http", "127.0.0.1:0"])
+        let mut cmd = swarmstep_tests::swarmstep();
+        cmd.args(["serve", "--http", "127.0.0.1:0"])
             .args(zenoh_args)
-            .env("RUST_LOG", "error")
-            .stdout(Stdio::piped())
-            .spawn()
-            .context("spawn swarmstep serve")?;
-        let stdout = child.stdout.take().context("stdout")?;
+            .env("RUST_LOG", "error");
+        let (child, url) = swarmstep_tests::spawn_announced(cmd);
         let child = Kill(child);
-        let mut line = String::new();
-        BufReader::new(stdout).read_line(&mut line)?;
-        let url = line
-            .trim()
-            .strip_prefix("listening on ")
-            .with_context(|| format!("no address in {line:?}"))?
-            .to_string();
         Ok(Server {
             _child: child,
             url,

@@ -137,7 +137,7 @@ impl<B: Brain> Server<B> {
     }
 
     fn answer(&mut self, payload: &[u8]) -> Result<MotorCommand, String> {
-        let frame: SensorFrame = serde_json::from_slice(payload)
+        let frame: SensorFrame = swarmstep_proto::decode::json(payload)
             .map_err(|e| format!("unparseable sensor frame: {e}"))?;
         if frame.protocol_version != PROTOCOL_VERSION {
             return Err(format!(
@@ -145,6 +145,8 @@ impl<B: Brain> Server<B> {
                 frame.protocol_version
             ));
         }
+        swarmstep_proto::decode::check_sensor_frame(&frame)
+            .map_err(|e| format!("sensor frame refused: {e}"))?;
         if frame.robot != self.robot {
             return Err(format!(
                 "frame is for robot {:?}, this brain serves {:?}",
@@ -281,7 +283,7 @@ pub async fn fetch_setup(
                         tracing::warn!("a setup reply was ignored: {e}");
                         continue;
                     }
-                    let setup: BrainSetup = serde_json::from_slice(&bytes)
+                    let setup: BrainSetup = swarmstep_proto::decode::json(&bytes)
                         .map_err(|e| RemoteError::Zenoh(format!("unparseable setup: {e}")))?;
                     if setup.protocol_version != PROTOCOL_VERSION {
                         return Err(RemoteError::Version {
@@ -289,6 +291,8 @@ pub async fn fetch_setup(
                             ours: PROTOCOL_VERSION,
                         });
                     }
+                    swarmstep_proto::decode::check_brain_setup(&setup)
+                        .map_err(|e| RemoteError::Zenoh(format!("setup refused: {e}")))?;
                     return Ok(setup);
                 }
                 Err(e) => {

@@ -9,9 +9,7 @@
 use std::sync::{Arc, mpsc};
 use std::time::{Duration, Instant};
 use swarmstep_proto::attach::{self, Kind};
-use swarmstep_proto::remote::{
-    self as keys, AttachAnswer, AttachCheck, BrainSetup, SetupRequest, StateDigest,
-};
+use swarmstep_proto::remote::{self as keys, AttachAnswer, AttachCheck, BrainSetup, SetupRequest};
 use swarmstep_proto::{BrainSnapshot, MotorCommand, PROTOCOL_VERSION, SensorFrame};
 use swarmstep_sdk::{Brain, StateHasher};
 use zenoh::Wait;
@@ -648,15 +646,9 @@ impl Brain for RemoteBrain {
 
     fn state_digest(&self) -> Result<String, String> {
         let bytes = self.ask("what=digest")?;
-        let d: StateDigest = serde_json::from_slice(&bytes)
-            .map_err(|e| format!("unparseable state digest from {}: {e}", self.robot))?;
-        if d.robot != self.robot {
-            return Err(format!(
-                "the state digest of {} names robot {:?}",
-                self.robot, d.robot
-            ));
-        }
-        Ok(d.digest)
+        swarmstep_proto::decode::state_digest(&self.robot, &bytes)
+            .map(|d| d.digest)
+            .map_err(|e| format!("state digest from {} refused: {e}", self.robot))
     }
 
     fn try_snapshot(&self, trace_of: Option<&str>) -> Result<BrainSnapshot, String> {
@@ -665,7 +657,7 @@ impl Brain for RemoteBrain {
             None => "what=snapshot".into(),
         };
         let bytes = self.ask(&params)?;
-        serde_json::from_slice(&bytes)
-            .map_err(|e| format!("unparseable brain snapshot from {}: {e}", self.robot))
+        swarmstep_proto::decode::brain_snapshot(&bytes)
+            .map_err(|e| format!("brain snapshot from {} refused: {e}", self.robot))
     }
 }

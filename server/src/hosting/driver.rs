@@ -942,11 +942,12 @@ impl Driver {
             }
             None => {}
         }
-        let tick = self.exp.tick();
-        self.note(match reason {
-            StopReason::Deleted => Entry::Deleted,
-            StopReason::Shutdown => Entry::Advanced { tick },
-        });
+        // A delete is journalled by the registry before it is answered; a shutdown records how
+        // far the session got.
+        if reason == StopReason::Shutdown {
+            let tick = self.exp.tick();
+            self.note(Entry::Advanced { tick });
+        }
         if let Some(dir) = write_to {
             match write_ground_state(&self.exp, &self.info(), dir) {
                 Ok(()) => {

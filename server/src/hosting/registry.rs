@@ -231,14 +231,7 @@ impl Registry {
                 tracing::warn!(session = %id, "its journal ended in a torn line (a crash while writing); dropped it");
             }
             let c = recovered.created.clone();
-            let remote_brains = c
-                .config
-                .robots
-                .iter()
-                .filter(|r| {
-                    c.config.brain_host(&r.id) == swarmstep_proto::config::BrainHost::Remote
-                })
-                .count();
+            let remote_brains = remote_brain_count(&c.config);
             let plan = driver::Plan::Restore(dir.clone(), Box::new(recovered));
             match self
                 .launch(
@@ -422,14 +415,19 @@ impl Registry {
                 ),
             });
         }
-        let remote = config
-            .robots
-            .iter()
-            .filter(|r| config.brain_host(&r.id) == swarmstep_proto::config::BrainHost::Remote)
-            .count();
+        let remote = remote_brain_count(config);
         remote_brains_refusal(&lock(&self.sessions), remote, l.max_remote_brains)
             .map_or(Ok(remote), Err)
     }
+}
+
+/// Robots of `config` whose brains are remote.
+fn remote_brain_count(config: &ScenarioConfig) -> usize {
+    config
+        .robots
+        .iter()
+        .filter(|r| config.brain_host(&r.id) == swarmstep_proto::config::BrainHost::Remote)
+        .count()
 }
 
 /// Refusal of `more` remote brains when the live sessions already have some.

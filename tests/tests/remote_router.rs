@@ -120,19 +120,22 @@ async fn a_router_killed_and_restarted_mid_run_the_run_goes_on_to_the_same_hash(
     let mut router_process = router_process;
     router_process.0.kill()?;
     router_process.0.wait()?;
+    // The reason names the robots whose command for the stuck tick is missing (one of the two
+    // may have answered that tick before the router went away) and, once the detach is seen,
+    // says why.
     let cut = server
-        .wait_for(&id, "both brains detached", |s| {
+        .wait_for(&id, "both brains detached, and the reason says so", |s| {
             status(s) == "waiting_for_brains"
                 && s["brains"]["r1"]["attached"] == false
                 && s["brains"]["r2"]["attached"] == false
+                && s["reason"].as_str().is_some_and(|r| {
+                    r.contains(&format!("tick {} waits for the brain of r", s["tick"]))
+                        && r.contains("brain detached")
+                })
         })
         .await?;
     let stuck = cut["tick"].as_u64().context("tick")?;
     assert!(stuck < TICKS, "the cut came before the end: {cut}");
-    assert!(
-        cut["reason"].as_str().is_some_and(|r| r.contains("r1")),
-        "{cut}"
-    );
 
     // Nothing moves while the router is away (polled, not slept: the status must stay).
     let still = server.get(&format!("/v1/sessions/{id}")).await?;

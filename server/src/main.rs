@@ -74,6 +74,11 @@ struct ServeArgs {
     /// Largest request body, in bytes.
     #[arg(long, default_value_t = Limits::default().max_body_bytes)]
     max_body_bytes: usize,
+    /// Nice levels (Linux) the threads that step sessions sit below the server, 0 to 19: above 0
+    /// the HTTP API answers first when sessions keep every core busy; 0 leaves them equal.
+    #[arg(long, default_value_t = Limits::default().session_nice,
+          value_parser = clap::value_parser!(i32).range(0..=19))]
+    session_nice: i32,
     /// Serve the web page from DIR (e.g. web-ui-static/, to edit it without rebuilding) instead of
     /// the copy built into the binary.
     #[arg(long, value_name = "DIR")]
@@ -104,6 +109,7 @@ fn serve(args: ServeArgs) -> anyhow::Result<()> {
         .with_writer(std::io::stderr)
         .with_ansi(std::io::stderr().is_terminal())
         .init();
+    swarmstep_server::hosting::priority::lower_rayon_pool(args.session_nice);
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()?;
@@ -131,6 +137,7 @@ fn serve(args: ServeArgs) -> anyhow::Result<()> {
                 max_subscribers: args.max_subscribers,
                 max_step_ticks: args.max_step_ticks,
                 max_body_bytes: args.max_body_bytes,
+                session_nice: args.session_nice,
                 ..Limits::default()
             },
             token,

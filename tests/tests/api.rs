@@ -603,6 +603,102 @@ async fn neurons_can_be_listed_filtered_and_read_one_by_one_with_a_trace() {
     );
 }
 
+/// While a session runs, its neuron and synapse lists are answered from what the session's
+/// thread publishes after each tick, without waiting for the thread: every answer must be exactly
+/// the state of a twin session stepped to the tick the answer stands at (read one neuron at a time,
+/// which always asks the twin's thread).
+#[tokio::test(flavor = "multi_thread")]
+async fn a_running_session_answers_neuron_queries_with_the_state_of_the_tick_they_name() {
+    let s = start().await;
+    let id = s.create("paper-sim1", 11).await;
+    let r = s
+        .post(
+            &format!("/v1/sessions/{id}/run"),
+            json!({"until": {"ticks": 600}}),
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.body);
+    let base = format!("/v1/sessions/{id}/robots/r1");
+    let mut seen: std::collections::BTreeMap<u64, Value> = Default::default();
+    let mut synapse_ticks = 0;
+    let session_tick = async || {
+        s.get(&format!("/v1/sessions/{id}")).await.body["tick"]
+            .as_u64()
+            .expect("tick")
+    };
+    while seen.len() < 40 {
+        let before = session_tick().await;
+        let n = s.get(&format!("{base}/neurons")).await;
+        let after = session_tick().await;
+        assert_eq!(n.status, StatusCode::OK, "{}", n.body);
+        // `tick` is the last frame the brain processed: the session stands one tick later.
+        let tick = n.body["tick"].as_u64().map_or(0, |t| t + 1);
+        assert!(
+            (before..=after).contains(&tick),
+            "an answer is the state between the request and its answer: {before} ≤ {tick} ≤ {after}"
+        );
+        seen.insert(tick, n.body);
+        let syn = s.get(&format!("{base}/synapses")).await;
+        assert_eq!(syn.status, StatusCode::OK, "{}", syn.body);
+        assert!(
+            syn.body["synapses"]
+                .as_array()
+                .is_some_and(|a| !a.is_empty())
+        );
+        synapse_ticks += 1;
+        if s.get(&format!("/v1/sessions/{id}")).await.body["status"] != "running" {
+            break;
+        }
+    }
+    assert!(synapse_ticks > 0);
+    assert!(
+        seen.len() >= 3,
+        "too few distinct ticks answered: {:?}",
+        seen.keys()
+    );
+
+    let twin = s.create("paper-sim1", 11).await;
+    let picks: Vec<u64> = {
+        let ticks: Vec<u64> = seen.keys().copied().collect();
+        let mut p: Vec<u64> = (0..4).map(|k| ticks[k * (ticks.len() - 1) / 3]).collect();
+        p.dedup();
+        p
+    };
+    let mut at = 0;
+    for tick in picks {
+        if tick > at {
+            s.step(&twin, tick - at).await;
+            at = tick;
+        }
+        let answer = &seen[&tick];
+        assert_eq!(answer["robot"], "r1");
+        for n in answer["neurons"].as_array().expect("neurons") {
+            let name = n["name"].as_str().expect("name");
+            let one = s
+                .get(&format!("/v1/sessions/{twin}/robots/r1/neurons/{name}"))
+                .await;
+            assert_eq!(one.status, StatusCode::OK, "{}", one.body);
+            // The one-neuron answer adds the trace; the rest must be the same bits.
+            let mut one = one.body;
+            for key in ["trace", "trace_dt_ms"] {
+                one.as_object_mut().expect("object").remove(key);
+            }
+            let listed = n.clone();
+            assert_eq!(
+                listed, one,
+                "neuron {name} as the running session answered at tick {tick}, against its twin"
+            );
+        }
+        let twin_bias = s
+            .get(&format!("/v1/sessions/{twin}/robots/r1/neurons"))
+            .await
+            .body["bias"]
+            .clone();
+        assert_eq!(answer["bias"], twin_bias, "bias at tick {tick}");
+    }
+    s.shutdown().await;
+}
+
 #[tokio::test(flavor = "multi_thread")]
 async fn world_robots_summary_history_events_and_exports_describe_the_session() {
     let s = start().await;

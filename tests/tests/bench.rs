@@ -58,14 +58,32 @@ fn quick_bench_prints_every_figure() {
     percentiles(&r["remote_tick_overhead_us"], "remote_tick_overhead_us");
 }
 
-/// `--only neurons` (what `bench/peers/run.sh` compares with Brian2 and NEST) prints the
-/// neuron-update figures alone.
+/// `--only GROUP` prints that group's figures and the peak memory alone; `--only neurons` is
+/// what `bench/peers/run.sh` compares with Brian2 and NEST.
 #[test]
-fn only_neurons_prints_the_neuron_figures_alone() {
-    let out = run_ok(&["bench", "--quick", "--json", "--only", "neurons"]);
-    let r = last_json_line(&out);
-    let keys: Vec<&String> = r.as_object().expect("a JSON object").keys().collect();
-    assert_eq!(keys, ["neuron_updates_per_s"]);
+fn only_prints_one_group_of_figures() {
+    let groups: [(&str, &[&str]); 5] = [
+        ("neurons", &["neuron_updates_per_s"]),
+        ("paper", &["paper_sim1_40_rewards_s", "robot_step_us"]),
+        ("swarm", &["swarm"]),
+        ("http", &["http_neuron_query_ms"]),
+        ("remote", &["remote_tick_overhead_us"]),
+    ];
+    for (group, figures) in groups {
+        let out = run_ok(&["bench", "--quick", "--json", "--only", group]);
+        let r = last_json_line(&out);
+        let keys: Vec<&str> = r
+            .as_object()
+            .expect("a JSON object")
+            .keys()
+            .map(String::as_str)
+            .collect();
+        let mut expected: Vec<&str> = figures.iter().copied().chain(["peak_rss_mb"]).collect();
+        expected.sort_unstable();
+        assert_eq!(keys, expected, "--only {group}");
+        number(&r["peak_rss_mb"], "peak_rss_mb");
+    }
+    let r = last_json_line(&run_ok(&["bench", "--quick", "--json", "--only", "neurons"]));
     for k in ["1", "1000_one_core", "1000_all_cores"] {
         assert!(number(&r["neuron_updates_per_s"][k], k) > 0.0);
     }

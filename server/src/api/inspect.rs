@@ -140,45 +140,77 @@ pub async fn neurons(
     State(app): State<AppState>,
     Path((id, robot)): Path<(String, String)>,
     Query(filter): Query<NeuronFilter>,
-) -> Result<Json<NeuronList>, ApiError> {
+) -> Result<Response, ApiError> {
     let session = app.registry.get(&id)?;
-    let list = session
-        .query(move |exp, _| {
-            let snap = snapshot_of(exp, &robot, None)?;
-            if let Some(m) = &filter.module
-                && !snap.colours.contains(m)
-            {
-                return Err(ApiError::invalid(
-                    "module",
-                    format!("no module {m:?}; modules are {:?}", snap.colours),
-                ));
-            }
-            if let Some(r) = &filter.role {
-                let roles: BTreeSet<&str> = snap.neurons.iter().map(|n| n.role.as_str()).collect();
-                if !roles.contains(r.as_str()) {
-                    return Err(ApiError::invalid(
-                        "role",
-                        format!("no neuron has role {r:?}; roles are {roles:?}"),
-                    ));
-                }
-            }
-            let keep = |n: &NeuronSnapshot| {
-                filter
-                    .module
-                    .as_ref()
-                    .is_none_or(|m| n.module.as_ref() == Some(m))
-                    && filter.role.as_ref().is_none_or(|r| &n.role == r)
-            };
-            let neurons = snap.neurons.iter().filter(|n| keep(n)).cloned().collect();
-            Ok(NeuronList {
-                robot,
-                tick: snap.tick,
-                bias: bias_of(&snap.colours, &snap.bias),
-                neurons,
-            })
-        })
-        .await??;
-    Ok(Json(list))
+    let list = match session.published_brain(&robot) {
+        // The whole list, as most readers ask for it, is rendered once per publication.
+        Some(p) if filter.module.is_none() && filter.role.is_none() => {
+            let body = p.rendered(|snap| {
+                // Plain data with string keys: serde_json cannot fail on it.
+                serde_json::to_vec(&kept_neurons(snap, robot, &filter))
+                    .expect("a neuron list serialises")
+                    .into()
+            });
+            return Ok(([(header::CONTENT_TYPE, "application/json")], body).into_response());
+        }
+        Some(p) => neuron_list(&p.snapshot, robot, &filter)?,
+        None => {
+            session
+                .query(move |exp, _| {
+                    let snap = snapshot_of(exp, &robot, None)?;
+                    neuron_list(&snap, robot, &filter)
+                })
+                .await??
+        }
+    };
+    Ok(Json(list).into_response())
+}
+
+/// The neurons of `snap` that `filter` keeps; an unknown module or role is a 422.
+fn neuron_list(
+    snap: &swarmstep_proto::BrainSnapshot,
+    robot: String,
+    filter: &NeuronFilter,
+) -> Result<NeuronList, ApiError> {
+    if let Some(m) = &filter.module
+        && !snap.colours.contains(m)
+    {
+        return Err(ApiError::invalid(
+            "module",
+            format!("no module {m:?}; modules are {:?}", snap.colours),
+        ));
+    }
+    if let Some(r) = &filter.role {
+        let roles: BTreeSet<&str> = snap.neurons.iter().map(|n| n.role.as_str()).collect();
+        if !roles.contains(r.as_str()) {
+            return Err(ApiError::invalid(
+                "role",
+                format!("no neuron has role {r:?}; roles are {roles:?}"),
+            ));
+        }
+    }
+    Ok(kept_neurons(snap, robot, filter))
+}
+
+/// The neurons of `snap` that `filter` keeps (an unknown module or role keeps none).
+fn kept_neurons(
+    snap: &swarmstep_proto::BrainSnapshot,
+    robot: String,
+    filter: &NeuronFilter,
+) -> NeuronList {
+    let keep = |n: &NeuronSnapshot| {
+        filter
+            .module
+            .as_ref()
+            .is_none_or(|m| n.module.as_ref() == Some(m))
+            && filter.role.as_ref().is_none_or(|r| &n.role == r)
+    };
+    NeuronList {
+        robot,
+        tick: snap.tick,
+        bias: bias_of(&snap.colours, &snap.bias),
+        neurons: snap.neurons.iter().filter(|n| keep(n)).cloned().collect(),
+    }
 }
 
 /// One neuron, with its membrane-potential trace over the last step.
@@ -238,16 +270,25 @@ pub async fn synapses(
     Path((id, robot)): Path<(String, String)>,
 ) -> Result<Json<SynapseList>, ApiError> {
     let session = app.registry.get(&id)?;
-    let list = session
-        .query(move |exp, _| {
-            let snap = snapshot_of(exp, &robot, None)?;
-            Ok::<_, ApiError>(SynapseList {
-                robot,
-                tick: snap.tick,
-                synapses: snap.synapses,
-            })
-        })
-        .await??;
+    let list = match session.published_brain(&robot) {
+        Some(p) => SynapseList {
+            robot,
+            tick: p.snapshot.tick,
+            synapses: p.snapshot.synapses.clone(),
+        },
+        None => {
+            session
+                .query(move |exp, _| {
+                    let snap = snapshot_of(exp, &robot, None)?;
+                    Ok::<_, ApiError>(SynapseList {
+                        robot,
+                        tick: snap.tick,
+                        synapses: snap.synapses,
+                    })
+                })
+                .await??
+        }
+    };
     Ok(Json(list))
 }
 

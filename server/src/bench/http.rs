@@ -1,13 +1,12 @@
-//! The HTTP API under load: the real server (`crate::run`) on 127.0.0.1:0, sessions free-running
-//! in the background, and concurrent clients querying `GET /v1/sessions/{id}/robots/r1/neurons`
-//! over keep-alive connections. Afterwards one session is paused and its state hash compared with
+//! The HTTP API under load: the real server (`swarmstep serve`, a child process of this binary)
+//! on 127.0.0.1:0, sessions free-running in the background, and concurrent clients querying
+//! `GET /v1/sessions/{id}/robots/r1/neurons` over keep-alive connections. Afterwards one session is paused and its state hash compared with
 //! an offline run to the same tick: the load must not change a session's results.
 //!
 //! The clients speak just enough HTTP/1.1 (Content-Length or chunked bodies) that the server
 //! needs no client library as a dependency.
 
 use super::{BenchError, Percentiles};
-use crate::hosting::Limits;
 use crate::session::Experiment;
 use serde_json::{Value, json};
 use std::time::{Duration, Instant};
@@ -21,7 +20,7 @@ pub struct HttpLoad {
     pub sessions: usize,
     /// Concurrent clients, one keep-alive connection each.
     pub clients: usize,
-    /// Queries per client (each stops early at `max_time`).
+    /// Queries per client (each stops at `max_time` whatever it has done).
     pub requests_per_client: usize,
     pub max_time: Duration,
 }
@@ -31,8 +30,8 @@ impl HttpLoad {
         HttpLoad {
             sessions: 16,
             clients: 64,
-            requests_per_client: 200,
-            max_time: Duration::from_secs(60),
+            requests_per_client: usize::MAX,
+            max_time: Duration::from_secs(20),
         }
     }
 
@@ -54,36 +53,78 @@ pub struct LoadResult {
     pub requests: usize,
     /// Whether a session that ran under the load ended in the state of an offline run.
     pub sessions_unchanged: bool,
+    /// Ticks the first session advanced while the clients queried (how much the load left
+    /// the sessions).
+    pub session_ticks: u64,
+    /// How long the clients queried (s).
+    pub load_s: f64,
 }
 
-/// Run `load` against a server started in-process.
+/// Run `load` against `swarmstep serve` started as a child process of this binary, as a user
+/// runs it (its own process, its own runtime and thread priorities), the clients here.
 pub fn neuron_query_latency(load: &HttpLoad) -> Result<LoadResult, BenchError> {
+    let server = ServerProcess::start(load.sessions.max(1))?;
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()?;
-    runtime.block_on(serve_and_load(load))
+    runtime.block_on(drive(server.addr, load))
 }
 
-async fn serve_and_load(load: &HttpLoad) -> Result<LoadResult, BenchError> {
-    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
-    let addr = listener.local_addr()?;
-    let config = crate::ServeConfig {
-        limits: Limits {
-            max_sessions: load.sessions.max(1),
-            ..Limits::default()
-        },
-        ..Default::default()
-    };
-    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-    let server = tokio::spawn(crate::run(listener, config, async {
-        let _ = stopped.await;
-    }));
-    let result = drive(addr, load).await;
-    let _ = stop.send(());
-    server
-        .await
-        .map_err(|e| BenchError::Http(format!("server task: {e}")))??;
-    result
+/// `swarmstep serve` on 127.0.0.1:0 without Zenoh, killed when dropped.
+struct ServerProcess {
+    child: std::process::Child,
+    addr: std::net::SocketAddr,
+    /// Kept open so that the server never writes to a closed pipe.
+    _stdout: std::io::BufReader<std::process::ChildStdout>,
+}
+
+impl ServerProcess {
+    fn start(sessions: usize) -> Result<ServerProcess, BenchError> {
+        use std::io::BufRead;
+        let exe = std::env::current_exe()?;
+        let mut child = std::process::Command::new(&exe)
+            .args(["serve", "--http", "127.0.0.1:0", "--zenoh", "off"])
+            .args(["--max-sessions", &sessions.to_string()])
+            .env("RUST_LOG", "warn")
+            .stdin(std::process::Stdio::null())
+            .stdout(std::process::Stdio::piped())
+            .spawn()
+            .map_err(|e| BenchError::Http(format!("cannot start {} serve: {e}", exe.display())))?;
+        let mut stdout = std::io::BufReader::new(
+            child
+                .stdout
+                .take()
+                .ok_or_else(|| BenchError::Http("the server's stdout is not a pipe".into()))?,
+        );
+        let mut line = String::new();
+        stdout.read_line(&mut line)?;
+        let addr = line
+            .trim()
+            .strip_prefix("listening on http://")
+            .and_then(|a| a.parse().ok());
+        match addr {
+            Some(addr) => Ok(ServerProcess {
+                child,
+                addr,
+                _stdout: stdout,
+            }),
+            None => {
+                let _ = child.kill();
+                let _ = child.wait();
+                Err(BenchError::Http(format!(
+                    "{} serve did not announce its address (it printed {line:?})",
+                    exe.display()
+                )))
+            }
+        }
+    }
+}
+
+impl Drop for ServerProcess {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
 }
 
 async fn drive(addr: std::net::SocketAddr, load: &HttpLoad) -> Result<LoadResult, BenchError> {
@@ -103,24 +144,32 @@ async fn drive(addr: std::net::SocketAddr, load: &HttpLoad) -> Result<LoadResult
         ids.push(id);
     }
 
-    let deadline = Instant::now() + load.max_time;
+    let started = Instant::now();
+    let deadline = started + load.max_time;
     let mut tasks = Vec::new();
     for c in 0..load.clients {
         let ids = ids.clone();
         let n = load.requests_per_client;
         tasks.push(tokio::spawn(async move {
             let mut client = Client::connect(addr).await?;
-            let mut lat = Vec::with_capacity(n);
+            let mut lat = Vec::with_capacity(n.min(1 << 16));
             for k in 0..n {
                 if Instant::now() >= deadline {
                     break;
                 }
                 let id = &ids[(c + k) % ids.len()];
                 let t = Instant::now();
-                client
-                    .call("GET", &format!("/v1/sessions/{id}/robots/r1/neurons"), None)
+                let body = client
+                    .fetch("GET", &format!("/v1/sessions/{id}/robots/r1/neurons"), None)
                     .await?;
                 lat.push(t.elapsed().as_secs_f64() * 1e3);
+                // The figure is the server's: parse a sample of the answers, outside the timing.
+                if k % 50 == 0 {
+                    let list: Value = serde_json::from_slice(&body)?;
+                    if list["robot"] != "r1" || !list["neurons"].is_array() {
+                        return Err(BenchError::Http(format!("not a neuron list: {list:.200}")));
+                    }
+                }
             }
             Ok::<_, BenchError>(lat)
         }));
@@ -133,6 +182,7 @@ async fn drive(addr: std::net::SocketAddr, load: &HttpLoad) -> Result<LoadResult
         latencies.extend(lat);
     }
 
+    let load_s = started.elapsed().as_secs_f64();
     // The load must leave the results alone: pause the first session and replay it offline.
     let id = &ids[0];
     admin
@@ -150,6 +200,8 @@ async fn drive(addr: std::net::SocketAddr, load: &HttpLoad) -> Result<LoadResult
         requests: latencies.len(),
         latency: Percentiles::of(&mut latencies),
         sessions_unchanged: offline == served_hash,
+        session_ticks: ticks,
+        load_s,
     })
 }
 
@@ -176,13 +228,28 @@ impl Client {
         })
     }
 
-    /// Send a request and read the whole answer; a status outside 2xx is an error.
+    /// Send a request and parse the whole answer as JSON; a status outside 2xx is an error.
     async fn call(
         &mut self,
         method: &str,
         path: &str,
         body: Option<&Value>,
     ) -> Result<Value, BenchError> {
+        let bytes = self.fetch(method, path, body).await?;
+        Ok(if bytes.is_empty() {
+            Value::Null
+        } else {
+            serde_json::from_slice(&bytes)?
+        })
+    }
+
+    /// Send a request and read the whole answer's body; a status outside 2xx is an error.
+    async fn fetch(
+        &mut self,
+        method: &str,
+        path: &str,
+        body: Option<&Value>,
+    ) -> Result<Vec<u8>, BenchError> {
         let body = body.map(|b| b.to_string()).unwrap_or_default();
         let head = format!(
             "{method} {path} HTTP/1.1\r\nhost: bench\r\ncontent-type: application/json\r\n\
@@ -243,10 +310,6 @@ impl Client {
                 String::from_utf8_lossy(&bytes)
             )));
         }
-        Ok(if bytes.is_empty() {
-            Value::Null
-        } else {
-            serde_json::from_slice(&bytes)?
-        })
+        Ok(bytes)
     }
 }

@@ -37,7 +37,7 @@ pub enum BenchError {
     Remote(String),
 }
 
-/// `swarmstep bench [--json] [--quick] [--only neurons]`.
+/// `swarmstep bench [--json] [--quick] [--only GROUP]`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct BenchArgs {
     /// Print the figures as one JSON object on the last line of stdout.
@@ -58,6 +58,15 @@ pub enum Only {
     /// The neuron-update figures (`neuron_updates_per_s`), as compared with Brian2 and NEST
     /// by `bench/peers/run.sh`.
     Neurons,
+    /// One closed-loop robot step and the paper's experiment (`robot_step_us`,
+    /// `paper_sim1_40_rewards_s`).
+    Paper,
+    /// Swarm scale (`swarm`).
+    Swarm,
+    /// The HTTP API under load (`http_neuron_query_ms`).
+    Http,
+    /// Remote brains over Zenoh (`remote_tick_overhead_us`, `remote`).
+    Remote,
 }
 
 /// How long and how large each figure's workload is.
@@ -200,7 +209,27 @@ pub fn neuron_updates(
 /// Run every figure of `plan`, reporting progress (one line per figure, for people) to `note`.
 pub fn run(plan: &BenchPlan, note: &mut dyn FnMut(String)) -> Result<Report, BenchError> {
     let neuron_updates_per_s = neuron_updates(plan, note)?;
+    let (robot_step_us, paper_sim1_40_rewards_s) = paper_figures(plan, note)?;
+    let swarm = swarm_figures(plan, note)?;
+    let load = http_figure(plan, note)?;
+    let remote = remote_figure(plan, note)?;
+    let peak_rss_mb = peak_rss(note);
+    Ok(Report {
+        neuron_updates_per_s,
+        robot_step_us,
+        paper_sim1_40_rewards_s,
+        swarm,
+        remote_tick_overhead_us: Some(remote.overhead_us),
+        http_neuron_query_ms: load.latency,
+        peak_rss_mb,
+    })
+}
 
+/// One closed-loop robot step (µs) and `paper-sim1` to 40 rewards (s) (figure 2).
+pub fn paper_figures(
+    plan: &BenchPlan,
+    note: &mut dyn FnMut(String),
+) -> Result<(f64, f64), BenchError> {
     let robot_step_us = robot_step_us(plan.robot_step_ticks)?;
     note(format!(
         "closed-loop robot step (1 robot, sense + brain + physics): {robot_step_us:.1} µs"
@@ -218,7 +247,14 @@ pub fn run(plan: &BenchPlan, note: &mut dyn FnMut(String)) -> Result<Report, Ben
             format!(", scaled to 40 rewards: {paper_sim1_40_rewards_s:.2} s")
         }
     ));
+    Ok((robot_step_us, paper_sim1_40_rewards_s))
+}
 
+/// Every swarm size of `plan` (figure 3).
+pub fn swarm_figures(
+    plan: &BenchPlan,
+    note: &mut dyn FnMut(String),
+) -> Result<Vec<SwarmFigure>, BenchError> {
     let mut swarm = Vec::new();
     for &n in &plan.swarm_sizes {
         let s = swarm::measure(n, plan.swarm_budget, plan.swarm_max_ticks)?;
@@ -235,19 +271,36 @@ pub fn run(plan: &BenchPlan, note: &mut dyn FnMut(String)) -> Result<Report, Ben
         ));
         swarm.push(s.figure);
     }
+    Ok(swarm)
+}
 
+/// Neuron queries under load (figure 5).
+pub fn http_figure(
+    plan: &BenchPlan,
+    note: &mut dyn FnMut(String),
+) -> Result<http::LoadResult, BenchError> {
     let load = http::neuron_query_latency(&plan.http)?;
     note(format!(
-        "HTTP neuron queries: {} requests from {} clients while {} sessions free-run: p50 {:.2} ms, \
-         p99 {:.2} ms; sessions unchanged by the load: {}",
+        "HTTP neuron queries: {} requests from {} clients in {:.1} s while {} sessions free-run \
+         (the first advanced {} ticks): p50 {:.2} ms, p99 {:.2} ms; sessions unchanged by the \
+         load: {}",
         load.requests,
         plan.http.clients,
+        load.load_s,
         plan.http.sessions,
+        load.session_ticks,
         load.latency.map_or(f64::NAN, |p| p.p50),
         load.latency.map_or(f64::NAN, |p| p.p99),
         load.sessions_unchanged,
     ));
+    Ok(load)
+}
 
+/// Remote brains over Zenoh (figure 4).
+pub fn remote_figure(
+    plan: &BenchPlan,
+    note: &mut dyn FnMut(String),
+) -> Result<remote::RemoteFigure, BenchError> {
     let remote = remote::tick_overhead(plan.remote_ticks)?;
     note(format!(
         "remote brains (paper-sim1, 2 brains over Zenoh on loopback, {} ticks): overhead \
@@ -259,18 +312,13 @@ pub fn run(plan: &BenchPlan, note: &mut dyn FnMut(String)) -> Result<Report, Ben
         remote.round_trip_us.p50,
         remote.round_trip_us.p99,
     ));
+    Ok(remote)
+}
 
+fn peak_rss(note: &mut dyn FnMut(String)) -> f64 {
     let peak_rss_mb = rss_mb("VmHWM:").unwrap_or(f64::NAN);
     note(format!("peak RSS: {peak_rss_mb:.0} MB"));
-    Ok(Report {
-        neuron_updates_per_s,
-        robot_step_us,
-        paper_sim1_40_rewards_s,
-        swarm,
-        remote_tick_overhead_us: Some(remote.overhead_us),
-        http_neuron_query_ms: load.latency,
-        peak_rss_mb,
-    })
+    peak_rss_mb
 }
 
 /// `swarmstep bench`: progress on stderr, the figures on stdout. `None` when `--only` ran a
@@ -289,19 +337,40 @@ pub fn command(args: &BenchArgs) -> Result<Option<Report>, BenchError> {
             eprintln!("{line}");
         }
     };
-    if args.only == Some(Only::Neurons) {
-        let neuron_updates_per_s = neuron_updates(&plan, &mut note)?;
+    let Some(only) = args.only else {
+        let report = run(&plan, &mut note)?;
         if args.json {
-            let json = serde_json::json!({ "neuron_updates_per_s": neuron_updates_per_s });
-            println!("{json}");
+            println!("{}", serde_json::to_string(&report)?);
         }
-        return Ok(None);
-    }
-    let report = run(&plan, &mut note)?;
+        return Ok(Some(report));
+    };
+    let json = match only {
+        Only::Neurons => serde_json::json!({
+            "neuron_updates_per_s": neuron_updates(&plan, &mut note)?,
+        }),
+        Only::Paper => {
+            let (step, paper) = paper_figures(&plan, &mut note)?;
+            serde_json::json!({ "robot_step_us": step, "paper_sim1_40_rewards_s": paper })
+        }
+        Only::Swarm => serde_json::json!({ "swarm": swarm_figures(&plan, &mut note)? }),
+        Only::Http => serde_json::json!({
+            "http_neuron_query_ms": http_figure(&plan, &mut note)?.latency,
+        }),
+        Only::Remote => serde_json::json!({
+            "remote_tick_overhead_us": remote_figure(&plan, &mut note)?.overhead_us,
+        }),
+    };
+    let json = match json {
+        serde_json::Value::Object(mut m) => {
+            m.insert("peak_rss_mb".into(), peak_rss(&mut note).into());
+            serde_json::Value::Object(m)
+        }
+        other => other,
+    };
     if args.json {
-        println!("{}", serde_json::to_string(&report)?);
+        println!("{json}");
     }
-    Ok(Some(report))
+    Ok(None)
 }
 
 fn giga(x: f64) -> String {

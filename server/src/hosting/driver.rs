@@ -18,7 +18,7 @@ use std::sync::mpsc::{Receiver, TryRecvError};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use swarmstep_proto::remote::BrainSetup;
-use swarmstep_proto::{Event, MotorCommand, PROTOCOL_VERSION};
+use swarmstep_proto::{BrainSnapshot, Event, MotorCommand, PROTOCOL_VERSION};
 use swarmstep_proto::{ScenarioConfig, SignalRecord, WorldSnapshot};
 use tokio::sync::{broadcast, oneshot};
 use utoipa::ToSchema;
@@ -81,17 +81,79 @@ pub(crate) enum Command {
     },
 }
 
-/// What the session's thread shares with the API: never the world, only a status mirror and the
-/// sending side of the live stream.
+/// What the session's thread shares with the API: never the world, only a status mirror, the
+/// sending side of the live stream and the brain snapshots it publishes for the API.
 pub(crate) struct Shared {
     pub info: Mutex<SessionInfo>,
     pub stream: broadcast::Sender<StreamItem>,
+    /// Local robots whose brain state the API asked for, and when it last did.
+    pub watched: Mutex<BTreeMap<String, Instant>>,
+    /// Snapshots of the watched robots' brains at the last tick boundary.
+    pub published: Mutex<Published>,
 }
 
+/// Brain snapshots taken by the session's thread at the end of tick `tick - 1` (the state in
+/// which the session stands at `tick`), for the robots the API watches.
+#[derive(Debug, Default)]
+pub(crate) struct Published {
+    pub tick: u64,
+    pub brains: BTreeMap<String, Arc<PublishedBrain>>,
+}
+
+/// One robot's published brain state, and its JSON rendering made once by the first reader
+/// that needs it (every later reader of the same publication shares the bytes).
+#[derive(Debug)]
+pub struct PublishedBrain {
+    pub snapshot: BrainSnapshot,
+    rendered: std::sync::OnceLock<bytes::Bytes>,
+}
+
+impl PublishedBrain {
+    /// `render(&snapshot)`, computed at most once per publication.
+    pub fn rendered(&self, render: impl FnOnce(&BrainSnapshot) -> bytes::Bytes) -> bytes::Bytes {
+        self.rendered.get_or_init(|| render(&self.snapshot)).clone()
+    }
+}
+
+/// A robot stays watched (its snapshot taken after every tick) this long after the API last
+/// read it.
+const WATCH_FOR: Duration = Duration::from_secs(1);
+
 impl Shared {
+    pub fn new(info: SessionInfo, stream_capacity: usize) -> Shared {
+        Shared {
+            info: Mutex::new(info),
+            stream: broadcast::channel(stream_capacity).0,
+            watched: Mutex::new(BTreeMap::new()),
+            published: Mutex::new(Published::default()),
+        }
+    }
+
     pub fn info(&self) -> SessionInfo {
         self.info.lock().unwrap_or_else(|e| e.into_inner()).clone()
     }
+
+    /// The published snapshot of `robot`'s brain if it is the state the session stands in now
+    /// (taken after the session's last tick, and nothing else changed since); either way
+    /// `robot` is watched from now on, so the next ticks publish it.
+    pub fn published_brain(&self, robot: &str) -> Option<Arc<PublishedBrain>> {
+        let tick = {
+            let info = lock(&self.info);
+            if !info.robots.iter().any(|r| r == robot) {
+                return None;
+            }
+            info.tick
+        };
+        lock(&self.watched).insert(robot.to_string(), Instant::now());
+        let published = lock(&self.published);
+        (published.tick == tick)
+            .then(|| published.brains.get(robot).cloned())
+            .flatten()
+    }
+}
+
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|e| e.into_inner())
 }
 
 /// The answer to `POST /v1/sessions/{id}/step`.
@@ -458,11 +520,13 @@ pub(crate) fn spawn(
     ready: oneshot::Sender<Result<(), HostError>>,
     side: RemoteSide,
     plan: Plan,
+    nice: i32,
 ) -> std::io::Result<std::thread::JoinHandle<()>> {
     let id = id.to_string();
     std::thread::Builder::new()
         .name(format!("session-{id}"))
         .spawn(move || {
+            super::priority::lower_current_thread(nice);
             let remote = match RemoteHost::start(&id, &config, seed, &side) {
                 Ok(r) => r,
                 Err(e) => {
@@ -723,6 +787,7 @@ impl Driver {
                     return Err(HostError::SessionFailed(self.reason()));
                 }
                 self.exp = exp;
+                self.unpublish_brains();
                 if let Some(host) = &mut self.remote {
                     host.pending = None;
                     host.stall = None;
@@ -855,6 +920,7 @@ impl Driver {
                     }
                     self.publish(StreamItem::Event(e));
                 }
+                self.publish_brains();
                 self.mirror();
                 self.maybe_frame();
             }
@@ -925,6 +991,7 @@ impl Driver {
             });
         }
         self.rest = Rest::Failed(message);
+        self.unpublish_brains();
         self.changed();
     }
 
@@ -1182,6 +1249,39 @@ impl Driver {
     fn publish_frame(&mut self) {
         self.last_frame = Some(Instant::now());
         self.publish(StreamItem::Frame(Arc::new(frame_of(&self.exp))));
+    }
+
+    /// Snapshot the watched robots' brains for the API (after a tick, before the mirror shows
+    /// the new tick); robots not read for [`WATCH_FOR`] are dropped from the watch.
+    fn publish_brains(&mut self) {
+        let robots: Vec<String> = {
+            let mut watched = lock(&self.shared.watched);
+            if watched.is_empty() {
+                return;
+            }
+            let now = Instant::now();
+            watched.retain(|_, at| now.duration_since(*at) < WATCH_FOR);
+            watched.keys().cloned().collect()
+        };
+        let config = self.exp.config();
+        let brains = robots
+            .into_iter()
+            .filter(|r| config.brain_host(r) == swarmstep_proto::config::BrainHost::Local)
+            .filter_map(|r| {
+                let snapshot = self.exp.brain(&r)?.try_snapshot(None).ok()?;
+                let rendered = std::sync::OnceLock::new();
+                Some((r, Arc::new(PublishedBrain { snapshot, rendered })))
+            })
+            .collect();
+        *lock(&self.shared.published) = Published {
+            tick: self.exp.tick(),
+            brains,
+        };
+    }
+
+    /// The brains changed outside a tick (reset, a failed tick): nothing published stands.
+    fn unpublish_brains(&self) {
+        *lock(&self.shared.published) = Published::default();
     }
 
     fn publish(&self, item: StreamItem) {

@@ -11,9 +11,10 @@
 mod driver;
 mod events;
 mod journal;
+pub mod priority;
 mod registry;
 
-pub use driver::{StepOutcome, TickFrame, frame_of};
+pub use driver::{PublishedBrain, StepOutcome, TickFrame, frame_of};
 pub use events::{EventLog, SeqEvent};
 pub use registry::{Limits, Registry, SessionHandle};
 

@@ -36,6 +36,10 @@ pub struct Limits {
     /// How long a request waits for a session's thread to answer between two ticks before it
     /// gives up with 503 (a tick normally takes milliseconds).
     pub reply_timeout: Duration,
+    /// Nice levels the threads that step sessions sit below the server (Linux; 0: equal): above
+    /// 0, the HTTP workers run first whenever sessions keep every core busy, so the API answers
+    /// within milliseconds under any load. Results never depend on it.
+    pub session_nice: i32,
 }
 
 impl Default for Limits {
@@ -49,6 +53,7 @@ impl Default for Limits {
             max_step_ticks: 100_000,
             max_body_bytes: 1 << 20,
             reply_timeout: Duration::from_secs(10),
+            session_nice: super::priority::DEFAULT_SESSION_NICE,
         }
     }
 }
@@ -304,10 +309,7 @@ impl Registry {
             brains: BTreeMap::new(),
             remote: None,
         };
-        let shared = Arc::new(Shared {
-            info: Mutex::new(info),
-            stream: broadcast::channel(STREAM_CAPACITY).0,
-        });
+        let shared = Arc::new(Shared::new(info, STREAM_CAPACITY));
         let (commands, inbox) = mpsc::channel();
         let (ready_tx, ready) = oneshot::channel();
         let thread = driver::spawn(
@@ -323,6 +325,7 @@ impl Registry {
                 key: attach_key,
             },
             plan,
+            self.limits.session_nice,
         )
         .map_err(|e| HostError::Internal(format!("starting the session thread: {e}")))?;
         match ready.await {
@@ -493,6 +496,14 @@ impl SessionHandle {
 
     pub fn subscribe(&self) -> broadcast::Receiver<StreamItem> {
         self.shared.stream.subscribe()
+    }
+
+    /// `robot`'s brain as the session's thread published it after its last tick, if that is
+    /// the state the session stands in now (local brains only); `None`: ask the thread with
+    /// [`SessionHandle::query`]. Either way the robot's brain is published after every tick for
+    /// the next second.
+    pub fn published_brain(&self, robot: &str) -> Option<Arc<driver::PublishedBrain>> {
+        self.shared.published_brain(robot)
     }
 
     /// Live streams open on this session now.

@@ -4,12 +4,14 @@
 //! session's attach key), ride out a dropped connection, detach cleanly.
 
 use crate::{Brain, BrainError, SpikingBrain};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use swarmstep_proto::attach::{self, Kind};
 use swarmstep_proto::remote::{
     self as keys, AttachAnswer, AttachCheck, BrainSetup, SetupRequest, StateDigest,
 };
 use swarmstep_proto::{MotorCommand, PROTOCOL_VERSION, SensorFrame};
+use zenoh::Wait;
 use zenoh::query::{ConsolidationMode, QueryTarget};
 
 /// How long the session's liveliness token may be gone, while this brain is connected, before
@@ -342,6 +344,10 @@ async fn session_alive(z: &zenoh::Session, session: &str) -> bool {
     }
 }
 
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 /// The reference brain for `setup` (its parameters, colours and seed).
 pub fn reference_brain(setup: &BrainSetup) -> Result<SpikingBrain, BrainError> {
     SpikingBrain::new(&setup.brain, &setup.colours, &setup.robot, setup.seed)
@@ -354,7 +360,7 @@ pub async fn run<B, F>(
     stop: impl std::future::Future<Output = ()>,
 ) -> Result<RunReport, RemoteError>
 where
-    B: Brain,
+    B: Brain + 'static,
     F: FnOnce(&BrainSetup) -> Result<B, String>,
 {
     let z = connect(cfg).await?;
@@ -372,31 +378,75 @@ async fn serve<B, F>(
     stop: impl std::future::Future<Output = ()>,
 ) -> Result<RunReport, RemoteError>
 where
-    B: Brain,
+    B: Brain + 'static,
     F: FnOnce(&BrainSetup) -> Result<B, String>,
 {
     let setup = fetch_setup(z, cfg).await?;
     let brain = make(&setup).map_err(RemoteError::Brain)?;
-    let mut server = Server {
+    let server = Arc::new(Mutex::new(Server {
         brain,
         session: cfg.session.clone(),
         robot: cfg.robot.clone(),
         key: cfg.key.clone(),
         last: None,
         ticks: 0,
+    }));
+    // Every query is answered inside zenoh's callback, on the thread that received it: no
+    // channel and no task switch between a frame and its command. A brain step takes tens of
+    // µs, and the server has at most one frame in flight per robot.
+    let ticks = {
+        let server = server.clone();
+        z.declare_queryable(keys::tick_key(&cfg.session, &cfg.robot))
+            .callback(move |q| {
+                let payload = q.payload().map(|p| p.to_bytes()).unwrap_or_default();
+                let sig = q.attachment().map(|a| a.to_bytes());
+                let answer = lock(&server).tick(&payload, sig.as_deref());
+                let sent = match answer {
+                    Ok((text, sig)) => q.reply(q.key_expr().clone(), text).attachment(sig).wait(),
+                    Err(why) => q.reply_err(why).wait(),
+                };
+                if let Err(e) = sent {
+                    tracing::warn!("reply: {e}");
+                }
+            })
+            .await
+            .map_err(zerr)?
     };
-    let ticks = z
-        .declare_queryable(keys::tick_key(&cfg.session, &cfg.robot))
-        .await
-        .map_err(zerr)?;
-    let state = z
-        .declare_queryable(keys::state_key(&cfg.session, &cfg.robot))
-        .await
-        .map_err(zerr)?;
-    let check = z
-        .declare_queryable(keys::attach_key(&cfg.session, &cfg.robot))
-        .await
-        .map_err(zerr)?;
+    let state = {
+        let server = server.clone();
+        z.declare_queryable(keys::state_key(&cfg.session, &cfg.robot))
+            .callback(move |q| {
+                let sig = q.attachment().map(|a| a.to_bytes());
+                let answer = lock(&server).signed_state(q.parameters().as_str(), sig.as_deref());
+                let sent = match answer {
+                    Ok((text, sig)) => q.reply(q.key_expr().clone(), text).attachment(sig).wait(),
+                    Err(why) => q.reply_err(why).wait(),
+                };
+                if let Err(e) = sent {
+                    tracing::warn!("state reply: {e}");
+                }
+            })
+            .await
+            .map_err(zerr)?
+    };
+    let check = {
+        let server = server.clone();
+        z.declare_queryable(keys::attach_key(&cfg.session, &cfg.robot))
+            .callback(move |q| {
+                let payload = q.payload().map(|p| p.to_bytes()).unwrap_or_default();
+                let sig = q.attachment().map(|a| a.to_bytes());
+                let answer = lock(&server).attach(&payload, sig.as_deref());
+                let sent = match answer {
+                    Ok((text, sig)) => q.reply(q.key_expr().clone(), text).attachment(sig).wait(),
+                    Err(why) => q.reply_err(why).wait(),
+                };
+                if let Err(e) = sent {
+                    tracing::warn!("attach check reply: {e}");
+                }
+            })
+            .await
+            .map_err(zerr)?
+    };
     let ended = z
         .liveliness()
         .declare_subscriber(keys::session_alive_key(&cfg.session))
@@ -421,41 +471,6 @@ where
     let mut watch = tokio::time::interval(Duration::from_millis(250));
     loop {
         tokio::select! {
-            q = ticks.recv_async() => {
-                let Ok(q) = q else { break };
-                let payload = q.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
-                let sig = q.attachment().map(|a| a.to_bytes().into_owned());
-                let sent = match server.tick(&payload, sig.as_deref()) {
-                    Ok((text, sig)) => q.reply(q.key_expr().clone(), text).attachment(sig).await,
-                    Err(why) => q.reply_err(why).await,
-                };
-                if let Err(e) = sent {
-                    tracing::warn!("reply: {e}");
-                }
-            }
-            q = state.recv_async() => {
-                let Ok(q) = q else { break };
-                let sig = q.attachment().map(|a| a.to_bytes().into_owned());
-                let sent = match server.signed_state(q.parameters().as_str(), sig.as_deref()) {
-                    Ok((text, sig)) => q.reply(q.key_expr().clone(), text).attachment(sig).await,
-                    Err(why) => q.reply_err(why).await,
-                };
-                if let Err(e) = sent {
-                    tracing::warn!("state reply: {e}");
-                }
-            }
-            q = check.recv_async() => {
-                let Ok(q) = q else { break };
-                let payload = q.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
-                let sig = q.attachment().map(|a| a.to_bytes().into_owned());
-                let sent = match server.attach(&payload, sig.as_deref()) {
-                    Ok((text, sig)) => q.reply(q.key_expr().clone(), text).attachment(sig).await,
-                    Err(why) => q.reply_err(why).await,
-                };
-                if let Err(e) = sent {
-                    tracing::warn!("attach check reply: {e}");
-                }
-            }
             s = ended.recv_async() => {
                 match s {
                     // Gone: the session ended, or only the connection to it dropped (a router
@@ -482,8 +497,12 @@ where
         }
     }
     token.undeclare().await.map_err(zerr)?;
+    for q in [ticks, state, check] {
+        q.undeclare().await.map_err(zerr)?;
+    }
+    let server = lock(&server);
     Ok(RunReport {
         ticks: server.ticks,
-        last_tick: server.last.map(|c| c.tick),
+        last_tick: server.last.as_ref().map(|c| c.tick),
     })
 }

@@ -33,6 +33,7 @@ fn quick_bench_prints_every_figure() {
         "paper_sim1_40_rewards_s",
         "swarm",
         "remote_tick_overhead_us",
+        "remote",
         "http_neuron_query_ms",
         "peak_rss_mb",
     ];
@@ -56,6 +57,31 @@ fn quick_bench_prints_every_figure() {
     }
     percentiles(&r["http_neuron_query_ms"], "http_neuron_query_ms");
     percentiles(&r["remote_tick_overhead_us"], "remote_tick_overhead_us");
+    // 2 and 32 robots, brains in the bench's process and one swarmstep-brain process each
+    // (built with the workspace, so none is skipped here).
+    let cases: Vec<(u64, &str)> = r["remote"]
+        .as_array()
+        .expect("remote is a list")
+        .iter()
+        .map(|f| {
+            percentiles(&f["round_trip_us"], "remote[].round_trip_us");
+            let o = &f["overhead_us"];
+            assert!(o["p50"].as_f64() <= o["p99"].as_f64(), "{f}");
+            (
+                f["robots"].as_u64().expect("robots"),
+                f["brains"].as_str().expect("brains"),
+            )
+        })
+        .collect();
+    assert_eq!(
+        cases,
+        [
+            (2, "in_process"),
+            (2, "processes"),
+            (32, "in_process"),
+            (32, "processes")
+        ]
+    );
 }
 
 /// `--only GROUP` prints that group's figures and the peak memory alone; `--only neurons` is
@@ -67,7 +93,7 @@ fn only_prints_one_group_of_figures() {
         ("paper", &["paper_sim1_40_rewards_s", "robot_step_us"]),
         ("swarm", &["swarm"]),
         ("http", &["http_neuron_query_ms"]),
-        ("remote", &["remote_tick_overhead_us"]),
+        ("remote", &["remote", "remote_tick_overhead_us"]),
     ];
     for (group, figures) in groups {
         let out = run_ok(&["bench", "--quick", "--json", "--only", group]);
@@ -83,7 +109,9 @@ fn only_prints_one_group_of_figures() {
         assert_eq!(keys, expected, "--only {group}");
         number(&r["peak_rss_mb"], "peak_rss_mb");
     }
-    let r = last_json_line(&run_ok(&["bench", "--quick", "--json", "--only", "neurons"]));
+    let r = last_json_line(&run_ok(&[
+        "bench", "--quick", "--json", "--only", "neurons",
+    ]));
     for k in ["1", "1000_one_core", "1000_all_cores"] {
         assert!(number(&r["neuron_updates_per_s"][k], k) > 0.0);
     }

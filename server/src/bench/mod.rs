@@ -84,8 +84,8 @@ pub struct BenchPlan {
     pub swarm_sizes: Vec<usize>,
     pub swarm_budget: Duration,
     pub swarm_max_ticks: u64,
-    /// Measured ticks of `paper-sim1` with both brains remote.
-    pub remote_ticks: u64,
+    /// Remote-brain measurements; the first is the headline figure (2 robots, brains in process).
+    pub remote: Vec<remote::Case>,
     pub http: http::HttpLoad,
 }
 
@@ -99,7 +99,7 @@ impl BenchPlan {
             swarm_sizes: vec![2, 32, 256, 2048],
             swarm_budget: Duration::from_secs(15),
             swarm_max_ticks: 2_000,
-            remote_ticks: 2_000,
+            remote: remote_cases(2_000, 300),
             http: http::HttpLoad::full(),
         }
     }
@@ -113,10 +113,25 @@ impl BenchPlan {
             swarm_sizes: vec![2, 32],
             swarm_budget: Duration::from_millis(500),
             swarm_max_ticks: 20,
-            remote_ticks: 30,
+            remote: remote_cases(30, 5),
             http: http::HttpLoad::quick(),
         }
     }
+}
+
+/// 2 and 32 remote robots, brains in process and one process per brain.
+fn remote_cases(ticks_2: u64, ticks_32: u64) -> Vec<remote::Case> {
+    use remote::{Case, Hosting};
+    [(2, ticks_2), (32, ticks_32)]
+        .into_iter()
+        .flat_map(|(robots, ticks)| {
+            [Hosting::InProcess, Hosting::Processes].map(|hosting| Case {
+                robots,
+                hosting,
+                ticks,
+            })
+        })
+        .collect()
 }
 
 /// Neuron updates per second (neurons × Euler steps × robot steps / wall time).
@@ -172,8 +187,10 @@ pub struct Report {
     pub paper_sim1_40_rewards_s: f64,
     pub swarm: Vec<SwarmFigure>,
     /// Per tick of `paper-sim1` with both brains remote (Zenoh on loopback, brains in this
-    /// process): the round trip minus the longest brain step in it (µs); see [`remote`].
+    /// process): remote tick − local tick (µs); see [`remote`].
     pub remote_tick_overhead_us: Option<Percentiles>,
+    /// Every remote measurement (2 and 32 robots, brains in this process or one process each).
+    pub remote: Vec<remote::RemoteFigure>,
     pub http_neuron_query_ms: Option<Percentiles>,
     pub peak_rss_mb: f64,
 }
@@ -212,17 +229,26 @@ pub fn run(plan: &BenchPlan, note: &mut dyn FnMut(String)) -> Result<Report, Ben
     let (robot_step_us, paper_sim1_40_rewards_s) = paper_figures(plan, note)?;
     let swarm = swarm_figures(plan, note)?;
     let load = http_figure(plan, note)?;
-    let remote = remote_figure(plan, note)?;
+    let remote = remote_figures(plan, note)?;
     let peak_rss_mb = peak_rss(note);
     Ok(Report {
         neuron_updates_per_s,
         robot_step_us,
         paper_sim1_40_rewards_s,
         swarm,
-        remote_tick_overhead_us: Some(remote.overhead_us),
+        remote_tick_overhead_us: headline(&remote),
+        remote,
         http_neuron_query_ms: load.latency,
         peak_rss_mb,
     })
+}
+
+/// The headline remote figure: 2 robots, brains in this process.
+fn headline(figures: &[remote::RemoteFigure]) -> Option<Percentiles> {
+    figures
+        .iter()
+        .find(|f| f.robots == 2 && f.brains == remote::Hosting::InProcess)
+        .map(|f| f.overhead_us)
 }
 
 /// One closed-loop robot step (µs) and `paper-sim1` to 40 rewards (s) (figure 2).
@@ -296,23 +322,43 @@ pub fn http_figure(
     Ok(load)
 }
 
-/// Remote brains over Zenoh (figure 4).
-pub fn remote_figure(
+/// Remote brains over Zenoh (figure 4). A case that cannot run (e.g. `swarmstep-brain` not
+/// built) is reported and left out; the headline case must run.
+pub fn remote_figures(
     plan: &BenchPlan,
     note: &mut dyn FnMut(String),
-) -> Result<remote::RemoteFigure, BenchError> {
-    let remote = remote::tick_overhead(plan.remote_ticks)?;
-    note(format!(
-        "remote brains (paper-sim1, 2 brains over Zenoh on loopback, {} ticks): overhead \
-         (round trip − longest brain step) p50 {:.0} µs, p99 {:.0} µs; round trip p50 {:.0} µs, \
-         p99 {:.0} µs",
-        plan.remote_ticks,
-        remote.overhead_us.p50,
-        remote.overhead_us.p99,
-        remote.round_trip_us.p50,
-        remote.round_trip_us.p99,
-    ));
-    Ok(remote)
+) -> Result<Vec<remote::RemoteFigure>, BenchError> {
+    let mut figures = Vec::new();
+    for &case in &plan.remote {
+        let hosting = match case.hosting {
+            remote::Hosting::InProcess => "brains in this process",
+            remote::Hosting::Processes => "one swarmstep-brain process each",
+        };
+        match remote::tick_overhead(case) {
+            Ok(f) => {
+                note(format!(
+                    "remote brains ({} robots, {hosting}, Zenoh on loopback, {} ticks): overhead \
+                     (remote tick − local tick) p50 {:.0} µs, p99 {:.0} µs; round trip p50 {:.0} \
+                     µs, p99 {:.0} µs",
+                    case.robots,
+                    case.ticks,
+                    f.overhead_us.p50,
+                    f.overhead_us.p99,
+                    f.round_trip_us.p50,
+                    f.round_trip_us.p99,
+                ));
+                figures.push(f);
+            }
+            Err(e) if !(case.robots == 2 && case.hosting == remote::Hosting::InProcess) => {
+                note(format!(
+                    "remote brains ({} robots, {hosting}): skipped: {e}",
+                    case.robots
+                ));
+            }
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(figures)
 }
 
 fn peak_rss(note: &mut dyn FnMut(String)) -> f64 {
@@ -356,9 +402,13 @@ pub fn command(args: &BenchArgs) -> Result<Option<Report>, BenchError> {
         Only::Http => serde_json::json!({
             "http_neuron_query_ms": http_figure(&plan, &mut note)?.latency,
         }),
-        Only::Remote => serde_json::json!({
-            "remote_tick_overhead_us": remote_figure(&plan, &mut note)?.overhead_us,
-        }),
+        Only::Remote => {
+            let figures = remote_figures(&plan, &mut note)?;
+            serde_json::json!({
+                "remote_tick_overhead_us": headline(&figures),
+                "remote": figures,
+            })
+        }
     };
     let json = match json {
         serde_json::Value::Object(mut m) => {

@@ -1,86 +1,71 @@
-//! What a tick costs more when brains are remote: `paper-sim1` with both brains attached over
-//! real Zenoh on loopback (the server's peer session and two `swarmstep_sdk::remote` runners,
-//! all in this process, each runner with its own client session), against the same ticks with
-//! both brains local.
+//! What a tick costs more when brains are remote: a session with every brain attached over
+//! real Zenoh on loopback (the server's peer session in this process; the brains either
+//! `swarmstep_sdk::remote` runners in this process, each with its own client session, or one
+//! `swarmstep-brain` process each), against a twin session with the same brains local.
 //!
-//! The figure is, per tick, the round trip the server waits for (every frame out to the last
-//! command in) minus the longest brain step inside it (timed in the runners): what the link —
-//! JSON, Zenoh, loopback TCP, scheduling — adds to a tick beyond the brains' own work. It cannot
-//! go negative, however loaded the machine, since every step lies within its round trip. A
-//! local run of the same ticks checks that the remote brains computed the same bits.
+//! Each tick is timed twice: the remote session's (sensing, every frame out and every command
+//! in, physics) and the local twin's (the same, with the brains stepped in parallel on rayon's
+//! pool instead). The figure is the difference, tick by tick: what the link — JSON, signatures,
+//! Zenoh, loopback TCP, scheduling — costs beyond the brains' own work, whose parallelism both
+//! sides share. The round trip (frames out to the last command in) is reported as well. The twin
+//! also checks that the remote brains computed the same bits (state hashes).
 
 use super::{BenchError, Percentiles};
 use crate::remote::{Answer, Link, LinkEvent};
 use crate::session::{Experiment, robot_seed};
+use serde::Serialize;
 use std::collections::{BTreeMap, BTreeSet};
-use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use swarmstep_proto::PROTOCOL_VERSION;
 use swarmstep_proto::config::BrainHost;
 use swarmstep_proto::remote::BrainSetup;
-use swarmstep_proto::{BrainSnapshot, MotorCommand, SensorFrame};
 use swarmstep_sdk::remote::{AttachConfig, reference_brain};
-use swarmstep_sdk::{Brain, StateHasher};
 
 /// Ticks before the measured ones: the first operations on a Zenoh session are slower.
 const WARM_UP: u64 = 20;
 
 /// How long a brain may take to attach or to answer one frame.
-const PATIENCE: Duration = Duration::from_secs(10);
+const PATIENCE: Duration = Duration::from_secs(20);
 
 /// Session id of the measurement on the bench's own Zenoh peer.
 const SESSION: &str = "bench";
 
-/// Per-tick overhead (µs) of remote brains over `ticks` ticks (round trip minus the longest
-/// brain step), and the round trip itself (µs, frames out to the last command in).
+/// Where the remote brains run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Hosting {
+    /// Runners in the bench's process, each with its own Zenoh client session.
+    InProcess,
+    /// One `swarmstep-brain` process per robot (found next to this binary).
+    Processes,
+}
+
+/// One measurement: how many robots (2: `paper-sim1`; more: `presets::scaled_swarm`), where their
+/// brains run, and how many ticks are measured.
 #[derive(Debug, Clone, Copy)]
+pub struct Case {
+    pub robots: usize,
+    pub hosting: Hosting,
+    pub ticks: u64,
+}
+
+/// Per-tick cost (µs) of remote brains over local ones (remote tick − local tick, tick by
+/// tick), and the round trip itself (frames out to the last command in).
+#[derive(Debug, Clone, Copy, Serialize)]
 pub struct RemoteFigure {
+    pub robots: usize,
+    pub brains: Hosting,
+    pub ticks: u64,
     pub overhead_us: Percentiles,
     pub round_trip_us: Percentiles,
-}
-
-/// Longest brain step (µs) of each tick, over the brains of the measurement.
-type Steps = Arc<Mutex<BTreeMap<u64, f64>>>;
-
-/// A brain that records how long each of its steps takes.
-struct Timed<B> {
-    brain: B,
-    steps: Steps,
-}
-
-impl<B: Brain> Brain for Timed<B> {
-    fn step(&mut self, frame: &SensorFrame) -> MotorCommand {
-        let start = Instant::now();
-        let cmd = self.brain.step(frame);
-        let us = start.elapsed().as_secs_f64() * 1e6;
-        let mut steps = self.steps.lock().unwrap_or_else(|e| e.into_inner());
-        let longest = steps.entry(frame.tick).or_insert(0.0);
-        *longest = longest.max(us);
-        cmd
-    }
-    fn biases(&self) -> Vec<f64> {
-        self.brain.biases()
-    }
-    fn snapshot(&self, trace_of: Option<&str>) -> BrainSnapshot {
-        self.brain.snapshot(trace_of)
-    }
-    fn hash_state(&self, h: &mut StateHasher) {
-        self.brain.hash_state(h)
-    }
-    fn state_digest(&self) -> Result<String, String> {
-        self.brain.state_digest()
-    }
-    fn try_snapshot(&self, trace_of: Option<&str>) -> Result<BrainSnapshot, String> {
-        self.brain.try_snapshot(trace_of)
-    }
 }
 
 fn err(e: impl std::fmt::Display) -> BenchError {
     BenchError::Remote(e.to_string())
 }
 
-/// Measure over `ticks` ticks (after a warm-up).
-pub fn tick_overhead(ticks: u64) -> Result<RemoteFigure, BenchError> {
+/// Measure `case` on a fresh Zenoh peer listening on a free loopback port.
+pub fn tick_overhead(case: Case) -> Result<RemoteFigure, BenchError> {
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()?;
@@ -91,7 +76,7 @@ pub fn tick_overhead(ticks: u64) -> Result<RemoteFigure, BenchError> {
     let zenoh = runtime
         .block_on(crate::remote::open(std::slice::from_ref(&endpoint), &[]))
         .map_err(err)?;
-    let result = measure(&runtime, &zenoh, &endpoint, ticks);
+    let result = measure(&runtime, &zenoh, &endpoint, case);
     runtime.block_on(async {
         if let Err(e) = zenoh.close().await {
             tracing::warn!("closing the bench's zenoh session: {e}");
@@ -100,13 +85,128 @@ pub fn tick_overhead(ticks: u64) -> Result<RemoteFigure, BenchError> {
     result
 }
 
+/// The brains of a measurement, stopped when dropped.
+enum Brains {
+    InProcess {
+        stop: tokio::sync::watch::Sender<bool>,
+        tasks: Vec<
+            tokio::task::JoinHandle<
+                Result<swarmstep_sdk::remote::RunReport, swarmstep_sdk::remote::RemoteError>,
+            >,
+        >,
+    },
+    Processes(Children),
+}
+
+/// `swarmstep-brain` processes, killed when dropped.
+struct Children(Vec<std::process::Child>);
+
+impl Drop for Children {
+    fn drop(&mut self) {
+        for c in &mut self.0 {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+impl Brains {
+    fn start(
+        runtime: &tokio::runtime::Runtime,
+        hosting: Hosting,
+        robots: &[String],
+        endpoint: &str,
+        key: &str,
+    ) -> Result<Brains, BenchError> {
+        match hosting {
+            Hosting::InProcess => {
+                let (stop, stopped) = tokio::sync::watch::channel(false);
+                let tasks = robots
+                    .iter()
+                    .map(|r| {
+                        let attach = AttachConfig {
+                            connect: vec![endpoint.to_string()],
+                            session: SESSION.into(),
+                            robot: r.clone(),
+                            key: key.to_string(),
+                            retry: Duration::from_millis(50),
+                        };
+                        let mut stopped = stopped.clone();
+                        runtime.spawn(async move {
+                            let stop = async move {
+                                let _ = stopped.wait_for(|s| *s).await;
+                            };
+                            swarmstep_sdk::remote::run(
+                                &attach,
+                                |s| reference_brain(s).map_err(|e| e.to_string()),
+                                stop,
+                            )
+                            .await
+                        })
+                    })
+                    .collect();
+                Ok(Brains::InProcess { stop, tasks })
+            }
+            Hosting::Processes => {
+                let exe = std::env::current_exe()?;
+                let brain =
+                    exe.with_file_name(format!("swarmstep-brain{}", std::env::consts::EXE_SUFFIX));
+                if !brain.is_file() {
+                    return Err(err(format!(
+                        "{} is missing: build it next to {} (cargo build --release --workspace)",
+                        brain.display(),
+                        exe.display()
+                    )));
+                }
+                let mut children = Children(Vec::new());
+                for r in robots {
+                    let child = std::process::Command::new(&brain)
+                        .args(["--connect", endpoint, "--session", SESSION, "--robot", r])
+                        .args(["--key", key])
+                        .env("RUST_LOG", "warn")
+                        .stdin(std::process::Stdio::null())
+                        .stdout(std::process::Stdio::null())
+                        .spawn();
+                    match child {
+                        Ok(c) => children.0.push(c),
+                        Err(e) => {
+                            return Err(err(format!("cannot start {}: {e}", brain.display())));
+                        }
+                    }
+                }
+                Ok(Brains::Processes(children))
+            }
+        }
+    }
+
+    fn stop(self, runtime: &tokio::runtime::Runtime) {
+        match self {
+            Brains::InProcess { stop, tasks } => {
+                let _ = stop.send(true);
+                for t in tasks {
+                    match runtime.block_on(t) {
+                        Ok(Ok(_)) => {}
+                        Ok(Err(e)) => tracing::warn!("bench brain: {e}"),
+                        Err(e) => tracing::warn!("bench brain task: {e}"),
+                    }
+                }
+            }
+            Brains::Processes(children) => drop(children),
+        }
+    }
+}
+
 fn measure(
     runtime: &tokio::runtime::Runtime,
     zenoh: &zenoh::Session,
     endpoint: &str,
-    ticks: u64,
+    case: Case,
 ) -> Result<RemoteFigure, BenchError> {
-    let local_cfg = super::paper_sim1()?;
+    let local_cfg = if case.robots == 2 {
+        super::paper_sim1()?
+    } else {
+        crate::presets::scaled_swarm(case.robots)
+    };
     let seed = local_cfg.seed;
     let mut cfg = local_cfg.clone();
     let robots: Vec<String> = cfg.robots.iter().map(|r| r.id.clone()).collect();
@@ -137,39 +237,7 @@ fn measure(
     let mut remote = Experiment::with_remote(cfg, seed, |robot, _| {
         Box::new(crate::remote::RemoteBrain::new(zenoh, SESSION, robot, &key))
     })?;
-
-    // The brains, attached the way `swarmstep-brain` attaches.
-    let steps = Steps::default();
-    let (stop, stopped) = tokio::sync::watch::channel(false);
-    let brains: Vec<_> = robots
-        .iter()
-        .map(|r| {
-            let attach = AttachConfig {
-                connect: vec![endpoint.to_string()],
-                session: SESSION.into(),
-                robot: r.clone(),
-                key: key.clone(),
-                retry: Duration::from_millis(50),
-            };
-            let mut stopped = stopped.clone();
-            let steps = steps.clone();
-            runtime.spawn(async move {
-                let stop = async move {
-                    let _ = stopped.wait_for(|s| *s).await;
-                };
-                swarmstep_sdk::remote::run(
-                    &attach,
-                    |s| {
-                        reference_brain(s)
-                            .map(|brain| Timed { brain, steps })
-                            .map_err(|e| e.to_string())
-                    },
-                    stop,
-                )
-                .await
-            })
-        })
-        .collect();
+    let brains = Brains::start(runtime, case.hosting, &robots, endpoint, &key)?;
 
     let measured = (|| {
         let mut alive = BTreeSet::new();
@@ -186,9 +254,9 @@ fn measure(
         let mut local = Experiment::new(local_cfg, seed)?;
         let mut overhead = Vec::new();
         let mut round_trip = Vec::new();
-        for t in 0..WARM_UP + ticks {
+        for t in 0..WARM_UP + case.ticks {
+            let began = Instant::now();
             let pending = remote.begin_tick();
-            let pending_tick = pending.tick;
             let frames: Vec<_> = pending.frames.iter().collect();
             let sent = Instant::now();
             let mut got = BTreeMap::new();
@@ -204,16 +272,14 @@ fn measure(
             }
             let rtt = sent.elapsed();
             remote.finish_tick(pending, got)?;
+            let remote_tick = began.elapsed();
+            let began = Instant::now();
             local.step()?;
-            let rtt_us = rtt.as_secs_f64() * 1e6;
-            let step_us = steps
-                .lock()
-                .unwrap_or_else(|e| e.into_inner())
-                .remove(&pending_tick)
-                .ok_or_else(|| err(format!("no brain step was timed at tick {t}")))?;
+            let local_tick = began.elapsed();
             if t >= WARM_UP {
-                overhead.push((rtt_us - step_us).max(0.0));
-                round_trip.push(rtt_us);
+                let us = |d: Duration| d.as_secs_f64() * 1e6;
+                overhead.push(us(remote_tick) - us(local_tick));
+                round_trip.push(us(rtt));
             }
         }
         if remote.state_hash() != local.state_hash() {
@@ -222,19 +288,15 @@ fn measure(
             ));
         }
         Ok(RemoteFigure {
+            robots: case.robots,
+            brains: case.hosting,
+            ticks: case.ticks,
             overhead_us: Percentiles::of(&mut overhead).ok_or_else(|| err("no ticks"))?,
             round_trip_us: Percentiles::of(&mut round_trip).ok_or_else(|| err("no ticks"))?,
         })
     })();
 
-    let _ = stop.send(true);
-    for b in brains {
-        match runtime.block_on(b) {
-            Ok(Ok(_)) => {}
-            Ok(Err(e)) => tracing::warn!("bench brain: {e}"),
-            Err(e) => tracing::warn!("bench brain task: {e}"),
-        }
-    }
+    brains.stop(runtime);
     drop(link);
     measured
 }
@@ -245,9 +307,13 @@ mod tests {
 
     #[test]
     fn remote_ticks_are_measured_and_match_local_ones() {
-        let f = tick_overhead(10).expect("measured");
+        let f = tick_overhead(Case {
+            robots: 2,
+            hosting: Hosting::InProcess,
+            ticks: 10,
+        })
+        .expect("measured");
         assert!(f.round_trip_us.p50 > 0.0 && f.round_trip_us.p50 <= f.round_trip_us.p99);
-        assert!(f.overhead_us.p50 >= 0.0 && f.overhead_us.p50 <= f.overhead_us.p99);
-        assert!(f.overhead_us.p50 <= f.round_trip_us.p50);
+        assert!(f.overhead_us.p50 <= f.overhead_us.p99);
     }
 }

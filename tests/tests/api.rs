@@ -603,12 +603,12 @@ async fn neurons_can_be_listed_filtered_and_read_one_by_one_with_a_trace() {
     );
 }
 
-/// While a session runs, its neuron and synapse lists are answered from what the session's
-/// thread publishes after each tick, without waiting for the thread: every answer must be exactly
-/// the state of a twin session stepped to the tick the answer stands at (read one neuron at a time,
-/// which always asks the twin's thread).
+/// While a session runs, its world and its neuron and synapse lists are answered from what the
+/// session's thread publishes after each tick, without waiting for the thread: every answer must
+/// be exactly the state of a twin session stepped to the tick the answer stands at (its neurons
+/// read one at a time, which always asks the twin's thread).
 #[tokio::test(flavor = "multi_thread")]
-async fn a_running_session_answers_neuron_queries_with_the_state_of_the_tick_they_name() {
+async fn a_running_session_answers_world_and_neuron_queries_with_the_state_of_their_tick() {
     let s = start().await;
     let id = s.create("paper-sim1", 11).await;
     let r = s
@@ -620,6 +620,7 @@ async fn a_running_session_answers_neuron_queries_with_the_state_of_the_tick_the
     assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.body);
     let base = format!("/v1/sessions/{id}/robots/r1");
     let mut seen: std::collections::BTreeMap<u64, Value> = Default::default();
+    let mut worlds: std::collections::BTreeMap<u64, Value> = Default::default();
     let mut synapse_ticks = 0;
     let session_tick = async || {
         s.get(&format!("/v1/sessions/{id}")).await.body["tick"]
@@ -638,6 +639,16 @@ async fn a_running_session_answers_neuron_queries_with_the_state_of_the_tick_the
             "an answer is the state between the request and its answer: {before} ≤ {tick} ≤ {after}"
         );
         seen.insert(tick, n.body);
+        let before = session_tick().await;
+        let w = s.get(&format!("/v1/sessions/{id}/world")).await;
+        let after = session_tick().await;
+        assert_eq!(w.status, StatusCode::OK, "{}", w.body);
+        let tick = w.body["tick"].as_u64().expect("tick");
+        assert!(
+            (before..=after).contains(&tick),
+            "{before} ≤ {tick} ≤ {after}"
+        );
+        worlds.insert(tick, w.body);
         let syn = s.get(&format!("{base}/synapses")).await;
         assert_eq!(syn.status, StatusCode::OK, "{}", syn.body);
         assert!(
@@ -658,19 +669,35 @@ async fn a_running_session_answers_neuron_queries_with_the_state_of_the_tick_the
     );
 
     let twin = s.create("paper-sim1", 11).await;
-    let picks: Vec<u64> = {
-        let ticks: Vec<u64> = seen.keys().copied().collect();
-        let mut p: Vec<u64> = (0..4).map(|k| ticks[k * (ticks.len() - 1) / 3]).collect();
-        p.dedup();
-        p
+    let spread = |m: &std::collections::BTreeMap<u64, Value>| -> Vec<u64> {
+        let ticks: Vec<u64> = m.keys().copied().collect();
+        (0..4).map(|k| ticks[k * (ticks.len() - 1) / 3]).collect()
     };
+    let picks: std::collections::BTreeSet<u64> =
+        spread(&seen).into_iter().chain(spread(&worlds)).collect();
     let mut at = 0;
     for tick in picks {
         if tick > at {
             s.step(&twin, tick - at).await;
             at = tick;
         }
-        let answer = &seen[&tick];
+        if let Some(world) = worlds.get(&tick) {
+            let twin_world = s.get(&format!("/v1/sessions/{twin}/world")).await.body;
+            assert_eq!(world, &twin_world, "the world at tick {tick}");
+            // The robot views always ask the twin's thread.
+            let views = s.get(&format!("/v1/sessions/{twin}/robots")).await.body;
+            let views = views.as_array().expect("robot views");
+            let robots = world["robots"].as_array().expect("robots");
+            assert_eq!(views.len(), robots.len());
+            for (view, pose) in views.iter().zip(robots) {
+                for key in ["id", "x", "y", "heading", "left", "right"] {
+                    assert_eq!(view[key], pose[key], "{key} at tick {tick}: {view} {pose}");
+                }
+            }
+        }
+        let Some(answer) = seen.get(&tick) else {
+            continue;
+        };
         assert_eq!(answer["robot"], "r1");
         for n in answer["neurons"].as_array().expect("neurons") {
             let name = n["name"].as_str().expect("name");

@@ -60,6 +60,9 @@ pub async fn world(
     Path(id): Path<String>,
 ) -> Result<Json<WorldSnapshot>, ApiError> {
     let session = app.registry.get(&id)?;
+    if let Some(world) = session.published_world() {
+        return Ok(Json(WorldSnapshot::clone(&world)));
+    }
     Ok(Json(session.query(|exp, _| exp.world().snapshot()).await?))
 }
 

@@ -8,6 +8,7 @@
 //! prove the harness works, and its figures are not benchmark figures.
 
 pub mod http;
+pub mod plot;
 pub mod remote;
 pub mod swarm;
 
@@ -35,6 +36,8 @@ pub enum BenchError {
     Json(#[from] serde_json::Error),
     #[error("remote brains: {0}")]
     Remote(String),
+    #[error("plot: {0}")]
+    Plot(String),
 }
 
 /// `swarmstep bench [--json] [--quick] [--only GROUP]`.
@@ -50,6 +53,10 @@ pub struct BenchArgs {
     /// Run one group of figures only; the JSON object then holds only that group's key.
     #[arg(long, value_enum)]
     pub only: Option<Only>,
+    /// Write the plot of a tick's cost against the number of robots (the swarm figures) to
+    /// FILE, an SVG document.
+    #[arg(long, value_name = "FILE")]
+    pub plot: Option<std::path::PathBuf>,
 }
 
 /// A group of figures `--only` can pick.
@@ -361,6 +368,27 @@ pub fn remote_figures(
     Ok(figures)
 }
 
+/// `--plot FILE`: the swarm figures' cost plot.
+fn write_plot(
+    args: &BenchArgs,
+    swarm: &[SwarmFigure],
+    note: &mut dyn FnMut(String),
+) -> Result<(), BenchError> {
+    let Some(file) = &args.plot else {
+        return Ok(());
+    };
+    let svg = plot::swarm_cost_svg(swarm)
+        .ok_or_else(|| BenchError::Plot("the plot needs at least two swarm sizes".into()))?
+        .map_err(|e| BenchError::Plot(e.to_string()))?;
+    std::fs::write(file, svg)
+        .map_err(|e| BenchError::Plot(format!("cannot write {}: {e}", file.display())))?;
+    note(format!(
+        "plot of the cost against robots: {}",
+        file.display()
+    ));
+    Ok(())
+}
+
 fn peak_rss(note: &mut dyn FnMut(String)) -> f64 {
     let peak_rss_mb = rss_mb("VmHWM:").unwrap_or(f64::NAN);
     note(format!("peak RSS: {peak_rss_mb:.0} MB"));
@@ -383,8 +411,17 @@ pub fn command(args: &BenchArgs) -> Result<Option<Report>, BenchError> {
             eprintln!("{line}");
         }
     };
+    if let Some(file) = &args.plot
+        && !matches!(args.only, None | Some(Only::Swarm))
+    {
+        return Err(BenchError::Plot(format!(
+            "{}: the plot needs the swarm figures; drop --only or give --only swarm",
+            file.display()
+        )));
+    }
     let Some(only) = args.only else {
         let report = run(&plan, &mut note)?;
+        write_plot(args, &report.swarm, &mut note)?;
         if args.json {
             println!("{}", serde_json::to_string(&report)?);
         }
@@ -398,7 +435,11 @@ pub fn command(args: &BenchArgs) -> Result<Option<Report>, BenchError> {
             let (step, paper) = paper_figures(&plan, &mut note)?;
             serde_json::json!({ "robot_step_us": step, "paper_sim1_40_rewards_s": paper })
         }
-        Only::Swarm => serde_json::json!({ "swarm": swarm_figures(&plan, &mut note)? }),
+        Only::Swarm => {
+            let swarm = swarm_figures(&plan, &mut note)?;
+            write_plot(args, &swarm, &mut note)?;
+            serde_json::json!({ "swarm": swarm })
+        }
         Only::Http => serde_json::json!({
             "http_neuron_query_ms": http_figure(&plan, &mut note)?.latency,
         }),

@@ -88,16 +88,20 @@ pub(crate) struct Shared {
     pub stream: broadcast::Sender<StreamItem>,
     /// Local robots whose brain state the API asked for, and when it last did.
     pub watched: Mutex<BTreeMap<String, Instant>>,
+    /// When the API last asked for the world.
+    pub world_watched: Mutex<Option<Instant>>,
     /// Snapshots of the watched robots' brains at the last tick boundary.
     pub published: Mutex<Published>,
 }
 
-/// Brain snapshots taken by the session's thread at the end of tick `tick - 1` (the state in
-/// which the session stands at `tick`), for the robots the API watches.
+/// Snapshots taken by the session's thread at the end of tick `tick - 1` (the state in which
+/// the session stands at `tick`): of the brains of the robots the API watches, and of the world
+/// if the API watches it.
 #[derive(Debug, Default)]
 pub(crate) struct Published {
     pub tick: u64,
     pub brains: BTreeMap<String, Arc<PublishedBrain>>,
+    pub world: Option<Arc<WorldSnapshot>>,
 }
 
 /// One robot's published brain state, and its JSON rendering made once by the first reader
@@ -125,6 +129,7 @@ impl Shared {
             info: Mutex::new(info),
             stream: broadcast::channel(stream_capacity).0,
             watched: Mutex::new(BTreeMap::new()),
+            world_watched: Mutex::new(None),
             published: Mutex::new(Published::default()),
         }
     }
@@ -148,6 +153,19 @@ impl Shared {
         let published = lock(&self.published);
         (published.tick == tick)
             .then(|| published.brains.get(robot).cloned())
+            .flatten()
+    }
+}
+
+impl Shared {
+    /// The published world if it is the state the session stands in now, like
+    /// [`Shared::published_brain`]; the world is watched from now on.
+    pub fn published_world(&self) -> Option<Arc<WorldSnapshot>> {
+        let tick = lock(&self.info).tick;
+        *lock(&self.world_watched) = Some(Instant::now());
+        let published = lock(&self.published);
+        (published.tick == tick)
+            .then(|| published.world.clone())
             .flatten()
     }
 }
@@ -920,7 +938,7 @@ impl Driver {
                     }
                     self.publish(StreamItem::Event(e));
                 }
-                self.publish_brains();
+                self.publish_watched();
                 self.mirror();
                 self.maybe_frame();
             }
@@ -1251,15 +1269,21 @@ impl Driver {
         self.publish(StreamItem::Frame(Arc::new(frame_of(&self.exp))));
     }
 
-    /// Snapshot the watched robots' brains for the API (after a tick, before the mirror shows
-    /// the new tick); robots not read for [`WATCH_FOR`] are dropped from the watch.
-    fn publish_brains(&mut self) {
+    /// Snapshot the watched robots' brains and the world, if watched, for the API (after a
+    /// tick, before the mirror shows the new tick); what was not read for [`WATCH_FOR`] is
+    /// dropped from the watch.
+    fn publish_watched(&mut self) {
+        let now = Instant::now();
+        let world = {
+            let mut at = lock(&self.shared.world_watched);
+            *at = at.filter(|t| now.duration_since(*t) < WATCH_FOR);
+            at.is_some()
+        };
         let robots: Vec<String> = {
             let mut watched = lock(&self.shared.watched);
-            if watched.is_empty() {
+            if watched.is_empty() && !world {
                 return;
             }
-            let now = Instant::now();
             watched.retain(|_, at| now.duration_since(*at) < WATCH_FOR);
             watched.keys().cloned().collect()
         };
@@ -1273,9 +1297,11 @@ impl Driver {
                 Some((r, Arc::new(PublishedBrain { snapshot, rendered })))
             })
             .collect();
+        let world = world.then(|| Arc::new(self.exp.world().snapshot()));
         *lock(&self.shared.published) = Published {
             tick: self.exp.tick(),
             brains,
+            world,
         };
     }
 

@@ -506,6 +506,12 @@ impl SessionHandle {
         self.shared.published_brain(robot)
     }
 
+    /// The world as the session's thread published it after its last tick, if that is the
+    /// state the session stands in now; like [`SessionHandle::published_brain`].
+    pub fn published_world(&self) -> Option<Arc<swarmstep_proto::WorldSnapshot>> {
+        self.shared.published_world()
+    }
+
     /// Live streams open on this session now.
     pub fn subscribers(&self) -> usize {
         self.shared.stream.receiver_count()

@@ -116,6 +116,15 @@ impl Server {
         r.body
     }
 
+    /// Start a run of `id` until `until`; returns the accepted session.
+    async fn run(&self, id: &str, until: Value) -> Value {
+        let r = self
+            .post(&format!("/v1/sessions/{id}/run"), json!({ "until": until }))
+            .await;
+        assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.body);
+        r.body
+    }
+
     /// Poll the session until it is no longer running.
     async fn wait_not_running(&self, id: &str) -> Value {
         loop {
@@ -315,14 +324,8 @@ async fn step_advances_and_returns_the_events_of_those_ticks() {
 async fn run_until_rewards_finishes_and_only_a_condition_that_holds_is_refused() {
     let s = start().await;
     let id = s.create("paper-sim1", 1).await;
-    let r = s
-        .post(
-            &format!("/v1/sessions/{id}/run"),
-            json!({"until": {"rewards": 3}}),
-        )
-        .await;
-    assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.body);
-    assert_eq!(r.body["until"], json!({"rewards": 3}));
+    let accepted = s.run(&id, json!({"rewards": 3})).await;
+    assert_eq!(accepted["until"], json!({"rewards": 3}));
     let done = within("run to 3 rewards", s.wait_not_running(&id)).await;
     assert_eq!(done["status"], "finished", "{done}");
     assert_eq!(done["stopped_by"], json!({"rewards": 3}));
@@ -611,13 +614,7 @@ async fn neurons_can_be_listed_filtered_and_read_one_by_one_with_a_trace() {
 async fn a_running_session_answers_world_and_neuron_queries_with_the_state_of_their_tick() {
     let s = start().await;
     let id = s.create("paper-sim1", 11).await;
-    let r = s
-        .post(
-            &format!("/v1/sessions/{id}/run"),
-            json!({"until": {"ticks": 600}}),
-        )
-        .await;
-    assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.body);
+    s.run(&id, json!({"ticks": 600})).await;
     let base = format!("/v1/sessions/{id}/robots/r1");
     let mut seen: std::collections::BTreeMap<u64, Value> = Default::default();
     let mut worlds: std::collections::BTreeMap<u64, Value> = Default::default();

@@ -17,30 +17,38 @@ fn percentiles(v: &serde_json::Value, path: &str) {
     assert!(p50 <= p99, "{path}: p50 {p50} > p99 {p99}");
 }
 
-#[test]
-fn quick_bench_prints_every_figure() {
-    let out = run_ok(&["bench", "--quick", "--json"]);
-    let r = last_json_line(&out);
-    let keys: Vec<&str> = r
+/// `r` is a JSON object with exactly the keys `expected`, in any order.
+fn assert_keys(r: &serde_json::Value, expected: &[&str], what: &str) {
+    let mut got: Vec<&str> = r
         .as_object()
         .expect("a JSON object")
         .keys()
         .map(String::as_str)
         .collect();
-    let mut expected = vec![
-        "neuron_updates_per_s",
-        "robot_step_us",
-        "paper_sim1_40_rewards_s",
-        "swarm",
-        "remote_tick_overhead_us",
-        "remote",
-        "http_neuron_query_ms",
-        "peak_rss_mb",
-    ];
-    expected.sort_unstable();
-    let mut got = keys.clone();
     got.sort_unstable();
-    assert_eq!(got, expected, "exactly the documented keys");
+    let mut expected = expected.to_vec();
+    expected.sort_unstable();
+    assert_eq!(got, expected, "{what}");
+}
+
+#[test]
+fn quick_bench_prints_every_figure() {
+    let out = run_ok(&["bench", "--quick", "--json"]);
+    let r = last_json_line(&out);
+    assert_keys(
+        &r,
+        &[
+            "neuron_updates_per_s",
+            "robot_step_us",
+            "paper_sim1_40_rewards_s",
+            "swarm",
+            "remote_tick_overhead_us",
+            "remote",
+            "http_neuron_query_ms",
+            "peak_rss_mb",
+        ],
+        "exactly the documented keys",
+    );
 
     for k in ["1", "1000_one_core", "1000_all_cores"] {
         assert!(number(&r["neuron_updates_per_s"][k], k) > 0.0);
@@ -98,15 +106,8 @@ fn only_prints_one_group_of_figures() {
     for (group, figures) in groups {
         let out = run_ok(&["bench", "--quick", "--json", "--only", group]);
         let r = last_json_line(&out);
-        let keys: Vec<&str> = r
-            .as_object()
-            .expect("a JSON object")
-            .keys()
-            .map(String::as_str)
-            .collect();
-        let mut expected: Vec<&str> = figures.iter().copied().chain(["peak_rss_mb"]).collect();
-        expected.sort_unstable();
-        assert_eq!(keys, expected, "--only {group}");
+        let expected: Vec<&str> = figures.iter().copied().chain(["peak_rss_mb"]).collect();
+        assert_keys(&r, &expected, &format!("--only {group}"));
         number(&r["peak_rss_mb"], "peak_rss_mb");
     }
     let r = last_json_line(&run_ok(&[

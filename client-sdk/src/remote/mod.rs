@@ -344,6 +344,44 @@ async fn session_alive(z: &zenoh::Session, session: &str) -> bool {
     }
 }
 
+/// A query's payload and attachment (its signature) as bytes.
+fn payload_of(q: &zenoh::query::Query) -> Vec<u8> {
+    q.payload()
+        .map(|p| p.to_bytes().into_owned())
+        .unwrap_or_default()
+}
+
+fn signature_of(q: &zenoh::query::Query) -> Option<Vec<u8>> {
+    q.attachment().map(|a| a.to_bytes().into_owned())
+}
+
+/// Declare a queryable on `key` whose queries are answered inside zenoh's callback, on the
+/// thread that received them — no channel and no task switch between a frame and its command (a
+/// brain step takes tens of µs, and the server has at most one frame in flight per robot) — with
+/// `answer`'s signed text, or an error reply saying why not.
+async fn answer_queries<B: Brain + 'static>(
+    z: &zenoh::Session,
+    key: String,
+    server: &Arc<Mutex<Server<B>>>,
+    what: &'static str,
+    answer: fn(&mut Server<B>, &zenoh::query::Query) -> Result<(String, String), String>,
+) -> Result<zenoh::query::Queryable<()>, RemoteError> {
+    let server = server.clone();
+    z.declare_queryable(key)
+        .callback(move |q| {
+            let answer = answer(&mut lock(&server), &q);
+            let sent = match answer {
+                Ok((text, sig)) => q.reply(q.key_expr().clone(), text).attachment(sig).wait(),
+                Err(why) => q.reply_err(why).wait(),
+            };
+            if let Err(e) = sent {
+                tracing::warn!("{what}: {e}");
+            }
+        })
+        .await
+        .map_err(zerr)
+}
+
 fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
     m.lock().unwrap_or_else(|e| e.into_inner())
 }
@@ -391,62 +429,31 @@ where
         last: None,
         ticks: 0,
     }));
-    // Every query is answered inside zenoh's callback, on the thread that received it: no
-    // channel and no task switch between a frame and its command. A brain step takes tens of
-    // µs, and the server has at most one frame in flight per robot.
-    let ticks = {
-        let server = server.clone();
-        z.declare_queryable(keys::tick_key(&cfg.session, &cfg.robot))
-            .callback(move |q| {
-                let payload = q.payload().map(|p| p.to_bytes()).unwrap_or_default();
-                let sig = q.attachment().map(|a| a.to_bytes());
-                let answer = lock(&server).tick(&payload, sig.as_deref());
-                let sent = match answer {
-                    Ok((text, sig)) => q.reply(q.key_expr().clone(), text).attachment(sig).wait(),
-                    Err(why) => q.reply_err(why).wait(),
-                };
-                if let Err(e) = sent {
-                    tracing::warn!("reply: {e}");
-                }
-            })
-            .await
-            .map_err(zerr)?
-    };
-    let state = {
-        let server = server.clone();
-        z.declare_queryable(keys::state_key(&cfg.session, &cfg.robot))
-            .callback(move |q| {
-                let sig = q.attachment().map(|a| a.to_bytes());
-                let answer = lock(&server).signed_state(q.parameters().as_str(), sig.as_deref());
-                let sent = match answer {
-                    Ok((text, sig)) => q.reply(q.key_expr().clone(), text).attachment(sig).wait(),
-                    Err(why) => q.reply_err(why).wait(),
-                };
-                if let Err(e) = sent {
-                    tracing::warn!("state reply: {e}");
-                }
-            })
-            .await
-            .map_err(zerr)?
-    };
-    let check = {
-        let server = server.clone();
-        z.declare_queryable(keys::attach_key(&cfg.session, &cfg.robot))
-            .callback(move |q| {
-                let payload = q.payload().map(|p| p.to_bytes()).unwrap_or_default();
-                let sig = q.attachment().map(|a| a.to_bytes());
-                let answer = lock(&server).attach(&payload, sig.as_deref());
-                let sent = match answer {
-                    Ok((text, sig)) => q.reply(q.key_expr().clone(), text).attachment(sig).wait(),
-                    Err(why) => q.reply_err(why).wait(),
-                };
-                if let Err(e) = sent {
-                    tracing::warn!("attach check reply: {e}");
-                }
-            })
-            .await
-            .map_err(zerr)?
-    };
+    let (session, robot) = (&cfg.session, &cfg.robot);
+    let ticks = answer_queries(
+        z,
+        keys::tick_key(session, robot),
+        &server,
+        "reply",
+        |s, q| s.tick(&payload_of(q), signature_of(q).as_deref()),
+    )
+    .await?;
+    let state = answer_queries(
+        z,
+        keys::state_key(session, robot),
+        &server,
+        "state reply",
+        |s, q| s.signed_state(q.parameters().as_str(), signature_of(q).as_deref()),
+    )
+    .await?;
+    let check = answer_queries(
+        z,
+        keys::attach_key(session, robot),
+        &server,
+        "attach check reply",
+        |s, q| s.attach(&payload_of(q), signature_of(q).as_deref()),
+    )
+    .await?;
     let ended = z
         .liveliness()
         .declare_subscriber(keys::session_alive_key(&cfg.session))

@@ -355,6 +355,9 @@ fn signature_of(q: &zenoh::query::Query) -> Option<Vec<u8>> {
     q.attachment().map(|a| a.to_bytes().into_owned())
 }
 
+/// A signed answer (text, signature) to a query, or why there is none.
+type Answerer<B> = fn(&mut Server<B>, &zenoh::query::Query) -> Result<(String, String), String>;
+
 /// Declare a queryable on `key` whose queries are answered inside zenoh's callback, on the
 /// thread that received them — no channel and no task switch between a frame and its command (a
 /// brain step takes tens of µs, and the server has at most one frame in flight per robot) — with
@@ -364,7 +367,7 @@ async fn answer_queries<B: Brain + 'static>(
     key: String,
     server: &Arc<Mutex<Server<B>>>,
     what: &'static str,
-    answer: fn(&mut Server<B>, &zenoh::query::Query) -> Result<(String, String), String>,
+    answer: Answerer<B>,
 ) -> Result<zenoh::query::Queryable<()>, RemoteError> {
     let server = server.clone();
     z.declare_queryable(key)

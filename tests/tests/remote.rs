@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 
 mod common;
-use common::{Kill, Server, free_port, id_and_key, spawn_brain, status};
+use common::{Kill, Server, free_port, id_and_key, python_brain, spawn_brain, status};
 use std::time::{Duration, Instant};
 
 /// Rewards of the runs compared here: 5 rather than the paper's 40 keeps this file well under a
@@ -174,39 +174,6 @@ async fn a_killed_brain_pauses_the_session_and_a_new_one_takes_over() -> Result<
     Ok(())
 }
 
-/// The Python example brain (`client-sdk/examples/python/braitenberg.py`), for `robot`.
-fn python_brain(server: &Server, session: &str, key: &str, robot: &str) -> Result<Child> {
-    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../client-sdk/examples/python/braitenberg.py");
-    let probe = Command::new("python3")
-        .args(["-c", "import zenoh"])
-        .output();
-    match probe {
-        Ok(out) if out.status.success() => {}
-        Ok(out) => bail!(
-            "the Python example needs the `eclipse-zenoh` package (.ci/run installs it: \
-             python3 -m pip install eclipse-zenoh==1.10.2): {}",
-            String::from_utf8_lossy(&out.stderr).trim()
-        ),
-        Err(e) => bail!("the Python example needs python3 on PATH: {e}"),
-    }
-    Command::new("python3")
-        .arg(&script)
-        .args([
-            "--connect",
-            &server.zenoh,
-            "--session",
-            session,
-            "--robot",
-            robot,
-            "--key",
-            key,
-        ])
-        .stdout(Stdio::piped())
-        .spawn()
-        .with_context(|| format!("spawn python3 {}", script.display()))
-}
-
 #[tokio::test(flavor = "multi_thread")]
 async fn the_python_braitenberg_example_drives_a_robot() -> Result<()> {
     let server = Server::start()?;
@@ -217,7 +184,7 @@ async fn the_python_braitenberg_example_drives_a_robot() -> Result<()> {
         )
         .await?;
     let (id, key) = id_and_key(&s)?;
-    let mut brain = Kill(python_brain(&server, &id, &key, "r1")?);
+    let mut brain = python_brain(&server.zenoh, &id, &key, "r1")?;
     server
         .wait_for(&id, "the Python brain attached", |s| status(s) == "paused")
         .await?;

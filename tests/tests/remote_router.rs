@@ -10,7 +10,7 @@ use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
 
 mod common;
-use common::{Kill, Server, free_port, id_and_key, status};
+use common::{Kill, Server, free_port, id_and_key, python_brain, status};
 
 /// Rewards of the compared runs: the count the other remote test files use (see remote.rs).
 const REWARDS: u32 = 5;
@@ -177,6 +177,63 @@ async fn a_router_killed_and_restarted_mid_run_the_run_goes_on_to_the_same_hash(
         ),
         (4, 2),
         "each brain attached, detached at the kill, attached again: {events:.800}"
+    );
+    Ok(())
+}
+
+/// The Python example rides out a router restart as `swarmstep-brain` does: the session's token
+/// vanishing with the router does not end it; it reconnects, attaches again and drives on.
+#[tokio::test(flavor = "multi_thread")]
+async fn the_python_example_rides_out_a_router_restart() -> Result<()> {
+    let (router_process, server, endpoint) = server_behind_router()?;
+    let s = server
+        .post(
+            "/v1/sessions",
+            json!({"preset": "paper-sim1", "brains": {"r1": "remote"}}),
+        )
+        .await?;
+    let (id, key) = id_and_key(&s)?;
+    let mut brain = python_brain(&endpoint, &id, &key, "r1")?;
+    server
+        .wait_for(&id, "the Python brain attached", |s| status(s) == "paused")
+        .await?;
+    let stepped = server
+        .post(&format!("/v1/sessions/{id}/step"), json!({"ticks": 10}))
+        .await?;
+    assert_eq!(stepped["tick"], 10, "{stepped:.300}");
+
+    let mut router_process = router_process;
+    router_process.0.kill()?;
+    router_process.0.wait()?;
+    server
+        .wait_for(&id, "the brain detached", |s| {
+            s["brains"]["r1"]["attached"] == false
+        })
+        .await?;
+    let _router_again = router(&endpoint)?;
+    let back = server
+        .wait_for(&id, "the Python brain attached again", |s| {
+            s["brains"]["r1"]["attached"] == true
+        })
+        .await?;
+    assert!(
+        back["brains"]["r1"]["attached_at_tick"].as_u64() >= Some(10),
+        "{back}"
+    );
+    assert!(
+        brain.0.try_wait()?.is_none(),
+        "the Python brain is still the same process"
+    );
+    let stepped = server
+        .post(&format!("/v1/sessions/{id}/step"), json!({"ticks": 10}))
+        .await?;
+    assert_eq!(stepped["tick"], 20, "{stepped:.300}");
+    let b = &server.get(&format!("/v1/sessions/{id}")).await?["brains"]["r1"];
+    assert_eq!(b["replies"], 20, "{b}");
+    assert_eq!(
+        (&b["rejects"], &b["rejected_key"]),
+        (&json!(0), &json!(0)),
+        "{b}"
     );
     Ok(())
 }

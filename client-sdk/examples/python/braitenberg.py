@@ -12,7 +12,8 @@ It has no neurons and learns nothing: signals are accepted and ignored.
       -d '{"preset":"paper-sim1","brains":{"r1":"remote"}}' | jq -r .attach_key)
     python3 braitenberg.py --connect tcp/127.0.0.1:7447 --session s1 --robot r1 --key "$key"
 
-It runs until the session goes away, `--ticks N` frames have been answered, or Ctrl-C.
+It runs until the session goes away (its token missing for 3 s while connected: a router
+restart in between does not end it), `--ticks N` frames have been answered, or Ctrl-C.
 """
 
 import argparse
@@ -30,6 +31,9 @@ except ImportError:
     sys.exit("braitenberg.py needs the Zenoh binding: pip install eclipse-zenoh")
 
 PROTOCOL_VERSION = 2
+# How long the session's liveliness token may be missing, while connected, before the brain
+# takes the session for ended (a router restart takes about a second).
+SESSION_GONE_GRACE = 3.0
 
 
 class Signer:
@@ -58,7 +62,12 @@ def client_config(endpoints):
         json.dumps(
             {
                 "mode": "client",
-                "connect": {"endpoints": endpoints},
+                # A dropped connection (the server or a router in between restarted) is retried
+                # by zenoh itself, as swarmstep-brain does.
+                "connect": {
+                    "endpoints": endpoints,
+                    "retry": {"period_init_ms": 200, "period_max_ms": 1000, "period_increase_factor": 2.0},
+                },
                 "scouting": {"multicast": {"enabled": False}},
             }
         )
@@ -256,9 +265,23 @@ def main():
         text = json.dumps(answer)
         query.reply(query.key_expr, text, attachment=signer.sign("attach-reply", text))
 
+    # The session's token went away: the session ended, or only the connection to it dropped (a
+    # router in between restarted). The loop below tells which, as swarmstep-brain does: the
+    # brain ends once the token has been missing for SESSION_GONE_GRACE while connected.
+    gone = threading.Event()
+
     def on_session(sample):
         if sample.kind == zenoh.SampleKind.DELETE:
-            done.set()
+            gone.set()
+        else:
+            gone.clear()
+
+    def connected():
+        return bool(list(z.info.routers_zid()) or list(z.info.peers_zid()))
+
+    def session_alive():
+        replies = z.liveliness().get(f"swarmstep/{args.session}/session", timeout=1.0)
+        return any(reply.ok is not None for reply in replies)
 
     # Queryables first, then the liveliness token: once the server sees it, it checks the key,
     # then frames come.
@@ -268,9 +291,21 @@ def main():
     ended = z.liveliness().declare_subscriber(f"swarmstep/{args.session}/session", on_session)
     token = z.liveliness().declare_token(f"{prefix}/alive")
     print(f"braitenberg brain of {args.robot} attached to {args.session} at tick {setup['tick']}", flush=True)
+    missing_since = None
     try:
-        while not done.wait(0.2):
-            pass
+        while not done.wait(0.25):
+            if not gone.is_set():
+                missing_since = None
+            elif not connected():
+                missing_since = None
+            elif session_alive():
+                gone.clear()
+                missing_since = None
+            elif missing_since is None:
+                missing_since = time.monotonic()
+            elif time.monotonic() - missing_since >= SESSION_GONE_GRACE:
+                print(f"session {args.session} ended", flush=True)
+                break
     except KeyboardInterrupt:
         pass
     token.undeclare()

@@ -7,7 +7,7 @@
 use anyhow::{Context, Result, bail};
 use serde_json::{Value, json};
 use std::path::PathBuf;
-use std::process::{Child, Command};
+use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 /// A child process killed (and reaped) when dropped, so a failing test leaves nothing behind.
@@ -51,6 +51,42 @@ pub fn brain_bin() -> Result<PathBuf> {
         );
     }
     Ok(p)
+}
+
+/// The Python example brain (`client-sdk/examples/python/braitenberg.py`) serving `robot` of
+/// `session` through `connect`, with `key`.
+pub fn python_brain(connect: &str, session: &str, key: &str, robot: &str) -> Result<Kill> {
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../client-sdk/examples/python/braitenberg.py");
+    let probe = Command::new("python3")
+        .args(["-c", "import zenoh"])
+        .output();
+    match probe {
+        Ok(out) if out.status.success() => {}
+        Ok(out) => bail!(
+            "the Python example needs the `eclipse-zenoh` package (.ci/run installs it: \
+             python3 -m pip install eclipse-zenoh==1.10.2): {}",
+            String::from_utf8_lossy(&out.stderr).trim()
+        ),
+        Err(e) => bail!("the Python example needs python3 on PATH: {e}"),
+    }
+    Ok(Kill(
+        Command::new("python3")
+            .arg(&script)
+            .args([
+                "--connect",
+                connect,
+                "--session",
+                session,
+                "--robot",
+                robot,
+                "--key",
+                key,
+            ])
+            .stdout(Stdio::piped())
+            .spawn()
+            .with_context(|| format!("spawn python3 {}", script.display()))?,
+    ))
 }
 
 /// A `swarmstep-brain` process serving `robot` of `session` through `connect`, with `key`.

@@ -3,11 +3,9 @@
 
 use anyhow::{Context, Result, bail};
 use serde_json::{Value, json};
-use std::path::PathBuf;
-use std::process::{Child, Command, Stdio};
 
 mod common;
-use common::{Kill, Server, free_port, id_and_key, python_brain, spawn_brain, status};
+use common::{Server, free_port, id_and_key, python_brain, spawn_brain, status};
 use std::time::{Duration, Instant};
 
 /// Rewards of the runs compared here: 5 rather than the paper's 40 keeps this file well under a

@@ -117,6 +117,39 @@ fn replies() -> (impl Fn(Reply) + Send + Sync + 'static, Replies) {
     )
 }
 
+/// How long the session thread polls for a command before it sleeps on the channel: a reply
+/// due within this spares the wake-up of a sleeping thread (≈ 100 µs of a 2-robot tick on a
+/// 2-core VM, BENCHMARKS.md "Remote lockstep").
+const POLL_BEFORE_SLEEP: Duration = Duration::from_micros(200);
+
+/// How long to poll for each reply to `frames` frames: [`POLL_BEFORE_SLEEP`] while there are no
+/// more frames than cores (polling yields to any runnable thread); nothing with more, where the
+/// brains answering them on this machine would queue for the cores.
+fn poll_budget(frames: usize) -> Duration {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    if frames <= cores {
+        POLL_BEFORE_SLEEP
+    } else {
+        Duration::ZERO
+    }
+}
+
+/// The next reply of a query, `None` once zenoh has ended it. Polls (yielding the core to any
+/// other runnable thread) for up to `poll`, then blocks.
+fn next_reply(replies: &Replies, poll: Duration) -> Option<Reply> {
+    let since = Instant::now();
+    loop {
+        match replies.try_recv() {
+            Ok(r) => return Some(r),
+            Err(mpsc::TryRecvError::Disconnected) => return None,
+            Err(mpsc::TryRecvError::Empty) if since.elapsed() < poll => {
+                std::thread::yield_now();
+            }
+            Err(mpsc::TryRecvError::Empty) => return replies.recv().ok(),
+        }
+    }
+}
+
 /// The bytes of a message's attachment (its signature), if it has one.
 fn signature_of(attachment: Option<&zenoh::bytes::ZBytes>) -> Option<Vec<u8>> {
     attachment.map(|a| a.to_bytes().into_owned())
@@ -377,6 +410,7 @@ impl Link {
     /// Send every frame at once (signed), then collect the answers (each within `deadline`):
     /// the first signed, well-formed command of each robot wins.
     pub fn exchange(&self, frames: &[&SensorFrame], deadline: Duration) -> Vec<Exchange> {
+        let poll = poll_budget(frames.len());
         let sent: Vec<_> = frames
             .iter()
             .map(|f| {
@@ -407,7 +441,7 @@ impl Link {
                 let mut wrong_key = 0;
                 let answer = match handler {
                     Err(e) => Answer::Rejected(e.to_string()),
-                    Ok(h) => self.collect(f, &h, start, deadline, &mut wrong_key),
+                    Ok(h) => self.collect(f, &h, start, deadline, poll, &mut wrong_key),
                 };
                 Exchange {
                     robot: f.robot.clone(),
@@ -426,11 +460,12 @@ impl Link {
         replies: &Replies,
         start: Instant,
         deadline: Duration,
+        poll: Duration,
         wrong_key: &mut u64,
     ) -> Answer {
         let late = || start.elapsed() + Duration::from_millis(1) >= deadline;
         let mut refused: Option<Answer> = None;
-        while let Ok(reply) = replies.recv() {
+        while let Some(reply) = next_reply(replies, poll) {
             match reply.result() {
                 Ok(sample) => {
                     let bytes = sample.payload().to_bytes();

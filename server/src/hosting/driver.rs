@@ -81,8 +81,8 @@ pub(crate) enum Command {
     },
 }
 
-/// What the session's thread shares with the API: never the world, only a status mirror, the
-/// sending side of the live stream and the brain snapshots it publishes for the API.
+/// What the session's thread shares with the API: never the world itself, only a status mirror,
+/// the sending side of the live stream and the snapshots it publishes for the API.
 pub(crate) struct Shared {
     pub info: Mutex<SessionInfo>,
     pub stream: broadcast::Sender<StreamItem>,
@@ -90,7 +90,7 @@ pub(crate) struct Shared {
     pub watched: Mutex<BTreeMap<String, Instant>>,
     /// When the API last asked for the world.
     pub world_watched: Mutex<Option<Instant>>,
-    /// Snapshots of the watched robots' brains at the last tick boundary.
+    /// Snapshots of the watched brains and world at the last tick boundary.
     pub published: Mutex<Published>,
 }
 
@@ -155,9 +155,7 @@ impl Shared {
             .then(|| published.brains.get(robot).cloned())
             .flatten()
     }
-}
 
-impl Shared {
     /// The published world if it is the state the session stands in now, like
     /// [`Shared::published_brain`]; the world is watched from now on.
     pub fn published_world(&self) -> Option<Arc<WorldSnapshot>> {
@@ -805,7 +803,7 @@ impl Driver {
                     return Err(HostError::SessionFailed(self.reason()));
                 }
                 self.exp = exp;
-                self.unpublish_brains();
+                self.unpublish();
                 if let Some(host) = &mut self.remote {
                     host.pending = None;
                     host.stall = None;
@@ -1009,7 +1007,7 @@ impl Driver {
             });
         }
         self.rest = Rest::Failed(message);
-        self.unpublish_brains();
+        self.unpublish();
         self.changed();
     }
 
@@ -1305,8 +1303,8 @@ impl Driver {
         };
     }
 
-    /// The brains changed outside a tick (reset, a failed tick): nothing published stands.
-    fn unpublish_brains(&self) {
+    /// The state changed outside a tick (reset, a failed tick): nothing published stands.
+    fn unpublish(&self) {
         *lock(&self.shared.published) = Published::default();
     }
 

@@ -75,7 +75,8 @@ struct ServeArgs {
     #[arg(long, default_value_t = Limits::default().max_body_bytes)]
     max_body_bytes: usize,
     /// Nice levels (Linux) the threads that step sessions sit below the server, 0 to 19: above 0
-    /// the HTTP API answers first when sessions keep every core busy; 0 leaves them equal.
+    /// the HTTP API answers first when sessions keep every core busy (other busy processes on
+    /// the machine then come first too); 0 leaves them at the server's priority.
     #[arg(long, default_value_t = Limits::default().session_nice,
           value_parser = clap::value_parser!(i32).range(0..=19))]
     session_nice: i32,

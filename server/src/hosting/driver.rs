@@ -36,7 +36,7 @@ const CHECK_RETRY: Duration = Duration::from_millis(200);
 
 mod replay;
 use super::journal::Entry;
-pub(crate) use replay::Plan;
+pub(crate) use replay::{Plan, RESTORING};
 
 pub(crate) type Reply<T> = oneshot::Sender<Result<T, HostError>>;
 pub(crate) type QueryFn = Box<dyn FnOnce(&Experiment, &EventLog) + Send>;
@@ -582,7 +582,15 @@ pub(crate) fn spawn(
                 shared,
                 log: EventLog::new(EVENT_LOG_CAP),
                 job: None,
-                rest: Rest::Paused("created".into()),
+                // A restored session says so from its first mirror on, not "created".
+                rest: Rest::Paused(
+                    if recovered.is_some() {
+                        replay::RESTORING
+                    } else {
+                        "created"
+                    }
+                    .into(),
+                ),
                 last_frame: None,
                 id,
                 zenoh,

@@ -247,7 +247,7 @@ impl Registry {
                     c.remote,
                     c.attach_key,
                     remote_brains,
-                    "restoring: replaying its journal",
+                    driver::RESTORING,
                     plan,
                 )
                 .await

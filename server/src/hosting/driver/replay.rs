@@ -10,6 +10,10 @@ use std::path::PathBuf;
 use swarmstep_proto::Event;
 
 /// Whether and how a session's thread keeps a journal.
+/// A restored session's reason while its journal is replayed (and before: from the moment the
+/// registry lists it), so that nobody reads it as ready before the replay is done.
+pub(crate) const RESTORING: &str = "restoring: replaying its journal";
+
 pub(crate) enum Plan {
     /// No data dir: nothing is written.
     None,
@@ -92,7 +96,7 @@ impl Driver {
     /// events, bit for bit. Ends paused at the last durable tick, or finished or failed as the
     /// journal says.
     pub(super) fn replay(&mut self, recovered: Recovered) {
-        self.rest = Rest::Paused("restoring: replaying its journal".into());
+        self.rest = Rest::Paused(RESTORING.into());
         self.mirror();
         let mut running = None;
         let outcome = catch_unwind(AssertUnwindSafe(|| -> Result<(), String> {

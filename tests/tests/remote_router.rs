@@ -10,7 +10,7 @@ use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
 
 mod common;
-use common::{Kill, Server, free_port, id_and_key, python_brain, status};
+use common::{Kill, Server, free_port, id_and_key, python_brain, python_brain_with, status};
 
 /// Rewards of the compared runs: the count the other remote test files use (see remote.rs).
 const REWARDS: u32 = 5;
@@ -230,6 +230,66 @@ async fn the_python_example_rides_out_a_router_restart() -> Result<()> {
     assert_eq!(stepped["tick"], 20, "{stepped:.300}");
     let b = &server.get(&format!("/v1/sessions/{id}")).await?["brains"]["r1"];
     assert_eq!(b["replies"], 20, "{b}");
+    assert_eq!(
+        (&b["rejects"], &b["rejected_key"]),
+        (&json!(0), &json!(0)),
+        "{b}"
+    );
+    Ok(())
+}
+
+/// Only the server's link drops: it is killed and restarted on its data dir behind the same
+/// router. The Python brain, still connected to the router, sees the session's token go, waits
+/// (`--session-grace`), and serves the restored session from the tick it was restored to.
+#[tokio::test(flavor = "multi_thread")]
+async fn the_python_example_waits_for_a_server_restarted_on_its_data_dir() -> Result<()> {
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port()?);
+    let _router = router(&endpoint)?;
+    let dir = tempfile::tempdir()?;
+    let data = dir.path().to_str().context("utf-8 path")?.to_string();
+    let args = [
+        "--zenoh-connect",
+        endpoint.as_str(),
+        "--data-dir",
+        data.as_str(),
+    ];
+    let first = Server::start_with(&args, &endpoint)?;
+    let s = first
+        .post(
+            "/v1/sessions",
+            json!({"preset": "paper-sim1", "brains": {"r1": "remote"}}),
+        )
+        .await?;
+    let (id, key) = id_and_key(&s)?;
+    // A grace far above a restart's second or two, so that a slow machine cannot make it flaky.
+    let mut brain = python_brain_with(&endpoint, &id, &key, "r1", &["--session-grace", "60"])?;
+    first
+        .wait_for(&id, "the Python brain attached", |s| status(s) == "paused")
+        .await?;
+    first
+        .post(&format!("/v1/sessions/{id}/step"), json!({"ticks": 10}))
+        .await?;
+    drop(first); // SIGKILL: the router stays, and tells the brain the session's token is gone.
+
+    let second = Server::start_with(&args, &endpoint)?;
+    let back = second
+        .wait_for(&id, "the Python brain attached again", |s| {
+            s["brains"]["r1"]["attached"] == true && status(s) == "paused"
+        })
+        .await?;
+    assert_eq!(
+        back["tick"], 10,
+        "restored to the acknowledged tick: {back}"
+    );
+    assert!(
+        brain.0.try_wait()?.is_none(),
+        "the Python brain is still the same process"
+    );
+    let stepped = second
+        .post(&format!("/v1/sessions/{id}/step"), json!({"ticks": 10}))
+        .await?;
+    assert_eq!(stepped["tick"], 20, "{stepped:.300}");
+    let b = &second.get(&format!("/v1/sessions/{id}")).await?["brains"]["r1"];
     assert_eq!(
         (&b["rejects"], &b["rejected_key"]),
         (&json!(0), &json!(0)),

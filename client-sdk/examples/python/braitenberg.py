@@ -32,7 +32,7 @@ except ImportError:
 
 PROTOCOL_VERSION = 2
 # How long the session's liveliness token may be missing, while connected, before the brain
-# takes the session for ended (a router restart takes about a second).
+# takes the session for ended (a router restart takes about a second): `--session-grace`.
 SESSION_GONE_GRACE = 3.0
 
 
@@ -199,6 +199,12 @@ def main():
     )
     p.add_argument("--ticks", type=int, default=0, help="detach after answering this many frames")
     p.add_argument("--give-up", type=float, default=60.0, help="seconds to keep retrying to attach")
+    p.add_argument(
+        "--session-grace",
+        type=float,
+        default=SESSION_GONE_GRACE,
+        help="seconds the session may be gone, while connected, before the brain ends (e.g. a server restarting on its data dir)",
+    )
     args = p.parse_args()
     if not args.key:
         sys.exit("give the session's attach key with --key KEY or SWARMSTEP_ATTACH_KEY")
@@ -267,7 +273,7 @@ def main():
 
     # The session's token went away: the session ended, or only the connection to it dropped (a
     # router in between restarted). The loop below tells which, as swarmstep-brain does: the
-    # brain ends once the token has been missing for SESSION_GONE_GRACE while connected.
+    # brain ends once the token has been missing for --session-grace seconds while connected.
     gone = threading.Event()
 
     def on_session(sample):
@@ -303,7 +309,7 @@ def main():
                 missing_since = None
             elif missing_since is None:
                 missing_since = time.monotonic()
-            elif time.monotonic() - missing_since >= SESSION_GONE_GRACE:
+            elif time.monotonic() - missing_since >= args.session_grace:
                 print(f"session {args.session} ended", flush=True)
                 break
     except KeyboardInterrupt:

@@ -56,6 +56,17 @@ pub fn brain_bin() -> Result<PathBuf> {
 /// The Python example brain (`client-sdk/examples/python/braitenberg.py`) serving `robot` of
 /// `session` through `connect`, with `key`.
 pub fn python_brain(connect: &str, session: &str, key: &str, robot: &str) -> Result<Kill> {
+    python_brain_with(connect, session, key, robot, &[])
+}
+
+/// [`python_brain`] with more arguments for the script.
+pub fn python_brain_with(
+    connect: &str,
+    session: &str,
+    key: &str,
+    robot: &str,
+    more: &[&str],
+) -> Result<Kill> {
     let script = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("../client-sdk/examples/python/braitenberg.py");
     let probe = Command::new("python3")
@@ -83,6 +94,7 @@ pub fn python_brain(connect: &str, session: &str, key: &str, robot: &str) -> Res
                 "--key",
                 key,
             ])
+            .args(more)
             .stdout(Stdio::piped())
             .spawn()
             .with_context(|| format!("spawn python3 {}", script.display()))?,

@@ -110,13 +110,7 @@ async fn paper_sim1_with_both_brains_remote_hashes_like_all_local() -> Result<()
 #[tokio::test(flavor = "multi_thread")]
 async fn a_killed_brain_pauses_the_session_and_a_new_one_takes_over() -> Result<()> {
     let server = Server::start()?;
-    let s = server
-        .post(
-            "/v1/sessions",
-            json!({"preset": "paper-sim1", "brains": {"r1": "remote"}}),
-        )
-        .await?;
-    let (id, key) = id_and_key(&s)?;
+    let (id, key) = server.r1_remote().await?;
     let mut first = server.brain(&id, &key, "r1")?;
     server
         .wait_for(&id, "paused", |s| status(s) == "paused")
@@ -175,13 +169,7 @@ async fn a_killed_brain_pauses_the_session_and_a_new_one_takes_over() -> Result<
 #[tokio::test(flavor = "multi_thread")]
 async fn the_python_braitenberg_example_drives_a_robot() -> Result<()> {
     let server = Server::start()?;
-    let s = server
-        .post(
-            "/v1/sessions",
-            json!({"preset": "paper-sim1", "brains": {"r1": "remote"}}),
-        )
-        .await?;
-    let (id, key) = id_and_key(&s)?;
+    let (id, key) = server.r1_remote().await?;
     let mut brain = python_brain(&server.zenoh, &id, &key, "r1")?;
     server
         .wait_for(&id, "the Python brain attached", |s| status(s) == "paused")
@@ -285,13 +273,7 @@ impl Relay {
 async fn a_brain_whose_connection_drops_and_comes_back_continues_the_run() -> Result<()> {
     const TICKS: u64 = 400;
     let server = Server::start()?;
-    let s = server
-        .post(
-            "/v1/sessions",
-            json!({"preset": "paper-sim1", "brains": {"r1": "remote"}}),
-        )
-        .await?;
-    let (id, key) = id_and_key(&s)?;
+    let (id, key) = server.r1_remote().await?;
     let port = free_port()?;
     let server_addr = server
         .zenoh

@@ -10,7 +10,9 @@ use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
 
 mod common;
-use common::{Kill, Server, free_port, id_and_key, python_brain, python_brain_with, status};
+use common::{
+    Kill, Server, assert_no_rejects, free_port, id_and_key, python_brain, python_brain_with, status,
+};
 
 /// Rewards of the compared runs: the count the other remote test files use (see remote.rs).
 const REWARDS: u32 = 5;
@@ -92,11 +94,7 @@ async fn both_brains_through_a_router_hash_like_all_local() -> Result<()> {
     );
     for r in ["r1", "r2"] {
         let b = &done["brains"][r];
-        assert_eq!(
-            (&b["rejects"], &b["rejected_key"]),
-            (&json!(0), &json!(0)),
-            "{b}"
-        );
+        assert_no_rejects(b);
     }
     Ok(())
 }
@@ -156,11 +154,7 @@ async fn a_router_killed_and_restarted_mid_run_the_run_goes_on_to_the_same_hash(
     for r in ["r1", "r2"] {
         let b: &Value = &done["brains"][r];
         assert_eq!(b["attached"], true, "{b}");
-        assert_eq!(
-            (&b["rejects"], &b["rejected_key"]),
-            (&json!(0), &json!(0)),
-            "{b}"
-        );
+        assert_no_rejects(b);
         assert!(
             b["attached_at_tick"].as_u64() >= Some(stuck),
             "attached again after the restart: {b}"
@@ -186,13 +180,7 @@ async fn a_router_killed_and_restarted_mid_run_the_run_goes_on_to_the_same_hash(
 #[tokio::test(flavor = "multi_thread")]
 async fn the_python_example_rides_out_a_router_restart() -> Result<()> {
     let (router_process, server, endpoint) = server_behind_router()?;
-    let s = server
-        .post(
-            "/v1/sessions",
-            json!({"preset": "paper-sim1", "brains": {"r1": "remote"}}),
-        )
-        .await?;
-    let (id, key) = id_and_key(&s)?;
+    let (id, key) = server.r1_remote().await?;
     let mut brain = python_brain(&endpoint, &id, &key, "r1")?;
     server
         .wait_for(&id, "the Python brain attached", |s| status(s) == "paused")
@@ -230,11 +218,7 @@ async fn the_python_example_rides_out_a_router_restart() -> Result<()> {
     assert_eq!(stepped["tick"], 20, "{stepped:.300}");
     let b = &server.get(&format!("/v1/sessions/{id}")).await?["brains"]["r1"];
     assert_eq!(b["replies"], 20, "{b}");
-    assert_eq!(
-        (&b["rejects"], &b["rejected_key"]),
-        (&json!(0), &json!(0)),
-        "{b}"
-    );
+    assert_no_rejects(b);
     Ok(())
 }
 
@@ -254,13 +238,7 @@ async fn the_python_example_waits_for_a_server_restarted_on_its_data_dir() -> Re
         data.as_str(),
     ];
     let first = Server::start_with(&args, &endpoint)?;
-    let s = first
-        .post(
-            "/v1/sessions",
-            json!({"preset": "paper-sim1", "brains": {"r1": "remote"}}),
-        )
-        .await?;
-    let (id, key) = id_and_key(&s)?;
+    let (id, key) = first.r1_remote().await?;
     // A grace far above a restart's second or two, so that a slow machine cannot make it flaky.
     let mut brain = python_brain_with(&endpoint, &id, &key, "r1", &["--session-grace", "60"])?;
     first
@@ -290,10 +268,6 @@ async fn the_python_example_waits_for_a_server_restarted_on_its_data_dir() -> Re
         .await?;
     assert_eq!(stepped["tick"], 20, "{stepped:.300}");
     let b = &second.get(&format!("/v1/sessions/{id}")).await?["brains"]["r1"];
-    assert_eq!(
-        (&b["rejects"], &b["rejected_key"]),
-        (&json!(0), &json!(0)),
-        "{b}"
-    );
+    assert_no_rejects(b);
     Ok(())
 }

@@ -53,6 +53,34 @@ pub fn brain_bin() -> Result<PathBuf> {
     Ok(p)
 }
 
+/// The arguments every brain program takes to attach: where, which session and robot, the key.
+fn attach_args<'a>(
+    connect: &'a str,
+    session: &'a str,
+    key: &'a str,
+    robot: &'a str,
+) -> [&'a str; 8] {
+    [
+        "--connect",
+        connect,
+        "--session",
+        session,
+        "--robot",
+        robot,
+        "--key",
+        key,
+    ]
+}
+
+/// No reply of this brain status was refused, for any reason.
+pub fn assert_no_rejects(brain: &Value) {
+    assert_eq!(
+        (&brain["rejects"], &brain["rejected_key"]),
+        (&json!(0), &json!(0)),
+        "{brain}"
+    );
+}
+
 /// The Python example brain (`client-sdk/examples/python/braitenberg.py`) serving `robot` of
 /// `session` through `connect`, with `key`.
 pub fn python_brain(connect: &str, session: &str, key: &str, robot: &str) -> Result<Kill> {
@@ -84,16 +112,7 @@ pub fn python_brain_with(
     Ok(Kill(
         Command::new("python3")
             .arg(&script)
-            .args([
-                "--connect",
-                connect,
-                "--session",
-                session,
-                "--robot",
-                robot,
-                "--key",
-                key,
-            ])
+            .args(attach_args(connect, session, key, robot))
             .args(more)
             .stdout(Stdio::piped())
             .spawn()
@@ -105,16 +124,7 @@ pub fn python_brain_with(
 pub fn spawn_brain(connect: &str, session: &str, key: &str, robot: &str) -> Result<Kill> {
     Ok(Kill(
         Command::new(brain_bin()?)
-            .args([
-                "--connect",
-                connect,
-                "--session",
-                session,
-                "--robot",
-                robot,
-                "--key",
-                key,
-            ])
+            .args(attach_args(connect, session, key, robot))
             .env("RUST_LOG", "error")
             .spawn()
             .context("spawn swarmstep-brain")?,
@@ -178,6 +188,17 @@ impl Server {
             bail!("GET {path}: {status} {v}");
         }
         Ok(v)
+    }
+
+    /// A `paper-sim1` session whose robot r1 has a remote brain: its id and attach key.
+    pub async fn r1_remote(&self) -> Result<(String, String)> {
+        let s = self
+            .post(
+                "/v1/sessions",
+                json!({"preset": "paper-sim1", "brains": {"r1": "remote"}}),
+            )
+            .await?;
+        id_and_key(&s)
     }
 
     /// A `swarmstep-brain` for `robot` of `session`, attached with `key`.

@@ -566,17 +566,7 @@ impl Brain for SpikingBrain {
         h.bool(self.tick.is_some());
         h.u64(self.tick.unwrap_or(0));
         let n = &self.net;
-        for xs in [
-            n.v(),
-            n.u(),
-            n.bias(),
-            n.ext(),
-            n.syn(),
-            n.syn_inh(),
-            n.input(),
-            n.x_pre(),
-            n.x_post(),
-        ] {
+        for xs in n.state_columns() {
             h.u64(xs.len() as u64);
             xs.iter().for_each(|x| h.f64(x));
         }

@@ -1013,6 +1013,23 @@ impl Network {
         self.column(|c| &c.x_post)
     }
 
+    /// Every per-neuron state variable, in the order the state hash feeds them: `v`, `u`, bias,
+    /// external current, excitatory and inhibitory synaptic current, input, and the pre- and
+    /// postsynaptic traces.
+    pub(crate) fn state_columns(&self) -> [Column<'_>; 9] {
+        [
+            self.v(),
+            self.u(),
+            self.bias(),
+            self.ext(),
+            self.syn(),
+            self.syn_inh(),
+            self.input(),
+            self.x_pre(),
+            self.x_post(),
+        ]
+    }
+
     /// Set the external current of neuron `i` (held over the next window).
     pub(crate) fn set_ext(&mut self, i: usize, x: f64) {
         assert!(i < self.n, "neuron {i} of {}", self.n);
@@ -1519,17 +1536,7 @@ mod kernel_tests {
     /// Every state variable of a network, as bits.
     fn bits(n: &Network) -> Vec<u64> {
         let mut out = Vec::new();
-        for col in [
-            n.v(),
-            n.u(),
-            n.bias(),
-            n.ext(),
-            n.syn(),
-            n.syn_inh(),
-            n.input(),
-            n.x_pre(),
-            n.x_post(),
-        ] {
+        for col in n.state_columns() {
             out.extend(col.iter().map(f64::to_bits));
         }
         out.extend(n.syn_w.iter().map(|x| x.to_bits()));

@@ -55,6 +55,16 @@ pub fn spawn_announced(mut cmd: Command) -> (Child, String) {
     (child, url)
 }
 
+/// A child process killed (and reaped) when dropped, so a failing test leaves nothing behind.
+pub struct Kill(pub Child);
+
+impl Drop for Kill {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
 /// Run the binary with `args`; returns its output, panicking with its stderr if it failed.
 pub fn run_ok(args: &[&str]) -> Output {
     let out = swarmstep().args(args).output().expect("spawn swarmstep");
@@ -76,4 +86,33 @@ pub fn last_json_line(out: &Output) -> serde_json::Value {
         .find(|l| !l.trim().is_empty())
         .expect("some stdout");
     serde_json::from_str(line).unwrap_or_else(|e| panic!("last line is not JSON ({e}): {line}"))
+}
+
+/// `swarmstep run` of `paper-sim1` with `seed` to tick `ticks` (no reward count stops it first),
+/// with `signals` (a signal log, as `GET …/signals` returns it) given as a file: the `--json`
+/// summary.
+pub fn run_paper_sim1_with_signals(
+    seed: u64,
+    ticks: u64,
+    signals: &serde_json::Value,
+) -> serde_json::Value {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let file = dir.path().join("signals.json");
+    std::fs::write(&file, signals.to_string()).expect("write signal log");
+    let (seed, ticks) = (seed.to_string(), ticks.to_string());
+    let out = run_ok(&[
+        "run",
+        "--preset",
+        "paper-sim1",
+        "--seed",
+        &seed,
+        "--max-ticks",
+        &ticks,
+        "--rewards",
+        "100000",
+        "--signals",
+        file.to_str().expect("utf-8 path"),
+        "--json",
+    ]);
+    last_json_line(&out)
 }

@@ -6,21 +6,15 @@ use anyhow::{Context, Result};
 use reqwest::StatusCode;
 use serde_json::{Value, json};
 use std::io::Read;
-use std::process::{Child, Stdio};
+use std::process::Stdio;
 use std::time::{Duration, Instant};
+use swarmstep_tests::Kill;
 
 /// A `swarmstep serve` child, killed when dropped.
 struct Serve {
-    child: Child,
+    child: Kill,
     url: String,
     http: reqwest::Client,
-}
-
-impl Drop for Serve {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
 }
 
 fn serve(args: &[&str], envs: &[(&str, &str)]) -> Result<Serve> {
@@ -35,7 +29,7 @@ fn serve(args: &[&str], envs: &[(&str, &str)]) -> Result<Serve> {
     }
     let (child, url) = swarmstep_tests::spawn_announced(cmd);
     Ok(Serve {
-        child,
+        child: Kill(child),
         url,
         http: reqwest::Client::builder().no_proxy().build()?,
     })
@@ -185,10 +179,11 @@ async fn a_server_without_a_token_ignores_one_presented() -> Result<()> {
 
 /// Everything the server wrote to stderr, once it is stopped.
 fn stderr_of(mut s: Serve) -> Result<String> {
-    let _ = s.child.kill();
-    let _ = s.child.wait();
+    let _ = s.child.0.kill();
+    let _ = s.child.0.wait();
     let mut text = String::new();
     s.child
+        .0
         .stderr
         .take()
         .context("stderr")?

@@ -1319,30 +1319,11 @@ async fn a_session_stepped_over_http_matches_the_cli_and_a_free_run() {
     );
 
     // The CLI, given the session's signal log as a file.
-    let dir = tempfile::tempdir().expect("tempdir");
-    let file = dir.path().join("signals.json");
-    std::fs::write(&file, serde_json::to_string(&log).expect("json")).expect("write signal log");
-    let file = file.to_str().expect("utf-8 path").to_string();
-    let (seed, ticks) = (SEED.to_string(), TICKS.to_string());
-    let out = tokio::task::spawn_blocking(move || {
-        swarmstep_tests::run_ok(&[
-            "run",
-            "--preset",
-            "paper-sim1",
-            "--seed",
-            &seed,
-            "--max-ticks",
-            &ticks,
-            "--rewards",
-            "100000",
-            "--signals",
-            &file,
-            "--json",
-        ])
+    let cli = tokio::task::spawn_blocking(move || {
+        swarmstep_tests::run_paper_sim1_with_signals(SEED, TICKS, &log)
     })
     .await
     .expect("cli");
-    let cli = swarmstep_tests::last_json_line(&out);
     assert_eq!(
         cli["state_hash"], stepped["state_hash"],
         "HTTP stepping differs from the CLI"

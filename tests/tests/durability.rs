@@ -5,21 +5,14 @@
 use anyhow::{Context, Result, bail};
 use serde_json::{Value, json};
 use std::path::Path;
-use std::process::Child;
 use std::time::{Duration, Instant};
+use swarmstep_tests::Kill;
 
 /// A `swarmstep serve` child; killed (SIGKILL) when dropped.
 struct Serve {
-    child: Child,
+    _child: Kill,
     url: String,
     http: reqwest::Client,
-}
-
-impl Drop for Serve {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
 }
 
 fn serve(data_dir: &Path) -> Result<Serve> {
@@ -36,7 +29,7 @@ fn serve(data_dir: &Path) -> Result<Serve> {
     .env("RUST_LOG", "warn");
     let (child, url) = swarmstep_tests::spawn_announced(cmd);
     Ok(Serve {
-        child,
+        _child: Kill(child),
         url,
         http: reqwest::Client::builder().no_proxy().build()?,
     })

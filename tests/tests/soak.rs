@@ -186,25 +186,7 @@ async fn checkpoint(api: &Api, id: &str, seed: u64, round: u32) -> Checkpoint {
 
 /// `swarmstep run` of the checkpoint's ground state to its tick, without the server: its hash.
 fn reference_hash(c: &Checkpoint) -> String {
-    let dir = tempfile::tempdir().expect("tempdir");
-    let file = dir.path().join("signals.json");
-    std::fs::write(&file, c.signals.to_string()).expect("write signal log");
-    let (seed, ticks) = (c.seed.to_string(), c.tick.to_string());
-    let out = swarmstep_tests::run_ok(&[
-        "run",
-        "--preset",
-        "paper-sim1",
-        "--seed",
-        &seed,
-        "--max-ticks",
-        &ticks,
-        "--rewards",
-        "100000",
-        "--signals",
-        file.to_str().expect("utf-8 path"),
-        "--json",
-    ]);
-    let summary = swarmstep_tests::last_json_line(&out);
+    let summary = swarmstep_tests::run_paper_sim1_with_signals(c.seed, c.tick, &c.signals);
     assert_eq!(summary["ticks"], c.tick, "{summary}");
     summary["state_hash"].as_str().expect("hash").to_string()
 }

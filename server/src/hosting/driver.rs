@@ -149,7 +149,16 @@ impl Shared {
             }
             info.tick
         };
-        lock(&self.watched).insert(robot.to_string(), Instant::now());
+        {
+            // The robot's name is allocated only the first time it is watched.
+            let mut watched = lock(&self.watched);
+            match watched.get_mut(robot) {
+                Some(at) => *at = Instant::now(),
+                None => {
+                    watched.insert(robot.to_string(), Instant::now());
+                }
+            }
+        }
         let published = lock(&self.published);
         (published.tick == tick)
             .then(|| published.brains.get(robot).cloned())

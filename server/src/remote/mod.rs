@@ -126,7 +126,9 @@ const POLL_BEFORE_SLEEP: Duration = Duration::from_micros(200);
 /// more frames than cores (polling yields to any runnable thread); nothing with more, where the
 /// brains answering them on this machine would queue for the cores.
 fn poll_budget(frames: usize) -> Duration {
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    // Asked once: reading the CPU affinity is a system call, and this runs every tick.
+    static CORES: std::sync::OnceLock<usize> = std::sync::OnceLock::new();
+    let cores = *CORES.get_or_init(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     if frames <= cores {
         POLL_BEFORE_SLEEP
     } else {

@@ -1,0 +1,418 @@
+//! The command loop of a session's thread: step, run, pause, reset, signal, stop, and one tick of
+//! the job in hand.
+//!
+//! *Invariant*: a command is taken only between ticks, and what it changes is journalled before
+//! it is answered.
+
+use super::status::status_word;
+use super::{Command, Driver, Job, Rest, StopReason, build, panic_message, write_ground_state};
+use crate::hosting::events::SeqEvent;
+use crate::hosting::journal::Entry;
+use crate::hosting::{HostError, SessionInfo, StreamItem, Until};
+use crate::session::ExperimentError;
+use serde::Serialize;
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::path::Path;
+use swarmstep_proto::SignalRecord;
+use utoipa::ToSchema;
+
+/// The answer to `POST /v1/sessions/{id}/step`.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct StepOutcome {
+    /// The session's tick after the step.
+    pub tick: u64,
+    /// Ticks this request advanced (fewer than asked only if it was interrupted).
+    pub ticks: u64,
+    pub rewards: u32,
+    /// Events of those ticks, in order.
+    pub events: Vec<SeqEvent>,
+    /// Why the step ended early (`paused`, `deleted`, `shutdown`), if it did.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub interrupted: Option<String>,
+    pub session: SessionInfo,
+}
+
+impl Driver {
+    pub(super) fn handle(&mut self, command: Command) {
+        match command {
+            Command::Step { ticks, reply } => match self.startable("step") {
+                Ok(()) => {
+                    let start = self.exp.tick();
+                    self.job = Some(Job::Step {
+                        target: start + ticks,
+                        start,
+                        events: Vec::new(),
+                        reply,
+                    });
+                    self.changed();
+                }
+                Err(e) => {
+                    let _ = reply.send(Err(e));
+                }
+            },
+            Command::Run {
+                until,
+                max_ticks,
+                reply,
+            } => {
+                let r = self
+                    .startable("run")
+                    .and_then(|()| self.check_run(until, max_ticks))
+                    .and_then(|()| {
+                        if !self.note(Entry::Run { until, max_ticks }) {
+                            return Err(HostError::SessionFailed(self.reason()));
+                        }
+                        self.job = Some(Job::Run { until, max_ticks });
+                        self.changed();
+                        Ok(self.info())
+                    });
+                let _ = reply.send(r);
+            }
+            Command::Pause { reply } => {
+                let r = match self.job.take() {
+                    None => Err(HostError::WrongState(format!(
+                        "session is {} ({}), not running: there is nothing to pause",
+                        status_word(self.status()),
+                        self.reason()
+                    ))),
+                    Some(job @ Job::Step { .. }) => {
+                        self.job = Some(job);
+                        self.finish_step(Some("paused"));
+                        Ok(self.info())
+                    }
+                    Some(Job::Run { .. }) => {
+                        let reason = format!("paused by request at tick {}", self.exp.tick());
+                        let tick = self.exp.tick();
+                        if self.note(Entry::Advanced { tick })
+                            && self.note(Entry::Paused {
+                                reason: reason.clone(),
+                            })
+                        {
+                            self.rest = Rest::Paused(reason);
+                            self.changed();
+                            Ok(self.info())
+                        } else {
+                            Err(HostError::SessionFailed(self.reason()))
+                        }
+                    }
+                };
+                let _ = reply.send(r);
+            }
+            Command::Reset { reply } => {
+                let r = if self.job.is_some() {
+                    Err(HostError::WrongState(format!(
+                        "session is running ({}); POST /v1/sessions/{{id}}/pause first, then reset",
+                        self.reason()
+                    )))
+                } else {
+                    self.reset()
+                };
+                let _ = reply.send(r);
+            }
+            Command::Signal {
+                value,
+                robots,
+                at_tick,
+                reply,
+            } => {
+                let _ = reply.send(self.signal(value, robots, at_tick));
+            }
+            Command::Query(f) => {
+                // A panicking query drops its reply channel (the caller sees an internal error);
+                // the session itself goes on.
+                let _ = catch_unwind(AssertUnwindSafe(|| f(&self.exp, &self.log)));
+            }
+            Command::Stop { .. } => {}
+        }
+    }
+
+    /// Whether a step or run may start now.
+    pub(super) fn startable(&self, what: &str) -> Result<(), HostError> {
+        if self.job.is_some() {
+            return Err(HostError::WrongState(format!(
+                "session is running ({}); wait for it, or POST /v1/sessions/{{id}}/pause, before you {what} it",
+                self.reason()
+            )));
+        }
+        // A finished session may go on (a step, or a run to a condition that does not hold
+        // yet): training to 40 rewards, punishing, then training on is one experiment.
+        match &self.rest {
+            Rest::Paused(_) | Rest::Finished(..) => Ok(()),
+            Rest::Failed(why) => Err(HostError::WrongState(format!(
+                "session failed ({why}); POST /v1/sessions/{{id}}/reset to start it again"
+            ))),
+        }
+    }
+
+    pub(super) fn check_run(&self, until: Until, max_ticks: Option<u64>) -> Result<(), HostError> {
+        if self.exp.reached(until.into()) {
+            return Err(HostError::WrongState(format!(
+                "until: {until} is already reached (tick {}, {} rewards); ask for more, or POST /v1/sessions/{{id}}/reset to start again",
+                self.exp.tick(),
+                self.exp.rewards()
+            )));
+        }
+        if let Some(m) = max_ticks
+            && self.exp.tick() >= m
+        {
+            return Err(HostError::WrongState(format!(
+                "max_ticks: the session is already at tick {}; give a larger max_ticks",
+                self.exp.tick()
+            )));
+        }
+        Ok(())
+    }
+
+    pub(super) fn reset(&mut self) -> Result<SessionInfo, HostError> {
+        let config = self.exp.config().clone();
+        let seed = self.exp.seed();
+        let (id, zenoh) = (self.id.clone(), self.zenoh.clone());
+        let key = self.shared.info().attach_key;
+        match catch_unwind(AssertUnwindSafe(|| {
+            build(&id, zenoh.as_ref(), &key, config, seed)
+        })) {
+            Ok(Ok(exp)) => {
+                if !self.note(Entry::Reset) {
+                    return Err(HostError::SessionFailed(self.reason()));
+                }
+                self.exp = exp;
+                self.unpublish();
+                if let Some(host) = &mut self.remote {
+                    host.pending = None;
+                    host.stall = None;
+                }
+                self.log.clear();
+                self.rest = Rest::Paused("reset".into());
+                self.changed();
+                Ok(self.info())
+            }
+            Ok(Err(e)) => {
+                self.fail(format!("reset: {e}"));
+                Err(HostError::SessionFailed(format!("reset: {e}")))
+            }
+            Err(p) => {
+                let msg = format!("reset panicked: {}", panic_message(&p));
+                self.fail(msg.clone());
+                Err(HostError::SessionFailed(msg))
+            }
+        }
+    }
+
+    pub(super) fn signal(
+        &mut self,
+        value: f32,
+        robots: Vec<String>,
+        at_tick: Option<u64>,
+    ) -> Result<SignalRecord, HostError> {
+        if let (None, Rest::Failed(why)) = (&self.job, &self.rest) {
+            return Err(HostError::WrongState(format!(
+                "session failed ({why}): a signal would never be delivered; POST /v1/sessions/{{id}}/reset first"
+            )));
+        }
+        let next = self.exp.tick() + u64::from(self.in_flight());
+        if let Some(t) = at_tick.filter(|&t| t < next && t >= self.exp.tick()) {
+            return Err(HostError::Invalid {
+                field: "at_tick".into(),
+                message: format!(
+                    "the frames of tick {t} are already with the remote brains; give {next} or later, or omit it"
+                ),
+            });
+        }
+        let record = SignalRecord {
+            tick: at_tick.unwrap_or(next),
+            value,
+            robots,
+        };
+        match self.exp.inject(record.clone()) {
+            Ok(()) => {
+                let at = self.exp.tick();
+                if !self.note(Entry::Signal {
+                    at,
+                    record: record.clone(),
+                }) {
+                    return Err(HostError::SessionFailed(self.reason()));
+                }
+                self.mirror();
+                Ok(record)
+            }
+            Err(ExperimentError::Signal(msg)) => Err(match msg.split_once(": ") {
+                Some((field, message)) if !field.contains(' ') => HostError::Invalid {
+                    field: field.to_string(),
+                    message: message.to_string(),
+                },
+                _ => HostError::Invalid {
+                    field: "signal".into(),
+                    message: msg,
+                },
+            }),
+            Err(e) => Err(HostError::Internal(e.to_string())),
+        }
+    }
+
+    /// One tick of the job in hand, or its end if its condition holds.
+    pub(super) fn advance(&mut self) {
+        match &self.job {
+            None => return,
+            Some(Job::Step { target, .. }) if self.exp.tick() >= *target => {
+                self.finish_step(None);
+                return;
+            }
+            Some(Job::Run { until, max_ticks }) => {
+                let (until, max_ticks) = (*until, *max_ticks);
+                if self.exp.reached(until.into()) {
+                    self.finish_run(
+                        until,
+                        format!("reached {until} at tick {}", self.exp.tick()),
+                    );
+                    return;
+                }
+                if let Some(m) = max_ticks.filter(|&m| self.exp.tick() >= m) {
+                    self.finish_run(
+                        Until::Ticks(m),
+                        format!("reached max_ticks {m} before {until}"),
+                    );
+                    return;
+                }
+            }
+            Some(Job::Step { .. }) => {}
+        }
+        let stalled = self.stalled();
+        let stepped = catch_unwind(AssertUnwindSafe(|| match &mut self.remote {
+            None => Some(self.exp.step()),
+            Some(host) => host.tick(&mut self.exp),
+        }));
+        if self.stalled() != stalled {
+            self.changed();
+        }
+        let stepped = match stepped {
+            Ok(None) => {
+                // A stalled tick's counters (timeouts, rejects) change with every retry.
+                self.mirror();
+                return;
+            }
+            Ok(Some(r)) => Ok(r),
+            Err(p) => Err(p),
+        };
+        match stepped {
+            Ok(Ok(events)) => {
+                if let Some((tick, commands)) = self.remote.as_mut().and_then(|h| h.applied.take())
+                    && !self.note(Entry::Commands { tick, commands })
+                {
+                    return;
+                }
+                self.note_progress(&events);
+                for e in events {
+                    let e = self.log.push(e);
+                    self.note_event(&e);
+                    if let Some(Job::Step { events, .. }) = &mut self.job {
+                        events.push((*e).clone());
+                    }
+                    self.publish(StreamItem::Event(e));
+                }
+                self.publish_watched();
+                self.mirror();
+                self.maybe_frame();
+            }
+            Ok(Err(e)) => self.fail(format!("tick {}: {e}", self.exp.tick())),
+            Err(p) => self.fail(format!(
+                "tick {} panicked: {}",
+                self.exp.tick(),
+                panic_message(&p)
+            )),
+        }
+    }
+
+    pub(super) fn finish_step(&mut self, interrupted: Option<&str>) {
+        let Some(Job::Step {
+            start,
+            events,
+            reply,
+            ..
+        }) = self.job.take()
+        else {
+            return;
+        };
+        let done = self.exp.tick() - start;
+        let tick = self.exp.tick();
+        if !self.note(Entry::Advanced { tick }) {
+            let _ = reply.send(Err(HostError::SessionFailed(self.reason())));
+            return;
+        }
+        self.rest = Rest::Paused(match interrupted {
+            None => format!("stepped {done} ticks"),
+            Some(why) => format!("{why} during a step, after {done} ticks"),
+        });
+        self.changed();
+        let _ = reply.send(Ok(StepOutcome {
+            tick: self.exp.tick(),
+            ticks: done,
+            rewards: self.exp.rewards(),
+            events,
+            interrupted: interrupted.map(str::to_string),
+            session: self.info(),
+        }));
+    }
+
+    pub(super) fn finish_run(&mut self, by: Until, why: String) {
+        self.job = None;
+        let tick = self.exp.tick();
+        if !(self.note(Entry::Advanced { tick })
+            && self.note(Entry::Finished {
+                by,
+                reason: why.clone(),
+            }))
+        {
+            return;
+        }
+        self.rest = Rest::Finished(by, why);
+        self.changed();
+    }
+
+    pub(super) fn fail(&mut self, message: String) {
+        if let Some(Job::Step { reply, .. }) = self.job.take() {
+            let _ = reply.send(Err(HostError::SessionFailed(message.clone())));
+        }
+        if self.journal.is_some() {
+            let tick = self.exp.tick();
+            self.note(Entry::Failed {
+                tick,
+                message: message.clone(),
+            });
+        }
+        self.rest = Rest::Failed(message);
+        self.unpublish();
+        self.changed();
+    }
+
+    pub(super) fn stop(&mut self, reason: StopReason, write_to: Option<&Path>) {
+        let word = match reason {
+            StopReason::Deleted => "deleted",
+            StopReason::Shutdown => "shutdown",
+        };
+        match self.job {
+            Some(Job::Step { .. }) => self.finish_step(Some(word)),
+            Some(Job::Run { .. }) => {
+                self.job = None;
+                self.rest = Rest::Paused(format!("stopped by {word} at tick {}", self.exp.tick()));
+                self.changed();
+            }
+            None => {}
+        }
+        // A delete is journalled by the registry before it is answered; a shutdown records how
+        // far the session got.
+        if reason == StopReason::Shutdown {
+            let tick = self.exp.tick();
+            self.note(Entry::Advanced { tick });
+        }
+        if let Some(dir) = write_to {
+            match write_ground_state(&self.exp, &self.info(), dir) {
+                Ok(()) => {
+                    tracing::info!(session = %self.info().id, dir = %dir.display(), "wrote session state")
+                }
+                Err(e) => {
+                    tracing::error!(session = %self.info().id, dir = %dir.display(), "writing session state: {e}")
+                }
+            }
+        }
+    }
+}

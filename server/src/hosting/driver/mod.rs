@@ -1,0 +1,309 @@
+//! The thread that owns one session's `Experiment`: it reads commands between ticks, advances the
+//! experiment (`Experiment::begin_tick`/`finish_tick`, the one code path for stepping and
+//! free-running, local or remote), records numbered events and journals its ground state. By
+//! concern: [`commands`] (the command loop: step, run, pause, reset, signal), [`remote_host`]
+//! (links to remote brains), [`shared`] (what the thread publishes for readers), [`status`] (the
+//! status mirror), [`replay`] (durability).
+//!
+//! *Invariant*: the experiment is touched only by this thread; everything readers see is what it
+//! publishes into [`Shared`].
+
+use super::events::{EVENT_LOG_CAP, EventLog, SeqEvent};
+use super::{HostError, SessionInfo, Until};
+use crate::remote::RemoteBrain;
+use crate::session::{Experiment, ExperimentError};
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::mpsc::{Receiver, TryRecvError};
+use std::time::{Duration, Instant};
+use swarmstep_proto::{ScenarioConfig, SignalRecord};
+use tokio::sync::oneshot;
+
+mod commands;
+mod remote_host;
+mod replay;
+mod shared;
+mod status;
+
+pub use commands::StepOutcome;
+use remote_host::RemoteHost;
+pub(crate) use remote_host::RemoteSide;
+pub(crate) use replay::{Plan, RESTORING};
+pub(crate) use shared::Shared;
+pub use shared::{PublishedBrain, TickFrame, frame_of};
+
+/// How often a session with remote brains looks for attaches while idle, and retries a tick
+/// that waits for a brain.
+const POLL: Duration = Duration::from_millis(20);
+
+pub(crate) type Reply<T> = oneshot::Sender<Result<T, HostError>>;
+pub(crate) type QueryFn = Box<dyn FnOnce(&Experiment, &EventLog) + Send>;
+
+/// Why a driver stops for good.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum StopReason {
+    Deleted,
+    Shutdown,
+}
+
+/// A request to a session's thread. Every reply goes back on its own oneshot channel.
+pub(crate) enum Command {
+    Step {
+        ticks: u64,
+        reply: Reply<StepOutcome>,
+    },
+    Run {
+        until: Until,
+        max_ticks: Option<u64>,
+        reply: Reply<SessionInfo>,
+    },
+    Pause {
+        reply: Reply<SessionInfo>,
+    },
+    Reset {
+        reply: Reply<SessionInfo>,
+    },
+    Signal {
+        value: f32,
+        robots: Vec<String>,
+        at_tick: Option<u64>,
+        reply: Reply<SignalRecord>,
+    },
+    /// Read the experiment on its own thread (snapshots, summaries, exports).
+    Query(QueryFn),
+    /// End the thread after the tick in flight; with `write_to`, write the session's ground state
+    /// and summary there first.
+    Stop {
+        reason: StopReason,
+        write_to: Option<PathBuf>,
+    },
+}
+
+enum Job {
+    Step {
+        target: u64,
+        start: u64,
+        events: Vec<SeqEvent>,
+        reply: Reply<StepOutcome>,
+    },
+    Run {
+        until: Until,
+        max_ticks: Option<u64>,
+    },
+}
+
+/// Status while no job runs.
+enum Rest {
+    Paused(String),
+    Finished(Until, String),
+    Failed(String),
+}
+
+/// Build the experiment: remote robots get a [`RemoteBrain`] stand-in.
+pub(super) fn build(
+    id: &str,
+    zenoh: Option<&zenoh::Session>,
+    key: &str,
+    config: ScenarioConfig,
+    seed: u64,
+) -> Result<Experiment, ExperimentError> {
+    match zenoh {
+        Some(z) => Experiment::with_remote(config, seed, |robot, _| {
+            Box::new(RemoteBrain::new(z, id, robot, key))
+        }),
+        None => Experiment::new(config, seed),
+    }
+}
+
+struct Driver {
+    id: String,
+    zenoh: Option<zenoh::Session>,
+    remote: Option<RemoteHost>,
+    exp: Experiment,
+    shared: Arc<Shared>,
+    log: EventLog,
+    job: Option<Job>,
+    rest: Rest,
+    last_frame: Option<Instant>,
+    /// With a data dir: the session's journal (`hosting::journal`).
+    journal: Option<super::journal::Journal>,
+    /// Ticks run since the journal last recorded how far the session is.
+    since_advance: u64,
+}
+
+/// Start the thread of a new session. It builds the experiment (reported on `ready`), then serves
+/// `commands` until told to stop or until every sender is gone.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn spawn(
+    id: &str,
+    config: ScenarioConfig,
+    seed: u64,
+    shared: Arc<Shared>,
+    commands: Receiver<Command>,
+    ready: oneshot::Sender<Result<(), HostError>>,
+    side: RemoteSide,
+    plan: Plan,
+    nice: i32,
+) -> std::io::Result<std::thread::JoinHandle<()>> {
+    let id = id.to_string();
+    std::thread::Builder::new()
+        .name(format!("session-{id}"))
+        .spawn(move || {
+            super::priority::lower_current_thread(nice);
+            let remote = match RemoteHost::start(&id, &config, seed, &side) {
+                Ok(r) => r,
+                Err(e) => {
+                    let _ = ready.send(Err(e));
+                    return;
+                }
+            };
+            let zenoh = side.zenoh.clone();
+            let built = catch_unwind(AssertUnwindSafe(|| {
+                build(&id, zenoh.as_ref(), &side.key, config, seed)
+            }));
+            let exp = match built {
+                Ok(Ok(exp)) => exp,
+                Ok(Err(e)) => {
+                    let _ = ready.send(Err(build_error(e)));
+                    return;
+                }
+                Err(panic) => {
+                    let _ = ready.send(Err(HostError::Internal(format!(
+                        "building the experiment panicked: {}",
+                        panic_message(&panic)
+                    ))));
+                    return;
+                }
+            };
+            let (journal, recovered) = match replay::open(plan) {
+                Ok(j) => j,
+                Err(e) => {
+                    let _ = ready.send(Err(e));
+                    return;
+                }
+            };
+            let mut driver = Driver {
+                journal,
+                since_advance: 0,
+                exp,
+                shared,
+                log: EventLog::new(EVENT_LOG_CAP),
+                job: None,
+                // A restored session says so from its first mirror on, not "created".
+                rest: Rest::Paused(
+                    if recovered.is_some() {
+                        replay::RESTORING
+                    } else {
+                        "created"
+                    }
+                    .into(),
+                ),
+                last_frame: None,
+                id,
+                zenoh,
+                remote,
+            };
+            driver.mirror();
+            let _ = ready.send(Ok(()));
+            if let Some(r) = recovered {
+                driver.replay(r);
+            }
+            driver.serve(commands);
+        })
+}
+
+/// An error building an experiment, named after the request field that caused it.
+fn build_error(e: ExperimentError) -> HostError {
+    match e {
+        ExperimentError::Config(c) => HostError::Invalid {
+            field: format!("config.{}", c.field),
+            message: c.message,
+        },
+        ExperimentError::Brain { robot, message } => HostError::Invalid {
+            field: "config.brain".into(),
+            message: format!("robot {robot}: {message}"),
+        },
+        ExperimentError::Sim(e) => HostError::Invalid {
+            field: "config".into(),
+            message: e.to_string(),
+        },
+        ExperimentError::Signal(m) => HostError::Internal(m),
+    }
+}
+
+pub(super) fn panic_message(panic: &(dyn std::any::Any + Send)) -> String {
+    panic
+        .downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| panic.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "unknown panic".into())
+}
+
+impl Driver {
+    fn serve(mut self, commands: Receiver<Command>) {
+        loop {
+            // Idle: sleep until asked. Busy: look for a command between every two ticks, so
+            // that queries, signals and pauses wait for at most one tick.
+            self.liveliness();
+            let command = if self.remote.is_some() && (self.job.is_none() || self.stalled()) {
+                // Remote brains attach while idle, and a stalled tick is retried: poll.
+                match commands.recv_timeout(POLL) {
+                    Ok(c) => Some(c),
+                    Err(std::sync::mpsc::RecvTimeoutError::Timeout) => None,
+                    Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => return,
+                }
+            } else if self.job.is_some() {
+                match commands.try_recv() {
+                    Ok(c) => Some(c),
+                    Err(TryRecvError::Empty) => None,
+                    Err(TryRecvError::Disconnected) => return,
+                }
+            } else {
+                match commands.recv() {
+                    Ok(c) => Some(c),
+                    Err(_) => return,
+                }
+            };
+            match command {
+                Some(Command::Stop { reason, write_to }) => {
+                    self.stop(reason, write_to.as_deref());
+                    return;
+                }
+                Some(c) => self.handle(c),
+                None => self.advance(),
+            }
+        }
+    }
+}
+
+/// The session's ground state (config, seed, tick, signal log) and its summary, as files that
+/// `swarmstep run --config config.json --signals signals.json --seed S --max-ticks T` replays.
+pub(crate) fn write_ground_state(
+    exp: &Experiment,
+    info: &SessionInfo,
+    dir: &Path,
+) -> std::io::Result<()> {
+    std::fs::create_dir_all(dir)?;
+    let write = |name: &str, value: serde_json::Result<String>| -> std::io::Result<()> {
+        let text = value.map_err(std::io::Error::other)?;
+        std::fs::write(dir.join(name), text + "\n")
+    };
+    write("config.json", serde_json::to_string_pretty(exp.config()))?;
+    write("signals.json", serde_json::to_string_pretty(exp.signals()))?;
+    write(
+        "session.json",
+        serde_json::to_string_pretty(&serde_json::json!({
+            "id": info.id,
+            "preset": info.preset,
+            "seed": exp.seed(),
+            "tick": exp.tick(),
+            "rewards": exp.rewards(),
+            "status": info.status,
+            "reason": info.reason,
+            "signals": exp.signals().len(),
+        })),
+    )?;
+    write("summary.json", serde_json::to_string_pretty(&exp.summary()))?;
+    Ok(())
+}

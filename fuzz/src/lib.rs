@@ -10,7 +10,6 @@ use serde::Serialize;
 use serde::de::DeserializeOwned;
 use std::fmt::Debug;
 use swarmstep_proto::decode::{self, DecodeError};
-use swarmstep_proto::remote::{AttachAnswer, AttachCheck, SetupRequest};
 use swarmstep_proto::{ColourSense, PROTOCOL_VERSION, SensorFrame};
 
 /// An accepted value is accepted again, equal and bit-exact, after a round trip.
@@ -74,12 +73,30 @@ pub fn signal_log(data: &[u8]) -> bool {
     outcome(data, decode::signal_log)
 }
 
-/// What a brain receives on its tick key.
-pub fn sensor_frame(data: &[u8]) -> bool {
-    outcome(data, decode::sensor_frame)
+/// What a brain receives on its tick key: the frames of one tick.
+pub fn frame_batch(data: &[u8]) -> bool {
+    outcome(data, decode::frame_batch)
 }
 
-/// The frame the motor replies answer: robot `r1`, tick 7, two colours.
+/// What the server receives from a brain for its frames; each command is also judged against a
+/// frame of its robot (robot, tick, epoch, one bias per colour), as the server does.
+pub fn command_batch(data: &[u8]) -> bool {
+    let accepted = outcome(data, decode::command_batch);
+    if let Ok(batch) = decode::command_batch(data) {
+        for c in &batch.commands {
+            let mut frame = reply_frame();
+            frame.robot.clone_from(&c.robot);
+            frame.tick = c.tick;
+            frame.epoch = c.epoch;
+            if let Err(e) = decode::check_motor_reply(&frame, c) {
+                assert!(!e.message.is_empty() && !e.field.is_empty(), "{e:?}");
+            }
+        }
+    }
+    accepted
+}
+
+/// The frame a command is judged against: robot `r1`, tick 7, epoch 1, two colours.
 pub fn reply_frame() -> SensorFrame {
     let colour = |c: &str| ColourSense {
         colour: c.into(),
@@ -90,6 +107,7 @@ pub fn reply_frame() -> SensorFrame {
         protocol_version: PROTOCOL_VERSION,
         tick: 7,
         robot: "r1".into(),
+        epoch: 1,
         contact: [false, false],
         distance: [0.0, 0.2],
         colours: vec![colour("blue"), colour("red")],
@@ -97,28 +115,22 @@ pub fn reply_frame() -> SensorFrame {
     }
 }
 
-/// What the server receives from a brain for a frame (the server's `remote::check`).
-pub fn motor_reply(data: &[u8]) -> bool {
-    let frame = reply_frame();
-    outcome(data, |b| decode::motor_reply(&frame, b))
+/// What a brain receives in answer to its claim: setups, or a refusal.
+pub fn claim_reply(data: &[u8]) -> bool {
+    outcome(data, decode::claim_reply)
 }
 
-/// What a brain receives from the server at setup.
-pub fn brain_setup(data: &[u8]) -> bool {
-    outcome(data, decode::brain_setup)
-}
-
-/// What the server receives for a state query of robot `r1`: a digest or a snapshot.
+/// What the server receives for a state query: digests or a snapshot.
 pub fn state_reply(data: &[u8]) -> bool {
-    let digest = outcome(data, |b| decode::state_digest("r1", b));
-    let snapshot = outcome(data, decode::brain_snapshot);
-    digest || snapshot
+    let digests = outcome(data, decode::digest_batch);
+    let snapshot = outcome(data, decode::snapshot_reply);
+    digests || snapshot
 }
 
-/// The attach handshake: the setup request, the attach check and its answer.
-pub fn attach_messages(data: &[u8]) -> bool {
-    let a = outcome(data, decode::json::<SetupRequest>);
-    let b = outcome(data, decode::json::<AttachCheck>);
-    let c = outcome(data, decode::json::<AttachAnswer>);
+/// The lease handshake: a claim, a lease query and its answer.
+pub fn lease_messages(data: &[u8]) -> bool {
+    let a = outcome(data, decode::claim);
+    let b = outcome(data, decode::lease_query);
+    let c = outcome(data, decode::lease_answer);
     a || b || c
 }

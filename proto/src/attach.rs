@@ -2,12 +2,13 @@
 //! brain carries an HMAC-SHA256 signature under its session's attach key, so that a Zenoh peer
 //! without the key can neither drive a robot nor feed a brain frames.
 //!
-//! The signature of a message is `HMAC-SHA256(key, "<kind> <session>/<robot>\n" + body)` in
+//! The signature of a message is `HMAC-SHA256(key, "<kind> <session>/<brain>\n" + body)` in
 //! lowercase hex, sent as the Zenoh attachment of the query or reply. `key` is the attach key's
-//! text as UTF-8, `kind` names the message and its direction ([`Kind`]), and `body` is the
-//! payload's bytes exactly as sent (for a state query: its parameters, e.g. `what=digest`). The
-//! kind and the robot are signed along with the body so that a signed message cannot be replayed
-//! as another kind of message, in the other direction or for another robot.
+//! text as UTF-8, `kind` names the message and its direction ([`Kind`]), `brain` is the brain
+//! process's id, and `body` is the payload's bytes exactly as sent (for a state query: its
+//! parameters, e.g. `what=digest`). The kind and the brain are signed along with the body so that
+//! a signed message cannot be replayed as another kind of message, in the other direction or for
+//! another brain.
 
 use hmac::{Hmac, Mac};
 use sha2::Sha256;
@@ -15,19 +16,19 @@ use sha2::Sha256;
 /// What a signed message is, and which way it goes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Kind {
-    /// Brain → server: the setup query's payload ([`crate::remote::SetupRequest`]).
-    Setup,
-    /// Server → brain: the setup reply ([`crate::remote::BrainSetup`]).
-    SetupReply,
-    /// Server → brain: the attach check's payload ([`crate::remote::AttachCheck`]).
-    Attach,
-    /// Brain → server: the answer to the attach check ([`crate::remote::AttachAnswer`]).
-    AttachReply,
-    /// Server → brain: a tick query's payload (a `SensorFrame`).
+    /// Brain → server: a claim of robots ([`crate::remote::Claim`]).
+    Claim,
+    /// Server → brain: the answer to a claim ([`crate::remote::ClaimReply`]).
+    ClaimReply,
+    /// Server → brain: a lease query ([`crate::remote::LeaseQuery`]).
+    Lease,
+    /// Brain → server: the answer to a lease query ([`crate::remote::LeaseAnswer`]).
+    LeaseReply,
+    /// Server → brain: a tick query's payload ([`crate::remote::FrameBatch`]).
     Frame,
-    /// Brain → server: the reply to a frame (a `MotorCommand`).
+    /// Brain → server: the reply to a tick query ([`crate::remote::CommandBatch`]).
     Command,
-    /// Server → brain: a state query's parameters (`what=digest`, `what=snapshot;trace=V1_blue`).
+    /// Server → brain: a state query's parameters (`what=digest`, `what=snapshot;robot=r1`).
     State,
     /// Brain → server: the reply to a state query.
     StateReply,
@@ -37,10 +38,10 @@ impl Kind {
     /// The word that starts the signed text.
     pub fn label(self) -> &'static str {
         match self {
-            Kind::Setup => "setup",
-            Kind::SetupReply => "setup-reply",
-            Kind::Attach => "attach",
-            Kind::AttachReply => "attach-reply",
+            Kind::Claim => "claim",
+            Kind::ClaimReply => "claim-reply",
+            Kind::Lease => "lease",
+            Kind::LeaseReply => "lease-reply",
             Kind::Frame => "frame",
             Kind::Command => "command",
             Kind::State => "state",
@@ -58,7 +59,7 @@ pub enum SignatureError {
     Wrong,
 }
 
-fn mac(key: &str, kind: Kind, session: &str, robot: &str, body: &[u8]) -> Hmac<Sha256> {
+fn mac(key: &str, kind: Kind, session: &str, brain: &str, body: &[u8]) -> Hmac<Sha256> {
     // HMAC takes a key of any length.
     let mut m = <Hmac<Sha256> as Mac>::new_from_slice(key.as_bytes())
         .unwrap_or_else(|_| unreachable!("HMAC accepts keys of any length"));
@@ -66,15 +67,16 @@ fn mac(key: &str, kind: Kind, session: &str, robot: &str, body: &[u8]) -> Hmac<S
     m.update(b" ");
     m.update(session.as_bytes());
     m.update(b"/");
-    m.update(robot.as_bytes());
+    m.update(brain.as_bytes());
     m.update(b"\n");
     m.update(body);
     m
 }
 
-/// The signature of `body`, sent as `kind` for `robot` of `session`: 64 lowercase hex digits.
-pub fn sign(key: &str, kind: Kind, session: &str, robot: &str, body: &[u8]) -> String {
-    hex::encode(mac(key, kind, session, robot, body).finalize().into_bytes())
+/// The signature of `body`, sent as `kind` between `session` and its brain `brain`: 64
+/// lowercase hex digits.
+pub fn sign(key: &str, kind: Kind, session: &str, brain: &str, body: &[u8]) -> String {
+    hex::encode(mac(key, kind, session, brain, body).finalize().into_bytes())
 }
 
 /// Check `signature` (the message's Zenoh attachment, hex) against `body`, in constant time.
@@ -82,14 +84,14 @@ pub fn verify(
     key: &str,
     kind: Kind,
     session: &str,
-    robot: &str,
+    brain: &str,
     body: &[u8],
     signature: Option<&[u8]>,
 ) -> Result<(), SignatureError> {
     let signature = signature.ok_or(SignatureError::Missing)?;
     let text = std::str::from_utf8(signature).map_err(|_| SignatureError::Wrong)?;
     let tag = hex::decode(text.trim()).map_err(|_| SignatureError::Wrong)?;
-    mac(key, kind, session, robot, body)
+    mac(key, kind, session, brain, body)
         .verify_slice(&tag)
         .map_err(|_| SignatureError::Wrong)
 }

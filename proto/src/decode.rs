@@ -10,7 +10,10 @@
 //! The server decodes motor commands, state digests and brain snapshots here; a brain decodes
 //! its setup and its sensor frames here.
 
-use crate::remote::{BrainSetup, StateDigest};
+use crate::remote::{
+    BrainSetup, Claim, ClaimReply, CommandBatch, DigestBatch, FrameBatch, LeaseAnswer, LeaseQuery,
+    SnapshotReply, is_brain_id,
+};
 use crate::validate::{err, finite, in_range, name};
 use crate::{BrainSnapshot, ConfigError, MotorCommand, PROTOCOL_VERSION, ScenarioConfig};
 use crate::{SensorFrame, SignalRecord};
@@ -244,16 +247,9 @@ pub fn motor_reply(frame: &SensorFrame, bytes: &[u8]) -> Result<MotorCommand, De
     Ok(cmd)
 }
 
-/// The rules of a brain setup: this protocol version, well-formed session and robot names, at
-/// least two unique colours, valid brain parameters.
+/// The rules of a brain setup: a well-formed robot name, at least two unique colours, valid
+/// brain parameters.
 pub fn check_brain_setup(s: &BrainSetup) -> Result<(), ConfigError> {
-    version(s.protocol_version)?;
-    if s.session.is_empty() || s.session.contains(['/', '*', '?', '$', '#']) {
-        return Err(err(
-            "session",
-            format!("{:?} is not a session id", s.session),
-        ));
-    }
     name("robot", &s.robot, "robot id")?;
     if s.colours.len() < 2 {
         return Err(err("colours", "a session has at least two colours"));
@@ -270,42 +266,217 @@ pub fn check_brain_setup(s: &BrainSetup) -> Result<(), ConfigError> {
     s.brain.validate()
 }
 
-/// The setup the server gives a brain.
-pub fn brain_setup(bytes: &[u8]) -> Result<BrainSetup, DecodeError> {
-    let setup: BrainSetup = json(bytes)?;
-    check_brain_setup(&setup)?;
-    Ok(setup)
+/// A session id as it may appear in a key expression.
+fn session_id(field: &str, s: &str) -> Result<(), ConfigError> {
+    if s.is_empty() || s.contains(['/', '*', '?', '$', '#']) {
+        return Err(err(field, format!("{s:?} is not a session id")));
+    }
+    Ok(())
 }
 
-/// A brain's answer to `?what=digest` from the brain of `robot`: this protocol version, that
-/// robot, and a SHA-256 in lowercase hex.
-pub fn state_digest(robot: &str, bytes: &[u8]) -> Result<StateDigest, DecodeError> {
-    let d: StateDigest = json(bytes)?;
-    version(d.protocol_version)?;
-    if d.robot != robot {
+/// The rules of a claim: this protocol version, a session id, a brain id, and either `all` or a
+/// non-empty list of unique, well-formed robot ids.
+pub fn check_claim(c: &Claim) -> Result<(), ConfigError> {
+    version(c.protocol_version)?;
+    session_id("session", &c.session)?;
+    if !is_brain_id(&c.brain) {
         return Err(err(
-            "robot",
-            format!(
-                "the digest is robot {:?}'s, the query asked {robot:?}'s",
-                d.robot
-            ),
-        )
-        .into());
+            "brain",
+            format!("{:?} is not a brain id (32 lowercase hex digits)", c.brain),
+        ));
     }
-    if d.digest.len() != 64
-        || !d
-            .digest
+    match (c.all, c.robots.is_empty()) {
+        (true, false) => {
+            return Err(err(
+                "robots",
+                "give either `all: true` or a list of robots, not both",
+            ));
+        }
+        (false, true) => {
+            return Err(err(
+                "robots",
+                "name at least one robot, or claim them all with `all: true`",
+            ));
+        }
+        _ => {}
+    }
+    robot_list("robots", &c.robots)
+}
+
+/// A brain's claim, as the server receives it.
+pub fn claim(bytes: &[u8]) -> Result<Claim, DecodeError> {
+    let c: Claim = json(bytes)?;
+    check_claim(&c)?;
+    Ok(c)
+}
+
+/// The rules of a claim's reply: this protocol version, and every setup valid.
+pub fn check_claim_reply(r: &ClaimReply) -> Result<(), ConfigError> {
+    version(r.protocol_version)?;
+    for (i, s) in r.setups.iter().enumerate() {
+        check_brain_setup(s).map_err(|e| err(format!("setups[{i}].{}", e.field), e.message))?;
+    }
+    Ok(())
+}
+
+/// The server's answer to a claim, as a brain receives it.
+pub fn claim_reply(bytes: &[u8]) -> Result<ClaimReply, DecodeError> {
+    let r: ClaimReply = json(bytes)?;
+    check_claim_reply(&r)?;
+    Ok(r)
+}
+
+/// The rules of a lease query: this protocol version, unique robots, valid setups.
+pub fn check_lease_query(q: &LeaseQuery) -> Result<(), ConfigError> {
+    version(q.protocol_version)?;
+    for (i, l) in q.leases.iter().enumerate() {
+        name(&format!("leases[{i}].robot"), &l.robot, "robot id")?;
+        if q.leases[..i].iter().any(|o| o.robot == l.robot) {
+            return Err(err(
+                format!("leases[{i}].robot"),
+                format!("robot {:?} appears twice", l.robot),
+            ));
+        }
+        if let Some(s) = &l.setup {
+            check_brain_setup(s)
+                .map_err(|e| err(format!("leases[{i}].setup.{}", e.field), e.message))?;
+        }
+    }
+    Ok(())
+}
+
+/// The server's lease query, as a brain receives it.
+pub fn lease_query(bytes: &[u8]) -> Result<LeaseQuery, DecodeError> {
+    let q: LeaseQuery = json(bytes)?;
+    check_lease_query(&q)?;
+    Ok(q)
+}
+
+/// The rules of a batch of frames: this protocol version, every frame valid and for the batch's
+/// tick, no robot twice.
+pub fn check_frame_batch(b: &FrameBatch) -> Result<(), ConfigError> {
+    version(b.protocol_version)?;
+    for (i, f) in b.frames.iter().enumerate() {
+        check_sensor_frame(f).map_err(|e| err(format!("frames[{i}].{}", e.field), e.message))?;
+        if f.tick != b.tick {
+            return Err(err(
+                format!("frames[{i}].tick"),
+                format!("is {}, the batch is tick {}'s", f.tick, b.tick),
+            ));
+        }
+        if b.frames[..i].iter().any(|o| o.robot == f.robot) {
+            return Err(err(
+                format!("frames[{i}].robot"),
+                format!("robot {:?} appears twice", f.robot),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// A tick query's frames, as a brain receives them.
+pub fn frame_batch(bytes: &[u8]) -> Result<FrameBatch, DecodeError> {
+    let b: FrameBatch = json(bytes)?;
+    check_frame_batch(&b)?;
+    Ok(b)
+}
+
+/// The stateless rules of a brain's reply to a batch of frames: this protocol version, every
+/// command of this version with finite wheels, no robot twice. Whether each command answers its
+/// frame (robot, tick, epoch, one bias per colour) is for the receiver, which holds the frames.
+pub fn check_command_batch(b: &CommandBatch) -> Result<(), ConfigError> {
+    version(b.protocol_version)?;
+    for (i, c) in b.commands.iter().enumerate() {
+        let at = |f: &str| format!("commands[{i}].{f}");
+        version(c.protocol_version).map_err(|e| err(at("protocol_version"), e.message))?;
+        name(&at("robot"), &c.robot, "robot id")?;
+        finite(&at("left"), c.left)?;
+        finite(&at("right"), c.right)?;
+        if b.commands[..i].iter().any(|o| o.robot == c.robot) {
+            return Err(err(at("robot"), format!("robot {:?} appears twice", c.robot)));
+        }
+    }
+    for (i, r) in b.refused.iter().enumerate() {
+        name(&format!("refused[{i}].robot"), &r.robot, "robot id")?;
+    }
+    Ok(())
+}
+
+/// A brain's reply to a tick query.
+pub fn command_batch(bytes: &[u8]) -> Result<CommandBatch, DecodeError> {
+    let b: CommandBatch = json(bytes)?;
+    check_command_batch(&b)?;
+    Ok(b)
+}
+
+/// Whether `d` is a SHA-256 as 64 lowercase hex digits.
+pub fn is_digest(d: &str) -> bool {
+    d.len() == 64
+        && d
             .bytes()
             .all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b))
-    {
-        return Err(err("digest", "must be a SHA-256 as 64 lowercase hex digits").into());
-    }
-    Ok(d)
 }
 
-/// A brain's answer to `?what=snapshot`: one bias per colour.
-pub fn brain_snapshot(bytes: &[u8]) -> Result<BrainSnapshot, DecodeError> {
-    let s: BrainSnapshot = json(bytes)?;
+/// The rules of a brain's digests: this protocol version, each digest a SHA-256 in lowercase
+/// hex, no robot twice.
+pub fn check_digest_batch(b: &DigestBatch) -> Result<(), ConfigError> {
+    version(b.protocol_version)?;
+    for (i, d) in b.digests.iter().enumerate() {
+        name(&format!("digests[{i}].robot"), &d.robot, "robot id")?;
+        if !is_digest(&d.digest) {
+            return Err(err(
+                format!("digests[{i}].digest"),
+                "must be a SHA-256 as 64 lowercase hex digits",
+            ));
+        }
+        if b.digests[..i].iter().any(|o| o.robot == d.robot) {
+            return Err(err(
+                format!("digests[{i}].robot"),
+                format!("robot {:?} appears twice", d.robot),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// A brain's answer to `?what=digest`.
+pub fn digest_batch(bytes: &[u8]) -> Result<DigestBatch, DecodeError> {
+    let b: DigestBatch = json(bytes)?;
+    check_digest_batch(&b)?;
+    Ok(b)
+}
+
+/// A brain's answer to `?what=snapshot;robot=R`: this protocol version, a snapshot with one bias
+/// per colour, or a refusal.
+pub fn snapshot_reply(bytes: &[u8]) -> Result<SnapshotReply, DecodeError> {
+    let r: SnapshotReply = json(bytes)?;
+    version(r.protocol_version)?;
+    match (&r.snapshot, &r.refused) {
+        (Some(s), None) => check_brain_snapshot(s)
+            .map_err(|e| err(format!("snapshot.{}", e.field), e.message))?,
+        (None, Some(_)) => {}
+        _ => {
+            return Err(err(
+                "snapshot",
+                "give either a snapshot or a refusal, not both or neither",
+            )
+            .into());
+        }
+    }
+    Ok(r)
+}
+
+/// A brain's answer to a lease query: this protocol version (whether it answers the query is for
+/// the receiver).
+pub fn lease_answer(bytes: &[u8]) -> Result<LeaseAnswer, DecodeError> {
+    let a: LeaseAnswer = json(bytes)?;
+    version(a.protocol_version)?;
+    robot_list("robots", &a.robots)?;
+    Ok(a)
+}
+
+/// The rules of a brain snapshot: one finite bias per colour.
+pub fn check_brain_snapshot(s: &BrainSnapshot) -> Result<(), ConfigError> {
     if s.bias.len() != s.colours.len() {
         return Err(err(
             "bias",
@@ -314,9 +485,15 @@ pub fn brain_snapshot(bytes: &[u8]) -> Result<BrainSnapshot, DecodeError> {
                 s.bias.len(),
                 s.colours.len()
             ),
-        )
-        .into());
+        ));
     }
+    Ok(())
+}
+
+/// A brain snapshot (the `snapshot` of a brain's answer to `?what=snapshot`).
+pub fn brain_snapshot(bytes: &[u8]) -> Result<BrainSnapshot, DecodeError> {
+    let s: BrainSnapshot = json(bytes)?;
+    check_brain_snapshot(&s)?;
     Ok(s)
 }
 
@@ -330,6 +507,7 @@ mod tests {
             protocol_version: PROTOCOL_VERSION,
             tick: 42,
             robot: "r1".into(),
+            epoch: 1,
             contact: [false, true],
             distance: [0.0, 0.31],
             colours: vec![
@@ -462,10 +640,40 @@ mod tests {
     }
 
     #[test]
-    fn setups_digests_snapshots() {
-        let setup = BrainSetup {
+    fn claims_setups_leases_snapshots() {
+        let brain = "5d41402abc4b2a76b9719d911017c592".to_string();
+        let claim_of = |robots: &[&str], all: bool| Claim {
             protocol_version: PROTOCOL_VERSION,
             session: "s1".into(),
+            brain: brain.clone(),
+            robots: robots.iter().map(|r| r.to_string()).collect(),
+            all,
+            take_over: false,
+        };
+        let c = claim_of(&["r1", "r2"], false);
+        assert_eq!(claim(&bytes(&c)), Ok(c.clone()));
+        assert_eq!(claim(&bytes(&claim_of(&[], true))).map(|c| c.all), Ok(true));
+        assert_eq!(field_of(claim(&bytes(&claim_of(&[], false)))), "robots");
+        assert_eq!(field_of(claim(&bytes(&claim_of(&["r1"], true)))), "robots");
+        assert_eq!(field_of(claim(&bytes(&claim_of(&["r1", "r1"], false)))), "robots[1]");
+        let mut bad = c.clone();
+        bad.brain = "R1".into();
+        assert_eq!(field_of(claim(&bytes(&bad))), "brain");
+        let mut bad = c.clone();
+        bad.session = "s/1".into();
+        assert_eq!(field_of(claim(&bytes(&bad))), "session");
+        let mut bad = c;
+        bad.protocol_version = 2;
+        assert_eq!(field_of(claim(&bytes(&bad))), "protocol_version");
+        // A typo of a field is refused, by name.
+        assert_eq!(
+            field_of(claim(
+                br#"{"protocol_version": 3, "session": "s1", "brain": "x", "robot": ["r1"]}"#
+            )),
+            "robot"
+        );
+
+        let setup = BrainSetup {
             robot: "r1".into(),
             index: 0,
             seed: 7,
@@ -473,28 +681,56 @@ mod tests {
             brain: crate::BrainParams::default(),
             tick: 0,
         };
-        assert_eq!(brain_setup(&bytes(&setup)), Ok(setup.clone()));
-        let mut s = setup.clone();
-        s.colours.pop();
-        assert_eq!(field_of(brain_setup(&bytes(&s))), "colours");
-        let mut s = setup.clone();
-        s.brain.dt_ms = 5.0;
-        assert_eq!(field_of(brain_setup(&bytes(&s))), "brain.dt_ms");
-        let mut s = setup;
-        s.session = "s/1".into();
-        assert_eq!(field_of(brain_setup(&bytes(&s))), "session");
-
-        let d = StateDigest {
+        let reply = ClaimReply {
             protocol_version: PROTOCOL_VERSION,
-            robot: "r1".into(),
-            tick: Some(3),
-            digest: "ab".repeat(32),
+            session: "s1".into(),
+            brain: brain.clone(),
+            setups: vec![setup.clone()],
+            refused: None,
         };
-        assert_eq!(state_digest("r1", &bytes(&d)), Ok(d.clone()));
-        assert_eq!(field_of(state_digest("r2", &bytes(&d))), "robot");
-        let mut e = d.clone();
-        e.digest = "AB".repeat(32);
-        assert_eq!(field_of(state_digest("r1", &bytes(&e))), "digest");
+        assert_eq!(claim_reply(&bytes(&reply)), Ok(reply.clone()));
+        let mut r = reply.clone();
+        r.setups[0].colours.pop();
+        assert_eq!(field_of(claim_reply(&bytes(&r))), "setups[0].colours");
+        let mut r = reply;
+        r.setups[0].brain.dt_ms = 5.0;
+        assert_eq!(field_of(claim_reply(&bytes(&r))), "setups[0].brain.dt_ms");
+
+        let lease = |robot: &str| crate::remote::Lease {
+            robot: robot.into(),
+            epoch: 2,
+            setup: Some(setup.clone()),
+        };
+        let q = LeaseQuery {
+            protocol_version: PROTOCOL_VERSION,
+            session: "s1".into(),
+            brain: brain.clone(),
+            challenge: "ab".repeat(16),
+            reason: "reset".into(),
+            leases: vec![lease("r1"), lease("r2")],
+        };
+        assert_eq!(lease_query(&bytes(&q)), Ok(q.clone()));
+        let mut dup = q.clone();
+        dup.leases[1].robot = "r1".into();
+        assert_eq!(field_of(lease_query(&bytes(&dup))), "leases[1].robot");
+
+        let b = FrameBatch {
+            protocol_version: PROTOCOL_VERSION,
+            session: "s1".into(),
+            brain,
+            tick: 42,
+            frames: vec![frame()],
+        };
+        assert_eq!(frame_batch(&bytes(&b)), Ok(b.clone()));
+        let mut other = b.clone();
+        other.frames[0].tick = 41;
+        assert_eq!(field_of(frame_batch(&bytes(&other))), "frames[0].tick");
+        let mut two = b.clone();
+        two.frames.push(frame());
+        assert_eq!(field_of(frame_batch(&bytes(&two))), "frames[1].robot");
+        let mut bad = b;
+        bad.frames[0].distance[0] = 2.0;
+        assert_eq!(field_of(frame_batch(&bytes(&bad))), "frames[0].distance[0]");
 
         let snap = BrainSnapshot {
             tick: None,

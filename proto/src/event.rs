@@ -42,10 +42,28 @@ pub enum Event {
         bias: f64,
         below: bool,
     },
-    /// A remote brain attached to `robot`; it serves frames from `tick` on.
-    BrainAttached { tick: u64, robot: String },
-    /// The remote brain of `robot` detached (closed, killed or lost) at `tick`.
-    BrainDetached { tick: u64, robot: String },
+    /// Remote brain `brain` (a brain process's id) attached to `robot`: it answered its lease
+    /// query and serves frames from `tick` on.
+    BrainAttached {
+        tick: u64,
+        robot: String,
+        #[serde(default)]
+        brain: String,
+    },
+    /// The remote brain `brain` of `robot` detached (closed, killed or lost) at `tick`.
+    BrainDetached {
+        tick: u64,
+        robot: String,
+        #[serde(default)]
+        brain: String,
+    },
+    /// Brain `brain` took `robot` over from brain `previous` at `tick`; `previous` is fenced.
+    BrainReplaced {
+        tick: u64,
+        robot: String,
+        brain: String,
+        previous: String,
+    },
 }
 
 impl Event {
@@ -58,7 +76,8 @@ impl Event {
             | Event::Signal { tick, .. }
             | Event::BiasCrossed { tick, .. }
             | Event::BrainAttached { tick, .. }
-            | Event::BrainDetached { tick, .. } => *tick,
+            | Event::BrainDetached { tick, .. }
+            | Event::BrainReplaced { tick, .. } => *tick,
         }
     }
 }

@@ -10,6 +10,10 @@ pub struct SensorFrame {
     pub protocol_version: u32,
     pub tick: u64,
     pub robot: String,
+    /// The epoch of the lease under which a remote brain holds the robot (docs/PROTOCOL.md);
+    /// 0 for an in-process brain. A command answers with the same epoch.
+    #[serde(default)]
+    pub epoch: u64,
     /// Contact sensors (unconditioned stimuli of obstacle avoidance): `[left, right]`.
     pub contact: [bool; 2],
     /// Distance sensors (conditioned stimuli): proximity `[left, right]`, 0 = nothing within
@@ -43,6 +47,9 @@ pub struct MotorCommand {
     pub protocol_version: u32,
     pub tick: u64,
     pub robot: String,
+    /// The epoch of the frame it answers.
+    #[serde(default)]
+    pub epoch: u64,
     pub left: f32,
     pub right: f32,
     /// The brain's module biases after this tick, in the session's colour order, for brains that
@@ -58,6 +65,7 @@ impl MotorCommand {
             protocol_version: crate::PROTOCOL_VERSION,
             tick,
             robot: robot.to_string(),
+            epoch: 0,
             left: 0.0,
             right: 0.0,
             bias: None,

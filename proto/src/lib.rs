@@ -24,4 +24,6 @@ pub use validate::{ConfigError, validate};
 
 /// Version of the wire protocol. Every frame and command carries it; a peer of another version
 /// is refused. Version 2: every remote-brain message is signed with the session's attach key.
-pub const PROTOCOL_VERSION: u32 = 2;
+/// Version 3: brain processes by id, leases (epochs), one batched tick query per brain, reset and
+/// take-over as lease queries (docs/PROTOCOL.md).
+pub const PROTOCOL_VERSION: u32 = 3;

@@ -18,6 +18,13 @@ pub struct RunSummary {
     pub division_of_labour_at: Option<u32>,
     /// Hex SHA-256 of the complete state: bodies, neurons, synapses, biases, chain.
     pub state_hash: String,
+    /// Whether `state_hash` covers every brain. A remote brain's digest is taken when the
+    /// session stops; where it could not be had, `state_hash` covers the world and the other
+    /// brains only, and `state_hash_missing` names the robots left out.
+    #[serde(default = "complete")]
+    pub state_hash_complete: bool,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub state_hash_missing: Vec<String>,
     pub robots: Vec<RobotSummary>,
     /// Team performance: robot steps per completed cycle.
     pub cycles: CycleStats,
@@ -44,4 +51,8 @@ pub struct CycleStats {
     pub last5_mean: Option<f64>,
     /// Robot steps of every completed cycle, in order.
     pub lengths: Vec<u64>,
+}
+
+fn complete() -> bool {
+    true
 }

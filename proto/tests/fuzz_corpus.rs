@@ -12,11 +12,11 @@ type Body = fn(&[u8]) -> bool;
 const TARGETS: [(&str, Body); 7] = [
     ("scenario_config", bodies::scenario_config),
     ("signal_log", bodies::signal_log),
-    ("sensor_frame", bodies::sensor_frame),
-    ("motor_reply", bodies::motor_reply),
-    ("brain_setup", bodies::brain_setup),
+    ("frame_batch", bodies::frame_batch),
+    ("command_batch", bodies::command_batch),
+    ("claim_reply", bodies::claim_reply),
     ("state_reply", bodies::state_reply),
-    ("attach_messages", bodies::attach_messages),
+    ("lease_messages", bodies::lease_messages),
 ];
 
 #[test]

@@ -77,8 +77,15 @@ proptest! {
     }
 
     #[test]
-    fn remote_messages_round_trip(s in brain_setup(), d in state_digest()) {
+    fn remote_messages_round_trip(
+        s in brain_setup(), c in claim(), q in lease_query(), f in frame_batch(),
+        b in command_batch(), d in digest_batch(),
+    ) {
         round_trip(&s)?;
+        round_trip(&c)?;
+        round_trip(&q)?;
+        round_trip(&f)?;
+        round_trip(&b)?;
         round_trip(&d)?;
     }
 
@@ -309,11 +316,15 @@ proptest! {
 
     #[test]
     fn malformed_signals_and_remote_messages_are_refused(
-        s in signal_record(), b in brain_setup(), d in state_digest(),
+        s in signal_record(), b in brain_setup(), c in claim(), q in lease_query(),
+        f in frame_batch(), d in digest_batch(),
         cut: Index, pick: Index, literal: Index,
     ) {
         malformed(&s, cut, pick, literal, true)?;
         malformed(&b, cut, pick, literal, true)?;
+        malformed(&c, cut, pick, literal, true)?;
+        malformed(&q, cut, pick, literal, true)?;
+        malformed(&f, cut, pick, literal, true)?;
         malformed(&d, cut, pick, literal, true)?;
     }
 
@@ -335,6 +346,7 @@ proptest! {
             protocol_version: PROTOCOL_VERSION,
             tick: 1,
             robot: "r1".into(),
+            epoch: 0,
             contact: [false; 2],
             distance: [0.0; 2],
             colours: Vec::new(),
@@ -343,8 +355,14 @@ proptest! {
         let _ = decode::scenario_config(&bytes);
         let _ = decode::sensor_frame(&bytes);
         let _ = decode::motor_reply(&frame, &bytes);
-        let _ = decode::brain_setup(&bytes);
-        let _ = decode::state_digest("r1", &bytes);
+        let _ = decode::claim(&bytes);
+        let _ = decode::claim_reply(&bytes);
+        let _ = decode::lease_query(&bytes);
+        let _ = decode::lease_answer(&bytes);
+        let _ = decode::frame_batch(&bytes);
+        let _ = decode::command_batch(&bytes);
+        let _ = decode::digest_batch(&bytes);
+        let _ = decode::snapshot_reply(&bytes);
         let _ = decode::brain_snapshot(&bytes);
         let _ = decode::signal_log(&bytes);
     }

@@ -14,7 +14,10 @@ use swarmstep_proto::brain::{CsWeights, StdpGate};
 use swarmstep_proto::config::{
     Arena, BrainHost, Obstacle, RobotBody, RobotStart, Sensors, Target, Timing,
 };
-use swarmstep_proto::remote::{BrainSetup, StateDigest};
+use swarmstep_proto::remote::{
+    BrainSetup, Claim, CommandBatch, DigestBatch, FrameBatch, Lease, LeaseQuery, Refused,
+    StateDigest,
+};
 use swarmstep_proto::snapshot::{RobotPose, TargetState};
 use swarmstep_proto::summary::CycleStats;
 use swarmstep_proto::*;
@@ -199,16 +202,18 @@ pub fn sensor_frame() -> impl Strategy<Value = SensorFrame> {
         any::<u32>(),
         any::<u64>(),
         text(),
+        any::<u64>(),
         [any::<bool>(), any::<bool>()],
         [f32s(), f32s()],
         vec(colour_sense(), 0..4),
         vec(f32s(), 0..3),
     )
         .prop_map(
-            |(protocol_version, tick, robot, contact, distance, colours, signals)| SensorFrame {
+            |(protocol_version, tick, robot, epoch, contact, distance, colours, signals)| SensorFrame {
                 protocol_version,
                 tick,
                 robot,
+                epoch,
                 contact,
                 distance,
                 colours,
@@ -222,15 +227,17 @@ pub fn motor_command() -> impl Strategy<Value = MotorCommand> {
         any::<u32>(),
         any::<u64>(),
         text(),
+        any::<u64>(),
         f32s(),
         f32s(),
         option::of(vec(f64s(), 0..5)),
     )
         .prop_map(
-            |(protocol_version, tick, robot, left, right, bias)| MotorCommand {
+            |(protocol_version, tick, robot, epoch, left, right, bias)| MotorCommand {
                 protocol_version,
                 tick,
                 robot,
+                epoch,
                 left,
                 right,
                 bias,
@@ -248,8 +255,6 @@ pub fn signal_record() -> impl Strategy<Value = SignalRecord> {
 
 pub fn brain_setup() -> impl Strategy<Value = BrainSetup> {
     (
-        any::<u32>(),
-        text(),
         text(),
         any::<usize>(),
         any::<u64>(),
@@ -257,29 +262,134 @@ pub fn brain_setup() -> impl Strategy<Value = BrainSetup> {
         brain_params(),
         any::<u64>(),
     )
+        .prop_map(|(robot, index, seed, colours, brain, tick)| BrainSetup {
+            robot,
+            index,
+            seed,
+            colours,
+            brain,
+            tick,
+        })
+}
+
+pub fn claim() -> impl Strategy<Value = Claim> {
+    (
+        any::<u32>(),
+        text(),
+        text(),
+        vec(text(), 0..3),
+        any::<bool>(),
+        any::<bool>(),
+    )
         .prop_map(
-            |(protocol_version, session, robot, index, seed, colours, brain, tick)| BrainSetup {
+            |(protocol_version, session, brain, robots, all, take_over)| Claim {
                 protocol_version,
                 session,
-                robot,
-                index,
-                seed,
-                colours,
+                brain,
+                robots,
+                all,
+                take_over,
+            },
+        )
+}
+
+pub fn lease_query() -> impl Strategy<Value = LeaseQuery> {
+    (
+        any::<u32>(),
+        (text(), text(), text(), text()),
+        vec((text(), any::<u64>(), option::of(brain_setup())), 0..3),
+    )
+        .prop_map(
+            |(protocol_version, (session, brain, challenge, reason), leases)| LeaseQuery {
+                protocol_version,
+                session,
+                brain,
+                challenge,
+                reason,
+                leases: leases
+                    .into_iter()
+                    .map(|(robot, epoch, setup)| Lease {
+                        robot,
+                        epoch,
+                        setup,
+                    })
+                    .collect(),
+            },
+        )
+}
+
+pub fn frame_batch() -> impl Strategy<Value = FrameBatch> {
+    (any::<u32>(), text(), text(), any::<u64>(), vec(sensor_frame(), 0..3)).prop_map(
+        |(protocol_version, session, brain, tick, frames)| FrameBatch {
+            protocol_version,
+            session,
+            brain,
+            tick,
+            frames,
+        },
+    )
+}
+
+pub fn refused() -> impl Strategy<Value = Refused> {
+    (text(), any::<u64>(), option::of(any::<u64>()), text()).prop_map(
+        |(robot, epoch, tick, message)| Refused {
+            robot,
+            epoch,
+            tick,
+            message,
+        },
+    )
+}
+
+pub fn command_batch() -> impl Strategy<Value = CommandBatch> {
+    (
+        any::<u32>(),
+        text(),
+        text(),
+        any::<u64>(),
+        vec(motor_command(), 0..3),
+        vec(refused(), 0..2),
+    )
+        .prop_map(
+            |(protocol_version, session, brain, tick, commands, refused)| CommandBatch {
+                protocol_version,
+                session,
                 brain,
                 tick,
+                commands,
+                refused,
             },
         )
 }
 
 pub fn state_digest() -> impl Strategy<Value = StateDigest> {
-    (any::<u32>(), text(), option::of(any::<u64>()), text()).prop_map(
-        |(protocol_version, robot, tick, digest)| StateDigest {
-            protocol_version,
+    (text(), any::<u64>(), option::of(any::<u64>()), text()).prop_map(
+        |(robot, epoch, tick, digest)| StateDigest {
             robot,
+            epoch,
             tick,
             digest,
         },
     )
+}
+
+pub fn digest_batch() -> impl Strategy<Value = DigestBatch> {
+    (
+        any::<u32>(),
+        text(),
+        text(),
+        vec(state_digest(), 0..3),
+        vec(refused(), 0..2),
+    )
+        .prop_map(
+            |(protocol_version, session, brain, digests, refused)| DigestBatch {
+                protocol_version,
+                session,
+                brain,
+                digests,
+                refused,
+            },
+        )
 }
 
 pub fn neuron_snapshot() -> impl Strategy<Value = NeuronSnapshot> {
@@ -426,8 +536,18 @@ pub fn event() -> impl Strategy<Value = Event> {
                     below,
                 }
             }),
-        (any::<u64>(), text()).prop_map(|(tick, robot)| Event::BrainAttached { tick, robot }),
-        (any::<u64>(), text()).prop_map(|(tick, robot)| Event::BrainDetached { tick, robot }),
+        (any::<u64>(), text(), text())
+            .prop_map(|(tick, robot, brain)| Event::BrainAttached { tick, robot, brain }),
+        (any::<u64>(), text(), text())
+            .prop_map(|(tick, robot, brain)| Event::BrainDetached { tick, robot, brain }),
+        (any::<u64>(), text(), text(), text()).prop_map(|(tick, robot, brain, previous)| {
+            Event::BrainReplaced {
+                tick,
+                robot,
+                brain,
+                previous,
+            }
+        }),
     ]
 }
 
@@ -463,6 +583,7 @@ pub fn run_summary() -> impl Strategy<Value = RunSummary> {
     (
         (text(), any::<u64>(), any::<u32>(), any::<u64>()),
         (any::<bool>(), option::of(any::<u32>()), text()),
+        (any::<bool>(), vec(text(), 0..2)),
         vec(robot, 0..3),
         cycles,
     )
@@ -470,6 +591,7 @@ pub fn run_summary() -> impl Strategy<Value = RunSummary> {
             |(
                 (preset, seed, rewards, ticks),
                 (division_of_labour, division_of_labour_at, state_hash),
+                (state_hash_complete, state_hash_missing),
                 robots,
                 cycles,
             )| RunSummary {
@@ -480,6 +602,8 @@ pub fn run_summary() -> impl Strategy<Value = RunSummary> {
                 division_of_labour,
                 division_of_labour_at,
                 state_hash,
+                state_hash_complete,
+                state_hash_missing,
                 robots,
                 cycles,
             },

@@ -12,6 +12,7 @@ fn frame(tick: u64, contact: [bool; 2], distance: [f32; 2], vision: [f32; 3]) ->
         protocol_version: PROTOCOL_VERSION,
         tick,
         robot: "r".into(),
+        epoch: 0,
         contact,
         distance,
         colours: vec![ColourSense {

@@ -30,6 +30,7 @@ pub fn sample_frame(robot: &str, tick: u64) -> SensorFrame {
         protocol_version: PROTOCOL_VERSION,
         tick,
         robot: robot.into(),
+        epoch: 0,
         contact: [false; 2],
         distance: [0.0, 0.3],
         colours: PAPER_COLOURS
@@ -53,6 +54,7 @@ pub fn busy_frame(robot: &str, tick: u64) -> SensorFrame {
         protocol_version: PROTOCOL_VERSION,
         tick,
         robot: robot.into(),
+        epoch: 0,
         contact: [true; 2],
         distance: [0.4, 0.6],
         colours: PAPER_COLOURS

@@ -443,6 +443,7 @@ impl SpikingBrain {
             protocol_version: PROTOCOL_VERSION,
             tick: f.tick,
             robot: self.robot.clone(),
+            epoch: f.epoch,
             left: self.wheels[0],
             right: self.wheels[1],
             bias: Some(self.adapt.bias.clone()),
@@ -640,6 +641,7 @@ mod golden_tests {
             protocol_version: PROTOCOL_VERSION,
             tick: t,
             robot: robot.into(),
+            epoch: 0,
             contact: if quiet {
                 [false; 2]
             } else {

@@ -178,6 +178,7 @@ fn frame(tick: u64, vision: [f32; 3], touch: [bool; 2]) -> SensorFrame {
         protocol_version: PROTOCOL_VERSION,
         tick,
         robot: ROBOT.into(),
+        epoch: 0,
         contact: [false; 2],
         distance: [0.0; 2],
         colours: vec![ColourSense {

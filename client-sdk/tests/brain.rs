@@ -20,6 +20,7 @@ fn blank(tick: u64) -> SensorFrame {
         protocol_version: PROTOCOL_VERSION,
         tick,
         robot: "r1".into(),
+        epoch: 0,
         contact: [false; 2],
         distance: [0.0; 2],
         colours: PAPER_COLOURS

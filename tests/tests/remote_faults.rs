@@ -1,13 +1,14 @@
 //! Misbehaving remote brains against a real `swarmstep serve --zenoh` on loopback.
 //!
 //! The brains here are small stand-in peers written with the zenoh crate straight from
-//! docs/PROTOCOL.md (a client session, multicast scouting off, the `…/tick` and `…/attach`
-//! queryables, then the `…/alive` token, every answer signed with the attach key): they answer
-//! for the wrong tick, robot or protocol version, answer garbage, answer late, or stall. Each
-//! misdeed must be counted in `brains.<robot>` of the session status and never applied, while the
-//! server and a local session next to it keep running; `hold` and `fail` must do what
-//! PROTOCOL.md says. A brain with the wrong attach key, and a peer without the key that declares
-//! a robot's liveliness token and answers its frames, are refused, counted and never applied.
+//! docs/PROTOCOL.md (a client session, multicast scouting off, a claim, the `…/lease`, `…/tick`
+//! and `…/state` queryables, then the `…/alive` token, every answer signed with the attach key):
+//! they answer for the wrong tick, robot, epoch or protocol version, answer garbage, refuse,
+//! answer late, stall, or give bad digests. Each misdeed must be counted in `brains.<robot>` of
+//! the session status and never applied, while the server and a local session next to it keep
+//! running; `hold` and `fail` must do what PROTOCOL.md says. A brain with the wrong attach key,
+//! and a peer without the key that answers another brain's frames, are refused, counted apart
+//! from the owner's faults, and never applied.
 
 use anyhow::{Context, Result, bail};
 use serde_json::{Value, json};
@@ -16,7 +17,6 @@ mod common;
 use common::{Server, id_and_key, status};
 use std::time::{Duration, Instant};
 use swarmstep_proto::attach::{self, Kind};
-use swarmstep_proto::remote::{AttachAnswer, AttachCheck};
 
 /// Deadline of the sessions here: short, so that stalls show within a test's few seconds.
 const TIMEOUT_MS: u64 = 400;
@@ -63,7 +63,7 @@ fn counter(s: &Value, robot: &str, name: &str) -> u64 {
 }
 
 /// What the stand-in brain does with a frame.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 enum Behaviour {
     /// A well-formed command for the frame's tick + 1.
     WrongTick,
@@ -73,12 +73,22 @@ enum Behaviour {
     WrongRobot,
     /// A well-formed command for the frame, of another protocol version.
     OtherVersion,
+    /// A well-formed command under the epoch before the frame's (a fenced owner's answer).
+    OldEpoch,
+    /// A signed refusal of the frame.
+    Refuse,
     /// Answers frames before this tick, then keeps every later query open without replying.
     StallFrom(u64),
     /// The right command, sent twice the deadline after the frame.
     Late,
-    /// The right command at once, as fast as it can (signed with whatever key it holds).
+    /// The right command at once, as fast as it can.
     Eager,
+    /// The right commands, and digests for the tick before the one it answered last.
+    DigestForAnotherTick,
+    /// The right commands, and digests that are not SHA-256 hex.
+    DigestNotHex,
+    /// The right commands, and an error reply to every state query.
+    DigestError,
 }
 
 /// Wheel speeds the stand-in brain answers with while it behaves.
@@ -88,12 +98,40 @@ const RIGHT: f64 = 0.03;
 /// A stand-in brain peer: its own Zenoh client session on loopback.
 struct FakeBrain {
     session: zenoh::Session,
+    /// Its brain id.
+    id: String,
     task: tokio::task::JoinHandle<()>,
 }
 
+async fn client(endpoint: &str) -> Result<zenoh::Session> {
+    let mut config = zenoh::Config::default();
+    for (k, v) in [
+        ("mode", "\"client\"".to_string()),
+        ("connect/endpoints", json!([endpoint]).to_string()),
+        ("scouting/multicast/enabled", "false".to_string()),
+    ] {
+        config
+            .insert_json5(k, &v)
+            .map_err(|e| anyhow::anyhow!("zenoh config {k}: {e}"))?;
+    }
+    zenoh::open(config)
+        .await
+        .map_err(|e| anyhow::anyhow!("open zenoh on {endpoint}: {e}"))
+}
+
+fn brain_id() -> String {
+    use std::hash::{BuildHasher, Hasher};
+    let h = |i: u64| {
+        let mut s = std::collections::hash_map::RandomState::new().build_hasher();
+        s.write_u64(i);
+        s.finish()
+    };
+    format!("{:016x}{:016x}", h(1), h(2))
+}
+
 impl FakeBrain {
-    /// A stand-in brain holding attach key `key`: it answers the attach check and signs its
-    /// commands with it, without any setup query.
+    /// A stand-in brain holding attach key `key` for `robot`: it claims the robot, answers its
+    /// lease queries, and answers frames as `how` says, signing everything with `key`.
     async fn attach(
         endpoint: &str,
         session: &str,
@@ -101,93 +139,141 @@ impl FakeBrain {
         robot: &str,
         how: Behaviour,
     ) -> Result<Self> {
-        let mut config = zenoh::Config::default();
-        for (k, v) in [
-            ("mode", "\"client\"".to_string()),
-            ("connect/endpoints", json!([endpoint]).to_string()),
-            ("scouting/multicast/enabled", "false".to_string()),
-        ] {
-            config
-                .insert_json5(k, &v)
-                .map_err(|e| anyhow::anyhow!("zenoh config {k}: {e}"))?;
-        }
-        let z = zenoh::open(config)
+        let z = client(endpoint).await?;
+        let id = brain_id();
+        let sign = {
+            let (key, session, id) = (key.to_string(), session.to_string(), id.clone());
+            move |kind: Kind, text: &str| attach::sign(&key, kind, &session, &id, text.as_bytes())
+        };
+        let claim = json!({"protocol_version": 3, "session": session, "brain": id,
+                           "robots": [robot], "take_over": false})
+        .to_string();
+        let replies = z
+            .get(format!("swarmstep/{session}/claim"))
+            .payload(claim.clone())
+            .attachment(sign(Kind::Claim, &claim))
+            .timeout(Duration::from_secs(5))
             .await
-            .map_err(|e| anyhow::anyhow!("open zenoh on {endpoint}: {e}"))?;
+            .map_err(|e| anyhow::anyhow!("claim: {e}"))?;
+        let answer = replies
+            .recv_async()
+            .await
+            .map_err(|e| anyhow::anyhow!("claim: no answer: {e}"))?;
+        if let Err(e) = answer.result() {
+            bail!(
+                "claim refused: {}",
+                e.payload().try_to_string().unwrap_or_default()
+            );
+        }
+        let prefix = format!("swarmstep/{session}/brain/{id}");
         let ticks = z
-            .declare_queryable(format!("swarmstep/{session}/{robot}/tick"))
+            .declare_queryable(format!("{prefix}/tick"))
             .await
             .map_err(|e| anyhow::anyhow!("declare tick queryable: {e}"))?;
-        let checks = z
-            .declare_queryable(format!("swarmstep/{session}/{robot}/attach"))
+        let leases = z
+            .declare_queryable(format!("{prefix}/lease"))
             .await
-            .map_err(|e| anyhow::anyhow!("declare attach queryable: {e}"))?;
+            .map_err(|e| anyhow::anyhow!("declare lease queryable: {e}"))?;
+        let states = z
+            .declare_queryable(format!("{prefix}/state"))
+            .await
+            .map_err(|e| anyhow::anyhow!("declare state queryable: {e}"))?;
         let token = z
             .liveliness()
-            .declare_token(format!("swarmstep/{session}/{robot}/alive"))
+            .declare_token(format!("{prefix}/alive"))
             .await
             .map_err(|e| anyhow::anyhow!("declare liveliness: {e}"))?;
-        let (key, session, robot) = (key.to_string(), session.to_string(), robot.to_string());
-        let sign = move |kind: Kind, text: &str| {
-            attach::sign(&key, kind, &session, &robot, text.as_bytes())
-        };
+        let (session, brain) = (session.to_string(), id.clone());
         let task = tokio::spawn(async move {
             let _token = token;
+            let mut epoch = 0u64;
+            let mut last: Option<u64> = None;
             // Stalled queries stay open here (never replied to) until the brain goes.
             let mut held = Vec::new();
             loop {
                 let q = tokio::select! {
                     q = ticks.recv_async() => q,
-                    c = checks.recv_async() => {
-                        let Ok(c) = c else { break };
-                        let check: Option<AttachCheck> = c
+                    l = leases.recv_async() => {
+                        let Ok(l) = l else { break };
+                        let query: Value = l
                             .payload()
-                            .and_then(|p| serde_json::from_slice(&p.to_bytes()).ok());
-                        if let Some(check) = check {
-                            let answer = json!(AttachAnswer {
-                                protocol_version: check.protocol_version,
-                                session: check.session,
-                                robot: check.robot,
-                                answer: check.challenge,
-                            })
-                            .to_string();
-                            let sig = sign(Kind::AttachReply, &answer);
-                            let _ = c.reply(c.key_expr().clone(), answer).attachment(sig).await;
-                        }
+                            .and_then(|p| serde_json::from_slice(&p.to_bytes()).ok())
+                            .unwrap_or(Value::Null);
+                        epoch = query["leases"][0]["epoch"].as_u64().unwrap_or(epoch);
+                        let robots: Vec<Value> = query["leases"]
+                            .as_array()
+                            .map(|a| a.iter().map(|l| l["robot"].clone()).collect())
+                            .unwrap_or_default();
+                        let answer = json!({"protocol_version": 3, "session": session,
+                            "brain": brain, "answer": query["challenge"], "robots": robots})
+                        .to_string();
+                        let sig = sign(Kind::LeaseReply, &answer);
+                        let _ = l.reply(l.key_expr().clone(), answer).attachment(sig).await;
+                        continue;
+                    }
+                    q = states.recv_async() => {
+                        let Ok(q) = q else { break };
+                        let digest = |d: &str, tick: Option<u64>| json!({
+                            "protocol_version": 3, "session": session, "brain": brain,
+                            "digests": [{"robot": "r1", "epoch": epoch, "tick": tick,
+                                         "digest": d}]}).to_string();
+                        let text = match how {
+                            Behaviour::DigestError => {
+                                let _ = q.reply_err("no digests here").await;
+                                continue;
+                            }
+                            Behaviour::DigestNotHex => digest("not a digest", last),
+                            Behaviour::DigestForAnotherTick => {
+                                digest(&"ab".repeat(32), last.map(|t| t.saturating_sub(1)))
+                            }
+                            _ => digest(&"cd".repeat(32), last),
+                        };
+                        let sig = sign(Kind::StateReply, &text);
+                        let _ = q.reply(q.key_expr().clone(), text).attachment(sig).await;
                         continue;
                     }
                 };
                 let Ok(q) = q else { break };
-                let frame: Value = q
+                let batch: Value = q
                     .payload()
                     .and_then(|p| serde_json::from_slice(&p.to_bytes()).ok())
                     .unwrap_or(Value::Null);
-                let tick = frame["tick"].as_u64().unwrap_or(0);
-                let command = |tick: u64| {
-                    json!({"protocol_version": frame["protocol_version"], "tick": tick,
-                           "robot": frame["robot"], "left": LEFT, "right": RIGHT})
+                let frame = &batch["frames"][0];
+                let tick = batch["tick"].as_u64().unwrap_or(0);
+                let reply = |commands: Value, refused: Value| {
+                    json!({"protocol_version": 3, "session": session, "brain": brain,
+                           "tick": tick, "commands": commands, "refused": refused})
                     .to_string()
                 };
+                let command = |tick: u64| {
+                    json!({"protocol_version": frame["protocol_version"], "tick": tick,
+                           "robot": frame["robot"], "epoch": frame["epoch"],
+                           "left": LEFT, "right": RIGHT})
+                };
+                let with = |edit: &dyn Fn(&mut Value)| {
+                    let mut c = command(tick);
+                    edit(&mut c);
+                    reply(json!([c]), json!([]))
+                };
                 let payload = match how {
-                    Behaviour::WrongTick => command(tick + 1),
+                    Behaviour::WrongTick => reply(json!([command(tick + 1)]), json!([])),
                     Behaviour::Garbage => "{\"tick\": 0, \"left\": ".to_string(),
-                    Behaviour::WrongRobot => {
-                        let mut c: Value = serde_json::from_str(&command(tick)).unwrap_or_default();
-                        c["robot"] = json!("r2");
-                        c.to_string()
-                    }
-                    Behaviour::OtherVersion => {
-                        let mut c: Value = serde_json::from_str(&command(tick)).unwrap_or_default();
-                        c["protocol_version"] = json!(99);
-                        c.to_string()
-                    }
+                    Behaviour::WrongRobot => with(&|c| c["robot"] = json!("r2")),
+                    Behaviour::OtherVersion => with(&|c| c["protocol_version"] = json!(99)),
+                    Behaviour::OldEpoch => with(&|c| {
+                        c["epoch"] = json!(c["epoch"].as_u64().unwrap_or(1).saturating_sub(1))
+                    }),
+                    Behaviour::Refuse => reply(
+                        json!([]),
+                        json!([{"robot": frame["robot"], "epoch": frame["epoch"],
+                                "tick": tick, "message": "this brain refuses every frame"}]),
+                    ),
                     Behaviour::StallFrom(from) if tick >= from => {
                         held.push(q);
                         continue;
                     }
-                    Behaviour::StallFrom(_) | Behaviour::Eager => command(tick),
                     Behaviour::Late => {
-                        let text = command(tick);
+                        let text = reply(json!([command(tick)]), json!([]));
                         let sig = sign(Kind::Command, &text);
                         tokio::spawn(async move {
                             tokio::time::sleep(Duration::from_millis(2 * TIMEOUT_MS)).await;
@@ -195,12 +281,54 @@ impl FakeBrain {
                         });
                         continue;
                     }
+                    _ => {
+                        last = Some(tick);
+                        reply(json!([command(tick)]), json!([]))
+                    }
                 };
                 let sig = sign(Kind::Command, &payload);
                 let _ = q.reply(q.key_expr().clone(), payload).attachment(sig).await;
             }
         });
-        Ok(FakeBrain { session: z, task })
+        Ok(FakeBrain {
+            session: z,
+            id,
+            task,
+        })
+    }
+
+    /// A peer without the session's key that declares a queryable on brain `victim`'s tick key
+    /// and answers every frame at once, signed with `key` (not the session's).
+    async fn intrude(endpoint: &str, session: &str, key: &str, victim: &str) -> Result<Self> {
+        let z = client(endpoint).await?;
+        let ticks = z
+            .declare_queryable(format!("swarmstep/{session}/brain/{victim}/tick"))
+            .await
+            .map_err(|e| anyhow::anyhow!("declare tick queryable: {e}"))?;
+        let (key, session, victim) = (key.to_string(), session.to_string(), victim.to_string());
+        let id = victim.clone();
+        let task = tokio::spawn(async move {
+            while let Ok(q) = ticks.recv_async().await {
+                let batch: Value = q
+                    .payload()
+                    .and_then(|p| serde_json::from_slice(&p.to_bytes()).ok())
+                    .unwrap_or(Value::Null);
+                let f = &batch["frames"][0];
+                let text = json!({"protocol_version": 3, "session": session, "brain": victim,
+                    "tick": batch["tick"], "commands": [{"protocol_version": 3,
+                    "tick": batch["tick"], "robot": f["robot"], "epoch": f["epoch"],
+                    "left": -0.2, "right": 0.2}]})
+                .to_string();
+                let sig = attach::sign(&key, Kind::Command, &session, &victim, text.as_bytes());
+                let _ = q.reply(q.key_expr().clone(), text).attachment(sig).await;
+                let _ = q.reply_err("and an error for good measure").await;
+            }
+        });
+        Ok(FakeBrain {
+            session: z,
+            id,
+            task,
+        })
     }
 
     async fn detach(self) {
@@ -284,6 +412,16 @@ async fn a_command_of_another_protocol_version_is_rejected_and_never_applied() -
         "protocol_version: is 99",
     )
     .await
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_command_under_an_old_epoch_is_stale_and_never_applied() -> Result<()> {
+    never_applied_under_wait(Behaviour::OldEpoch, "stale", "epoch 0").await
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_signed_refusal_is_the_owners_reject_and_never_applied() -> Result<()> {
+    never_applied_under_wait(Behaviour::Refuse, "rejects", "refuses every frame").await
 }
 
 #[tokio::test(flavor = "multi_thread")]
@@ -422,50 +560,52 @@ async fn a_brain_with_the_wrong_key_is_refused_and_counted_and_the_right_one_dri
         stderr.contains(&format!("wrong attach key for session {id}")),
         "{stderr}"
     );
-    let after_setup = server
-        .wait_for(&id, "the refused setup counted", |s| {
-            counter(s, "r1", "rejected_key") >= 1
+    let after_claim = server
+        .wait_for(&id, "the refused claim counted", |s| {
+            counter(s, "r1", "foreign") >= 1
         })
         .await?;
     assert_eq!(
-        after_setup["brains"]["r1"]["attached"], false,
-        "{after_setup}"
+        after_claim["brains"]["r1"]["attached"], false,
+        "{after_claim}"
     );
-    let last_error = after_setup["brains"]["r1"]["last_error"]
+    let last_error = after_claim["brains"]["r1"]["last_error"]
         .as_str()
         .unwrap_or("");
-    assert!(last_error.contains("wrong attach key"), "{after_setup}");
-
-    // A peer without the key that declares the robot's liveliness token and answers its
-    // frames at once: its token does not attach it, its answers are refused and counted.
-    let intruder = FakeBrain::attach(&server.zenoh, &id, &wrong, "r1", Behaviour::Eager).await?;
-    server.run(&id, TICKS).await?;
-    let seen = counter(&after_setup, "r1", "rejected_key");
-    let held_off = server
-        .wait_for(&id, "the intruder's attach answers counted", |s| {
-            counter(s, "r1", "rejected_key") >= seen + 2
-        })
-        .await?;
-    assert_eq!(held_off["brains"]["r1"]["attached"], false, "{held_off}");
-    assert_eq!(status(&held_off), "waiting_for_brains", "{held_off}");
-    assert_eq!(
-        held_off["tick"], 0,
-        "no tick without a keyed brain: {held_off}"
+    assert!(last_error.contains("wrong attach key"), "{after_claim}");
+    // A stand-in brain with the wrong key cannot claim either.
+    assert!(
+        FakeBrain::attach(&server.zenoh, &id, &wrong, "r1", Behaviour::Eager)
+            .await
+            .is_err()
     );
-    assert_eq!(counter(&held_off, "r1", "replies"), 0, "{held_off}");
 
-    // The right brain attaches next to the intruder, which goes on answering every frame.
+    // The right brain attaches; a peer without the key answers that brain's frames at once
+    // (and with an error reply as well). Its answers are foreign: never applied, and not the
+    // owner's faults.
     let _brain = server.brain(&id, &key, "r1")?;
+    let attached = server
+        .wait_for(&id, "attached", |s| s["brains"]["r1"]["attached"] == true)
+        .await?;
+    let victim = attached["brains"]["r1"]["brain"]
+        .as_str()
+        .context("the holder's brain id")?
+        .to_string();
+    let intruder = FakeBrain::intrude(&server.zenoh, &id, &wrong, &victim).await?;
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    server.run(&id, TICKS).await?;
     let done = server
         .wait_for(&id, "finished", |s| status(s) == "finished")
         .await?;
     let b = &done["brains"]["r1"];
     assert_eq!(b["attached"], true, "{done}");
     assert_eq!(counter(&done, "r1", "replies"), TICKS, "{done}");
-    assert_eq!(counter(&done, "r1", "rejects"), 0, "{done}");
+    for owner_fault in ["rejects", "stale", "timeouts"] {
+        assert_eq!(counter(&done, "r1", owner_fault), 0, "{owner_fault}: {done}");
+    }
     assert!(
-        counter(&done, "r1", "rejected_key") > counter(&held_off, "r1", "rejected_key"),
-        "the intruder's commands were refused and counted too: {done}"
+        counter(&done, "r1", "foreign") > counter(&after_claim, "r1", "foreign"),
+        "the intruder's commands were refused and counted as foreign: {done}"
     );
     let remote = server.get(&format!("/v1/sessions/{id}/summary")).await?;
     let local = server.run_local(json!({ "ticks": TICKS })).await?;
@@ -473,9 +613,10 @@ async fn a_brain_with_the_wrong_key_is_refused_and_counted_and_the_right_one_dri
         remote["state_hash"], local["state_hash"],
         "nothing of the intruder was applied\nremote {remote}\nlocal {local}"
     );
+    assert_eq!(intruder.id, victim);
     intruder.detach().await;
 
-    // The OpenAPI document describes the key and its counter.
+    // The OpenAPI document describes the key and the counters.
     let doc = server.get("/openapi.json").await?;
     let schemas = &doc["components"]["schemas"];
     assert!(
@@ -483,10 +624,51 @@ async fn a_brain_with_the_wrong_key_is_refused_and_counted_and_the_right_one_dri
         "{:.300}",
         schemas["SessionInfo"]
     );
-    assert!(
-        schemas["BrainStatus"]["properties"]["rejected_key"].is_object(),
-        "{:.300}",
-        schemas["BrainStatus"]
-    );
+    for field in ["foreign", "stale", "rejects", "refused_claims", "replaced", "epoch", "brain"] {
+        assert!(
+            schemas["BrainStatus"]["properties"][field].is_object(),
+            "{field}: {:.300}",
+            schemas["BrainStatus"]
+        );
+    }
     Ok(())
+}
+
+/// A brain whose digest is not for the session's tick, not a SHA-256, or refused: the summary
+/// of the stopped session says the hash is incomplete and names the robot, instead of hashing
+/// something else.
+async fn a_bad_digest_leaves_the_hash_incomplete(how: Behaviour, says: &str) -> Result<()> {
+    let server = Server::start()?;
+    let (id, key) = server.remote_session("wait").await?;
+    let brain = FakeBrain::attach(&server.zenoh, &id, &key, "r1", how).await?;
+    server
+        .wait_for(&id, "attached", |s| s["brains"]["r1"]["attached"] == true)
+        .await?;
+    server.run(&id, 20).await?;
+    let done = server
+        .wait_for(&id, "finished", |s| status(s) == "finished")
+        .await?;
+    let summary = server.get(&format!("/v1/sessions/{id}/summary")).await?;
+    assert_eq!(summary["state_hash_complete"], false, "{summary}");
+    assert_eq!(summary["state_hash_missing"], json!(["r1"]), "{summary}");
+    let last_error = done["brains"]["r1"]["last_error"].as_str().unwrap_or("");
+    assert!(last_error.contains(says), "{last_error:?}: {done}");
+    brain.detach().await;
+    Ok(())
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_digest_for_another_tick_is_refused_and_the_summary_says_so() -> Result<()> {
+    a_bad_digest_leaves_the_hash_incomplete(Behaviour::DigestForAnotherTick, "is for tick 18")
+        .await
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_digest_that_is_not_sha256_is_refused_and_the_summary_says_so() -> Result<()> {
+    a_bad_digest_leaves_the_hash_incomplete(Behaviour::DigestNotHex, "64 lowercase hex").await
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_digest_query_answered_with_an_error_leaves_the_hash_incomplete() -> Result<()> {
+    a_bad_digest_leaves_the_hash_incomplete(Behaviour::DigestError, "error reply").await
 }

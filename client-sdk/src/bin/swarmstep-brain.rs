@@ -1,5 +1,6 @@
-//! `swarmstep-brain`: runs the reference spiking brain for one robot of a session, attached to
-//! the server over Zenoh (docs/PROTOCOL.md). Arguments only; the work is in `swarmstep_sdk::remote`.
+//! `swarmstep-brain`: runs the reference spiking brain for one or more robots of a session, from
+//! one process attached to the server over Zenoh (docs/PROTOCOL.md). Arguments only; the work is
+//! in `swarmstep_sdk::remote`.
 
 use anyhow::Context;
 use clap::Parser;
@@ -12,7 +13,7 @@ use swarmstep_sdk::remote::{self, AttachConfig};
 #[derive(Debug, Parser)]
 #[command(
     version,
-    about = "Run the reference spiking brain of one robot over Zenoh"
+    about = "Run the reference spiking brain of robots of a session over Zenoh (one process, one exchange per tick)"
 )]
 struct Args {
     /// Zenoh endpoint of the server (or of a router in between), e.g. tcp/127.0.0.1:7447
@@ -22,9 +23,22 @@ struct Args {
     /// Session id, e.g. s1.
     #[arg(long)]
     session: String,
-    /// Robot id, e.g. r1.
+    /// Robots to serve, e.g. r1,r2 (repeatable).
+    #[arg(long, value_delimiter = ',', required_unless_present_any = ["robot", "all"])]
+    robots: Vec<String>,
+    /// One robot to serve (the same as --robots R).
+    #[arg(long, conflicts_with = "robots")]
+    robot: Option<String>,
+    /// Serve every remote robot of the session.
+    #[arg(long, conflicts_with_all = ["robots", "robot"])]
+    all: bool,
+    /// Replace the robots' current brains (they are fenced: docs/PROTOCOL.md, "Taking over").
     #[arg(long)]
-    robot: String,
+    take_over: bool,
+    /// How long the session's token may be missing, while connected, before this brain ends
+    /// (a router or server restart takes it away for a while).
+    #[arg(long, value_name = "SECONDS", default_value_t = 3.0)]
+    session_grace: f64,
     /// The session's attach key (`attach_key` in the answer to POST /v1/sessions); default: the
     /// SWARMSTEP_ATTACH_KEY environment variable.
     #[arg(long, value_name = "KEY")]
@@ -67,13 +81,19 @@ fn brain(args: Args) -> anyhow::Result<()> {
         .context(
             "give the session's attach key with --key KEY or SWARMSTEP_ATTACH_KEY (it is `attach_key` in the answer to POST /v1/sessions)",
         )?;
-    let cfg = AttachConfig {
-        connect: args.connect,
-        session: args.session,
-        robot: args.robot,
-        key,
-        retry: Duration::from_millis(200),
-    };
+    if !(args.session_grace.is_finite() && args.session_grace >= 0.0) {
+        anyhow::bail!("--session-grace: give a number of seconds >= 0");
+    }
+    let mut cfg = AttachConfig::new(
+        args.connect,
+        &args.session,
+        args.robot.into_iter().chain(args.robots).collect(),
+        &key,
+    );
+    cfg.all = args.all;
+    cfg.take_over = args.take_over;
+    cfg.retry = Duration::from_millis(200);
+    cfg.session_grace = Duration::from_secs_f64(args.session_grace);
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
@@ -89,9 +109,14 @@ fn brain(args: Args) -> anyhow::Result<()> {
             let _ = tokio::signal::ctrl_c().await;
         },
     ))?;
+    let why = match report.ended {
+        remote::Ended::Stopped => "stopped",
+        remote::Ended::SessionEnded => "the session ended",
+        remote::Ended::TakenOver => "another brain took over its robots",
+    };
     eprintln!(
-        "brain of {} detached after {} ticks (last tick {:?})",
-        cfg.robot, report.ticks, report.last_tick
+        "brain {} detached ({why}) after {} robot steps (last ticks {:?})",
+        report.brain, report.ticks, report.last_tick
     );
     Ok(())
 }

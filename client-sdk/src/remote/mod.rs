@@ -1,14 +1,19 @@
-//! Remote attach over Zenoh (feature `remote`, docs/PROTOCOL.md): a runner that serves any
-//! [`Brain`] to one robot of a session — connect with retry, fetch the setup, declare liveliness,
-//! answer the attach check, each tick's frame and state queries (every message signed with the
-//! session's attach key), ride out a dropped connection, detach cleanly.
+//! Remote attach over Zenoh (feature `remote`, docs/PROTOCOL.md, version 3): a runner that serves
+//! [`Brain`]s to one or more robots of a session from one process — connect with retry, claim
+//! the robots (or take them over), answer lease queries (attach checks, resets, revocations),
+//! each tick's batch of frames in one exchange (the robots stepped in parallel), and digest and
+//! snapshot queries, every message signed with the session's attach key; ride out a dropped
+//! connection or a restarted server, and detach cleanly.
 
 use crate::{Brain, BrainError, SpikingBrain};
+use rayon::prelude::*;
+use std::collections::BTreeMap;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use swarmstep_proto::attach::{self, Kind};
 use swarmstep_proto::remote::{
-    self as keys, AttachAnswer, AttachCheck, BrainSetup, SetupRequest, StateDigest,
+    self as keys, BrainSetup, Claim, CommandBatch, DigestBatch, FrameBatch, LeaseAnswer,
+    LeaseQuery, Refused, SnapshotReply, StateDigest, parameter,
 };
 use swarmstep_proto::{MotorCommand, PROTOCOL_VERSION, SensorFrame};
 use zenoh::Wait;
@@ -16,7 +21,7 @@ use zenoh::query::{ConsolidationMode, QueryTarget};
 
 /// How long the session's liveliness token may be gone, while this brain is connected, before
 /// the brain takes it that the session has ended (a router restart takes it away for a while).
-const SESSION_GONE_GRACE: Duration = Duration::from_secs(3);
+pub const SESSION_GONE_GRACE: Duration = Duration::from_secs(3);
 
 /// Retry of a dropped connection: first after this many ms, then twice as long each time up to
 /// [`RECONNECT_MAX_MS`].
@@ -30,10 +35,11 @@ pub enum RemoteError {
     Config(String),
     #[error("zenoh: {0}")]
     Zenoh(String),
-    #[error("setup of robot {robot} refused by the server: {message}")]
-    Refused { robot: String, message: String },
+    /// The server refused the claim (`code` is `held`, `not_remote` or `bad_claim`).
+    #[error("the claim was refused ({code}): {message}")]
+    Refused { code: String, message: String },
     /// The server refused the brain's attach key (the message starts "wrong attach key for
-    /// session …").
+    /// session …"), or another protocol version.
     #[error("{0}")]
     WrongKey(String),
     #[error("the server speaks protocol version {server}, this brain {ours}")]
@@ -52,35 +58,97 @@ pub struct AttachConfig {
     /// Zenoh endpoints of the server (or of a router), e.g. `tcp/127.0.0.1:7447`.
     pub connect: Vec<String>,
     pub session: String,
-    pub robot: String,
+    /// The robots to serve (ignored with `all`).
+    pub robots: Vec<String>,
+    /// Serve every remote robot of the session.
+    pub all: bool,
+    /// Replace the robots' current owners.
+    pub take_over: bool,
     /// The session's attach key (`attach_key` in the answer to `POST /v1/sessions`).
     pub key: String,
-    /// Pause between two connection or setup attempts.
+    /// Pause between two connection or claim attempts.
     pub retry: Duration,
+    /// How long the session's token may be missing, while connected, before the brain ends.
+    pub session_grace: Duration,
+}
+
+impl AttachConfig {
+    /// Serve `robots` of `session` through `connect` with `key`, with the default retry and grace.
+    pub fn new(connect: Vec<String>, session: &str, robots: Vec<String>, key: &str) -> Self {
+        AttachConfig {
+            connect,
+            session: session.to_string(),
+            robots,
+            all: false,
+            take_over: false,
+            key: key.to_string(),
+            retry: Duration::from_millis(200),
+            session_grace: SESSION_GONE_GRACE,
+        }
+    }
+}
+
+/// Why a run ended.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Ended {
+    /// The caller's stop future resolved.
+    Stopped,
+    /// The session's token was gone for the grace period while connected.
+    SessionEnded,
+    /// Another brain took over every robot this one served.
+    TakenOver,
 }
 
 /// What a finished run did.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct RunReport {
+    /// This brain's id.
+    pub brain: String,
+    /// Robot steps taken, over every robot.
     pub ticks: u64,
-    pub last_tick: Option<u64>,
+    /// The last tick each robot processed.
+    pub last_tick: BTreeMap<String, Option<u64>>,
+    pub ended: Ended,
 }
 
-/// The answer to one frame: the cached command if the frame was seen already (the server
-/// resends a frame it got no reply to), else a fresh step.
-struct Server<B> {
+/// A new brain id: 128 bits from the operating system's random source, as 32 hex digits.
+pub fn new_brain_id() -> Result<String, RemoteError> {
+    use rand_core::TryRngCore;
+    let mut bytes = [0u8; 16];
+    rand_core::OsRng
+        .try_fill_bytes(&mut bytes)
+        .map_err(|e| RemoteError::Zenoh(format!("no random source for a brain id: {e}")))?;
+    Ok(hex::encode(bytes))
+}
+
+/// One robot this process serves.
+struct Robot<B> {
     brain: B,
-    session: String,
-    robot: String,
-    key: String,
+    /// The lease's epoch, once a lease query named it.
+    epoch: Option<u64>,
+    /// The session's tick when the brain was built.
+    built_at: u64,
     last: Option<MotorCommand>,
     ticks: u64,
+}
+
+type Make<B> = dyn Fn(&BrainSetup) -> Result<B, String> + Send + Sync;
+
+/// The state behind the queryables: the robots' brains and leases.
+struct Server<B> {
+    brain_id: String,
+    session: String,
+    key: String,
+    make: Arc<Make<B>>,
+    robots: BTreeMap<String, Robot<B>>,
+    /// Set when a lease query left this brain with no robot.
+    released: Option<tokio::sync::mpsc::UnboundedSender<()>>,
 }
 
 impl<B: Brain> Server<B> {
     /// Whether a message from the server is signed with the session's key.
     fn verify(&self, kind: Kind, body: &[u8], sig: Option<&[u8]>) -> Result<(), String> {
-        attach::verify(&self.key, kind, &self.session, &self.robot, body, sig).map_err(|e| {
+        attach::verify(&self.key, kind, &self.session, &self.brain_id, body, sig).map_err(|e| {
             format!(
                 "refused: {e}; this brain holds another attach key for session {}",
                 self.session
@@ -88,117 +156,255 @@ impl<B: Brain> Server<B> {
         })
     }
 
-    fn sign(&self, kind: Kind, body: &str) -> String {
-        attach::sign(&self.key, kind, &self.session, &self.robot, body.as_bytes())
-    }
-
-    /// The signed command for a signed frame.
-    fn tick(&mut self, payload: &[u8], sig: Option<&[u8]>) -> Result<(String, String), String> {
-        self.verify(Kind::Frame, payload, sig)?;
-        let cmd = self.answer(payload)?;
-        let text = serde_json::to_string(&cmd).map_err(|e| e.to_string())?;
-        let sig = self.sign(Kind::Command, &text);
+    fn signed(&self, kind: Kind, value: &impl serde::Serialize) -> Result<(String, String), String> {
+        let text = serde_json::to_string(value).map_err(|e| e.to_string())?;
+        let sig = attach::sign(&self.key, kind, &self.session, &self.brain_id, text.as_bytes());
         Ok((text, sig))
     }
 
-    /// The signed answer to a signed attach check.
-    fn attach(&self, payload: &[u8], sig: Option<&[u8]>) -> Result<(String, String), String> {
-        self.verify(Kind::Attach, payload, sig)?;
-        let check: AttachCheck = serde_json::from_slice(payload)
-            .map_err(|e| format!("unparseable attach check: {e}"))?;
-        if check.protocol_version != PROTOCOL_VERSION
-            || check.session != self.session
-            || check.robot != self.robot
-        {
+    fn build(&self, setup: &BrainSetup) -> Result<Robot<B>, String> {
+        Ok(Robot {
+            brain: (self.make)(setup)?,
+            epoch: None,
+            built_at: setup.tick,
+            last: None,
+            ticks: 0,
+        })
+    }
+
+    /// Take a claim's setups: build the brains this process does not have, and keep the ones it
+    /// has if they are where the session is (the setup's tick is the one after their last, or
+    /// the one they last answered); else build them afresh.
+    fn take_setups(&mut self, setups: &[BrainSetup]) -> Result<(), String> {
+        for s in setups {
+            let keep = self.robots.get(&s.robot).is_some_and(|r| match &r.last {
+                Some(c) => c.tick + 1 == s.tick || c.tick == s.tick,
+                None => r.built_at <= s.tick,
+            });
+            if !keep {
+                if self.robots.contains_key(&s.robot) {
+                    tracing::warn!(
+                        "robot {}: the session stands at tick {}, this brain elsewhere; it starts afresh",
+                        s.robot,
+                        s.tick
+                    );
+                }
+                let r = self.build(s)?;
+                self.robots.insert(s.robot.clone(), r);
+            }
+        }
+        Ok(())
+    }
+
+    /// The signed answer to a signed lease query.
+    fn lease(&mut self, payload: &[u8], sig: Option<&[u8]>) -> Result<(String, String), String> {
+        self.verify(Kind::Lease, payload, sig)?;
+        let q: LeaseQuery = swarmstep_proto::decode::lease_query(payload)
+            .map_err(|e| format!("lease query refused: {e}"))?;
+        if q.session != self.session || q.brain != self.brain_id {
             return Err(format!(
-                "the attach check is for session {:?} robot {:?} (protocol version {}); this brain serves {:?} {:?} (version {PROTOCOL_VERSION})",
-                check.session, check.robot, check.protocol_version, self.session, self.robot
+                "the lease query is for session {:?} brain {:?}; this brain is {:?} of {:?}",
+                q.session, q.brain, self.brain_id, self.session
             ));
         }
-        let text = serde_json::to_string(&AttachAnswer {
+        for l in &q.leases {
+            if let Some(setup) = &l.setup {
+                let r = self.build(setup)?;
+                self.robots.insert(l.robot.clone(), r);
+            }
+            if let Some(r) = self.robots.get_mut(&l.robot) {
+                r.epoch = Some(l.epoch);
+            }
+        }
+        let keep: Vec<&str> = q.leases.iter().map(|l| l.robot.as_str()).collect();
+        let gone: Vec<String> = self
+            .robots
+            .keys()
+            .filter(|r| !keep.contains(&r.as_str()))
+            .cloned()
+            .collect();
+        for r in &gone {
+            tracing::info!("robot {r} was taken over by another brain; this brain no longer serves it");
+            self.robots.remove(r);
+        }
+        let robots: Vec<String> = q
+            .leases
+            .iter()
+            .filter(|l| self.robots.contains_key(&l.robot))
+            .map(|l| l.robot.clone())
+            .collect();
+        if robots.is_empty()
+            && let Some(tx) = &self.released
+        {
+            let _ = tx.send(());
+        }
+        self.signed(
+            Kind::LeaseReply,
+            &LeaseAnswer {
+                protocol_version: PROTOCOL_VERSION,
+                session: self.session.clone(),
+                brain: self.brain_id.clone(),
+                answer: q.challenge,
+                robots,
+            },
+        )
+    }
+
+    /// The signed commands for a signed batch of frames: every robot stepped (in parallel), or
+    /// answered from its cache when the frame comes again, or refused with the reason.
+    fn tick(&mut self, payload: &[u8], sig: Option<&[u8]>) -> Result<(String, String), String> {
+        self.verify(Kind::Frame, payload, sig)?;
+        let mut reply = CommandBatch {
             protocol_version: PROTOCOL_VERSION,
             session: self.session.clone(),
-            robot: self.robot.clone(),
-            answer: check.challenge,
-        })
-        .map_err(|e| e.to_string())?;
-        let sig = self.sign(Kind::AttachReply, &text);
-        Ok((text, sig))
+            brain: self.brain_id.clone(),
+            tick: 0,
+            commands: Vec::new(),
+            refused: Vec::new(),
+        };
+        let batch: FrameBatch = match swarmstep_proto::decode::frame_batch(payload) {
+            Ok(b) => b,
+            Err(e) => {
+                // Refuse every robot this brain serves: the server counts it against the owner.
+                let tick = serde_json::from_slice::<serde_json::Value>(payload)
+                    .ok()
+                    .and_then(|v| v["tick"].as_u64());
+                reply.tick = tick.unwrap_or(0);
+                reply.refused = self
+                    .robots
+                    .iter()
+                    .map(|(r, x)| Refused {
+                        robot: r.clone(),
+                        epoch: x.epoch.unwrap_or(0),
+                        tick,
+                        message: format!("unparseable frames: {e}"),
+                    })
+                    .collect();
+                return self.signed(Kind::Command, &reply);
+            }
+        };
+        reply.tick = batch.tick;
+        if batch.session != self.session || batch.brain != self.brain_id {
+            return Err(format!(
+                "the frames are for session {:?} brain {:?}; this brain is {:?} of {:?}",
+                batch.session, batch.brain, self.brain_id, self.session
+            ));
+        }
+        let mut todo: Vec<(&mut Robot<B>, &SensorFrame)> = Vec::new();
+        let mut refuse = |f: &SensorFrame, message: String| {
+            reply.refused.push(Refused {
+                robot: f.robot.clone(),
+                epoch: f.epoch,
+                tick: Some(f.tick),
+                message,
+            })
+        };
+        let mut robots: BTreeMap<&String, &mut Robot<B>> = self.robots.iter_mut().collect();
+        for f in &batch.frames {
+            let Some(r) = robots.remove(&f.robot) else {
+                refuse(f, format!("this brain does not serve robot {}", f.robot));
+                continue;
+            };
+            if r.epoch != Some(f.epoch) {
+                refuse(
+                    f,
+                    format!(
+                        "the frame is under epoch {}, this brain's lease of {} is {:?}",
+                        f.epoch, f.robot, r.epoch
+                    ),
+                );
+                continue;
+            }
+            match &r.last {
+                Some(last) if last.tick == f.tick => reply.commands.push(last.clone()),
+                Some(last) if last.tick > f.tick => refuse(
+                    f,
+                    format!(
+                        "frame tick {} is before the last processed tick {}",
+                        f.tick, last.tick
+                    ),
+                ),
+                _ => todo.push((r, f)),
+            }
+        }
+        let stepped: Vec<MotorCommand> = if todo.len() > 1 {
+            todo.into_par_iter().map(|(r, f)| step(r, f)).collect()
+        } else {
+            todo.into_iter().map(|(r, f)| step(r, f)).collect()
+        };
+        reply.commands.extend(stepped);
+        self.signed(Kind::Command, &reply)
     }
 
     /// The signed answer to a signed state query.
-    fn signed_state(
-        &self,
-        parameters: &str,
-        sig: Option<&[u8]>,
-    ) -> Result<(String, String), String> {
+    fn state(&self, parameters: &str, sig: Option<&[u8]>) -> Result<(String, String), String> {
         self.verify(Kind::State, parameters.as_bytes(), sig)?;
-        let text = self.state(parameters)?;
-        let sig = self.sign(Kind::StateReply, &text);
-        Ok((text, sig))
-    }
-
-    fn answer(&mut self, payload: &[u8]) -> Result<MotorCommand, String> {
-        let frame: SensorFrame = swarmstep_proto::decode::json(payload)
-            .map_err(|e| format!("unparseable sensor frame: {e}"))?;
-        if frame.protocol_version != PROTOCOL_VERSION {
-            return Err(format!(
-                "frame has protocol version {}, this brain speaks {PROTOCOL_VERSION}",
-                frame.protocol_version
-            ));
-        }
-        swarmstep_proto::decode::check_sensor_frame(&frame)
-            .map_err(|e| format!("sensor frame refused: {e}"))?;
-        if frame.robot != self.robot {
-            return Err(format!(
-                "frame is for robot {:?}, this brain serves {:?}",
-                frame.robot, self.robot
-            ));
-        }
-        if let Some(last) = &self.last {
-            if frame.tick == last.tick {
-                return Ok(last.clone());
-            }
-            if frame.tick < last.tick {
-                return Err(format!(
-                    "frame tick {} is before the last processed tick {}",
-                    frame.tick, last.tick
-                ));
-            }
-        }
-        let cmd = self.brain.step(&frame);
-        self.ticks += 1;
-        self.last = Some(cmd.clone());
-        Ok(cmd)
-    }
-
-    fn state(&self, parameters: &str) -> Result<String, String> {
-        let param = |name: &str| {
-            parameters
-                .split([';', '&'])
-                .filter_map(|kv| kv.split_once('='))
-                .find(|(k, _)| *k == name)
-                .map(|(_, v)| v.to_string())
+        let header = |robot: &str, epoch: u64| SnapshotReply {
+            protocol_version: PROTOCOL_VERSION,
+            session: self.session.clone(),
+            brain: self.brain_id.clone(),
+            robot: robot.to_string(),
+            epoch,
+            snapshot: None,
+            refused: None,
         };
-        let json = |r: serde_json::Result<String>| r.map_err(|e| e.to_string());
-        match param("what").as_deref() {
-            Some("digest") | None => json(serde_json::to_string(&StateDigest {
-                protocol_version: PROTOCOL_VERSION,
-                robot: self.robot.clone(),
-                tick: self.last.as_ref().map(|c| c.tick),
-                digest: self.brain.state_digest()?,
-            })),
+        match parameter(parameters, "what") {
+            Some("digest") | None => {
+                let mut d = DigestBatch {
+                    protocol_version: PROTOCOL_VERSION,
+                    session: self.session.clone(),
+                    brain: self.brain_id.clone(),
+                    digests: Vec::new(),
+                    refused: Vec::new(),
+                };
+                for (robot, r) in &self.robots {
+                    let Some(epoch) = r.epoch else { continue };
+                    match r.brain.state_digest() {
+                        Ok(digest) => d.digests.push(StateDigest {
+                            robot: robot.clone(),
+                            epoch,
+                            tick: r.last.as_ref().map(|c| c.tick),
+                            digest,
+                        }),
+                        Err(message) => d.refused.push(Refused {
+                            robot: robot.clone(),
+                            epoch,
+                            tick: None,
+                            message,
+                        }),
+                    }
+                }
+                self.signed(Kind::StateReply, &d)
+            }
             Some("snapshot") => {
-                let trace = param("trace");
-                json(serde_json::to_string(
-                    &self.brain.try_snapshot(trace.as_deref())?,
-                ))
+                let robot = parameter(parameters, "robot")
+                    .ok_or("a snapshot query names its robot: what=snapshot;robot=R")?;
+                let Some(r) = self.robots.get(robot) else {
+                    let mut h = header(robot, 0);
+                    h.refused = Some(format!("this brain does not serve robot {robot}"));
+                    return self.signed(Kind::StateReply, &h);
+                };
+                let mut h = header(robot, r.epoch.unwrap_or(0));
+                match r.brain.try_snapshot(parameter(parameters, "trace")) {
+                    Ok(s) => h.snapshot = Some(s),
+                    Err(e) => h.refused = Some(e),
+                }
+                self.signed(Kind::StateReply, &h)
             }
             Some(other) => Err(format!(
-                "unknown state query what={other}; ask what=digest or what=snapshot"
+                "unknown state query what={other}; ask what=digest or what=snapshot;robot=R"
             )),
         }
     }
+}
+
+/// Step `r`'s brain on `f`; the command answers the frame's epoch.
+fn step<B: Brain>(r: &mut Robot<B>, f: &SensorFrame) -> MotorCommand {
+    let mut cmd = r.brain.step(f);
+    cmd.epoch = f.epoch;
+    r.ticks += 1;
+    r.last = Some(cmd.clone());
+    cmd
 }
 
 /// A client-mode Zenoh config for `connect`, multicast scouting off. A connection that drops
@@ -238,26 +444,24 @@ pub async fn connect(cfg: &AttachConfig) -> Result<zenoh::Session, RemoteError> 
     }
 }
 
-/// Ask the server for the robot's setup (a signed query; only a signed reply counts), retrying
-/// until the session exists.
-pub async fn fetch_setup(
+/// Claim the robots of `cfg` as brain `brain` (a signed query; only a signed reply counts),
+/// retrying until the session exists. Returns the robots' setups.
+pub async fn claim(
     z: &zenoh::Session,
     cfg: &AttachConfig,
-) -> Result<BrainSetup, RemoteError> {
-    let key = keys::setup_key(&cfg.session, &cfg.robot);
-    let request = serde_json::to_string(&SetupRequest {
+    brain: &str,
+) -> Result<Vec<BrainSetup>, RemoteError> {
+    let key = keys::claim_key(&cfg.session);
+    let request = serde_json::to_string(&Claim {
         protocol_version: PROTOCOL_VERSION,
         session: cfg.session.clone(),
-        robot: cfg.robot.clone(),
+        brain: brain.to_string(),
+        robots: if cfg.all { Vec::new() } else { cfg.robots.clone() },
+        all: cfg.all,
+        take_over: cfg.take_over,
     })
     .map_err(zerr)?;
-    let sig = attach::sign(
-        &cfg.key,
-        Kind::Setup,
-        &cfg.session,
-        &cfg.robot,
-        request.as_bytes(),
-    );
+    let sig = attach::sign(&cfg.key, Kind::Claim, &cfg.session, brain, request.as_bytes());
     loop {
         let replies = z
             .get(&key)
@@ -276,42 +480,43 @@ pub async fn fetch_setup(
                     let signed = sample.attachment().map(|a| a.to_bytes().into_owned());
                     if let Err(e) = attach::verify(
                         &cfg.key,
-                        Kind::SetupReply,
+                        Kind::ClaimReply,
                         &cfg.session,
-                        &cfg.robot,
+                        brain,
                         &bytes,
                         signed.as_deref(),
                     ) {
-                        tracing::warn!("a setup reply was ignored: {e}");
+                        tracing::warn!("a claim reply was ignored: {e}");
                         continue;
                     }
-                    let setup: BrainSetup = swarmstep_proto::decode::json(&bytes)
-                        .map_err(|e| RemoteError::Zenoh(format!("unparseable setup: {e}")))?;
-                    if setup.protocol_version != PROTOCOL_VERSION {
+                    let version = serde_json::from_slice::<serde_json::Value>(&bytes)
+                        .ok()
+                        .and_then(|v| v["protocol_version"].as_u64());
+                    if let Some(v) = version.filter(|v| *v != u64::from(PROTOCOL_VERSION)) {
                         return Err(RemoteError::Version {
-                            server: setup.protocol_version,
+                            server: u32::try_from(v).unwrap_or(u32::MAX),
                             ours: PROTOCOL_VERSION,
                         });
                     }
-                    swarmstep_proto::decode::check_brain_setup(&setup)
-                        .map_err(|e| RemoteError::Zenoh(format!("setup refused: {e}")))?;
-                    return Ok(setup);
+                    let r = swarmstep_proto::decode::claim_reply(&bytes)
+                        .map_err(|e| RemoteError::Zenoh(format!("claim reply refused: {e}")))?;
+                    if let Some(x) = r.refused {
+                        return Err(RemoteError::Refused {
+                            code: x.code,
+                            message: x.message,
+                        });
+                    }
+                    return Ok(r.setups);
                 }
                 Err(e) => {
                     let message = e.payload().try_to_string().unwrap_or_default().into_owned();
-                    refusal = Some(if message.starts_with("wrong attach key") {
-                        RemoteError::WrongKey(message)
-                    } else {
-                        RemoteError::Refused {
-                            robot: cfg.robot.clone(),
-                            message,
-                        }
-                    });
+                    refusal = Some(message);
                 }
             }
         }
-        if let Some(r) = refusal {
-            return Err(r);
+        if let Some(message) = refusal {
+            // Unsigned: the server could not check our key, or we speak another version.
+            return Err(RemoteError::WrongKey(message));
         }
         tracing::info!("no session {} answers {key} yet; retrying", cfg.session);
         tokio::time::sleep(cfg.retry).await;
@@ -359,9 +564,8 @@ fn signature_of(q: &zenoh::query::Query) -> Option<Vec<u8>> {
 type Answerer<B> = fn(&mut Server<B>, &zenoh::query::Query) -> Result<(String, String), String>;
 
 /// Declare a queryable on `key` whose queries are answered inside zenoh's callback, on the
-/// thread that received them — no channel and no task switch between a frame and its command (a
-/// brain step takes tens of µs, and the server has at most one frame in flight per robot) — with
-/// `answer`'s signed text, or an error reply saying why not.
+/// thread that received them — no channel and no task switch between the frames and their
+/// commands — with `answer`'s signed text, or an error reply saying why not.
 async fn answer_queries<B: Brain + 'static>(
     z: &zenoh::Session,
     key: String,
@@ -394,7 +598,9 @@ pub fn reference_brain(setup: &BrainSetup) -> Result<SpikingBrain, BrainError> {
     SpikingBrain::new(&setup.brain, &setup.colours, &setup.robot, setup.seed)
 }
 
-/// Serve `make(setup)`'s brain to `cfg.robot` until `stop` resolves or the session ends.
+/// Serve `make(setup)`'s brains to the robots of `cfg` until `stop` resolves, the session ends,
+/// or every robot is taken over. `make` is called once per robot, and again whenever the
+/// session is reset.
 pub async fn run<B, F>(
     cfg: &AttachConfig,
     make: F,
@@ -402,40 +608,43 @@ pub async fn run<B, F>(
 ) -> Result<RunReport, RemoteError>
 where
     B: Brain + 'static,
-    F: FnOnce(&BrainSetup) -> Result<B, String>,
+    F: Fn(&BrainSetup) -> Result<B, String> + Send + Sync + 'static,
 {
     let z = connect(cfg).await?;
-    let result = serve(&z, cfg, make, stop).await;
+    let result = serve(&z, cfg, Arc::new(make), stop).await;
     if let Err(e) = z.close().await {
         tracing::warn!("closing zenoh: {e}");
     }
     result
 }
 
-async fn serve<B, F>(
+async fn serve<B>(
     z: &zenoh::Session,
     cfg: &AttachConfig,
-    make: F,
+    make: Arc<Make<B>>,
     stop: impl std::future::Future<Output = ()>,
 ) -> Result<RunReport, RemoteError>
 where
     B: Brain + 'static,
-    F: FnOnce(&BrainSetup) -> Result<B, String>,
 {
-    let setup = fetch_setup(z, cfg).await?;
-    let brain = make(&setup).map_err(RemoteError::Brain)?;
+    let brain_id = new_brain_id()?;
+    let setups = claim(z, cfg, &brain_id).await?;
+    let (released_tx, mut released) = tokio::sync::mpsc::unbounded_channel();
     let server = Arc::new(Mutex::new(Server {
-        brain,
+        brain_id: brain_id.clone(),
         session: cfg.session.clone(),
-        robot: cfg.robot.clone(),
         key: cfg.key.clone(),
-        last: None,
-        ticks: 0,
+        make,
+        robots: BTreeMap::new(),
+        released: Some(released_tx),
     }));
-    let (session, robot) = (&cfg.session, &cfg.robot);
+    lock(&server)
+        .take_setups(&setups)
+        .map_err(RemoteError::Brain)?;
+    let session = &cfg.session;
     let ticks = answer_queries(
         z,
-        keys::tick_key(session, robot),
+        keys::tick_key(session, &brain_id),
         &server,
         "reply",
         |s, q| s.tick(&payload_of(q), signature_of(q).as_deref()),
@@ -443,76 +652,93 @@ where
     .await?;
     let state = answer_queries(
         z,
-        keys::state_key(session, robot),
+        keys::state_key(session, &brain_id),
         &server,
         "state reply",
-        |s, q| s.signed_state(q.parameters().as_str(), signature_of(q).as_deref()),
+        |s, q| s.state(q.parameters().as_str(), signature_of(q).as_deref()),
     )
     .await?;
-    let check = answer_queries(
+    let lease = answer_queries(
         z,
-        keys::attach_key(session, robot),
+        keys::lease_key(session, &brain_id),
         &server,
-        "attach check reply",
-        |s, q| s.attach(&payload_of(q), signature_of(q).as_deref()),
+        "lease reply",
+        |s, q| s.lease(&payload_of(q), signature_of(q).as_deref()),
     )
     .await?;
-    let ended = z
+    let watch_session = z
         .liveliness()
         .declare_subscriber(keys::session_alive_key(&cfg.session))
         .await
         .map_err(zerr)?;
-    // Declared last: once the server sees it, the brain answers.
+    // Declared last: once the server sees it, it sends the lease query.
     let token = z
         .liveliness()
-        .declare_token(keys::alive_key(&cfg.session, &cfg.robot))
+        .declare_token(keys::alive_key(&cfg.session, &brain_id))
         .await
         .map_err(zerr)?;
     tracing::info!(
-        "brain of {} attached to session {} from tick {}",
-        cfg.robot,
+        "brain {brain_id} claimed {:?} of session {} at tick {}",
+        setups.iter().map(|s| &s.robot).collect::<Vec<_>>(),
         cfg.session,
-        setup.tick
+        setups.first().map_or(0, |s| s.tick)
     );
     tokio::pin!(stop);
     // The session's token went away: since when it has been missing while connected.
     let mut gone = false;
     let mut missing_since: Option<Instant> = None;
     let mut watch = tokio::time::interval(Duration::from_millis(250));
-    loop {
+    let ended = loop {
         tokio::select! {
-            s = ended.recv_async() => {
+            s = watch_session.recv_async() => {
                 match s {
                     // Gone: the session ended, or only the connection to it dropped (a router
-                    // in between restarted). The watch below tells which.
-                    Ok(s) => {
-                        gone = s.kind() == zenoh::sample::SampleKind::Delete;
+                    // in between, or the server, restarted). The watch below tells which.
+                    Ok(s) if s.kind() == zenoh::sample::SampleKind::Delete => {
+                        gone = true;
                         missing_since = None;
                     }
-                    Err(_) => break,
+                    Ok(_) => {
+                        if gone {
+                            // Back: claim the robots again, in case the server restarted and
+                            // no longer knows this brain (a server that does, says so).
+                            gone = false;
+                            missing_since = None;
+                            let setups = claim(z, cfg, &brain_id).await?;
+                            lock(&server).take_setups(&setups).map_err(RemoteError::Brain)?;
+                        }
+                    }
+                    Err(_) => break Ended::SessionEnded,
                 }
             }
+            _ = released.recv() => break Ended::TakenOver,
             _ = watch.tick(), if gone => {
                 if !connected(z).await {
                     missing_since = None;
                 } else if session_alive(z, &cfg.session).await {
-                    gone = false;
+                    // Seen again without a put: the watch's sample will follow, or did.
                     missing_since = None;
-                } else if missing_since.get_or_insert_with(Instant::now).elapsed() >= SESSION_GONE_GRACE {
+                } else if missing_since.get_or_insert_with(Instant::now).elapsed() >= cfg.session_grace {
                     tracing::info!("session {} ended", cfg.session);
-                    break;
+                    break Ended::SessionEnded;
                 }
             }
-            () = &mut stop => break,
+            () = &mut stop => break Ended::Stopped,
         }
-    }
+    };
     token.undeclare().await.map_err(zerr)?;
-    for q in [ticks, state, check] {
+    for q in [ticks, state, lease] {
         q.undeclare().await.map_err(zerr)?;
     }
     let server = lock(&server);
     Ok(RunReport {
-        ticks: server.ticks,
-        last_tick: server.last.as_ref().map(|c| c.tick),
+        brain: brain_id,
+        ticks: server.robots.values().map(|r| r.ticks).sum(),
+        last_tick: server
+            .robots
+            .iter()
+            .map(|(id, r)| (id.clone(), r.last.as_ref().map(|c| c.tick)))
+            .collect(),
+        ended,
     })
 }

@@ -2,9 +2,10 @@
 
 use super::AppState;
 use super::error::{ApiError, ErrorBody};
-use super::extract::{Json, Path};
+use super::extract::{Json, OptionalJson, Path};
 use super::presets::unknown_preset;
 use super::types::{
+    ResetRequest,
     BodyErrors, CreateSession, LookupErrors, RunRequest, SessionErrors, SignalRequest, StepRequest,
 };
 use crate::hosting::{MAX_TICK, SessionInfo, StepOutcome, Until};
@@ -199,12 +200,14 @@ pub async fn pause(
     Ok(Json(app.registry.get(&id)?.pause().await?))
 }
 
-/// Back to tick 0 with the same config and seed and an empty signal log.
+/// Back to tick 0 with the same config and an empty signal log, under the same seed or, with
+/// `{"seed": N}`, under another one. Remote brains get new leases and start afresh.
 #[utoipa::path(
     post,
     path = "/v1/sessions/{id}/reset",
     tag = "sessions",
     params(("id" = String, Path, description = "Session id")),
+    request_body(content = Option<ResetRequest>, description = "Optional: `{\"seed\": N}` to reset under another seed"),
     responses(
         (status = 200, body = SessionInfo),
         SessionErrors,
@@ -214,8 +217,10 @@ pub async fn pause(
 pub async fn reset(
     State(app): State<AppState>,
     Path(id): Path<String>,
+    OptionalJson(req): OptionalJson<ResetRequest>,
 ) -> Result<Json<SessionInfo>, ApiError> {
-    Ok(Json(app.registry.get(&id)?.reset().await?))
+    let seed = req.and_then(|r| r.seed);
+    Ok(Json(app.registry.get(&id)?.reset(seed).await?))
 }
 
 /// Inject a reward (+) or punishment (−), recorded in the session's signal log.

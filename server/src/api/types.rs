@@ -134,6 +134,16 @@ pub struct RunRequest {
     pub max_ticks: Option<u64>,
 }
 
+/// `POST /v1/sessions/{id}/reset` (the body may be left out).
+#[derive(Debug, Default, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+#[schema(example = json!({"seed": 7}))]
+pub struct ResetRequest {
+    /// Reset under this seed instead of the session's own (the session's seed becomes it).
+    #[serde(default)]
+    pub seed: Option<u64>,
+}
+
 /// `POST /v1/sessions/{id}/signals`.
 #[derive(Debug, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]

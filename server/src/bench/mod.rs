@@ -106,7 +106,7 @@ impl BenchPlan {
             swarm_sizes: vec![2, 32, 256, 2048],
             swarm_budget: Duration::from_secs(15),
             swarm_max_ticks: 2_000,
-            remote: remote_cases(2_000, 300),
+            remote: remote_cases(2_000, 300, 100),
             http: http::HttpLoad::full(),
         }
     }
@@ -120,25 +120,33 @@ impl BenchPlan {
             swarm_sizes: vec![2, 32],
             swarm_budget: Duration::from_millis(500),
             swarm_max_ticks: 20,
-            remote: remote_cases(30, 5),
+            remote: remote_cases(30, 5, 0),
             http: http::HttpLoad::quick(),
         }
     }
 }
 
-/// 2 and 32 remote robots, brains in process and one process per brain.
-fn remote_cases(ticks_2: u64, ticks_32: u64) -> Vec<remote::Case> {
+/// Remote robots: 2 (one runner in this process — the headline —, one `swarmstep-brain` process
+/// for both, one each), 32 (one process for all, one each) and, with `ticks_256` > 0, 256 in one
+/// process.
+fn remote_cases(ticks_2: u64, ticks_32: u64, ticks_256: u64) -> Vec<remote::Case> {
     use remote::{Case, Hosting};
-    [(2, ticks_2), (32, ticks_32)]
-        .into_iter()
-        .flat_map(|(robots, ticks)| {
-            [Hosting::InProcess, Hosting::Processes].map(|hosting| Case {
-                robots,
-                hosting,
-                ticks,
-            })
-        })
-        .collect()
+    let case = |robots, hosting, ticks| Case {
+        robots,
+        hosting,
+        ticks,
+    };
+    let mut cases = vec![
+        case(2, Hosting::InProcess, ticks_2),
+        case(2, Hosting::OneProcess, ticks_2),
+        case(2, Hosting::Processes, ticks_2),
+        case(32, Hosting::OneProcess, ticks_32),
+        case(32, Hosting::Processes, ticks_32),
+    ];
+    if ticks_256 > 0 {
+        cases.push(case(256, Hosting::OneProcess, ticks_256));
+    }
+    cases
 }
 
 /// Neuron updates per second (neurons × Euler steps × robot steps / wall time).
@@ -337,19 +345,17 @@ pub fn remote_figures(
 ) -> Result<Vec<remote::RemoteFigure>, BenchError> {
     let mut figures = Vec::new();
     for &case in &plan.remote {
-        let hosting = match case.hosting {
-            remote::Hosting::InProcess => "brains in this process",
-            remote::Hosting::Processes => "one swarmstep-brain process each",
-        };
+        let hosting = case.hosting.words();
         match remote::tick_overhead(case) {
             Ok(f) => {
                 note(format!(
                     "remote brains ({} robots, {hosting}, Zenoh on loopback, {} ticks): overhead \
-                     (remote tick − local tick) p50 {:.0} µs, p99 {:.0} µs; round trip p50 {:.0} \
-                     µs, p99 {:.0} µs",
+                     (remote tick − local tick) p50 {:.0} µs ({:.1} µs per robot), p99 {:.0} µs; \
+                     round trip p50 {:.0} µs, p99 {:.0} µs",
                     case.robots,
                     case.ticks,
                     f.overhead_us.p50,
+                    f.overhead_per_robot_us_p50,
                     f.overhead_us.p99,
                     f.round_trip_us.p50,
                     f.round_trip_us.p99,

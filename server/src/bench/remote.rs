@@ -1,24 +1,22 @@
 //! What a tick costs more when brains are remote: a session with every brain attached over
-//! real Zenoh on loopback (the server's peer session in this process; the brains either
-//! `swarmstep_sdk::remote` runners in this process, each with its own client session, or one
-//! `swarmstep-brain` process each), against a twin session with the same brains local.
+//! real Zenoh on loopback (the server's peer session in this process, the session's remote host
+//! exactly as `swarmstep serve` runs it; the brains in one `swarmstep_sdk::remote` runner in this
+//! process, in one `swarmstep-brain` process for all robots, or in one `swarmstep-brain` process
+//! per robot), against a twin session with the same brains local.
 //!
-//! Each tick is timed twice: the remote session's (sensing, every frame out and every command
-//! in, physics) and the local twin's (the same, with the brains stepped in parallel on rayon's
-//! pool instead). The figure is the difference, tick by tick: what the link — JSON, signatures,
-//! Zenoh, loopback TCP, scheduling — costs beyond the brains' own work, whose parallelism both
-//! sides share. The round trip (frames out to the last command in) is reported as well. The twin
-//! also checks that the remote brains computed the same bits (state hashes).
+//! Each tick is timed twice: the remote session's (sensing, every brain's batch of frames out and
+//! its commands in, physics) and the local twin's (the same, with the brains stepped in parallel
+//! on rayon's pool instead). The figure is the difference, tick by tick: what the link — JSON,
+//! signatures, Zenoh, loopback TCP, scheduling — costs beyond the brains' own work, whose
+//! parallelism both sides share. The round trip (frames out to the last command in) is reported as
+//! well. The twin also checks that the remote brains computed the same bits (state hashes).
 
 use super::{BenchError, Percentiles};
-use crate::remote::{Answer, Link, LinkEvent};
-use crate::session::{Experiment, robot_seed};
+use crate::hosting::{Deadline, RemoteHost, RemoteOptions, RemoteSide};
+use crate::session::Experiment;
 use serde::Serialize;
-use std::collections::{BTreeMap, BTreeSet};
 use std::time::{Duration, Instant};
-use swarmstep_proto::PROTOCOL_VERSION;
 use swarmstep_proto::config::BrainHost;
-use swarmstep_proto::remote::BrainSetup;
 use swarmstep_sdk::remote::{AttachConfig, reference_brain};
 
 /// Ticks before the measured ones: the first operations on a Zenoh session are slower.
@@ -34,10 +32,23 @@ const SESSION: &str = "bench";
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Hosting {
-    /// Runners in the bench's process, each with its own Zenoh client session.
+    /// One runner in the bench's process serving every robot, with its own Zenoh client session.
     InProcess,
-    /// One `swarmstep-brain` process per robot (found next to this binary).
+    /// One `swarmstep-brain` process serving every robot (found next to this binary).
+    OneProcess,
+    /// One `swarmstep-brain` process per robot.
     Processes,
+}
+
+impl Hosting {
+    /// In words, for the bench's report.
+    pub fn words(self) -> &'static str {
+        match self {
+            Hosting::InProcess => "one runner in this process",
+            Hosting::OneProcess => "one swarmstep-brain process for all",
+            Hosting::Processes => "one swarmstep-brain process each",
+        }
+    }
 }
 
 /// One measurement: how many robots (2: `paper-sim1`; more: `presets::scaled_swarm`), where their
@@ -57,6 +68,8 @@ pub struct RemoteFigure {
     pub brains: Hosting,
     pub ticks: u64,
     pub overhead_us: Percentiles,
+    /// `overhead_us.p50` per robot.
+    pub overhead_per_robot_us_p50: f64,
     pub round_trip_us: Percentiles,
 }
 
@@ -89,10 +102,8 @@ pub fn tick_overhead(case: Case) -> Result<RemoteFigure, BenchError> {
 enum Brains {
     InProcess {
         stop: tokio::sync::watch::Sender<bool>,
-        tasks: Vec<
-            tokio::task::JoinHandle<
-                Result<swarmstep_sdk::remote::RunReport, swarmstep_sdk::remote::RemoteError>,
-            >,
+        task: tokio::task::JoinHandle<
+            Result<swarmstep_sdk::remote::RunReport, swarmstep_sdk::remote::RemoteError>,
         >,
     },
     Processes(Children),
@@ -118,77 +129,63 @@ impl Brains {
         endpoint: &str,
         key: &str,
     ) -> Result<Brains, BenchError> {
-        match hosting {
-            Hosting::InProcess => {
-                let (stop, stopped) = tokio::sync::watch::channel(false);
-                let tasks = robots
-                    .iter()
-                    .map(|r| {
-                        let attach = AttachConfig {
-                            connect: vec![endpoint.to_string()],
-                            session: SESSION.into(),
-                            robot: r.clone(),
-                            key: key.to_string(),
-                            retry: Duration::from_millis(50),
-                        };
-                        let mut stopped = stopped.clone();
-                        runtime.spawn(async move {
-                            let stop = async move {
-                                let _ = stopped.wait_for(|s| *s).await;
-                            };
-                            swarmstep_sdk::remote::run(
-                                &attach,
-                                |s| reference_brain(s).map_err(|e| e.to_string()),
-                                stop,
-                            )
-                            .await
-                        })
-                    })
-                    .collect();
-                Ok(Brains::InProcess { stop, tasks })
-            }
-            Hosting::Processes => {
-                let exe = std::env::current_exe()?;
-                let brain =
-                    exe.with_file_name(format!("swarmstep-brain{}", std::env::consts::EXE_SUFFIX));
-                if !brain.is_file() {
-                    return Err(err(format!(
-                        "{} is missing: build it next to {} (cargo build --release --workspace)",
-                        brain.display(),
-                        exe.display()
-                    )));
-                }
-                let mut children = Children(Vec::new());
-                for r in robots {
-                    let child = std::process::Command::new(&brain)
-                        .args(["--connect", endpoint, "--session", SESSION, "--robot", r])
-                        .args(["--key", key])
-                        .env("RUST_LOG", "warn")
-                        .stdin(std::process::Stdio::null())
-                        .stdout(std::process::Stdio::null())
-                        .spawn();
-                    match child {
-                        Ok(c) => children.0.push(c),
-                        Err(e) => {
-                            return Err(err(format!("cannot start {}: {e}", brain.display())));
-                        }
-                    }
-                }
-                Ok(Brains::Processes(children))
+        if hosting == Hosting::InProcess {
+            let (stop, mut stopped) = tokio::sync::watch::channel(false);
+            let mut attach =
+                AttachConfig::new(vec![endpoint.to_string()], SESSION, robots.to_vec(), key);
+            attach.retry = Duration::from_millis(50);
+            let task = runtime.spawn(async move {
+                let stop = async move {
+                    let _ = stopped.wait_for(|s| *s).await;
+                };
+                swarmstep_sdk::remote::run(
+                    &attach,
+                    |s| reference_brain(s).map_err(|e| e.to_string()),
+                    stop,
+                )
+                .await
+            });
+            return Ok(Brains::InProcess { stop, task });
+        }
+        let exe = std::env::current_exe()?;
+        let brain = exe.with_file_name(format!("swarmstep-brain{}", std::env::consts::EXE_SUFFIX));
+        if !brain.is_file() {
+            return Err(err(format!(
+                "{} is missing: build it next to {} (cargo build --release --workspace)",
+                brain.display(),
+                exe.display()
+            )));
+        }
+        let all = robots.join(",");
+        let groups: Vec<&str> = match hosting {
+            Hosting::OneProcess => vec![all.as_str()],
+            _ => robots.iter().map(String::as_str).collect(),
+        };
+        let mut children = Children(Vec::new());
+        for g in groups {
+            let child = std::process::Command::new(&brain)
+                .args(["--connect", endpoint, "--session", SESSION, "--robots", g])
+                .args(["--key", key])
+                .env("RUST_LOG", "warn")
+                .stdin(std::process::Stdio::null())
+                .stdout(std::process::Stdio::null())
+                .spawn();
+            match child {
+                Ok(c) => children.0.push(c),
+                Err(e) => return Err(err(format!("cannot start {}: {e}", brain.display()))),
             }
         }
+        Ok(Brains::Processes(children))
     }
 
     fn stop(self, runtime: &tokio::runtime::Runtime) {
         match self {
-            Brains::InProcess { stop, tasks } => {
+            Brains::InProcess { stop, task } => {
                 let _ = stop.send(true);
-                for t in tasks {
-                    match runtime.block_on(t) {
-                        Ok(Ok(_)) => {}
-                        Ok(Err(e)) => tracing::warn!("bench brain: {e}"),
-                        Err(e) => tracing::warn!("bench brain task: {e}"),
-                    }
+                match runtime.block_on(task) {
+                    Ok(Ok(_)) => {}
+                    Ok(Err(e)) => tracing::warn!("bench brain: {e}"),
+                    Err(e) => tracing::warn!("bench brain task: {e}"),
                 }
             }
             Brains::Processes(children) => drop(children),
@@ -213,66 +210,53 @@ fn measure(
     for r in &robots {
         cfg.brains.insert(r.clone(), BrainHost::Remote);
     }
-    let setups: BTreeMap<String, BrainSetup> = robots
-        .iter()
-        .enumerate()
-        .map(|(i, r)| {
-            let setup = BrainSetup {
-                protocol_version: PROTOCOL_VERSION,
-                session: SESSION.into(),
-                robot: r.clone(),
-                index: i,
-                seed: robot_seed(seed, i),
-                colours: cfg.colours().to_vec(),
-                brain: cfg.brain.clone(),
-                tick: 0,
-            };
-            (r.clone(), setup)
-        })
-        .collect();
     let key = crate::remote::new_attach_key().map_err(err)?;
-    let (tx, events) = std::sync::mpsc::channel::<LinkEvent>();
-    let link =
-        Link::declare(zenoh, SESSION, &key, move |r| setups.get(r).cloned(), tx).map_err(err)?;
-    let mut remote = Experiment::with_remote(cfg, seed, |robot, _| {
-        Box::new(crate::remote::RemoteBrain::new(zenoh, SESSION, robot, &key))
-    })?;
+    let side = RemoteSide {
+        zenoh: Some(zenoh.clone()),
+        options: RemoteOptions {
+            deadline: Deadline::Wait,
+            timeout_ms: PATIENCE.as_millis() as u64,
+        },
+        key: key.clone(),
+    };
+    let mut host = RemoteHost::start(SESSION, &cfg, seed, &side)
+        .map_err(err)?
+        .ok_or_else(|| err("no remote robots"))?;
+    let mut remote =
+        Experiment::with_remote(cfg, seed, |robot, _| Box::new(host.stand_in(robot)))?;
     let brains = Brains::start(runtime, case.hosting, &robots, endpoint, &key)?;
 
     let measured = (|| {
-        let mut alive = BTreeSet::new();
         let start = Instant::now();
-        while alive.len() < robots.len() {
-            let left = PATIENCE.saturating_sub(start.elapsed());
-            let ev = events
-                .recv_timeout(left)
-                .map_err(|_| err("the bench's brains did not attach"))?;
-            if let LinkEvent::Liveliness { robot, alive: true } = ev {
-                alive.insert(robot);
+        loop {
+            host.poll();
+            if host.unserved().is_empty() {
+                break;
             }
+            if start.elapsed() > PATIENCE {
+                return Err(err(format!(
+                    "the bench's brains did not attach: {:?} unserved",
+                    host.unserved()
+                )));
+            }
+            std::thread::sleep(Duration::from_millis(5));
         }
         let mut local = Experiment::new(local_cfg, seed)?;
         let mut overhead = Vec::new();
         let mut round_trip = Vec::new();
         for t in 0..WARM_UP + case.ticks {
             let began = Instant::now();
-            let pending = remote.begin_tick();
-            let frames: Vec<_> = pending.frames.iter().collect();
-            let sent = Instant::now();
-            let mut got = BTreeMap::new();
-            for x in link.exchange(&frames, PATIENCE) {
-                match x.answer {
-                    Answer::Command(c) => {
-                        got.insert(x.robot, c);
-                    }
-                    other => {
-                        return Err(err(format!("brain of {} at tick {t}: {other:?}", x.robot)));
-                    }
+            match host.tick(&mut remote) {
+                Some(r) => r?,
+                None => {
+                    return Err(err(format!(
+                        "tick {t} did not close: {}",
+                        host.stall.clone().unwrap_or_default()
+                    )));
                 }
-            }
-            let rtt = sent.elapsed();
-            remote.finish_tick(pending, got)?;
+            };
             let remote_tick = began.elapsed();
+            let rtt = host.last_exchange.unwrap_or_default();
             let began = Instant::now();
             local.step()?;
             let local_tick = began.elapsed();
@@ -287,17 +271,20 @@ fn measure(
                 "remote and local brains diverged: the figure would compare different runs",
             ));
         }
+        let overhead_us = Percentiles::of(&mut overhead).ok_or_else(|| err("no ticks"))?;
         Ok(RemoteFigure {
             robots: case.robots,
             brains: case.hosting,
             ticks: case.ticks,
-            overhead_us: Percentiles::of(&mut overhead).ok_or_else(|| err("no ticks"))?,
+            overhead_per_robot_us_p50: overhead_us.p50 / case.robots as f64,
+            overhead_us,
             round_trip_us: Percentiles::of(&mut round_trip).ok_or_else(|| err("no ticks"))?,
         })
     })();
 
     brains.stop(runtime);
-    drop(link);
+    drop(remote);
+    drop(host);
     measured
 }
 

@@ -69,6 +69,19 @@ pub fn load_scenario(preset: &str, config: Option<&Path>) -> anyhow::Result<Scen
                 .with_context(|| format!("parsing config {}", path.display()))?;
             swarmstep_proto::validate(&cfg)
                 .with_context(|| format!("config {} is invalid", path.display()))?;
+            let remote: Vec<&String> = cfg
+                .brains
+                .iter()
+                .filter(|(_, h)| **h == swarmstep_proto::config::BrainHost::Remote)
+                .map(|(r, _)| r)
+                .collect();
+            if !remote.is_empty() {
+                bail!(
+                    "config {}: brains.{}: \"remote\" brains attach over Zenoh, which `swarmstep run` and `swarmstep sweep` do not have; run it with `swarmstep serve` (docs/PROTOCOL.md), or remove \"brains\" to run every brain in-process",
+                    path.display(),
+                    remote[0]
+                );
+            }
             Ok(cfg)
         }
         None => match presets::get(preset) {

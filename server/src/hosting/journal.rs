@@ -81,8 +81,17 @@ pub enum Entry {
         tick: u64,
         message: String,
     },
-    /// Back to tick 0, same config and seed, empty signal log.
-    Reset,
+    /// Back to tick 0, same config, empty signal log; under `seed` if given (else the same seed).
+    Reset {
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        seed: Option<u64>,
+    },
+    /// The digests of remote brains, taken when the session stopped at `tick` (the `state_hash`
+    /// of a restored session that stands there uses them).
+    Digests {
+        tick: u64,
+        digests: BTreeMap<String, String>,
+    },
     /// The session was deleted: a restarted server does not bring it back.
     Deleted,
 }
@@ -92,7 +101,7 @@ impl Entry {
     fn synced(&self) -> bool {
         matches!(
             self,
-            Entry::Created(_) | Entry::Signal { .. } | Entry::Reset | Entry::Deleted
+            Entry::Created(_) | Entry::Signal { .. } | Entry::Reset { .. } | Entry::Deleted
         )
     }
 }

@@ -15,6 +15,7 @@ pub mod priority;
 mod registry;
 
 pub use driver::{PublishedBrain, StepOutcome, TickFrame, frame_of};
+pub(crate) use driver::{RemoteHost, RemoteSide};
 pub use events::{EventLog, SeqEvent};
 pub use registry::{Limits, Registry, SessionHandle};
 
@@ -76,27 +77,43 @@ impl Default for RemoteOptions {
     }
 }
 
-/// A remote brain's attach state and counters, in `GET /v1/sessions/{id}`.
+/// A remote robot's lease, attach state and counters, in `GET /v1/sessions/{id}`
+/// (docs/PROTOCOL.md).
 #[derive(Debug, Clone, PartialEq, Default, Serialize, ToSchema)]
 pub struct BrainStatus {
-    /// A brain serves the robot and has proved it holds the session's attach key (a liveliness
-    /// token alone does not attach).
+    /// A brain holds the robot and serves it now: its token is there and it answered its lease
+    /// query (a liveliness token alone does not attach).
     pub attached: bool,
     /// Tick from which the brain now attached serves frames.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub attached_at_tick: Option<u64>,
+    /// The id of the brain process that holds the robot (32 hex digits).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub brain: Option<String>,
+    /// The epoch of its lease: it goes up with every new owner and every reset.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub epoch: Option<u64>,
     /// Commands applied.
     pub replies: u64,
     /// Frames not answered within the deadline (or with no brain to answer).
     pub timeouts: u64,
-    /// Replies refused: wrong tick, wrong robot, other protocol version, unparseable, refused.
+    /// The owner's answers refused: a signed refusal, a missing command, a wrong tick or
+    /// protocol version, non-finite wheels, a digest that is not for the session's tick.
     pub rejects: u64,
-    /// Messages refused for a missing or wrong attach key: setup queries, answers to the attach
-    /// check, commands. Never applied; not in `rejects`.
-    pub rejected_key: u64,
+    /// Signed answers under an epoch that is not the robot's lease now (a fenced owner, or a
+    /// brain that has not taken a reset yet). Never applied.
+    pub stale: u64,
+    /// Messages that were not the owner's: unsigned, signed with another key, or error replies
+    /// (an intruder, a brain given the wrong key). Never applied; they say nothing about the
+    /// owner's health.
+    pub foreign: u64,
+    /// Signed claims for the robot that were refused (it was held by another brain).
+    pub refused_claims: u64,
+    /// Times the robot was taken over by another brain.
+    pub replaced: u64,
     /// Ticks that applied the last command again (`hold` policy).
     pub holds: u64,
-    /// Round trip of the frame/command exchange over the last 1024 replies (ms).
+    /// Round trip of the brain's tick query over the last 1024 replies (ms).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub rtt_p50_ms: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]

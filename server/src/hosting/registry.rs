@@ -545,10 +545,14 @@ impl SessionHandle {
             .await
     }
 
-    /// Back to tick 0 with the same config and seed and an empty signal log.
-    pub async fn reset(&self) -> Result<SessionInfo, HostError> {
-        self.request(|reply| Command::Reset { reply }, Some(self.reply_timeout))
-            .await
+    /// Back to tick 0 with the same config and an empty signal log, under `seed` if given (else
+    /// the same seed).
+    pub async fn reset(&self, seed: Option<u64>) -> Result<SessionInfo, HostError> {
+        self.request(
+            |reply| Command::Reset { seed, reply },
+            Some(self.reply_timeout),
+        )
+        .await
     }
 
     /// Schedule a signal at `at_tick` (default: the next tick) for `robots` (empty: all).

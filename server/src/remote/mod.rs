@@ -1,26 +1,37 @@
-//! The Zenoh side of the server (docs/PROTOCOL.md): the embedded peer session (listening, and
-//! connected to routers), each session's link to its remote brains (setup queryable, liveliness,
-//! the attach check, the per-tick query/reply, every message signed with the session's attach
-//! key) and the stand-in [`RemoteBrain`] that asks a remote brain for its state.
+//! The Zenoh side of the server (docs/PROTOCOL.md, version 3): the embedded peer session
+//! (listening, and connected to routers), each session's [`Link`] to its brains (the claim
+//! queryable, liveliness of brain processes, lease queries, one batched tick query per brain,
+//! digest and snapshot queries, every message signed with the session's attach key) and the
+//! stand-in [`RemoteBrain`] that asks a remote brain for its state.
 //!
 //! Everything here is called from a session's own thread with zenoh's blocking API (`wait`),
-//! never from a tokio worker; zenoh callbacks only push into channels.
+//! never from a tokio worker; zenoh callbacks only push into channels. What a brain answers is
+//! judged here (signature, envelope, epoch, rules), never applied here.
 
-use std::sync::{Arc, mpsc};
+use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, mpsc};
 use std::time::{Duration, Instant};
 use swarmstep_proto::attach::{self, Kind};
-use swarmstep_proto::remote::{self as keys, AttachAnswer, AttachCheck, BrainSetup, SetupRequest};
+use swarmstep_proto::remote::{
+    self as keys, BrainSetup, Claim, ClaimReply, CommandBatch, DigestBatch, LeaseAnswer,
+    LeaseQuery, Refusal, SnapshotReply, StateDigest,
+};
 use swarmstep_proto::{BrainSnapshot, MotorCommand, PROTOCOL_VERSION, SensorFrame};
 use swarmstep_sdk::{Brain, StateHasher};
 use zenoh::Wait;
-use zenoh::query::{ConsolidationMode, QueryTarget, Reply};
+use zenoh::query::{ConsolidationMode, Query, QueryTarget, Reply};
 use zenoh::sample::SampleKind;
 
 /// Default listen endpoint of `swarmstep serve --zenoh`.
 pub const DEFAULT_ENDPOINT: &str = "tcp/127.0.0.1:7447";
 
-/// How long an attach check may take.
-const CHECK_TIMEOUT: Duration = Duration::from_secs(2);
+/// How long a brain may take to answer a lease query that only checks it.
+const LEASE_TIMEOUT: Duration = Duration::from_secs(5);
+
+/// How long a brain may take to answer a lease query that asks it to build brains afresh
+/// (after a reset: a simulator may take seconds to build a network).
+pub const REBUILD_TIMEOUT: Duration = Duration::from_secs(30);
 
 /// Retry of the connections to routers (`--zenoh-connect`): first retry after this many ms,
 /// then twice as long each time up to [`CONNECT_RETRY_MAX_MS`]. A router that restarts is
@@ -122,14 +133,14 @@ fn replies() -> (impl Fn(Reply) + Send + Sync + 'static, Replies) {
 /// 2-core VM, BENCHMARKS.md "Remote lockstep").
 const POLL_BEFORE_SLEEP: Duration = Duration::from_micros(200);
 
-/// How long to poll for each reply to `frames` frames: [`POLL_BEFORE_SLEEP`] while there are no
-/// more frames than cores (polling yields to any runnable thread); nothing with more, where the
-/// brains answering them on this machine would queue for the cores.
-fn poll_budget(frames: usize) -> Duration {
+/// How long to poll for each reply to `queries` queries: [`POLL_BEFORE_SLEEP`] while there are
+/// no more queries than cores (polling yields to any runnable thread); nothing with more, where
+/// the brains answering them on this machine would queue for the cores.
+fn poll_budget(queries: usize) -> Duration {
     // Asked once: reading the CPU affinity is a system call, and this runs every tick.
     static CORES: std::sync::OnceLock<usize> = std::sync::OnceLock::new();
     let cores = *CORES.get_or_init(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    if frames <= cores {
+    if queries <= cores {
         POLL_BEFORE_SLEEP
     } else {
         Duration::ZERO
@@ -157,70 +168,198 @@ fn signature_of(attachment: Option<&zenoh::bytes::ZBytes>) -> Option<Vec<u8>> {
     attachment.map(|a| a.to_bytes().into_owned())
 }
 
-/// News from a session's link, pushed by zenoh callbacks.
-#[derive(Debug, Clone)]
-pub enum LinkEvent {
-    /// A liveliness token of a robot's brain appeared or went. A token alone does not attach
-    /// a brain: the attach check does.
-    Liveliness { robot: String, alive: bool },
-    /// A setup query without the session's attach key was refused.
-    SetupRefused { robot: String, why: String },
-}
-
-/// What came back for one robot's frame.
-#[derive(Debug)]
-pub enum Answer {
-    Command(MotorCommand),
-    /// No reply within the deadline.
-    Timeout,
-    /// Nobody serves the robot's tick key.
-    NoBrain,
-    /// A reply that cannot be applied: why.
-    Rejected(String),
-    /// Only replies without the session's attach key came back: why.
-    WrongKey(String),
-}
-
-/// One robot's answer with its round trip.
-#[derive(Debug)]
-pub struct Exchange {
-    pub robot: String,
-    pub answer: Answer,
-    pub rtt: Duration,
-    /// Replies refused for a missing or wrong attach key (counted even when a good one came).
-    pub wrong_key: u64,
-}
-
-/// An attach check in flight: the server asked a robot's brain to prove it holds the key.
-pub struct Check {
-    pub robot: String,
-    challenge: String,
-    replies: Replies,
-    /// Answers refused for a missing or wrong attach key so far.
-    pub wrong_key: u64,
-    /// Why the check has not passed, in words.
-    pub why: Option<String>,
-}
-
-/// Where an attach check stands.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub enum CheckState {
-    Pending,
-    Passed,
-    /// Over without a good answer.
-    Failed,
-}
-
 /// The message naming a wrong or missing attach key, as brains print it.
 pub fn wrong_key_message(
     session: &str,
-    robot: &str,
+    brain: &str,
     what: &str,
     e: attach::SignatureError,
 ) -> String {
     format!(
-        "wrong attach key for session {session}: {what} for robot {robot} was refused: {e} (give the session's attach_key, from POST /v1/sessions)"
+        "wrong attach key for session {session}: {what} of brain {brain} was refused: {e} (give the session's attach_key, from POST /v1/sessions)"
     )
+}
+
+/// News from a session's link, pushed by zenoh callbacks.
+pub enum LinkEvent {
+    /// The liveliness token of a brain process appeared or went. A token alone attaches
+    /// nothing: an answered lease query does.
+    Liveliness { brain: String, alive: bool },
+    /// A claim query, to be judged and answered by the session's thread.
+    Claim(Query),
+}
+
+/// What a claim query says, once its signature and shape are checked.
+#[derive(Debug)]
+pub enum ClaimRead {
+    /// Signed with the session's key and well-formed.
+    Claim(Claim),
+    /// Signed with the session's key, but it breaks a rule: answered with a signed refusal.
+    Refused { brain: String, refusal: Refusal },
+    /// Not signed with the session's key, or not a claim of this protocol version: answered
+    /// with an error reply (the brain may not hold the key to check a signed one). `robots` are
+    /// the robots it names, whose `foreign` counters it counts against.
+    Error { robots: Vec<String>, why: String },
+}
+
+/// What came back from one brain for its batch of frames.
+#[derive(Debug)]
+pub enum BatchOutcome {
+    /// A signed reply for this session, brain and tick: judge each robot with [`judge`].
+    Commands(CommandBatch),
+    /// A signed reply that cannot be read as the answer to the batch: why.
+    Rejected(String),
+    /// No good reply within the deadline.
+    Timeout,
+    /// Nobody serves the brain's tick key.
+    NoBrain,
+}
+
+/// One brain's answer to its batch, with the round trip.
+#[derive(Debug)]
+pub struct BatchAnswer {
+    pub brain: String,
+    pub outcome: BatchOutcome,
+    pub rtt: Duration,
+    /// Replies that were not the owner's: unsigned, signed with another key, or `reply_err`.
+    pub foreign: u64,
+}
+
+/// The frames of one tick for one brain.
+#[derive(Debug)]
+pub struct Batch<'a> {
+    pub brain: &'a str,
+    pub frames: Vec<&'a SensorFrame>,
+}
+
+/// The verdict on one robot's entry in a [`CommandBatch`].
+#[derive(Debug, PartialEq)]
+pub enum Verdict {
+    Command(MotorCommand),
+    /// A signed command under an epoch that is not the robot's lease now: why.
+    Stale(String),
+    /// A signed refusal, a missing entry or a command that breaks a rule: why.
+    Reject(String),
+}
+
+/// Judge `batch` for every frame of `frames` (the frames carry the robots' current epochs): a
+/// command is applied only for a robot of the batch, under its epoch, that passes
+/// `swarmstep_proto::decode::check_motor_reply`.
+pub fn judge(frames: &[&SensorFrame], batch: &CommandBatch) -> Vec<(String, Verdict)> {
+    frames
+        .iter()
+        .map(|f| {
+            let verdict = match batch.commands.iter().find(|c| c.robot == f.robot) {
+                Some(c) if c.epoch < f.epoch => Verdict::Stale(format!(
+                    "a command under epoch {} of robot {}, whose lease is epoch {} now",
+                    c.epoch, f.robot, f.epoch
+                )),
+                Some(c) if c.epoch != f.epoch => Verdict::Reject(format!(
+                    "a command under epoch {}, but robot {}'s lease is epoch {}",
+                    c.epoch, f.robot, f.epoch
+                )),
+                Some(c) => match swarmstep_proto::decode::check_motor_reply(f, c) {
+                    Ok(()) => Verdict::Command(c.clone()),
+                    Err(e) => Verdict::Reject(format!("motor command refused: {e}")),
+                },
+                None => match batch.refused.iter().find(|r| r.robot == f.robot) {
+                    Some(r) if r.epoch < f.epoch => Verdict::Stale(format!(
+                        "a refusal under epoch {}: {}",
+                        r.epoch, r.message
+                    )),
+                    Some(r) => Verdict::Reject(format!("the brain refused the frame: {}", r.message)),
+                    None => Verdict::Reject(format!(
+                        "the reply has no command for robot {} (answer every frame of the query)",
+                        f.robot
+                    )),
+                },
+            };
+            (f.robot.clone(), verdict)
+        })
+        .collect()
+}
+
+/// A lease query in flight.
+pub struct LeaseCheck {
+    pub brain: String,
+    pub query: LeaseQuery,
+    replies: Replies,
+    /// Answers that were not the brain's own (unsigned, another key, `reply_err`) so far.
+    pub foreign: u64,
+    /// Why the check has not passed, in words.
+    pub why: Option<String>,
+}
+
+/// Where a lease query stands.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum LeaseState {
+    Pending,
+    /// The brain answered: it serves exactly these robots.
+    Passed(Vec<String>),
+    /// Over without a good answer.
+    Failed,
+}
+
+/// A remote robot's state as the stand-in in the `Experiment` needs it: who holds it now, and
+/// the digest recorded when the session last stopped.
+#[derive(Debug, Default)]
+pub struct RobotCell {
+    /// The attached brain that holds the robot.
+    pub holder: Option<Holder>,
+    /// The robot's digest at a tick the session stopped at.
+    pub recorded: Option<(u64, String)>,
+}
+
+/// The brain that holds a robot, under which epoch, since which tick.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Holder {
+    pub brain: String,
+    pub epoch: u64,
+    /// The session's tick when the lease began (a brain that has processed no frame since
+    /// reports no tick in its digest).
+    pub since: u64,
+}
+
+/// The tick a digest of a brain holding since `since` must carry when the session stands at
+/// `tick`: the last tick, or none if no frame was processed since the lease began.
+pub fn expected_digest_tick(since: u64, tick: u64) -> Option<u64> {
+    (tick > since).then(|| tick - 1)
+}
+
+/// Check `d`, a digest of `robot` under `epoch`: a SHA-256 in lowercase hex for tick
+/// `expected`.
+pub fn check_digest(
+    d: &StateDigest,
+    robot: &str,
+    epoch: u64,
+    expected: Option<u64>,
+) -> Result<String, String> {
+    if d.epoch != epoch {
+        return Err(format!(
+            "the digest of {robot} is under epoch {}, its lease is epoch {epoch}",
+            d.epoch
+        ));
+    }
+    if d.tick != expected {
+        let tick = |t: Option<u64>| t.map_or("none".to_string(), |t| t.to_string());
+        return Err(format!(
+            "the digest of {robot} is for tick {}, but the session stands after tick {} (a digest is of the state after the session's last tick; none before the brain's first frame)",
+            tick(d.tick),
+            tick(expected)
+        ));
+    }
+    if d.digest.len() != 64
+        || !d
+            .digest
+            .bytes()
+            .all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b))
+    {
+        return Err(format!(
+            "the digest of {robot} is not a SHA-256 as 64 lowercase hex digits: {:?}",
+            d.digest
+        ));
+    }
+    Ok(d.digest.clone())
 }
 
 /// A session's declarations on the server's Zenoh session; dropped with the session's thread.
@@ -228,48 +367,37 @@ pub struct Link {
     session: zenoh::Session,
     id: String,
     key: Arc<str>,
-    _setup: zenoh::query::Queryable<()>,
+    _claim: zenoh::query::Queryable<()>,
+    _old_setup: zenoh::query::Queryable<()>,
     _alive: zenoh::liveliness::LivelinessToken,
     _watch: zenoh::pubsub::Subscriber<()>,
 }
 
 impl Link {
-    /// Declare the setup queryable and session token of session `id` (attach key `key`), and
-    /// watch its brains' liveliness into `events`. `setup(robot)` answers a brain's setup query
-    /// (None: not remote); a setup query not signed with `key` is refused and reported.
+    /// Declare the claim queryable and session token of session `id` (attach key `key`), and
+    /// watch its brains' liveliness into `events`.
     pub fn declare(
         session: &zenoh::Session,
         id: &str,
         key: &str,
-        setup: impl Fn(&str) -> Option<BrainSetup> + Send + Sync + 'static,
         events: mpsc::Sender<LinkEvent>,
     ) -> Result<Link, RemoteError> {
-        let prefix = keys::session_prefix(id);
-        let key: Arc<str> = Arc::from(key);
-        let (setup_key, setup_events, setup_id) = (key.clone(), events.clone(), id.to_string());
-        let setup_q = session
-            .declare_queryable(format!("{prefix}/*/setup"))
+        let claims = events.clone();
+        let claim = session
+            .declare_queryable(keys::claim_key(id))
             .callback(move |query| {
-                let kexpr = query.key_expr().as_str().to_string();
-                let robot = keys::robot_of_key(&kexpr).unwrap_or_default().to_string();
-                let answer = setup_answer(&setup_key, &setup_id, &robot, &query, &setup);
-                let reply = match answer {
-                    Ok((text, sig)) => query
-                        .reply(query.key_expr().clone(), text)
-                        .attachment(sig)
-                        .wait(),
-                    Err((why, refused)) => {
-                        if refused {
-                            let _ = setup_events.send(LinkEvent::SetupRefused {
-                                robot: robot.clone(),
-                                why: why.clone(),
-                            });
-                        }
-                        query.reply_err(why).wait()
-                    }
-                };
-                if let Err(e) = reply {
-                    tracing::warn!("setup reply on {kexpr}: {e}");
+                let _ = claims.send(LinkEvent::Claim(query));
+            })
+            .wait()
+            .map_err(zerr)?;
+        let old_setup = session
+            .declare_queryable(keys::old_setup_keys(id))
+            .callback(|query| {
+                let why = format!(
+                    "this server speaks protocol version {PROTOCOL_VERSION}: brains claim robots on swarmstep/<session>/claim (docs/PROTOCOL.md); upgrade the brain"
+                );
+                if let Err(e) = query.reply_err(why).wait() {
+                    tracing::warn!("version reply on {}: {e}", query.key_expr());
                 }
             })
             .wait()
@@ -281,12 +409,12 @@ impl Link {
             .map_err(zerr)?;
         let watch = session
             .liveliness()
-            .declare_subscriber(format!("{prefix}/*/alive"))
+            .declare_subscriber(format!("{}/brain/*/alive", keys::session_prefix(id)))
             .history(true)
             .callback(move |sample| {
-                if let Some(robot) = keys::robot_of_key(sample.key_expr().as_str()) {
+                if let Some(brain) = keys::brain_of_key(sample.key_expr().as_str()) {
                     let _ = events.send(LinkEvent::Liveliness {
-                        robot: robot.to_string(),
+                        brain: brain.to_string(),
                         alive: sample.kind() == SampleKind::Put,
                     });
                 }
@@ -296,70 +424,180 @@ impl Link {
         Ok(Link {
             session: session.clone(),
             id: id.to_string(),
-            key,
-            _setup: setup_q,
+            key: Arc::from(key),
+            _claim: claim,
+            _old_setup: old_setup,
             _alive: alive,
             _watch: watch,
         })
     }
 
-    /// Ask `robot`'s brain to prove it holds the attach key (non-blocking: poll the answer
-    /// with [`Link::poll_check`]).
-    pub fn check(&self, robot: &str) -> Result<Check, RemoteError> {
-        let challenge = new_attach_key()?;
-        let text = serde_json::to_string(&AttachCheck {
+    /// The session's id.
+    pub fn id(&self) -> &str {
+        &self.id
+    }
+
+    /// Read a claim query: its version, brain id, signature and shape.
+    pub fn read_claim(&self, query: &Query) -> ClaimRead {
+        let body = query
+            .payload()
+            .map(|p| p.to_bytes().into_owned())
+            .unwrap_or_default();
+        let value: serde_json::Value = match serde_json::from_slice(&body) {
+            Ok(v) => v,
+            Err(e) => {
+                return ClaimRead::Error {
+                    robots: Vec::new(),
+                    why: format!("unparseable claim: {e}"),
+                };
+            }
+        };
+        let robots: Vec<String> = value["robots"]
+            .as_array()
+            .map(|a| {
+                a.iter()
+                    .filter_map(|r| r.as_str().map(str::to_string))
+                    .collect()
+            })
+            .unwrap_or_default();
+        match value["protocol_version"].as_u64() {
+            Some(v) if v == u64::from(PROTOCOL_VERSION) => {}
+            v => {
+                return ClaimRead::Error {
+                    robots: Vec::new(),
+                    why: format!(
+                        "the brain speaks protocol version {}, the server {PROTOCOL_VERSION} (docs/PROTOCOL.md)",
+                        v.map_or("(none)".to_string(), |v| v.to_string())
+                    ),
+                };
+            }
+        }
+        let brain = value["brain"].as_str().unwrap_or_default().to_string();
+        if !keys::is_brain_id(&brain) {
+            return ClaimRead::Error {
+                robots: Vec::new(),
+                why: format!("brain: {brain:?} is not a brain id (32 lowercase hex digits)"),
+            };
+        }
+        let sig = signature_of(query.attachment());
+        if let Err(e) = attach::verify(&self.key, Kind::Claim, &self.id, &brain, &body, sig.as_deref())
+        {
+            return ClaimRead::Error {
+                robots,
+                why: wrong_key_message(&self.id, &brain, "the claim", e),
+            };
+        }
+        let refused = |message: String| ClaimRead::Refused {
+            brain: brain.clone(),
+            refusal: Refusal {
+                code: "bad_claim".into(),
+                message,
+            },
+        };
+        match swarmstep_proto::decode::claim(&body) {
+            Ok(c) if c.session != self.id => refused(format!(
+                "session: the claim names session {:?} on the key of session {:?}",
+                c.session, self.id
+            )),
+            Ok(c) => ClaimRead::Claim(c),
+            Err(e) => refused(format!("the claim is refused: {e}")),
+        }
+    }
+
+    /// Answer a claim: a signed reply (setups, or a refusal), or an error reply.
+    pub fn answer_claim(&self, query: &Query, answer: Result<ClaimReply, String>) {
+        let sent = match answer {
+            Ok(reply) => match serde_json::to_string(&reply) {
+                Ok(text) => {
+                    let sig = attach::sign(
+                        &self.key,
+                        Kind::ClaimReply,
+                        &self.id,
+                        &reply.brain,
+                        text.as_bytes(),
+                    );
+                    query
+                        .reply(query.key_expr().clone(), text)
+                        .attachment(sig)
+                        .wait()
+                }
+                Err(e) => query.reply_err(e.to_string()).wait(),
+            },
+            Err(why) => query.reply_err(why).wait(),
+        };
+        if let Err(e) = sent {
+            tracing::warn!(session = %self.id, "claim reply: {e}");
+        }
+    }
+
+    /// Send `brain` a lease query with `leases` (non-blocking: poll it with
+    /// [`Link::poll_lease`]). With a setup in any lease, the brain has [`REBUILD_TIMEOUT`].
+    pub fn lease(
+        &self,
+        brain: &str,
+        reason: &str,
+        leases: Vec<swarmstep_proto::remote::Lease>,
+    ) -> Result<LeaseCheck, RemoteError> {
+        let timeout = if leases.iter().any(|l| l.setup.is_some()) {
+            REBUILD_TIMEOUT
+        } else {
+            LEASE_TIMEOUT
+        };
+        let query = LeaseQuery {
             protocol_version: PROTOCOL_VERSION,
             session: self.id.clone(),
-            robot: robot.to_string(),
-            challenge: challenge.clone(),
-        })
-        .map_err(zerr)?;
-        let sig = attach::sign(&self.key, Kind::Attach, &self.id, robot, text.as_bytes());
+            brain: brain.to_string(),
+            challenge: new_attach_key()?,
+            reason: reason.to_string(),
+            leases,
+        };
+        let text = serde_json::to_string(&query).map_err(zerr)?;
+        let sig = attach::sign(&self.key, Kind::Lease, &self.id, brain, text.as_bytes());
         let (callback, replies) = replies();
         self.session
-            .get(keys::attach_key(&self.id, robot))
+            .get(keys::lease_key(&self.id, brain))
             .payload(text)
             .attachment(sig)
             .target(QueryTarget::All)
             .consolidation(ConsolidationMode::None)
-            .timeout(CHECK_TIMEOUT)
+            .timeout(timeout)
             .callback(callback)
             .wait()
             .map_err(zerr)?;
-        Ok(Check {
-            robot: robot.to_string(),
-            challenge,
+        Ok(LeaseCheck {
+            brain: brain.to_string(),
+            query,
             replies,
-            wrong_key: 0,
+            foreign: 0,
             why: None,
         })
     }
 
     /// Take in the answers to `check` that are in, without waiting.
-    pub fn poll_check(&self, check: &mut Check) -> CheckState {
+    pub fn poll_lease(&self, check: &mut LeaseCheck) -> LeaseState {
         loop {
             let reply = match check.replies.try_recv() {
                 Ok(r) => r,
-                Err(mpsc::TryRecvError::Empty) => return CheckState::Pending,
+                Err(mpsc::TryRecvError::Empty) => return LeaseState::Pending,
                 Err(mpsc::TryRecvError::Disconnected) => {
                     check.why.get_or_insert_with(|| {
                         format!(
-                            "a liveliness token for {} appeared, but nothing answered the attach check",
-                            check.robot
+                            "the token of brain {} is there, but nothing answered its lease query",
+                            check.brain
                         )
                     });
-                    return CheckState::Failed;
+                    return LeaseState::Failed;
                 }
             };
             let sample = match reply.result() {
                 Ok(s) => s,
                 Err(e) => {
-                    // A brain refuses a check it cannot verify: it holds another key.
-                    check.wrong_key += 1;
+                    // An error reply is nobody's in particular: a brain refuses a query it
+                    // cannot verify (it holds another key), and so may any peer.
+                    check.foreign += 1;
                     check.why = Some(format!(
-                        "wrong attach key for session {}: the brain of {} refused the attach check: {}",
-                        self.id,
-                        check.robot,
+                        "the lease query of brain {} got an error reply: {} (a brain that holds another attach key answers so)",
+                        check.brain,
                         e.payload().try_to_string().unwrap_or_default()
                     ));
                     continue;
@@ -369,63 +607,82 @@ impl Link {
             let sig = signature_of(sample.attachment());
             if let Err(e) = attach::verify(
                 &self.key,
-                Kind::AttachReply,
+                Kind::LeaseReply,
                 &self.id,
-                &check.robot,
+                &check.brain,
                 &bytes,
                 sig.as_deref(),
             ) {
-                check.wrong_key += 1;
+                check.foreign += 1;
                 check.why = Some(wrong_key_message(
                     &self.id,
-                    &check.robot,
-                    "an answer to the attach check",
+                    &check.brain,
+                    "an answer to a lease query",
                     e,
                 ));
                 continue;
             }
-            match serde_json::from_slice::<AttachAnswer>(&bytes) {
+            match swarmstep_proto::decode::json::<LeaseAnswer>(&bytes) {
                 Ok(a)
-                    if a.answer == check.challenge
-                        && a.robot == check.robot
+                    if a.answer == check.query.challenge
+                        && a.brain == check.brain
                         && a.session == self.id
                         && a.protocol_version == PROTOCOL_VERSION =>
                 {
-                    return CheckState::Passed;
+                    let mut asked: Vec<&str> =
+                        check.query.leases.iter().map(|l| l.robot.as_str()).collect();
+                    let mut got: Vec<&str> = a.robots.iter().map(String::as_str).collect();
+                    asked.sort_unstable();
+                    got.sort_unstable();
+                    if asked == got {
+                        return LeaseState::Passed(a.robots);
+                    }
+                    check.why = Some(format!(
+                        "brain {} answered its lease query serving {:?}, but it holds {:?}",
+                        check.brain, got, asked
+                    ));
+                    return LeaseState::Failed;
                 }
                 Ok(a) => {
                     check.why = Some(format!(
-                        "the answer to the attach check of {} does not match it (robot {:?}, session {:?}, protocol version {})",
-                        check.robot, a.robot, a.session, a.protocol_version
+                        "the answer to the lease query of brain {} does not match it (brain {:?}, session {:?}, protocol version {})",
+                        check.brain, a.brain, a.session, a.protocol_version
                     ));
                 }
                 Err(e) => {
                     check.why = Some(format!(
-                        "unparseable answer to the attach check of {}: {e}",
-                        check.robot
+                        "unparseable answer to the lease query of brain {}: {e}",
+                        check.brain
                     ));
                 }
             }
         }
     }
 
-    /// Send every frame at once (signed), then collect the answers (each within `deadline`):
-    /// the first signed, well-formed command of each robot wins.
-    pub fn exchange(&self, frames: &[&SensorFrame], deadline: Duration) -> Vec<Exchange> {
-        let poll = poll_budget(frames.len());
-        let sent: Vec<_> = frames
+    /// Send every brain its batch at once (signed), then collect the answers (each within
+    /// `deadline`): the first signed reply for the right session, brain and tick is the brain's.
+    pub fn exchange(&self, tick: u64, batches: &[Batch<'_>], deadline: Duration) -> Vec<BatchAnswer> {
+        let poll = poll_budget(batches.len());
+        let sent: Vec<_> = batches
             .iter()
-            .map(|f| {
+            .map(|b| {
                 let start = Instant::now();
-                let handler = serde_json::to_string(f).map_err(zerr).and_then(|text| {
-                    let sig =
-                        attach::sign(&self.key, Kind::Frame, &self.id, &f.robot, text.as_bytes());
+                let handler = serde_json::to_string(&BatchRef {
+                    protocol_version: PROTOCOL_VERSION,
+                    session: &self.id,
+                    brain: b.brain,
+                    tick,
+                    frames: &b.frames,
+                })
+                .map_err(zerr)
+                .and_then(|text| {
+                    let sig = attach::sign(&self.key, Kind::Frame, &self.id, b.brain, text.as_bytes());
                     let (callback, replies) = replies();
                     self.session
-                        .get(keys::tick_key(&self.id, &f.robot))
+                        .get(keys::tick_key(&self.id, b.brain))
                         .payload(text)
                         .attachment(sig)
-                        // Every queryable on the key gets the frame and a peer without the key
+                        // Every queryable on the key gets the frames and a peer without the key
                         // cannot crowd out the brain's answer: each reply is judged on its own.
                         .target(QueryTarget::All)
                         .consolidation(ConsolidationMode::None)
@@ -435,223 +692,217 @@ impl Link {
                         .map_err(zerr)
                         .map(|()| replies)
                 });
-                (f, start, handler)
+                (b.brain, start, handler)
             })
             .collect();
         sent.into_iter()
-            .map(|(f, start, handler)| {
-                let mut wrong_key = 0;
-                let answer = match handler {
-                    Err(e) => Answer::Rejected(e.to_string()),
-                    Ok(h) => self.collect(f, &h, start, deadline, poll, &mut wrong_key),
+            .map(|(brain, start, handler)| {
+                let mut foreign = 0;
+                let outcome = match handler {
+                    Err(e) => BatchOutcome::Rejected(e.to_string()),
+                    Ok(h) => self.collect(brain, tick, &h, start, deadline, poll, &mut foreign),
                 };
-                Exchange {
-                    robot: f.robot.clone(),
-                    answer,
+                BatchAnswer {
+                    brain: brain.to_string(),
+                    outcome,
                     rtt: start.elapsed(),
-                    wrong_key,
+                    foreign,
                 }
             })
             .collect()
     }
 
-    /// The answer to `frame` among its replies.
+    /// The brain's answer to its batch of `tick` among the query's replies.
+    #[allow(clippy::too_many_arguments)]
     fn collect(
         &self,
-        frame: &SensorFrame,
+        brain: &str,
+        tick: u64,
         replies: &Replies,
         start: Instant,
         deadline: Duration,
         poll: Duration,
-        wrong_key: &mut u64,
-    ) -> Answer {
+        foreign: &mut u64,
+    ) -> BatchOutcome {
         let late = || start.elapsed() + Duration::from_millis(1) >= deadline;
-        let mut refused: Option<Answer> = None;
         while let Some(reply) = next_reply(replies, poll) {
             match reply.result() {
                 Ok(sample) => {
                     let bytes = sample.payload().to_bytes();
                     let sig = signature_of(sample.attachment());
-                    if let Err(e) = attach::verify(
-                        &self.key,
-                        Kind::Command,
-                        &self.id,
-                        &frame.robot,
-                        &bytes,
-                        sig.as_deref(),
-                    ) {
-                        *wrong_key += 1;
-                        if !matches!(refused, Some(Answer::Rejected(_))) {
-                            refused = Some(Answer::WrongKey(wrong_key_message(
-                                &self.id,
-                                &frame.robot,
-                                "a command",
-                                e,
-                            )));
-                        }
+                    if attach::verify(&self.key, Kind::Command, &self.id, brain, &bytes, sig.as_deref())
+                        .is_err()
+                    {
+                        *foreign += 1;
                         continue;
                     }
-                    match check(frame, &bytes) {
-                        Answer::Command(c) => return Answer::Command(c),
-                        other => refused = Some(other),
-                    }
+                    return match swarmstep_proto::decode::json::<CommandBatch>(&bytes) {
+                        Ok(b) if b.protocol_version != PROTOCOL_VERSION => BatchOutcome::Rejected(
+                            format!(
+                                "the reply speaks protocol version {}, the server {PROTOCOL_VERSION}",
+                                b.protocol_version
+                            ),
+                        ),
+                        Ok(b) if b.session != self.id || b.brain != brain || b.tick != tick => {
+                            BatchOutcome::Rejected(format!(
+                                "the reply is for session {:?} brain {:?} tick {}; the query was session {:?} brain {brain:?} tick {tick}",
+                                b.session, b.brain, b.tick, self.id
+                            ))
+                        }
+                        Ok(b) => BatchOutcome::Commands(b),
+                        Err(e) => BatchOutcome::Rejected(format!("unparseable reply: {e}")),
+                    };
                 }
                 // A brain that does not reply in time (its queryable holds the query) ends in
                 // an error reply from zenoh at the deadline.
                 Err(_) if late() => {}
-                Err(e) => {
-                    refused = Some(Answer::Rejected(format!(
-                        "the brain refused the frame: {}",
-                        e.payload().try_to_string().unwrap_or_default()
-                    )))
-                }
+                Err(_) => *foreign += 1,
             }
         }
-        match refused {
-            Some(r) => r,
-            None if late() => Answer::Timeout,
-            None => Answer::NoBrain,
+        if late() {
+            BatchOutcome::Timeout
+        } else {
+            BatchOutcome::NoBrain
         }
     }
+
+    /// Ask every brain of `brains` for its digests at once; the first signed, well-formed answer
+    /// of each counts.
+    pub fn digests(&self, brains: &[&str]) -> Vec<(String, Result<DigestBatch, String>)> {
+        let sent: Vec<_> = brains
+            .iter()
+            .map(|b| (*b, self.ask(b, "what=digest")))
+            .collect();
+        sent.into_iter()
+            .map(|(b, asked)| {
+                let answer = asked.and_then(|r| self.answer_of(b, &r)).and_then(|bytes| {
+                    let d: DigestBatch = swarmstep_proto::decode::json(&bytes)
+                        .map_err(|e| format!("the digests of brain {b} are refused: {e}"))?;
+                    if d.protocol_version != PROTOCOL_VERSION || d.session != self.id || d.brain != b
+                    {
+                        return Err(format!(
+                            "the digests of brain {b} are refused: they are for session {:?} brain {:?} (protocol version {})",
+                            d.session, d.brain, d.protocol_version
+                        ));
+                    }
+                    Ok(d)
+                });
+                (b.to_string(), answer)
+            })
+            .collect()
+    }
+
+    /// Send a signed state query to `brain`.
+    fn ask(&self, brain: &str, parameters: &str) -> Result<Replies, String> {
+        ask(&self.session, &self.key, &self.id, brain, parameters)
+    }
+
+    fn answer_of(&self, brain: &str, replies: &Replies) -> Result<Vec<u8>, String> {
+        answer_of(&self.key, &self.id, brain, replies)
+    }
 }
 
-/// The answer to a setup query: the signed setup, or why not (and whether for want of the key).
-fn setup_answer(
+/// The frames of a tick as sent (borrowed: the frames are not copied into the message).
+#[derive(serde::Serialize)]
+struct BatchRef<'a> {
+    protocol_version: u32,
+    session: &'a str,
+    brain: &'a str,
+    tick: u64,
+    frames: &'a [&'a SensorFrame],
+}
+
+/// Send a state query with `parameters` (signed) to `brain` of `session`.
+fn ask(
+    z: &zenoh::Session,
     key: &str,
-    id: &str,
-    robot: &str,
-    query: &zenoh::query::Query,
-    setup: &dyn Fn(&str) -> Option<BrainSetup>,
-) -> Result<(String, String), (String, bool)> {
-    let Some(mut s) = setup(robot) else {
-        return Err((
-            format!(
-                "{}: this session has no robot of that name with a remote brain",
-                query.key_expr()
-            ),
-            false,
-        ));
-    };
-    let body = query
-        .payload()
-        .map(|p| p.to_bytes().into_owned())
-        .unwrap_or_default();
-    let sig = signature_of(query.attachment());
-    attach::verify(key, Kind::Setup, id, robot, &body, sig.as_deref())
-        .map_err(|e| (wrong_key_message(id, robot, "the setup query", e), true))?;
-    let req: SetupRequest = serde_json::from_slice(&body)
-        .map_err(|e| (format!("unparseable setup query: {e}"), false))?;
-    if req.protocol_version != PROTOCOL_VERSION {
-        return Err((
-            format!(
-                "the brain speaks protocol version {}, the server {PROTOCOL_VERSION}",
-                req.protocol_version
-            ),
-            false,
-        ));
-    }
-    if req.session != id || req.robot != robot {
-        return Err((
-            format!(
-                "the setup query names session {:?} robot {:?} on the key of session {id:?} robot {robot:?}",
-                req.session, req.robot
-            ),
-            false,
-        ));
-    }
-    s.protocol_version = PROTOCOL_VERSION;
-    let text = serde_json::to_string(&s).map_err(|e| (e.to_string(), false))?;
-    let sig = attach::sign(key, Kind::SetupReply, id, robot, text.as_bytes());
-    Ok((text, sig))
+    session: &str,
+    brain: &str,
+    parameters: &str,
+) -> Result<Replies, String> {
+    let sig = attach::sign(key, Kind::State, session, brain, parameters.as_bytes());
+    let (callback, replies) = replies();
+    z.get(format!("{}?{parameters}", keys::state_key(session, brain)))
+        .attachment(sig)
+        .target(QueryTarget::All)
+        .consolidation(ConsolidationMode::None)
+        .timeout(STATE_TIMEOUT)
+        .callback(callback)
+        .wait()
+        .map_err(|e| e.to_string())?;
+    Ok(replies)
 }
 
-/// Parse and check a reply to `frame` (`swarmstep_proto::decode::motor_reply`): only a command
-/// for the same tick, robot and protocol version, with finite wheels and, if it has biases, one
-/// finite bias per colour, is applied.
-pub fn check(frame: &SensorFrame, bytes: &[u8]) -> Answer {
-    match swarmstep_proto::decode::motor_reply(frame, bytes) {
-        Ok(cmd) => Answer::Command(cmd),
-        Err(e) => Answer::Rejected(format!("motor command refused: {e}")),
+/// The first reply to a state query signed by `brain` under `key`.
+fn answer_of(key: &str, session: &str, brain: &str, replies: &Replies) -> Result<Vec<u8>, String> {
+    let mut why = None;
+    while let Ok(reply) = replies.recv() {
+        match reply.result() {
+            Ok(sample) => {
+                let bytes = sample.payload().to_bytes();
+                let sig = signature_of(sample.attachment());
+                match attach::verify(key, Kind::StateReply, session, brain, &bytes, sig.as_deref()) {
+                    Ok(()) => return Ok(bytes.into_owned()),
+                    Err(e) => why = Some(wrong_key_message(session, brain, "a state reply", e)),
+                }
+            }
+            Err(e) => {
+                why = Some(format!(
+                    "an error reply to the state query of brain {brain}: {}",
+                    e.payload().try_to_string().unwrap_or_default()
+                ))
+            }
+        }
     }
+    Err(why.unwrap_or_else(|| format!("brain {brain} did not answer a state query")))
 }
 
 /// The stand-in for a remote brain inside an `Experiment`: it never steps (the hosting layer
-/// supplies the commands); state questions go to the brain over Zenoh.
+/// supplies the commands). Its digest is the one recorded when the session last stopped, if it
+/// is for the session's tick; otherwise it and the brain's snapshots are asked of the brain that
+/// holds the robot.
 pub struct RemoteBrain {
     session: zenoh::Session,
     id: String,
-    state_key: String,
     robot: String,
     key: Arc<str>,
+    cell: Arc<Mutex<RobotCell>>,
+    tick: Arc<AtomicU64>,
 }
 
 impl RemoteBrain {
-    /// The stand-in for `robot` of session `id`, whose attach key is `key`.
-    pub fn new(session: &zenoh::Session, id: &str, robot: &str, key: &str) -> RemoteBrain {
+    /// The stand-in for `robot` of session `id` (attach key `key`); `cell` is kept up to date by
+    /// the session's remote host, `tick` is the session's tick.
+    pub fn new(
+        session: &zenoh::Session,
+        id: &str,
+        robot: &str,
+        key: &str,
+        cell: Arc<Mutex<RobotCell>>,
+        tick: Arc<AtomicU64>,
+    ) -> RemoteBrain {
         RemoteBrain {
             session: session.clone(),
             id: id.to_string(),
-            state_key: keys::state_key(id, robot),
             robot: robot.to_string(),
             key: Arc::from(key),
+            cell,
+            tick,
         }
     }
 
-    /// A signed state query; the first signed reply is the answer.
-    fn ask(&self, parameters: &str) -> Result<Vec<u8>, String> {
-        let sig = attach::sign(
-            &self.key,
-            Kind::State,
-            &self.id,
-            &self.robot,
-            parameters.as_bytes(),
-        );
-        let (callback, replies) = replies();
-        self.session
-            .get(format!("{}?{parameters}", self.state_key))
-            .attachment(sig)
-            .target(QueryTarget::All)
-            .consolidation(ConsolidationMode::None)
-            .timeout(STATE_TIMEOUT)
-            .callback(callback)
-            .wait()
-            .map_err(|e| e.to_string())?;
-        let mut why = None;
-        while let Ok(reply) = replies.recv() {
-            match reply.result() {
-                Ok(sample) => {
-                    let bytes = sample.payload().to_bytes();
-                    let sig = signature_of(sample.attachment());
-                    match attach::verify(
-                        &self.key,
-                        Kind::StateReply,
-                        &self.id,
-                        &self.robot,
-                        &bytes,
-                        sig.as_deref(),
-                    ) {
-                        Ok(()) => return Ok(bytes.into_owned()),
-                        Err(e) => {
-                            why = Some(wrong_key_message(&self.id, &self.robot, "a state reply", e))
-                        }
-                    }
-                }
-                Err(e) => {
-                    why = Some(format!(
-                        "the remote brain of {} refused: {}",
-                        self.robot,
-                        e.payload().try_to_string().unwrap_or_default()
-                    ))
-                }
-            }
-        }
-        Err(why.unwrap_or_else(|| {
+    fn holder(&self) -> Result<Holder, String> {
+        lock(&self.cell).holder.clone().ok_or_else(|| {
             format!(
-                "the remote brain of robot {} did not answer a state query (is it attached?)",
+                "no brain is attached to robot {} (docs/PROTOCOL.md, Attaching)",
                 self.robot
             )
-        }))
+        })
     }
+}
+
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|e| e.into_inner())
 }
 
 impl Brain for RemoteBrain {
@@ -682,19 +933,60 @@ impl Brain for RemoteBrain {
     }
 
     fn state_digest(&self) -> Result<String, String> {
-        let bytes = self.ask("what=digest")?;
-        swarmstep_proto::decode::state_digest(&self.robot, &bytes)
-            .map(|d| d.digest)
-            .map_err(|e| format!("state digest from {} refused: {e}", self.robot))
+        let tick = self.tick.load(Ordering::Relaxed);
+        if let Some((at, d)) = &lock(&self.cell).recorded
+            && *at == tick
+        {
+            return Ok(d.clone());
+        }
+        let holder = self.holder()?;
+        let replies = ask(&self.session, &self.key, &self.id, &holder.brain, "what=digest")?;
+        let bytes = answer_of(&self.key, &self.id, &holder.brain, &replies)?;
+        let batch: DigestBatch = swarmstep_proto::decode::json(&bytes)
+            .map_err(|e| format!("the digests of brain {} are refused: {e}", holder.brain))?;
+        match batch.digests.iter().find(|d| d.robot == self.robot) {
+            Some(d) => check_digest(
+                d,
+                &self.robot,
+                holder.epoch,
+                expected_digest_tick(holder.since, tick),
+            ),
+            None => Err(batch
+                .refused
+                .iter()
+                .find(|r| r.robot == self.robot)
+                .map_or_else(
+                    || format!("brain {} gave no digest of {}", holder.brain, self.robot),
+                    |r| format!("brain {} refused the digest of {}: {}", holder.brain, self.robot, r.message),
+                )),
+        }
     }
 
     fn try_snapshot(&self, trace_of: Option<&str>) -> Result<BrainSnapshot, String> {
+        let holder = self.holder()?;
         let params = match trace_of {
-            Some(n) => format!("what=snapshot;trace={n}"),
-            None => "what=snapshot".into(),
+            Some(n) => format!("what=snapshot;robot={};trace={n}", self.robot),
+            None => format!("what=snapshot;robot={}", self.robot),
         };
-        let bytes = self.ask(&params)?;
-        swarmstep_proto::decode::brain_snapshot(&bytes)
-            .map_err(|e| format!("brain snapshot from {} refused: {e}", self.robot))
+        let replies = ask(&self.session, &self.key, &self.id, &holder.brain, &params)?;
+        let bytes = answer_of(&self.key, &self.id, &holder.brain, &replies)?;
+        let reply: SnapshotReply = swarmstep_proto::decode::json(&bytes)
+            .map_err(|e| format!("brain snapshot from {} refused: {e}", self.robot))?;
+        if reply.robot != self.robot || reply.epoch != holder.epoch {
+            return Err(format!(
+                "the snapshot is robot {:?}'s under epoch {}; asked robot {:?} under epoch {}",
+                reply.robot, reply.epoch, self.robot, holder.epoch
+            ));
+        }
+        match (reply.snapshot, reply.refused) {
+            (Some(s), _) => swarmstep_proto::decode::check_brain_snapshot(&s)
+                .map(|()| s)
+                .map_err(|e| format!("brain snapshot from {} refused: {e}", self.robot)),
+            (None, Some(why)) => Err(format!("the brain of {} refused a snapshot: {why}", self.robot)),
+            (None, None) => Err(format!("the brain of {} sent neither a snapshot nor a refusal", self.robot)),
+        }
     }
 }
+
+/// Setups of the remote robots of a session, by robot: what a claim's reply carries.
+pub type Setups = BTreeMap<String, BrainSetup>;

@@ -427,15 +427,26 @@ impl Experiment {
 
     /// SHA-256 over every bit of the state: world, brains, pending reward, signal log.
     pub fn state_hash(&self) -> String {
+        self.state_hash_report().0
+    }
+
+    /// [`Experiment::state_hash`], and the robots whose brain's digest could not be had (left
+    /// out of the hash, each as a marker in its place).
+    pub fn state_hash_report(&self) -> (String, Vec<String>) {
         let mut h = StateHasher::new();
+        let mut missing = Vec::new();
         h.u64(self.seed);
         self.world.hash_state(&mut h);
         // One digest per brain, so a remote brain (which sends its digest) contributes the same
         // bits as the same brain in-process.
-        for b in &self.brains {
+        for (b, id) in self.brains.iter().zip(self.world.robot_ids()) {
             match b.state_digest() {
                 Ok(d) => h.str(&d),
-                Err(e) => h.str(&format!("unavailable: {e}")),
+                Err(e) => {
+                    tracing::debug!("state hash without the brain of {id}: {e}");
+                    h.str("missing");
+                    missing.push(id.clone());
+                }
             }
         }
         match self.reward_due {
@@ -456,7 +467,7 @@ impl Experiment {
                 h.str(r);
             }
         }
-        h.finish()
+        (h.finish(), missing)
     }
 
     /// The run's result, as `swarmstep run --json` prints it.
@@ -484,6 +495,7 @@ impl Experiment {
                     .collect::<BTreeMap<_, _>>(),
             })
             .collect();
+        let (state_hash, state_hash_missing) = self.state_hash_report();
         RunSummary {
             preset: self.config.name.clone(),
             seed: self.seed,
@@ -491,7 +503,9 @@ impl Experiment {
             ticks: self.tick(),
             division_of_labour: self.division_of_labour(),
             division_of_labour_at: self.division_at,
-            state_hash: self.state_hash(),
+            state_hash,
+            state_hash_complete: state_hash_missing.is_empty(),
+            state_hash_missing,
             robots,
             cycles: cycle_stats(self.history.cycle_lengths()),
         }

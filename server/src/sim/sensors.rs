@@ -111,6 +111,7 @@ impl World {
             protocol_version: PROTOCOL_VERSION,
             tick: self.tick,
             robot: robot.id.clone(),
+            epoch: 0,
             contact: robot.contact,
             distance,
             colours,

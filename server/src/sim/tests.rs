@@ -47,6 +47,7 @@ fn commands(w: &World, wheels: &[(f32, f32)]) -> Vec<MotorCommand> {
             protocol_version: PROTOCOL_VERSION,
             tick: w.tick(),
             robot: id.clone(),
+            epoch: 0,
             left: *l,
             right: *r,
             bias: None,

@@ -25,10 +25,15 @@ fn config(endpoint: &str) -> Result<zenoh::Config, String> {
 }
 
 fn main() -> ExitCode {
+    const USAGE: &str = "usage: zenoh-router ENDPOINT (e.g. tcp/127.0.0.1:7448)\n\nRuns zenoh's router on ENDPOINT, multicast scouting off, until killed; prints `routing on ENDPOINT` once it listens.";
     let Some(endpoint) = std::env::args().nth(1) else {
-        eprintln!("usage: zenoh-router ENDPOINT (e.g. tcp/127.0.0.1:7448)");
+        eprintln!("{USAGE}");
         return ExitCode::FAILURE;
     };
+    if matches!(endpoint.as_str(), "-h" | "--help") {
+        println!("{USAGE}");
+        return ExitCode::SUCCESS;
+    }
     let runtime = match tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()

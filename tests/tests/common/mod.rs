@@ -58,18 +58,18 @@ fn attach_args<'a>(
         connect,
         "--session",
         session,
-        "--robot",
+        "--robots",
         robot,
         "--key",
         key,
     ]
 }
 
-/// No reply of this brain status was refused, for any reason.
+/// No answer of the robot's brain was refused, for any reason, and no other peer's either.
 pub fn assert_no_rejects(brain: &Value) {
     assert_eq!(
-        (&brain["rejects"], &brain["rejected_key"]),
-        (&json!(0), &json!(0)),
+        (&brain["rejects"], &brain["stale"], &brain["foreign"]),
+        (&json!(0), &json!(0), &json!(0)),
         "{brain}"
     );
 }
@@ -122,6 +122,45 @@ pub fn spawn_brain(connect: &str, session: &str, key: &str, robot: &str) -> Resu
             .spawn()
             .context("spawn swarmstep-brain")?,
     ))
+}
+
+/// [`spawn_brain`] with more arguments (`robot` may be a list, `r1,r2`), its stderr piped.
+pub fn spawn_brain_with(
+    connect: &str,
+    session: &str,
+    key: &str,
+    robot: &str,
+    more: &[&str],
+) -> Result<Kill> {
+    Ok(Kill(
+        Command::new(brain_bin()?)
+            .args(attach_args(connect, session, key, robot))
+            .args(more)
+            .env("RUST_LOG", "error")
+            .stderr(Stdio::piped())
+            .spawn()
+            .context("spawn swarmstep-brain")?,
+    ))
+}
+
+/// Wait (bounded) for a child to exit; its status and its stderr.
+pub async fn exit_of(child: &mut std::process::Child) -> Result<(std::process::ExitStatus, String)> {
+    let start = Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait()? {
+            break s;
+        }
+        if start.elapsed() > Duration::from_secs(30) {
+            let _ = child.kill();
+            bail!("the process did not exit");
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    };
+    let mut err = String::new();
+    if let Some(mut e) = child.stderr.take() {
+        std::io::Read::read_to_string(&mut e, &mut err)?;
+    }
+    Ok((status, err))
 }
 
 pub struct Server {

@@ -88,6 +88,7 @@ impl Driver {
                                 reason: reason.clone(),
                             })
                         {
+                            self.take_digests();
                             self.rest = Rest::Paused(reason);
                             self.changed();
                             Ok(self.info())
@@ -98,14 +99,14 @@ impl Driver {
                 };
                 let _ = reply.send(r);
             }
-            Command::Reset { reply } => {
+            Command::Reset { seed, reply } => {
                 let r = if self.job.is_some() {
                     Err(HostError::WrongState(format!(
                         "session is running ({}); POST /v1/sessions/{{id}}/pause first, then reset",
                         self.reason()
                     )))
                 } else {
-                    self.reset()
+                    self.reset(seed)
                 };
                 let _ = reply.send(r);
             }
@@ -163,23 +164,25 @@ impl Driver {
         Ok(())
     }
 
-    pub(super) fn reset(&mut self) -> Result<SessionInfo, HostError> {
+    /// Back to tick 0 of the same config, under `seed` (else the session's own): a fresh
+    /// experiment, an empty signal log and event log; remote brains get new leases and build
+    /// their brains afresh (docs/PROTOCOL.md, "Reset").
+    pub(super) fn reset(&mut self, seed: Option<u64>) -> Result<SessionInfo, HostError> {
         let config = self.exp.config().clone();
-        let seed = self.exp.seed();
-        let (id, zenoh) = (self.id.clone(), self.zenoh.clone());
-        let key = self.shared.info().attach_key;
-        match catch_unwind(AssertUnwindSafe(|| {
-            build(&id, zenoh.as_ref(), &key, config, seed)
-        })) {
+        let seed = seed.unwrap_or(self.exp.seed());
+        let built = catch_unwind(AssertUnwindSafe(|| {
+            build(self.remote.as_ref(), config.clone(), seed)
+        }));
+        match built {
             Ok(Ok(exp)) => {
-                if !self.note(Entry::Reset) {
+                let reseed = (seed != self.exp.seed()).then_some(seed);
+                if !self.note(Entry::Reset { seed: reseed }) {
                     return Err(HostError::SessionFailed(self.reason()));
                 }
                 self.exp = exp;
                 self.unpublish();
                 if let Some(host) = &mut self.remote {
-                    host.pending = None;
-                    host.stall = None;
+                    host.reset(&config, seed);
                 }
                 self.log.clear();
                 self.rest = Rest::Paused("reset".into());
@@ -338,6 +341,7 @@ impl Driver {
             let _ = reply.send(Err(HostError::SessionFailed(self.reason())));
             return;
         }
+        self.take_digests();
         self.rest = Rest::Paused(match interrupted {
             None => format!("stepped {done} ticks"),
             Some(why) => format!("{why} during a step, after {done} ticks"),
@@ -364,6 +368,7 @@ impl Driver {
         {
             return;
         }
+        self.take_digests();
         self.rest = Rest::Finished(by, why);
         self.changed();
     }

@@ -10,7 +10,6 @@
 
 use super::events::{EVENT_LOG_CAP, EventLog, SeqEvent};
 use super::{HostError, SessionInfo, Until};
-use crate::remote::RemoteBrain;
 use crate::session::{Experiment, ExperimentError};
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::{Path, PathBuf};
@@ -27,8 +26,7 @@ mod shared;
 mod status;
 
 pub use commands::StepOutcome;
-use remote_host::RemoteHost;
-pub(crate) use remote_host::RemoteSide;
+pub(crate) use remote_host::{RemoteHost, RemoteSide};
 pub(crate) use replay::{Plan, RESTORING};
 pub(crate) use shared::Shared;
 pub use shared::{PublishedBrain, TickFrame, frame_of};
@@ -61,7 +59,9 @@ pub(crate) enum Command {
     Pause {
         reply: Reply<SessionInfo>,
     },
+    /// Back to tick 0 of the same config, under `seed` if given (else the session's seed).
     Reset {
+        seed: Option<u64>,
         reply: Reply<SessionInfo>,
     },
     Signal {
@@ -100,25 +100,22 @@ enum Rest {
     Failed(String),
 }
 
-/// Build the experiment: remote robots get a [`RemoteBrain`] stand-in.
+/// Build the experiment: remote robots get the stand-in of `remote`.
 pub(super) fn build(
-    id: &str,
-    zenoh: Option<&zenoh::Session>,
-    key: &str,
+    remote: Option<&RemoteHost>,
     config: ScenarioConfig,
     seed: u64,
 ) -> Result<Experiment, ExperimentError> {
-    match zenoh {
-        Some(z) => Experiment::with_remote(config, seed, |robot, _| {
-            Box::new(RemoteBrain::new(z, id, robot, key))
-        }),
+    match remote {
+        Some(host) => {
+            Experiment::with_remote(config, seed, |robot, _| Box::new(host.stand_in(robot)))
+        }
         None => Experiment::new(config, seed),
     }
 }
 
 struct Driver {
     id: String,
-    zenoh: Option<zenoh::Session>,
     remote: Option<RemoteHost>,
     exp: Experiment,
     shared: Arc<Shared>,
@@ -158,10 +155,7 @@ pub(crate) fn spawn(
                     return;
                 }
             };
-            let zenoh = side.zenoh.clone();
-            let built = catch_unwind(AssertUnwindSafe(|| {
-                build(&id, zenoh.as_ref(), &side.key, config, seed)
-            }));
+            let built = catch_unwind(AssertUnwindSafe(|| build(remote.as_ref(), config, seed)));
             let exp = match built {
                 Ok(Ok(exp)) => exp,
                 Ok(Err(e)) => {
@@ -201,7 +195,6 @@ pub(crate) fn spawn(
                 ),
                 last_frame: None,
                 id,
-                zenoh,
                 remote,
             };
             driver.mirror();

@@ -1,25 +1,30 @@
-//! The remote brains of a session: their links, attach checks, liveliness, the tick's
-//! exchange of frames and commands, and the deadline policy.
+//! The remote brains of a session (docs/PROTOCOL.md, version 3): who holds which robot under
+//! which epoch, the claims and lease queries that decide it, liveliness of brain processes, the
+//! tick's batched exchange of frames and commands, the deadline policy, and the digests taken
+//! when the session stops.
 //!
-//! *Invariant*: a tick closes only with one command per remote robot, each from its attached
-//! brain (or by the deadline policy); anything else is counted and never applied.
+//! *Invariant*: a tick closes only with one command per remote robot, each from the attached
+//! brain that holds the robot under its current epoch (or by the deadline policy); anything
+//! else is counted and never applied. A robot has one owner at a time: a second brain gets it
+//! only by taking it over, which fences the first.
 
-use super::{Driver, Job, Rest};
+use super::{Driver, Job};
 use crate::hosting::journal::Entry;
 use crate::hosting::{BrainStatus, Deadline, HostError, RemoteOptions, SessionInfo, StreamItem};
-use crate::remote::{Answer, Check, CheckState, Link, LinkEvent};
+use crate::remote::{
+    Batch, BatchOutcome, ClaimRead, Holder, LeaseCheck, LeaseState, Link, LinkEvent, RemoteBrain,
+    RobotCell, Verdict, check_digest, expected_digest_tick, judge,
+};
 use crate::session::{Experiment, ExperimentError, PendingTick, robot_seed};
-use std::collections::BTreeMap;
-use std::collections::VecDeque;
-use std::sync::Arc;
+use std::collections::{BTreeMap, BTreeSet, VecDeque};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::Receiver;
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
-use swarmstep_proto::ScenarioConfig;
-use swarmstep_proto::remote::BrainSetup;
-use swarmstep_proto::{Event, MotorCommand, PROTOCOL_VERSION};
+use swarmstep_proto::remote::{BrainSetup, Claim, ClaimReply, Lease, Refusal};
+use swarmstep_proto::{Event, MotorCommand, PROTOCOL_VERSION, ScenarioConfig};
 
-/// Pause before a failed attach check of a brain whose liveliness token is there is tried again.
+/// Pause before a failed lease query of a brain whose liveliness token is there is sent again.
 const CHECK_RETRY: Duration = Duration::from_millis(200);
 
 /// What a session needs to host remote brains.
@@ -33,40 +38,76 @@ pub(crate) struct RemoteSide {
 /// Round trips kept per robot for the percentiles.
 const RTT_WINDOW: usize = 1024;
 
-/// One remote robot's link state.
-#[derive(Default)]
+/// One remote robot: its lease and counters.
 pub(super) struct RobotLink {
     pub(super) status: BrainStatus,
-    /// A liveliness token of the robot's brain is there (attached once the check passes).
-    pub(super) present: bool,
-    /// The attach check in flight.
-    pub(super) check: Option<Check>,
-    /// When to start the next attach check of a present, unattached brain.
-    pub(super) next_check: Option<Instant>,
+    /// Index of the robot in the session.
+    index: usize,
+    /// The brain that holds the robot (attached or not).
+    holder: Option<String>,
+    /// The epoch of the holder's lease.
+    epoch: u64,
+    /// The highest epoch given out so far (a claim in flight reserves the next one).
+    issued: u64,
+    /// A claim of another brain accepted but not answered yet: its brain and epoch.
+    offer: Option<(String, u64)>,
+    /// Whoever holds the robot next must build its brain afresh (after a reset).
+    rebuild: bool,
+    /// The session's tick when the holder's lease began.
+    since: u64,
     /// Whether any brain has attached yet (the session starts only when every one has).
-    pub(super) ever_attached: bool,
-    pub(super) last: Option<MotorCommand>,
-    pub(super) rtts: VecDeque<f64>,
+    ever_attached: bool,
+    last: Option<MotorCommand>,
+    rtts: VecDeque<f64>,
+    /// What the robot's stand-in in the experiment reads.
+    cell: Arc<Mutex<RobotCell>>,
+}
+
+/// One brain process that claimed robots of the session.
+#[derive(Default)]
+struct BrainLink {
+    /// Its liveliness token is there.
+    present: bool,
+    /// It answered a lease query for the robots it holds now.
+    attached: bool,
+    /// Its leases changed since it last answered: it gets a lease query.
+    dirty: bool,
+    /// Why its next lease query is sent (`attach`, `reset`, `revoke`).
+    reason: &'static str,
+    query: Option<LeaseCheck>,
+    next_query: Option<Instant>,
 }
 
 /// The remote brains of a session.
-pub(super) struct RemoteHost {
-    pub(super) link: Link,
-    pub(super) events: Receiver<LinkEvent>,
+pub(crate) struct RemoteHost {
+    link: Link,
+    zenoh: zenoh::Session,
+    key: String,
+    events: Receiver<LinkEvent>,
     pub(super) options: RemoteOptions,
     pub(super) robots: BTreeMap<String, RobotLink>,
+    brains: BTreeMap<String, BrainLink>,
+    /// The setups of the remote robots at tick 0 (a claim's reply gives the current tick).
+    setups: BTreeMap<String, BrainSetup>,
     /// The tick in flight: its frames and the commands in so far.
     pub(super) pending: Option<(PendingTick, BTreeMap<String, MotorCommand>)>,
     /// The commands the last tick applied (for the journal).
     pub(super) applied: Option<(u64, BTreeMap<String, MotorCommand>)>,
     /// Why the tick in flight waits, if it does.
-    pub(super) stall: Option<String>,
-    /// The session's tick, for setup replies.
-    pub(super) tick: Arc<AtomicU64>,
+    pub(crate) stall: Option<String>,
+    /// How long the last exchange of frames and commands took (sent to the last reply in).
+    pub(crate) last_exchange: Option<Duration>,
+    /// The session's tick, for the stand-ins.
+    tick: Arc<AtomicU64>,
+}
+
+/// A lock that a panic elsewhere does not poison for good.
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|e| e.into_inner())
 }
 
 impl RemoteHost {
-    pub(super) fn start(
+    pub(crate) fn start(
         id: &str,
         config: &ScenarioConfig,
         seed: u64,
@@ -88,56 +129,96 @@ impl RemoteHost {
                 message: "remote brains need the server's Zenoh side; start `swarmstep serve --zenoh ENDPOINT`".into(),
             });
         };
-        let tick = Arc::new(AtomicU64::new(0));
-        let setups: BTreeMap<String, BrainSetup> = remote
-            .iter()
-            .map(|(i, r)| {
-                (
-                    r.clone(),
-                    BrainSetup {
-                        protocol_version: PROTOCOL_VERSION,
-                        session: id.to_string(),
-                        robot: r.clone(),
-                        index: *i,
-                        seed: robot_seed(seed, *i),
-                        colours: config.colours().to_vec(),
-                        brain: config.brain.clone(),
-                        tick: 0,
-                    },
-                )
-            })
-            .collect();
-        let now = tick.clone();
         let (tx, events) = std::sync::mpsc::channel();
-        let link = Link::declare(
-            zenoh,
-            id,
-            &side.key,
-            move |robot| {
-                let mut s = setups.get(robot)?.clone();
-                s.tick = now.load(Ordering::Relaxed);
-                Some(s)
-            },
-            tx,
-        )
-        .map_err(|e| HostError::Internal(e.to_string()))?;
-        Ok(Some(RemoteHost {
+        let link = Link::declare(zenoh, id, &side.key, tx)
+            .map_err(|e| HostError::Internal(e.to_string()))?;
+        let mut host = RemoteHost {
             link,
+            zenoh: zenoh.clone(),
+            key: side.key.clone(),
             events,
             options: side.options,
-            robots: remote
-                .into_iter()
-                .map(|(_, r)| (r, RobotLink::default()))
-                .collect(),
+            robots: BTreeMap::new(),
+            brains: BTreeMap::new(),
+            setups: BTreeMap::new(),
             pending: None,
             applied: None,
             stall: None,
-            tick,
-        }))
+            last_exchange: None,
+            tick: Arc::new(AtomicU64::new(0)),
+        };
+        host.configure(config, seed, &remote);
+        Ok(Some(host))
+    }
+
+    /// The robots' setups for `config` and `seed` (at start, and after a reset to another seed).
+    fn configure(&mut self, config: &ScenarioConfig, seed: u64, remote: &[(usize, String)]) {
+        for (i, r) in remote {
+            self.setups.insert(
+                r.clone(),
+                BrainSetup {
+                    robot: r.clone(),
+                    index: *i,
+                    seed: robot_seed(seed, *i),
+                    colours: config.colours().to_vec(),
+                    brain: config.brain.clone(),
+                    tick: 0,
+                },
+            );
+            self.robots.entry(r.clone()).or_insert_with(|| RobotLink {
+                status: BrainStatus::default(),
+                index: *i,
+                holder: None,
+                epoch: 0,
+                issued: 0,
+                offer: None,
+                rebuild: false,
+                since: 0,
+                ever_attached: false,
+                last: None,
+                rtts: VecDeque::new(),
+                cell: Arc::new(Mutex::new(RobotCell::default())),
+            });
+        }
+    }
+
+    /// The stand-in of `robot` in an experiment of this session.
+    pub(crate) fn stand_in(&self, robot: &str) -> RemoteBrain {
+        let cell = self
+            .robots
+            .get(robot)
+            .map(|l| l.cell.clone())
+            .unwrap_or_default();
+        RemoteBrain::new(
+            &self.zenoh,
+            self.link.id(),
+            robot,
+            &self.key,
+            cell,
+            self.tick.clone(),
+        )
+    }
+
+    /// The session stands at `tick` now.
+    pub(super) fn set_tick(&self, tick: u64) {
+        self.tick.store(tick, Ordering::Relaxed);
+    }
+
+    fn now(&self) -> u64 {
+        self.tick.load(Ordering::Relaxed)
+    }
+
+    /// Whether `robot` is served now: its holder is there and has answered its lease query.
+    fn served(&self, robot: &str) -> bool {
+        self.robots
+            .get(robot)
+            .and_then(|l| l.holder.as_ref())
+            .and_then(|b| self.brains.get(b))
+            .is_some_and(|b| b.present && b.attached)
     }
 
     /// Robots whose brain has never attached.
-    pub(super) fn never_attached(&self) -> Vec<&str> {
+    fn never_attached(&self) -> Vec<&str> {
         self.robots
             .iter()
             .filter(|(_, l)| !l.ever_attached)
@@ -145,63 +226,506 @@ impl RemoteHost {
             .collect()
     }
 
+    /// Robots without a brain serving them now.
+    pub(crate) fn unserved(&self) -> Vec<&str> {
+        self.robots
+            .keys()
+            .filter(|r| !self.served(r))
+            .map(String::as_str)
+            .collect()
+    }
+
+    /// The leases brain `b` holds or is offered, as a lease query gives them.
+    fn leases_of(&self, b: &str) -> Vec<Lease> {
+        let tick = self.now();
+        self.robots
+            .iter()
+            .filter_map(|(r, l)| {
+                let epoch = match &l.offer {
+                    Some((o, e)) if o == b => *e,
+                    _ if l.holder.as_deref() == Some(b) => l.epoch,
+                    _ => return None,
+                };
+                let setup = l.rebuild.then(|| {
+                    let mut s = self.setups[r].clone();
+                    s.tick = tick;
+                    s
+                });
+                Some(Lease {
+                    robot: r.clone(),
+                    epoch,
+                    setup,
+                })
+            })
+            .collect()
+    }
+
+    /// Back to tick 0 (same seed, or `reseed`'s config and seed): every robot's epoch goes up,
+    /// and its holder builds its brain afresh before the session goes on.
+    pub(super) fn reset(&mut self, config: &ScenarioConfig, seed: u64) {
+        let remote: Vec<(usize, String)> = self
+            .robots
+            .iter()
+            .map(|(r, l)| (l.index, r.clone()))
+            .collect();
+        self.configure(config, seed, &remote);
+        self.pending = None;
+        self.stall = None;
+        self.applied = None;
+        for l in self.robots.values_mut() {
+            l.issued += 1;
+            l.epoch = l.issued;
+            if let Some((_, e)) = &mut l.offer {
+                l.issued += 1;
+                *e = l.issued;
+            }
+            l.rebuild = true;
+            l.since = 0;
+            l.last = None;
+            l.status.attached = false;
+            let mut cell = lock(&l.cell);
+            cell.recorded = None;
+            if let Some(h) = &mut cell.holder {
+                h.epoch = l.epoch;
+                h.since = 0;
+            }
+        }
+        let holders: BTreeSet<String> = self
+            .robots
+            .values()
+            .filter_map(|l| l.holder.clone().or_else(|| l.offer.as_ref().map(|o| o.0.clone())))
+            .collect();
+        for b in holders {
+            let link = self.brains.entry(b).or_default();
+            link.attached = false;
+            link.dirty = true;
+            link.reason = "reset";
+            link.query = None;
+            link.next_query = Some(Instant::now());
+        }
+        self.set_tick(0);
+    }
+
+    /// Judge and answer a claim at the session's tick `tick`.
+    fn claim(&mut self, read: ClaimRead, query: &zenoh::query::Query) {
+        let tick = self.now();
+        match read {
+            ClaimRead::Error { robots, why } => {
+                for r in robots {
+                    if let Some(l) = self.robots.get_mut(&r) {
+                        l.status.foreign += 1;
+                        l.status.last_error = Some(why.clone());
+                    }
+                }
+                self.link.answer_claim(query, Err(why));
+            }
+            ClaimRead::Refused { brain, refusal } => {
+                self.link.answer_claim(query, Ok(self.refusal(&brain, refusal)));
+            }
+            ClaimRead::Claim(c) => {
+                let reply = match self.accept(&c, tick) {
+                    Ok(setups) => ClaimReply {
+                        protocol_version: PROTOCOL_VERSION,
+                        session: self.link.id().to_string(),
+                        brain: c.brain.clone(),
+                        setups,
+                        refused: None,
+                    },
+                    Err(refusal) => self.refusal(&c.brain, refusal),
+                };
+                self.link.answer_claim(query, Ok(reply));
+            }
+        }
+    }
+
+    fn refusal(&self, brain: &str, refusal: Refusal) -> ClaimReply {
+        ClaimReply {
+            protocol_version: PROTOCOL_VERSION,
+            session: self.link.id().to_string(),
+            brain: brain.to_string(),
+            setups: Vec::new(),
+            refused: Some(refusal),
+        }
+    }
+
+    /// Accept claim `c` (all or nothing): the robots' setups, or why not.
+    fn accept(&mut self, c: &Claim, tick: u64) -> Result<Vec<BrainSetup>, Refusal> {
+        let refuse = |code: &str, message: String| Refusal {
+            code: code.into(),
+            message,
+        };
+        let robots: Vec<String> = if c.all {
+            self.robots.keys().cloned().collect()
+        } else {
+            c.robots.clone()
+        };
+        if let Some(r) = robots.iter().find(|r| !self.robots.contains_key(*r)) {
+            return Err(refuse(
+                "not_remote",
+                format!(
+                    "robot {r:?} has no remote brain in session {}; its remote robots are {:?}",
+                    self.link.id(),
+                    self.robots.keys().collect::<Vec<_>>()
+                ),
+            ));
+        }
+        if !c.take_over {
+            let present = |b: &str| self.brains.get(b).is_some_and(|l| l.present);
+            let held = robots.iter().find_map(|r| {
+                let l = &self.robots[r];
+                let by = l
+                    .holder
+                    .as_deref()
+                    .filter(|h| *h != c.brain && present(h))
+                    .map(|h| (h, l.epoch, "held"))
+                    .or_else(|| {
+                        l.offer
+                            .as_ref()
+                            .filter(|(o, _)| *o != c.brain && present(o))
+                            .map(|(o, e)| (o.as_str(), *e, "being claimed"))
+                    })?;
+                Some((r.clone(), by.0.to_string(), by.1, by.2, l.since))
+            });
+            if let Some((r, by, epoch, how, since)) = held {
+                if let Some(l) = self.robots.get_mut(&r) {
+                    l.status.refused_claims += 1;
+                    l.status.last_error = Some(format!(
+                        "a claim of brain {} was refused: the robot is {how} by brain {by}",
+                        c.brain
+                    ));
+                }
+                return Err(refuse(
+                    "held",
+                    format!(
+                        "robot {r} of session {} is {how} by brain {by} (epoch {epoch}, since tick {since}); to replace that brain, claim with take_over (swarmstep-brain --take-over, or take_over=True in swarmstep.serve)",
+                        self.link.id()
+                    ),
+                ));
+            }
+        }
+        for r in &robots {
+            let Some(l) = self.robots.get_mut(r) else {
+                continue;
+            };
+            if l.holder.as_deref() == Some(c.brain.as_str()) {
+                // Claimed again by its holder (after a reconnection): the same lease.
+                if l.offer.as_ref().is_some_and(|(o, _)| *o == c.brain) {
+                    l.offer = None;
+                }
+                continue;
+            }
+            if l.offer.as_ref().is_some_and(|(o, _)| *o == c.brain) {
+                continue;
+            }
+            l.issued += 1;
+            l.offer = Some((c.brain.clone(), l.issued));
+        }
+        let link = self.brains.entry(c.brain.clone()).or_default();
+        link.dirty = true;
+        if link.reason.is_empty() || link.reason == "revoke" {
+            link.reason = "attach";
+        }
+        if link.present && link.query.is_none() {
+            link.next_query = Some(Instant::now());
+        }
+        Ok(robots
+            .iter()
+            .map(|r| {
+                let mut s = self.setups[r].clone();
+                s.tick = tick;
+                s
+            })
+            .collect())
+    }
+
+    /// Take in what the link reports (liveliness, claims, answers to lease queries) and send
+    /// the lease queries that are due. Returns the events to record, at the session's tick, and
+    /// whether a counter changed.
+    pub(crate) fn poll(&mut self) -> (Vec<Event>, bool) {
+        let tick = self.now();
+        let now = Instant::now();
+        let mut news = Vec::new();
+        let mut counted = false;
+        while let Ok(ev) = self.events.try_recv() {
+            match ev {
+                LinkEvent::Claim(query) => {
+                    let read = self.link.read_claim(&query);
+                    self.claim(read, &query);
+                    counted = true;
+                }
+                LinkEvent::Liveliness { brain, alive } => {
+                    let link = self.brains.entry(brain.clone()).or_default();
+                    if alive && link.present {
+                        // The same token again (history and a live sample): nothing changed.
+                        continue;
+                    }
+                    link.present = alive;
+                    link.query = None;
+                    let was = std::mem::replace(&mut link.attached, false);
+                    // A brain back (after its link dropped) is asked again; one gone detaches
+                    // every robot it serves.
+                    link.next_query = alive.then_some(now);
+                    if !alive && was {
+                        for (r, l) in &mut self.robots {
+                            if l.holder.as_deref() == Some(brain.as_str()) {
+                                l.status.attached = false;
+                                lock(&l.cell).holder = None;
+                                news.push(Event::BrainDetached {
+                                    tick,
+                                    robot: r.clone(),
+                                    brain: brain.clone(),
+                                });
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        let brains: Vec<String> = self.brains.keys().cloned().collect();
+        for b in brains {
+            let leases = self.leases_of(&b);
+            let Some(link) = self.brains.get_mut(&b) else {
+                continue;
+            };
+            if let Some(check) = &mut link.query {
+                let state = self.link.poll_lease(check);
+                if state == LeaseState::Pending {
+                    continue;
+                }
+                let check = link.query.take();
+                let (foreign, why) = check
+                    .as_ref()
+                    .map(|c| (c.foreign, c.why.clone()))
+                    .unwrap_or_default();
+                match state {
+                    LeaseState::Passed(_) => {
+                        let asked = check.map(|c| c.query.leases).unwrap_or_default();
+                        news.extend(self.granted(&b, &asked, tick));
+                    }
+                    _ => {
+                        let link = self.brains.get_mut(&b).expect("the brain is known");
+                        if link.present && !leases.is_empty() {
+                            link.next_query = Some(now + CHECK_RETRY);
+                        } else {
+                            link.dirty = false;
+                        }
+                        for l in self.robots.values_mut().filter(|l| {
+                            l.holder.as_deref() == Some(b.as_str())
+                                || l.offer.as_ref().is_some_and(|(o, _)| *o == b)
+                        }) {
+                            l.status.foreign += foreign;
+                            if let Some(why) = &why {
+                                l.status.last_error = Some(why.clone());
+                            }
+                        }
+                    }
+                }
+                counted = true;
+            } else if link.present
+                && (link.dirty || !link.attached)
+                && link.next_query.is_some_and(|t| now >= t)
+                && (!leases.is_empty() || link.dirty)
+            {
+                link.next_query = None;
+                let reason = if link.reason.is_empty() {
+                    "attach"
+                } else {
+                    link.reason
+                };
+                match self.link.lease(&b, reason, leases) {
+                    Ok(c) => link.query = Some(c),
+                    Err(e) => {
+                        tracing::warn!(session = %self.link.id(), "lease query of brain {b}: {e}");
+                        link.next_query = Some(now + CHECK_RETRY);
+                    }
+                }
+            }
+        }
+        (news, counted)
+    }
+
+    /// Brain `b` answered a lease query for `asked`: it attaches, and takes over every robot
+    /// offered to it under the epoch the query named (fencing the previous owner).
+    fn granted(&mut self, b: &str, asked: &[Lease], tick: u64) -> Vec<Event> {
+        let mut news = Vec::new();
+        let mut revoked = BTreeSet::new();
+        for lease in asked {
+            let Some(l) = self.robots.get_mut(&lease.robot) else {
+                continue;
+            };
+            let offered = l
+                .offer
+                .as_ref()
+                .is_some_and(|(o, e)| o == b && *e == lease.epoch);
+            let held = l.holder.as_deref() == Some(b) && l.epoch == lease.epoch;
+            if offered {
+                l.offer = None;
+                let previous = l.holder.replace(b.to_string());
+                l.epoch = lease.epoch;
+                l.since = tick;
+                l.last = None;
+                if let Some(p) = previous.filter(|p| p != b) {
+                    l.status.attached = false;
+                    l.status.replaced += 1;
+                    news.push(Event::BrainReplaced {
+                        tick,
+                        robot: lease.robot.clone(),
+                        brain: b.to_string(),
+                        previous: p.clone(),
+                    });
+                    revoked.insert(p);
+                }
+            } else if !held {
+                // Superseded while the query was out (another take-over, a reset): the next
+                // query tells the brain.
+                continue;
+            }
+            if lease.setup.is_some() {
+                l.rebuild = false;
+            }
+            l.status.brain = Some(b.to_string());
+            l.status.epoch = Some(l.epoch);
+            l.ever_attached = true;
+            lock(&l.cell).holder = Some(Holder {
+                brain: b.to_string(),
+                epoch: l.epoch,
+                since: l.since,
+            });
+            // Answered again while attached (after the brain claimed again): no news.
+            if !std::mem::replace(&mut l.status.attached, true) {
+                l.status.attached_at_tick = Some(tick);
+                news.push(Event::BrainAttached {
+                    tick,
+                    robot: lease.robot.clone(),
+                    brain: b.to_string(),
+                });
+            }
+        }
+        let current = self.leases_of(b);
+        let link = self.brains.entry(b.to_string()).or_default();
+        link.attached = true;
+        let same = current.len() == asked.len()
+            && current
+                .iter()
+                .all(|c| asked.iter().any(|a| a.robot == c.robot && a.epoch == c.epoch));
+        link.dirty = !same;
+        link.reason = "attach";
+        if link.dirty {
+            link.next_query = Some(Instant::now());
+        }
+        for p in revoked {
+            let link = self.brains.entry(p).or_default();
+            link.dirty = true;
+            link.reason = "revoke";
+            if link.query.is_none() {
+                link.next_query = Some(Instant::now());
+            }
+        }
+        news
+    }
+
     /// Try to close the tick in flight: None while it waits (`stall` says why).
-    pub(super) fn tick(
+    pub(crate) fn tick(
         &mut self,
         exp: &mut Experiment,
-    ) -> Option<Result<Vec<Event>, ExperimentError>> {
+    ) -> Option<Result<Vec<swarmstep_proto::Event>, ExperimentError>> {
         let missing = self.never_attached();
         if !missing.is_empty() {
             self.stall = Some(format!("waiting for the brains of {missing:?} to attach"));
             return None;
         }
         let options = self.options;
-        let (pending, got) = self
-            .pending
-            .get_or_insert_with(|| (exp.begin_tick(), BTreeMap::new()));
+        if self.pending.is_none() {
+            let mut p = exp.begin_tick();
+            for f in &mut p.frames {
+                if let Some(l) = self.robots.get(&f.robot) {
+                    f.epoch = l.epoch;
+                }
+            }
+            self.pending = Some((p, BTreeMap::new()));
+        }
+        let served: BTreeSet<String> = self
+            .robots
+            .keys()
+            .filter(|r| self.served(r))
+            .cloned()
+            .collect();
+        let (pending, got) = self.pending.as_mut()?;
         let tick = pending.tick;
-        let ask: Vec<&swarmstep_proto::SensorFrame> = pending
-            .frames
+        let mut by_brain: BTreeMap<String, Vec<&swarmstep_proto::SensorFrame>> = BTreeMap::new();
+        for f in &pending.frames {
+            if got.contains_key(&f.robot) || !served.contains(&f.robot) {
+                continue;
+            }
+            if let Some(b) = self.robots.get(&f.robot).and_then(|l| l.holder.clone()) {
+                by_brain.entry(b).or_default().push(f);
+            }
+        }
+        let batches: Vec<Batch<'_>> = by_brain
             .iter()
-            .filter(|f| {
-                !got.contains_key(&f.robot)
-                    && self.robots.get(&f.robot).is_some_and(|l| l.status.attached)
+            .map(|(brain, frames)| Batch {
+                brain,
+                frames: frames.clone(),
             })
             .collect();
-        let answers = if ask.is_empty() {
+        let answers = if batches.is_empty() {
             Vec::new()
         } else {
-            self.link
-                .exchange(&ask, Duration::from_millis(options.timeout_ms.max(1)))
+            let sent = Instant::now();
+            let answers = self.link.exchange(
+                tick,
+                &batches,
+                Duration::from_millis(options.timeout_ms.max(1)),
+            );
+            self.last_exchange = Some(sent.elapsed());
+            answers
         };
-        for x in answers {
-            let Some(l) = self.robots.get_mut(&x.robot) else {
-                continue;
+        for (x, batch) in answers.into_iter().zip(&batches) {
+            let ms = x.rtt.as_secs_f64() * 1e3;
+            let verdicts: Vec<(String, Verdict)> = match &x.outcome {
+                BatchOutcome::Commands(c) => judge(&batch.frames, c),
+                BatchOutcome::Rejected(why) => batch
+                    .frames
+                    .iter()
+                    .map(|f| (f.robot.clone(), Verdict::Reject(why.clone())))
+                    .collect(),
+                BatchOutcome::Timeout | BatchOutcome::NoBrain => Vec::new(),
             };
-            l.status.rejected_key += x.wrong_key;
-            match x.answer {
-                Answer::Command(cmd) => {
-                    l.status.replies += 1;
-                    if l.rtts.len() == RTT_WINDOW {
-                        l.rtts.pop_front();
-                    }
-                    l.rtts.push_back(x.rtt.as_secs_f64() * 1e3);
-                    l.last = Some(cmd.clone());
-                    got.insert(x.robot, cmd);
-                }
-                Answer::Timeout | Answer::NoBrain => {
+            for f in &batch.frames {
+                let Some(l) = self.robots.get_mut(&f.robot) else {
+                    continue;
+                };
+                l.status.foreign += x.foreign;
+                if matches!(x.outcome, BatchOutcome::Timeout | BatchOutcome::NoBrain) {
                     l.status.timeouts += 1;
                     l.status.last_error = Some(format!(
-                        "no command for tick {tick} within {} ms",
-                        options.timeout_ms
+                        "no command for tick {tick} from brain {} within {} ms",
+                        x.brain, options.timeout_ms
                     ));
                 }
-                Answer::Rejected(why) => {
-                    l.status.rejects += 1;
-                    l.status.last_error = Some(format!("tick {tick}: {why}"));
-                }
-                Answer::WrongKey(why) => {
-                    l.status.last_error = Some(format!("tick {tick}: {why}"));
+            }
+            for (robot, verdict) in verdicts {
+                let Some(l) = self.robots.get_mut(&robot) else {
+                    continue;
+                };
+                match verdict {
+                    Verdict::Command(cmd) => {
+                        l.status.replies += 1;
+                        if l.rtts.len() == RTT_WINDOW {
+                            l.rtts.pop_front();
+                        }
+                        l.rtts.push_back(ms);
+                        l.last = Some(cmd.clone());
+                        got.insert(robot, cmd);
+                    }
+                    Verdict::Stale(why) => {
+                        l.status.stale += 1;
+                        l.status.last_error = Some(format!("tick {tick}: {why}"));
+                    }
+                    Verdict::Reject(why) => {
+                        l.status.rejects += 1;
+                        l.status.last_error = Some(format!("tick {tick}: {why}"));
+                    }
                 }
             }
         }
@@ -210,10 +734,10 @@ impl RemoteHost {
             if got.contains_key(robot) {
                 continue;
             }
-            let why = if l.status.attached {
+            let why = if served.contains(robot) {
                 l.status.last_error.clone().unwrap_or_default()
             } else {
-                format!("its brain detached; no brain serves tick {tick}")
+                format!("no attached brain serves tick {tick}")
             };
             match options.deadline {
                 Deadline::Wait => waiting.push(format!("{robot} ({why})")),
@@ -248,6 +772,64 @@ impl RemoteHost {
         Some(exp.finish_tick(pending, got))
     }
 
+    /// Ask every attached brain for the digests of the robots it holds, as the session stands at
+    /// `tick`, and keep the good ones with the robots; the ones kept, for the journal.
+    pub(super) fn take_digests(&mut self, tick: u64) -> BTreeMap<String, String> {
+        let brains: BTreeSet<String> = self
+            .robots
+            .keys()
+            .filter(|r| self.served(r))
+            .filter_map(|r| self.robots[r].holder.clone())
+            .collect();
+        let brains: Vec<&str> = brains.iter().map(String::as_str).collect();
+        let answers = if brains.is_empty() {
+            Vec::new()
+        } else {
+            self.link.digests(&brains)
+        };
+        let mut kept = BTreeMap::new();
+        for (b, answer) in answers {
+            for (r, l) in &mut self.robots {
+                if l.holder.as_deref() != Some(b.as_str()) {
+                    continue;
+                }
+                let digest = match &answer {
+                    Ok(batch) => match batch.digests.iter().find(|d| d.robot == *r) {
+                        Some(d) => {
+                            check_digest(d, r, l.epoch, expected_digest_tick(l.since, tick))
+                        }
+                        None => Err(batch.refused.iter().find(|x| x.robot == *r).map_or_else(
+                            || format!("brain {b} gave no digest of {r}"),
+                            |x| format!("brain {b} refused the digest of {r}: {}", x.message),
+                        )),
+                    },
+                    Err(e) => Err(e.clone()),
+                };
+                match digest {
+                    Ok(d) => {
+                        lock(&l.cell).recorded = Some((tick, d.clone()));
+                        kept.insert(r.clone(), d);
+                    }
+                    Err(why) => {
+                        l.status.rejects += 1;
+                        l.status.last_error = Some(format!("digest at tick {tick}: {why}"));
+                        lock(&l.cell).recorded = None;
+                    }
+                }
+            }
+        }
+        kept
+    }
+
+    /// Digests read back from the journal: as if taken at `tick`.
+    pub(super) fn restore_digests(&mut self, tick: u64, digests: &BTreeMap<String, String>) {
+        for (r, d) in digests {
+            if let Some(l) = self.robots.get(r) {
+                lock(&l.cell).recorded = Some((tick, d.clone()));
+            }
+        }
+    }
+
     pub(super) fn fill(&self, info: &mut SessionInfo) {
         info.remote = Some(self.options);
         info.brains = self
@@ -255,6 +837,7 @@ impl RemoteHost {
             .iter()
             .map(|(r, l)| {
                 let mut s = l.status.clone();
+                s.attached = self.served(r);
                 let mut v: Vec<f64> = l.rtts.iter().copied().collect();
                 v.sort_by(f64::total_cmp);
                 let at = |q: f64| {
@@ -286,95 +869,20 @@ impl Driver {
         if self.job.is_some() {
             return host.stall.clone();
         }
-        if !matches!(self.rest, Rest::Paused(_)) {
+        if !matches!(self.rest, super::Rest::Paused(_)) {
             return None;
         }
-        let missing: Vec<&str> = host
-            .robots
-            .iter()
-            .filter(|(_, l)| !l.status.attached)
-            .map(|(r, _)| r.as_str())
-            .collect();
+        let missing = host.unserved();
         (!missing.is_empty()).then(|| format!("waiting for the brains of {missing:?} to attach"))
     }
 
-    /// Take in attach/detach news from the link: a brain's liveliness token starts an attach
-    /// check, a passed check attaches it, a token gone detaches it; attaches and detaches are
-    /// recorded as events at the current tick.
+    /// Take in claims, liveliness and lease answers from the link; attaches, detaches and
+    /// take-overs are recorded as events at the current tick.
     pub(super) fn liveliness(&mut self) {
         let Some(host) = &mut self.remote else {
             return;
         };
-        let tick = self.exp.tick();
-        let now = Instant::now();
-        let mut news = Vec::new();
-        let mut counted = false;
-        while let Ok(ev) = host.events.try_recv() {
-            match ev {
-                LinkEvent::SetupRefused { robot, why } => {
-                    if let Some(link) = host.robots.get_mut(&robot) {
-                        link.status.rejected_key += 1;
-                        link.status.last_error = Some(why);
-                        counted = true;
-                    }
-                }
-                LinkEvent::Liveliness { robot, alive } => {
-                    let Some(link) = host.robots.get_mut(&robot) else {
-                        continue;
-                    };
-                    link.present = alive;
-                    // A new brain, or the same one back after its link dropped: check it. A
-                    // token gone detaches the brain; one more check finds out whether another
-                    // token of the robot's brain (and a keyed brain behind it) is still there.
-                    link.check = None;
-                    link.next_check = Some(now);
-                    if !alive && link.status.attached {
-                        link.status.attached = false;
-                        news.push(Event::BrainDetached { tick, robot });
-                    }
-                }
-            }
-        }
-        for (robot, link) in &mut host.robots {
-            if link.status.attached {
-                continue;
-            }
-            if let Some(check) = &mut link.check {
-                let state = host.link.poll_check(check);
-                if state == CheckState::Pending {
-                    continue;
-                }
-                link.status.rejected_key += check.wrong_key;
-                counted |= check.wrong_key > 0;
-                if state == CheckState::Passed {
-                    link.status.attached = true;
-                    link.ever_attached = true;
-                    link.status.attached_at_tick = Some(tick);
-                    news.push(Event::BrainAttached {
-                        tick,
-                        robot: robot.clone(),
-                    });
-                } else if link.present || check.wrong_key > 0 {
-                    link.status.last_error = check.why.clone();
-                    counted = true;
-                }
-                if state == CheckState::Failed && link.present {
-                    link.next_check = Some(now + CHECK_RETRY);
-                }
-                link.check = None;
-            } else if link.next_check.is_some_and(|t| now >= t) {
-                link.next_check = None;
-                match host.link.check(robot) {
-                    Ok(c) => link.check = Some(c),
-                    Err(e) => {
-                        link.status.last_error = Some(format!("attach check of {robot}: {e}"));
-                        if link.present {
-                            link.next_check = Some(now + CHECK_RETRY);
-                        }
-                    }
-                }
-            }
-        }
+        let (news, counted) = host.poll();
         if counted && news.is_empty() {
             self.mirror();
         }
@@ -392,5 +900,19 @@ impl Driver {
             self.publish(StreamItem::Event(e));
         }
         self.changed();
+    }
+
+    /// At a stop boundary: take the remote brains' digests (so that the `state_hash` of the
+    /// session as it stands never changes, whatever the brains do next) and journal them.
+    pub(super) fn take_digests(&mut self) {
+        let tick = self.exp.tick();
+        let Some(host) = &mut self.remote else {
+            return;
+        };
+        host.set_tick(tick);
+        let digests = host.take_digests(tick);
+        if !digests.is_empty() {
+            self.note(Entry::Digests { tick, digests });
+        }
     }
 }

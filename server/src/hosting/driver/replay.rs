@@ -145,16 +145,23 @@ impl Driver {
                         self.replay_to(tick)?;
                         self.rest = Rest::Failed(message);
                     }
-                    Entry::Reset => {
+                    Entry::Reset { seed } => {
                         running = None;
-                        let (id, zenoh) = (self.id.clone(), self.zenoh.clone());
-                        let key = self.shared.info().attach_key;
                         let config = self.exp.config().clone();
-                        let seed = self.exp.seed();
-                        self.exp = build(&id, zenoh.as_ref(), &key, config, seed)
+                        let seed = seed.unwrap_or(self.exp.seed());
+                        self.exp = build(self.remote.as_ref(), config.clone(), seed)
                             .map_err(|e| format!("reset: {e}"))?;
+                        if let Some(host) = &mut self.remote {
+                            host.reset(&config, seed);
+                        }
                         self.log.clear();
                         self.rest = Rest::Paused("reset".into());
+                    }
+                    Entry::Digests { tick, digests } => {
+                        self.replay_to(tick)?;
+                        if let Some(host) = &mut self.remote {
+                            host.restore_digests(tick, &digests);
+                        }
                     }
                 }
             }

@@ -3,7 +3,6 @@
 
 use super::{Driver, Job, Rest};
 use crate::hosting::{SessionInfo, Status, Until};
-use std::sync::atomic::Ordering;
 
 impl Driver {
     pub(super) fn status(&self) -> Status {
@@ -54,10 +53,11 @@ impl Driver {
         info.status = self.status();
         info.reason = self.reason();
         info.tick = self.exp.tick();
+        info.seed = self.exp.seed();
         info.rewards = self.exp.rewards();
         info.signals = self.exp.signals().len();
         if let Some(host) = &self.remote {
-            host.tick.store(self.exp.tick(), Ordering::Relaxed);
+            host.set_tick(self.exp.tick());
             host.fill(info);
         }
         info.division_of_labour = self.exp.division_of_labour();

@@ -1,0 +1,239 @@
+"""The paper's robot brain integrated by Brian2 (2.9, runtime mode, Cython), as a remote brain.
+
+    python -m swarmstep.brains.brian2 --connect tcp/127.0.0.1:7447 --session s1 --robots r1,r2 --key KEY
+
+How the network is written in Brian2 — the same arithmetic as the Rust reference brain, in the
+same order, so that the two agree bit for bit (docs/REPLICATION.md measures it):
+- one `NeuronGroup` of the robot's 28 Izhikevich neurons; the Euler step is a `run_regularly`
+  operation in the `groups` slot, statement for statement `Izhikevich::euler`: the input
+  `(ext + Ie) + Ii`, v first (floored at `v_floor`), then u with the *new* v. (Brian2's own
+  `euler` state updater would update u with the old v, as NEST's default does.) The threshold
+  `v >= v_peak` is checked after both updates, the reset is `v ← c, u ← u + d`;
+- one excitatory and one inhibitory synaptic current per neuron (τ 5 and 20 ms), decayed by
+  `exp(−dt/τ)` per step in the same operation; a spike adds its weight at the end of its step
+  (one-step delay, as `Network::run_window`). A synapse is excitatory when its weight is ≥ 0
+  (as in Rust, a −0.0 weight counts as excitatory and adds nothing);
+- STDP in trace form on the plastic CS synapses: the traces decay every step and are bumped in
+  the reset; depression on the presynaptic spike (after the weight was delivered), potentiation
+  on the postsynaptic one, both gated per presynaptic neuron (the window's STDP gate). Brian2
+  runs every `pre` pathway before every `post` pathway, which is Rust's order for these
+  synapses (a vision neuron's index is below its interneuron's);
+- the generated C++ is compiled without `-ffast-math`/`-march=native` and with contraction off
+  (Brian2's defaults allow FMA and reassociation), and the loop-invariant optimisation, which
+  rewrites expressions through sympy, is off.
+The trace and spike times of a snapshot come from running the last window again from its
+stored start (`Network.store`/`restore`) with monitors switched on, as the Rust brain does.
+"""
+
+from __future__ import annotations
+
+import gc
+import os
+from typing import Any
+
+import numpy as np
+
+from .common import Params, SimulatorBrain
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+import brian2 as b2  # noqa: E402
+
+#: Versions this module was written and measured against (pyproject pins the same).
+BRIAN2_VERSION = "2.9.0"
+
+UPDATE = """
+inp = (ext + Ie) + Ii
+v = clip(v + dt_ms * (0.04 * v * v + 5.0 * v + 140.0 - u + (bias + inp)), v_floor, inf)
+u = u + dt_ms * a * (b * v - u)
+Ie = Ie * de
+Ii = Ii * di
+xpre = xpre * dp
+xpost = xpost * dm
+"""
+RESET = """
+v = c
+u = u + d
+xpre += 1
+xpost += 1
+nspk += 1
+"""
+# Depression at the presynaptic spike, after its weight was delivered; potentiation at the
+# postsynaptic spike. `g` is 1 for a plastic synapse whose presynaptic neuron learns in this
+# window, else 0: `g*new + (1-g)*w` is then exactly `new` or exactly `w`.
+ON_PRE = """
+Ie_post += we
+Ii_post += wi
+we = (plastic * learn_pre) * clip(we - a_minus * xpost_post, 0, inf) + (1 - plastic * learn_pre) * we
+"""
+ON_POST = """
+we = (plastic * learn_pre) * clip(we + a_plus * xpre_pre, 0, w_max) + (1 - plastic * learn_pre) * we
+"""
+
+
+def configure() -> None:
+    """Brian2 preferences for bit-exact arithmetic (see the module doc)."""
+    b2.prefs.codegen.target = "cython"
+    b2.prefs.codegen.loop_invariant_optimisations = False
+    b2.prefs.codegen.cpp.extra_compile_args_gcc = ["-w", "-O3", "-ffp-contract=off"]
+    b2.prefs.codegen.cpp.extra_compile_args_msvc = ["/Od"]
+    cache = os.environ.get("SWARMSTEP_BRIAN2_CACHE")
+    if cache:
+        b2.prefs.codegen.runtime.cython.cache_dir = cache
+    b2.prefs.logging.console_log_level = "ERROR"
+    b2.BrianLogger.suppress_name("brian2.codegen")
+
+
+def namespace(p: Params) -> dict[str, float]:
+    from .common import decay_factor
+
+    dt = p.dt_ms
+    return {
+        "a": p.izh_a, "b": p.izh_b, "c": p.izh_c, "d": p.izh_d,
+        "v_peak": p.v_peak, "v_floor": p.v_floor, "dt_ms": dt,
+        "de": decay_factor(dt, p.tau_syn_ms), "di": decay_factor(dt, p.tau_syn_inh_ms),
+        "dp": decay_factor(dt, p.stdp_tau_plus_ms), "dm": decay_factor(dt, p.stdp_tau_minus_ms),
+        "a_plus": p.stdp_a_plus, "a_minus": p.stdp_a_minus, "w_max": p.cs_w_max,
+    }  # fmt: skip
+
+
+class Brian2Brain(SimulatorBrain):
+    """The paper's brain of one robot in Brian2 (see the module doc)."""
+
+    simulator = "brian2"
+
+    def _build(self) -> None:
+        from .common import resting_state
+
+        configure()
+        p, lay = self.p, self.layout
+        ns = namespace(p)
+        g = b2.NeuronGroup(
+            lay.n,
+            """
+            v : 1
+            u : 1
+            bias : 1
+            ext : 1
+            inp : 1
+            Ie : 1
+            Ii : 1
+            xpre : 1
+            xpost : 1
+            learn : 1
+            nspk : integer
+            """,
+            threshold="v >= v_peak",
+            reset=RESET,
+            namespace=ns,
+            dt=p.dt_ms * b2.ms,
+            name="neurons",
+        )
+        g.run_regularly(UPDATE, when="groups", name="euler")
+        rest = [resting_state(p, x) for x in lay.bias]
+        g.v = np.array([r[0] for r in rest])
+        g.u = np.array([r[1] for r in rest])
+        g.bias = np.array(lay.bias)
+        g.learn = 1.0
+        objs: list[Any] = [g]
+        syn = lay.synapses
+        # One Synapses object for every synapse (two fewer code objects per Euler step than an
+        # excitatory and an inhibitory one): `we` goes to the excitatory current, `wi` to the
+        # inhibitory one, the other is −0.0, which adds nothing to any value (x + −0.0 == x,
+        # signed zeros included).
+        s = b2.Synapses(g, g, "we : 1\nwi : 1 (constant)\nplastic : 1 (constant)",
+                        on_pre=ON_PRE, on_post=ON_POST, namespace=ns, dt=p.dt_ms * b2.ms,
+                        name="synapses")  # fmt: skip
+        s.connect(i=np.array([e.pre for e in syn]), j=np.array([e.post for e in syn]))
+        s.we = np.array([e.weight if e.weight >= 0.0 else -0.0 for e in syn])
+        s.wi = np.array([e.weight if e.weight < 0.0 else -0.0 for e in syn])
+        s.plastic = np.array([1.0 if e.plastic else 0.0 for e in syn])
+        objs.append(s)
+        self._spikes = b2.SpikeMonitor(g, name="spikes")
+        self._spikes.active = False
+        self._trace = b2.StateMonitor(g, "v", record=True, when="end", name="trace")
+        self._trace.active = False
+        objs += [self._spikes, self._trace]
+        self.g, self.syn = g, s
+        self.net = b2.Network(*objs)
+        self._window = p.steps_per_window * p.dt_ms * b2.ms
+        self._ran = False
+        # Brian2 calls gc.collect() at every run; with every object of the build (and of the
+        # caller) moved out of the collector's reach that costs microseconds, not 0.3 s.
+        gc.freeze()
+
+    def _run_window(self, ext: list[float], learn: list[bool]) -> list[int]:
+        g = self.g
+        g.ext = np.array(ext)
+        # The gate, and STDP itself, as a 0/1 factor per presynaptic neuron.
+        on = 1.0 if self.p.stdp_enabled else 0.0
+        g.learn = np.array([on if x else 0.0 for x in learn])
+        g.nspk = 0
+        self.net.store("window")
+        self.net.run(self._window)
+        self._ran = True
+        return [int(x) for x in g.nspk[:]]
+
+    def _set_bias(self, neuron: int, bias: float) -> None:
+        self.g.bias[neuron] = bias
+
+    def set_stdp(self, enabled: bool) -> None:
+        """Switch STDP on or off from the next window on (as `SpikingBrain::set_stdp`)."""
+        self.p = Params({**self.p.values}, self.p.cs_to_visln, self.p.cs_to_visrn, enabled,
+                        self.p.stdp_gate, {**self.p.raw, "stdp_enabled": enabled})  # fmt: skip
+
+    def _state_arrays(self) -> dict[str, np.ndarray]:
+        g = self.g
+        out = {k: np.asarray(getattr(g, k)[:], dtype=np.float64)
+               for k in ("v", "u", "bias", "ext", "inp", "Ie", "Ii", "xpre", "xpost")}  # fmt: skip
+        out["w"] = np.asarray(self._weights(), dtype=np.float64)
+        return out
+
+    def _neuron_state(self) -> dict[str, list[float]]:
+        g = self.g
+        return {"v": [float(x) for x in g.v[:]], "u": [float(x) for x in g.u[:]],
+                "bias": [float(x) for x in g.bias[:]], "input": [float(x) for x in g.inp[:]]}  # fmt: skip
+
+    def _weights(self) -> list[float]:
+        lay = self.layout
+        we, wi = self.syn.we[:], self.syn.wi[:]
+        return [float(we[e] if s.weight >= 0.0 else wi[e]) for e, s in enumerate(lay.synapses)]
+
+    def _last_window_detail(self, trace_of: int | None) -> tuple[list[list[int]], list[float]]:
+        """Run the last window again from its stored start with the monitors on, then put the
+        network back as it was after the window."""
+        n, p = self.layout.n, self.p
+        self.net.store("after")
+        try:
+            self.net.restore("window")
+            self._spikes.active = True
+            self._trace.active = trace_of is not None
+            self.net.run(self._window)
+            t0 = self.net.t_ - float(self._window)
+            steps: list[list[int]] = [[] for _ in range(n)]
+            for i, t in zip(self._spikes.i[:], self._spikes.t_[:]):
+                steps[int(i)].append(int(round((t - t0) / (p.dt_ms * 1e-3))))
+            trace: list[float] = []
+            if trace_of is not None:
+                v = np.asarray(self._trace.v[trace_of])
+                sps = p.steps_per_sample
+                spiked = set(steps[trace_of])
+                for r in range(p.steps_per_window // sps):
+                    s = (r + 1) * sps - 1
+                    hit = any(x in spiked for x in range(s + 1 - sps, s + 1))
+                    trace.append(float(np.float32(p.v_peak if hit else v[s])))
+            return steps, trace
+        finally:
+            self.net.restore("after")
+            self._spikes.active = False
+            self._trace.active = False
+
+
+def main(argv: list[str] | None = None) -> None:
+    """`python -m swarmstep.brains.brian2 …`: serve robots of a session with this brain."""
+    from .cli import serve_main
+
+    serve_main(Brian2Brain, argv)
+
+
+if __name__ == "__main__":
+    main()

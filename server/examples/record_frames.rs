@@ -1,0 +1,102 @@
+//! Record a run of the reference brain: every robot's setup, then per tick the sensor frames the
+//! brains were given (signals attached, exactly as a remote brain receives them), the commands
+//! they answered and every neuron's spike count in that robot step — the input and the answer
+//! key of a cross-simulator replay (`python -m swarmstep.brains.replay`, docs/REPLICATION.md).
+//!
+//! `cargo run -p swarmstep-server --example record_frames -- --preset paper-sim1 --seed 1 --ticks 200 [--state] > run.json`
+//!
+//! With `--state` each robot step also carries every neuron's `v` and `u` at its end (exact
+//! f64, for a bit-for-bit comparison). Output: one JSON object on stdout.
+
+use anyhow::{Context, bail};
+use serde_json::{Value, json};
+use std::collections::BTreeMap;
+use swarmstep_server::session::{Experiment, robot_seed};
+
+struct Args {
+    preset: String,
+    seed: u64,
+    ticks: u64,
+    state: bool,
+}
+
+fn args() -> anyhow::Result<Args> {
+    let mut a = Args {
+        preset: "paper-sim1".into(),
+        seed: 1,
+        ticks: 200,
+        state: false,
+    };
+    let mut it = std::env::args().skip(1);
+    while let Some(flag) = it.next() {
+        let mut value = || it.next().with_context(|| format!("{flag} needs a value"));
+        match flag.as_str() {
+            "--preset" => a.preset = value()?,
+            "--seed" => a.seed = value()?.parse().context("--seed")?,
+            "--ticks" => a.ticks = value()?.parse().context("--ticks")?,
+            "--state" => a.state = true,
+            other => bail!(
+                "unknown argument {other:?}; usage: --preset NAME --seed N --ticks N [--state]"
+            ),
+        }
+    }
+    Ok(a)
+}
+
+fn main() -> anyhow::Result<()> {
+    let a = args()?;
+    let cfg = swarmstep_server::presets::get(&a.preset)
+        .with_context(|| format!("no preset {:?}", a.preset))?;
+    let brain = serde_json::to_value(&cfg.brain)?;
+    let mut exp = Experiment::new(cfg, a.seed)?;
+    let robots = exp.world().robot_ids().to_vec();
+    let colours = exp.world().colours().to_vec();
+    let setups: Vec<Value> = robots
+        .iter()
+        .enumerate()
+        .map(|(i, r)| {
+            json!({"robot": r, "index": i, "seed": robot_seed(a.seed, i),
+                   "colours": colours, "brain": brain, "tick": 0})
+        })
+        .collect();
+    let neurons: Vec<String> = exp
+        .brain(&robots[0])
+        .context("no brain")?
+        .snapshot(None)
+        .neurons
+        .iter()
+        .map(|n| n.name.clone())
+        .collect();
+    let mut steps = Vec::new();
+    while exp.tick() < a.ticks {
+        let pending = exp.begin_tick();
+        let tick = pending.tick;
+        let frames = serde_json::to_value(&pending.frames)?;
+        exp.finish_tick(pending, BTreeMap::new())?;
+        let world = exp.world().snapshot();
+        let mut per_robot = Vec::new();
+        for (i, r) in robots.iter().enumerate() {
+            let snap = exp.brain(r).context("no brain")?.snapshot(None);
+            let spikes: Vec<u32> = snap.neurons.iter().map(|n| n.spikes_last_step).collect();
+            let mut entry = json!({
+                "left": world.robots[i].left,
+                "right": world.robots[i].right,
+                "bias": snap.bias,
+                "spikes": spikes,
+            });
+            if a.state {
+                let state: Vec<[f64; 2]> = snap.neurons.iter().map(|n| [n.v, n.u]).collect();
+                entry["state"] = serde_json::to_value(state)?;
+            }
+            per_robot.push(entry);
+        }
+        steps.push(json!({"tick": tick, "rewards": exp.rewards(), "frames": frames,
+                          "robots": per_robot}));
+    }
+    let out = json!({
+        "preset": a.preset, "seed": a.seed, "ticks": a.ticks,
+        "setups": setups, "neurons": neurons, "steps": steps,
+    });
+    println!("{}", serde_json::to_string(&out)?);
+    Ok(())
+}

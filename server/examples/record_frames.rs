@@ -6,7 +6,9 @@
 //! `cargo run -p swarmstep-server --example record_frames -- --preset paper-sim1 --seed 1 --ticks 200 [--state] > run.json`
 //!
 //! With `--state` each robot step also carries every neuron's `v` and `u` at its end (exact
-//! f64, for a bit-for-bit comparison). Output: one JSON object on stdout.
+//! f64, for a bit-for-bit comparison); with `--snapshot NEURON` the output ends with every
+//! robot's `BrainSnapshot` after the last tick, with the membrane trace of NEURON. Output: one
+//! JSON object on stdout.
 
 use anyhow::{Context, bail};
 use serde_json::{Value, json};
@@ -18,6 +20,7 @@ struct Args {
     seed: u64,
     ticks: u64,
     state: bool,
+    snapshot: Option<String>,
 }
 
 fn args() -> anyhow::Result<Args> {
@@ -26,6 +29,7 @@ fn args() -> anyhow::Result<Args> {
         seed: 1,
         ticks: 200,
         state: false,
+        snapshot: None,
     };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
@@ -35,8 +39,9 @@ fn args() -> anyhow::Result<Args> {
             "--seed" => a.seed = value()?.parse().context("--seed")?,
             "--ticks" => a.ticks = value()?.parse().context("--ticks")?,
             "--state" => a.state = true,
+            "--snapshot" => a.snapshot = Some(value()?),
             other => bail!(
-                "unknown argument {other:?}; usage: --preset NAME --seed N --ticks N [--state]"
+                "unknown argument {other:?}; usage: --preset NAME --seed N --ticks N [--state] [--snapshot NEURON]"
             ),
         }
     }
@@ -93,10 +98,17 @@ fn main() -> anyhow::Result<()> {
         steps.push(json!({"tick": tick, "rewards": exp.rewards(), "frames": frames,
                           "robots": per_robot}));
     }
-    let out = json!({
+    let mut out = json!({
         "preset": a.preset, "seed": a.seed, "ticks": a.ticks,
         "setups": setups, "neurons": neurons, "steps": steps,
     });
+    if let Some(name) = &a.snapshot {
+        let snaps = robots
+            .iter()
+            .map(|r| Ok(exp.brain(r).context("no brain")?.snapshot(Some(name))))
+            .collect::<anyhow::Result<Vec<_>>>()?;
+        out["snapshots"] = serde_json::to_value(snaps)?;
+    }
     println!("{}", serde_json::to_string(&out)?);
     Ok(())
 }

@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from .common import Params, SimulatorBrain
+from .common import Params, SimulatorBrain, decay_factor, resting_state
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 import brian2 as b2  # noqa: E402
@@ -84,8 +84,6 @@ def configure() -> None:
 
 
 def namespace(p: Params) -> dict[str, float]:
-    from .common import decay_factor
-
     dt = p.dt_ms
     return {
         "a": p.izh_a, "b": p.izh_b, "c": p.izh_c, "d": p.izh_d,
@@ -96,39 +94,61 @@ def namespace(p: Params) -> dict[str, float]:
     }  # fmt: skip
 
 
+def neuron_group(p: Params, n: int, ns: dict[str, float], prefix: str) -> Any:
+    """`n` Izhikevich neurons integrated as the reference brain does (see the module doc)."""
+    g = b2.NeuronGroup(
+        n,
+        """
+        v : 1
+        u : 1
+        bias : 1
+        ext : 1
+        inp : 1
+        Ie : 1
+        Ii : 1
+        xpre : 1
+        xpost : 1
+        learn : 1
+        nspk : integer
+        """,
+        threshold="v >= v_peak",
+        reset=RESET,
+        namespace=ns,
+        dt=p.dt_ms * b2.ms,
+        name=f"{prefix}neurons",
+    )
+    g.run_regularly(UPDATE, when="groups", name=f"{prefix}euler")
+    return g
+
+
+def reference_counts(p: Params, cases: list[tuple[float, float]], ms: float = 300.0) -> list[int]:
+    """Spikes in `ms` of isolated neurons of this brain's integration, each from its bias's
+    resting point with constant input: MODEL.md §2's protocol."""
+    configure()
+    g = neuron_group(p, len(cases), namespace(p), "reference_")
+    rest = [resting_state(p, b) for b, _ in cases]
+    g.v = np.array([r[0] for r in rest])
+    g.u = np.array([r[1] for r in rest])
+    g.bias = np.array([b for b, _ in cases])
+    g.ext = np.array([i for _, i in cases])
+    net = b2.Network(g)
+    net.run(ms * b2.ms)
+    return [int(x) for x in g.nspk[:]]
+
+
 class Brian2Brain(SimulatorBrain):
     """The paper's brain of one robot in Brian2 (see the module doc)."""
 
     simulator = "brian2"
 
     def _build(self) -> None:
-        from .common import resting_state
-
         configure()
         p, lay = self.p, self.layout
         ns = namespace(p)
-        g = b2.NeuronGroup(
-            lay.n,
-            """
-            v : 1
-            u : 1
-            bias : 1
-            ext : 1
-            inp : 1
-            Ie : 1
-            Ii : 1
-            xpre : 1
-            xpost : 1
-            learn : 1
-            nspk : integer
-            """,
-            threshold="v >= v_peak",
-            reset=RESET,
-            namespace=ns,
-            dt=p.dt_ms * b2.ms,
-            name="neurons",
-        )
-        g.run_regularly(UPDATE, when="groups", name="euler")
+        # Names fixed per robot: Brian2's compiled code (cached on disk) names its arrays after
+        # the objects, so the same robot's brain rebuilt (a reset, a new process) reuses it.
+        prefix = "r_" + "".join(ch if ch.isalnum() else f"_{ord(ch):x}_" for ch in self.robot) + "_"
+        g = neuron_group(p, lay.n, ns, prefix)
         rest = [resting_state(p, x) for x in lay.bias]
         g.v = np.array([r[0] for r in rest])
         g.u = np.array([r[1] for r in rest])
@@ -142,15 +162,15 @@ class Brian2Brain(SimulatorBrain):
         # signed zeros included).
         s = b2.Synapses(g, g, "we : 1\nwi : 1 (constant)\nplastic : 1 (constant)",
                         on_pre=ON_PRE, on_post=ON_POST, namespace=ns, dt=p.dt_ms * b2.ms,
-                        name="synapses")  # fmt: skip
+                        name=f"{prefix}synapses")  # fmt: skip
         s.connect(i=np.array([e.pre for e in syn]), j=np.array([e.post for e in syn]))
         s.we = np.array([e.weight if e.weight >= 0.0 else -0.0 for e in syn])
         s.wi = np.array([e.weight if e.weight < 0.0 else -0.0 for e in syn])
         s.plastic = np.array([1.0 if e.plastic else 0.0 for e in syn])
         objs.append(s)
-        self._spikes = b2.SpikeMonitor(g, name="spikes")
+        self._spikes = b2.SpikeMonitor(g, name=f"{prefix}spikes")
         self._spikes.active = False
-        self._trace = b2.StateMonitor(g, "v", record=True, when="end", name="trace")
+        self._trace = b2.StateMonitor(g, "v", record=True, when="end", name=f"{prefix}trace")
         self._trace.active = False
         objs += [self._spikes, self._trace]
         self.g, self.syn = g, s

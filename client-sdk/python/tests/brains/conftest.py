@@ -1,0 +1,51 @@
+"""Fixtures of the simulator brains' tests: a run of the Rust reference brain recorded by the
+`record_frames` example (built with cargo from this checkout), and its setups."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[4]
+#: Robot steps of the recorded run: long enough for target reaches (STDP windows) of both
+#: robots and the first reward of paper-sim1 (tick 24), short enough for CI.
+TICKS = 30
+TRACED = "V2_yellow"
+
+
+@pytest.fixture(scope="session")
+def recording() -> dict[str, Any]:
+    """paper-sim1, seed 1, the first TICKS robot steps, with every neuron's v and u per step
+    and every robot's final BrainSnapshot (trace of TRACED)."""
+    cargo = shutil.which("cargo")
+    assert cargo, "cargo is needed to record the reference brain's run"
+    out = subprocess.run(
+        [cargo, "run", "-q", "-p", "swarmstep-server", "--example", "record_frames", "--",
+         "--preset", "paper-sim1", "--seed", "1", "--ticks", str(TICKS), "--state",
+         "--snapshot", TRACED],
+        cwd=ROOT, check=True, capture_output=True, text=True,
+    )  # fmt: skip
+    data: dict[str, Any] = json.loads(out.stdout)
+    return data
+
+
+@pytest.fixture(scope="session")
+def ticks() -> int:
+    return TICKS
+
+
+@pytest.fixture(scope="session")
+def traced() -> str:
+    return TRACED
+
+
+@pytest.fixture(scope="session")
+def setup_r1(recording: dict[str, Any]) -> dict[str, Any]:
+    s: dict[str, Any] = recording["setups"][0]
+    assert s["robot"] == "r1"
+    return s

@@ -1,0 +1,144 @@
+"""The Brian2 and the NEST brain against the Rust reference brain: MODEL.md's reference spike
+counts through each simulator's own integration, a recorded paper-sim1 run replayed into each,
+the snapshot form the server's inspector reads, digests and refused frames."""
+
+from __future__ import annotations
+
+import copy
+from typing import Any, Iterator
+
+import pytest
+
+from swarmstep.brains.common import FrameRejected, SimulatorBrain, parse_params
+from swarmstep.brains.replay import brain_class, replay
+
+SIMULATORS = ["brian2", "nest"]
+#: MODEL.md §2: (bias, input, spikes in 300 ms from the bias's resting point).
+REFERENCE = [(20.0, 8.0, 8), (22.0, 8.0, 10), (20.0, 3.0, 2), (18.0, 6.0, 3),
+             (14.0, 8.5, 0), (14.0, 10.0, 3), (22.0, 0.0, 0), (20.0, 0.0, 0)]  # fmt: skip
+
+
+@pytest.mark.parametrize("simulator", SIMULATORS)
+def test_reference_spike_counts_through_the_simulators_own_integration(
+    simulator: str, setup_r1: dict[str, Any]
+) -> None:
+    p = parse_params(setup_r1["brain"])
+    if simulator == "brian2":
+        from swarmstep.brains.brian2 import reference_counts
+    else:
+        from swarmstep.brains.nest import reference_counts
+    got = reference_counts(p, [(b, i) for b, i, _ in REFERENCE])
+    assert got == [n for _, _, n in REFERENCE]
+
+
+def test_nest_default_integration_misses_the_first_reference_count(
+    setup_r1: dict[str, Any],
+) -> None:
+    """Why the NEST brain sets `consistent_integration = False`: NEST's default (u from the old
+    v) gives 7 spikes for bias 20 / input 8, where MODEL.md says 8."""
+    from swarmstep.brains import nest as nb
+
+    p = parse_params(setup_r1["brain"])
+    default = dict(nb.neuron_params(p), consistent_integration=True)
+    orig = nb.neuron_params
+    try:
+        nb.neuron_params = lambda _p: default  # type: ignore[assignment]
+        assert nb.reference_counts(p, [(20.0, 8.0)]) == [7]
+    finally:
+        nb.neuron_params = orig  # type: ignore[assignment]
+
+
+def test_brian2_replays_the_reference_run_bit_for_bit(recording: dict[str, Any], ticks: int) -> None:
+    (row,) = replay(recording, "brian2", robot="r1")
+    assert row["steps"] == ticks
+    assert row["steps_all_equal"] == ticks, row
+    assert row["state_bits_equal"] == ticks, row
+    assert row["wheels_equal"] == ticks, row
+
+
+def test_nest_replays_the_reference_run_closely(recording: dict[str, Any], ticks: int) -> None:
+    """NEST integrates v in two half steps (see swarmstep.brains.nest): its neurons fire a
+    little earlier, so counts differ now and then, mostly in the fast motor neurons."""
+    (row,) = replay(recording, "nest", robot="r1")
+    assert row["steps"] == ticks
+    assert row["pairs_equal"] >= 0.95 * row["pairs"], row
+    assert abs(row["spikes"] - row["reference_spikes"]) <= 0.03 * row["reference_spikes"], row
+    assert row["steps_all_equal"] >= 0.25 * ticks, row
+    assert row["state_bits_equal"] == 0  # another integration scheme: not the same bits
+
+
+@pytest.fixture(params=SIMULATORS)
+def brain_r1(request: pytest.FixtureRequest, setup_r1: dict[str, Any]) -> Iterator[SimulatorBrain]:
+    b = brain_class(request.param)(copy.deepcopy(setup_r1))
+    yield b
+    close = getattr(b, "close", None)
+    if close:
+        close()
+
+
+def _run(b: SimulatorBrain, recording: dict[str, Any], ticks: int) -> None:
+    for st in recording["steps"][:ticks]:
+        b.step(st["frames"][0])
+
+
+def test_snapshot_has_the_reference_form(
+    brain_r1: SimulatorBrain, recording: dict[str, Any], ticks: int, traced: str
+) -> None:
+    _run(brain_r1, recording, ticks)
+    got = brain_r1.snapshot(traced)
+    want = recording["snapshots"][0]
+    assert set(got) == set(want) and got["tick"] == want["tick"] == ticks - 1
+    assert got["colours"] == want["colours"]
+    assert [n["name"] for n in got["neurons"]] == [n["name"] for n in want["neurons"]]
+    for g, w in zip(got["neurons"], want["neurons"]):
+        assert set(g) == set(w), g["name"]
+        assert (g["role"], g["module"]) == (w["role"], w["module"])
+        assert len(g["spike_times_ms"]) == g["spikes_last_step"]
+    traced = next(n for n in got["neurons"] if n["name"] == traced)
+    assert len(traced["trace"]) == 300 and traced["trace_dt_ms"] == 1.0
+    assert [(s["pre"], s["post"], s["plastic"]) for s in got["synapses"]] == [
+        (s["pre"], s["post"], s["plastic"]) for s in want["synapses"]
+    ]
+    assert brain_r1.snapshot(None)["neurons"][0].get("trace") is None
+    if brain_r1.simulator == "brian2":
+        assert got == want  # every value, the trace and the spike times included
+    else:
+        # The plastic weights went through the same STDP windows (r1 reached a target at
+        # tick 9 and 20): same weights up to the spikes NEST's integration moved.
+        for g, w in zip(got["synapses"], want["synapses"]):
+            assert abs(g["weight"] - w["weight"]) <= 0.1 * max(1.0, abs(w["weight"])), (g, w)
+
+
+def test_digest_follows_the_state_and_a_refused_frame_changes_nothing(
+    brain_r1: SimulatorBrain, recording: dict[str, Any], setup_r1: dict[str, Any]
+) -> None:
+    frames = [st["frames"][0] for st in recording["steps"]]
+    d0 = brain_r1.digest()
+    assert len(d0) == 64 and int(d0, 16) >= 0
+    brain_r1.step(frames[0])
+    d1 = brain_r1.digest()
+    assert d1 != d0
+    # The same frame again (a resend) is answered from the cache: no step.
+    assert brain_r1.step(frames[0]) == brain_r1.step(copy.deepcopy(frames[0]))
+    assert brain_r1.digest() == d1
+    for bad, why in [
+        ({**frames[1], "robot": "r2"}, "robot"),
+        ({**frames[1], "colours": frames[1]["colours"][::-1]}, "colours"),
+        ({**frames[1], "distance": [0.0, 1.5]}, "distance"),
+        ({**frames[1], "signals": [2.0]}, "signals"),
+        ({**frames[1], "tick": 0}, "tick"),
+    ]:
+        with pytest.raises(FrameRejected, match=why):
+            brain_r1.step(bad)
+    assert brain_r1.rejected == 5
+    brain_r1.rejected = 0
+    assert brain_r1.digest() == d1
+    # A second brain of the same setup and frames: the same digest (deterministic).
+    other = brain_class(brain_r1.simulator)(copy.deepcopy(setup_r1))
+    try:
+        other.step(frames[0])
+        assert other.digest() == d1
+    finally:
+        close = getattr(other, "close", None)
+        if close:
+            close()

@@ -13,6 +13,9 @@
 use anyhow::{Context, bail};
 use serde_json::{Value, json};
 use std::collections::BTreeMap;
+use std::time::Instant;
+use swarmstep_proto::SensorFrame;
+use swarmstep_sdk::{Brain, SpikingBrain};
 use swarmstep_server::session::{Experiment, robot_seed};
 
 struct Args {
@@ -95,13 +98,32 @@ fn main() -> anyhow::Result<()> {
             }
             per_robot.push(entry);
         }
-        steps.push(json!({"tick": tick, "rewards": exp.rewards(), "frames": frames,
-                          "robots": per_robot}));
+        steps.push(
+            json!({"tick": tick, "rewards": exp.rewards(), "frames": frames,
+                          "robots": per_robot}),
+        );
     }
     let mut out = json!({
         "preset": a.preset, "seed": a.seed, "ticks": a.ticks,
         "setups": setups, "neurons": neurons, "steps": steps,
     });
+    // The reference brain's own time per robot step on these frames (robot 0, a fresh brain,
+    // stepping only: no physics), for docs/REPLICATION.md's wall-time row.
+    let frames0: Vec<SensorFrame> = steps
+        .iter()
+        .map(|s| serde_json::from_value(s["frames"][0].clone()))
+        .collect::<Result<_, _>>()?;
+    let mut fresh = SpikingBrain::new(
+        &exp.config().brain,
+        &colours,
+        &robots[0],
+        robot_seed(a.seed, 0),
+    )?;
+    let t = Instant::now();
+    for f in &frames0 {
+        fresh.step(f);
+    }
+    out["rust_wall_s_per_step"] = json!(t.elapsed().as_secs_f64() / frames0.len().max(1) as f64);
     if let Some(name) = &a.snapshot {
         let snaps = robots
             .iter()

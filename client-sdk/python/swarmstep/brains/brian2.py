@@ -36,7 +36,7 @@ import numpy as np
 from .common import Params, SimulatorBrain, decay_factor, resting_state
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
-import brian2 as b2  # noqa: E402
+import brian2 as b2
 
 #: Versions this module was written and measured against (pyproject pins the same).
 BRIAN2_VERSION = "2.9.0"
@@ -86,12 +86,21 @@ def configure() -> None:
 def namespace(p: Params) -> dict[str, float]:
     dt = p.dt_ms
     return {
-        "a": p.izh_a, "b": p.izh_b, "c": p.izh_c, "d": p.izh_d,
-        "v_peak": p.v_peak, "v_floor": p.v_floor, "dt_ms": dt,
-        "de": decay_factor(dt, p.tau_syn_ms), "di": decay_factor(dt, p.tau_syn_inh_ms),
-        "dp": decay_factor(dt, p.stdp_tau_plus_ms), "dm": decay_factor(dt, p.stdp_tau_minus_ms),
-        "a_plus": p.stdp_a_plus, "a_minus": p.stdp_a_minus, "w_max": p.cs_w_max,
-    }  # fmt: skip
+        "a": p.izh_a,
+        "b": p.izh_b,
+        "c": p.izh_c,
+        "d": p.izh_d,
+        "v_peak": p.v_peak,
+        "v_floor": p.v_floor,
+        "dt_ms": dt,
+        "de": decay_factor(dt, p.tau_syn_ms),
+        "di": decay_factor(dt, p.tau_syn_inh_ms),
+        "dp": decay_factor(dt, p.stdp_tau_plus_ms),
+        "dm": decay_factor(dt, p.stdp_tau_minus_ms),
+        "a_plus": p.stdp_a_plus,
+        "a_minus": p.stdp_a_minus,
+        "w_max": p.cs_w_max,
+    }
 
 
 def neuron_group(p: Params, n: int, ns: dict[str, float], prefix: str) -> Any:
@@ -121,7 +130,9 @@ def neuron_group(p: Params, n: int, ns: dict[str, float], prefix: str) -> Any:
     return g
 
 
-def reference_counts(p: Params, cases: list[tuple[float, float]], ms: float = 300.0) -> list[int]:
+def reference_counts(
+    p: Params, cases: list[tuple[float, float]], ms: float = 300.0
+) -> list[int]:
     """Spikes in `ms` of isolated neurons of this brain's integration, each from its bias's
     resting point with constant input: MODEL.md §2's protocol."""
     configure()
@@ -147,7 +158,11 @@ class Brian2Brain(SimulatorBrain):
         ns = namespace(p)
         # Names fixed per robot: Brian2's compiled code (cached on disk) names its arrays after
         # the objects, so the same robot's brain rebuilt (a reset, a new process) reuses it.
-        prefix = "r_" + "".join(ch if ch.isalnum() else f"_{ord(ch):x}_" for ch in self.robot) + "_"
+        prefix = (
+            "r_"
+            + "".join(ch if ch.isalnum() else f"_{ord(ch):x}_" for ch in self.robot)
+            + "_"
+        )
         g = neuron_group(p, lay.n, ns, prefix)
         rest = [resting_state(p, x) for x in lay.bias]
         g.v = np.array([r[0] for r in rest])
@@ -160,9 +175,16 @@ class Brian2Brain(SimulatorBrain):
         # excitatory and an inhibitory one): `we` goes to the excitatory current, `wi` to the
         # inhibitory one, the other is −0.0, which adds nothing to any value (x + −0.0 == x,
         # signed zeros included).
-        s = b2.Synapses(g, g, "we : 1\nwi : 1 (constant)\nplastic : 1 (constant)",
-                        on_pre=ON_PRE, on_post=ON_POST, namespace=ns, dt=p.dt_ms * b2.ms,
-                        name=f"{prefix}synapses")  # fmt: skip
+        s = b2.Synapses(
+            g,
+            g,
+            "we : 1\nwi : 1 (constant)\nplastic : 1 (constant)",
+            on_pre=ON_PRE,
+            on_post=ON_POST,
+            namespace=ns,
+            dt=p.dt_ms * b2.ms,
+            name=f"{prefix}synapses",
+        )
         s.connect(i=np.array([e.pre for e in syn]), j=np.array([e.post for e in syn]))
         s.we = np.array([e.weight if e.weight >= 0.0 else -0.0 for e in syn])
         s.wi = np.array([e.weight if e.weight < 0.0 else -0.0 for e in syn])
@@ -170,7 +192,9 @@ class Brian2Brain(SimulatorBrain):
         objs.append(s)
         self._spikes = b2.SpikeMonitor(g, name=f"{prefix}spikes")
         self._spikes.active = False
-        self._trace = b2.StateMonitor(g, "v", record=True, when="end", name=f"{prefix}trace")
+        self._trace = b2.StateMonitor(
+            g, "v", record=True, when="end", name=f"{prefix}trace"
+        )
         self._trace.active = False
         objs += [self._spikes, self._trace]
         self.g, self.syn = g, s
@@ -198,27 +222,44 @@ class Brian2Brain(SimulatorBrain):
 
     def set_stdp(self, enabled: bool) -> None:
         """Switch STDP on or off from the next window on (as `SpikingBrain::set_stdp`)."""
-        self.p = Params({**self.p.values}, self.p.cs_to_visln, self.p.cs_to_visrn, enabled,
-                        self.p.stdp_gate, {**self.p.raw, "stdp_enabled": enabled})  # fmt: skip
+        self.p = Params(
+            {**self.p.values},
+            self.p.cs_to_visln,
+            self.p.cs_to_visrn,
+            enabled,
+            self.p.stdp_gate,
+            {**self.p.raw, "stdp_enabled": enabled},
+        )
 
     def _state_arrays(self) -> dict[str, np.ndarray]:
         g = self.g
-        out = {k: np.asarray(getattr(g, k)[:], dtype=np.float64)
-               for k in ("v", "u", "bias", "ext", "inp", "Ie", "Ii", "xpre", "xpost")}  # fmt: skip
+        out = {
+            k: np.asarray(getattr(g, k)[:], dtype=np.float64)
+            for k in ("v", "u", "bias", "ext", "inp", "Ie", "Ii", "xpre", "xpost")
+        }
         out["w"] = np.asarray(self._weights(), dtype=np.float64)
         return out
 
     def _neuron_state(self) -> dict[str, list[float]]:
         g = self.g
-        return {"v": [float(x) for x in g.v[:]], "u": [float(x) for x in g.u[:]],
-                "bias": [float(x) for x in g.bias[:]], "input": [float(x) for x in g.inp[:]]}  # fmt: skip
+        return {
+            "v": [float(x) for x in g.v[:]],
+            "u": [float(x) for x in g.u[:]],
+            "bias": [float(x) for x in g.bias[:]],
+            "input": [float(x) for x in g.inp[:]],
+        }
 
     def _weights(self) -> list[float]:
         lay = self.layout
         we, wi = self.syn.we[:], self.syn.wi[:]
-        return [float(we[e] if s.weight >= 0.0 else wi[e]) for e, s in enumerate(lay.synapses)]
+        return [
+            float(we[e] if s.weight >= 0.0 else wi[e])
+            for e, s in enumerate(lay.synapses)
+        ]
 
-    def _last_window_detail(self, trace_of: int | None) -> tuple[list[list[int]], list[float]]:
+    def _last_window_detail(
+        self, trace_of: int | None
+    ) -> tuple[list[list[int]], list[float]]:
         """Run the last window again from its stored start with the monitors on, then put the
         network back as it was after the window."""
         n, p = self.layout.n, self.p
@@ -231,7 +272,7 @@ class Brian2Brain(SimulatorBrain):
             t0 = self.net.t_ - float(self._window)
             steps: list[list[int]] = [[] for _ in range(n)]
             for i, t in zip(self._spikes.i[:], self._spikes.t_[:]):
-                steps[int(i)].append(int(round((t - t0) / (p.dt_ms * 1e-3))))
+                steps[int(i)].append(round((t - t0) / (p.dt_ms * 1e-3)))
             trace: list[float] = []
             if trace_of is not None:
                 v = np.asarray(self._trace.v[trace_of])

@@ -18,9 +18,10 @@ import math
 import os
 import struct
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -30,19 +31,54 @@ import numpy as np
 
 #: Every numeric field of the current `BrainParams` (proto/src/brain.rs), in its order.
 NUMERIC_FIELDS: tuple[str, ...] = (
-    "window_ms", "dt_ms", "trace_dt_ms",
-    "izh_a", "izh_b", "izh_c", "izh_d", "v_peak", "v_floor",
-    "g_a", "bias_init", "bias_min", "bias_max", "i_ina", "delta_vd", "delta_vh",
-    "tan_charge", "tan_threshold", "tan_decay",
-    "sensor_bias", "contact_current", "distance_gain", "touch_current", "vision_gain",
-    "vision_floor", "interneuron_bias", "motor_tonic", "motor_noise",
-    "tau_syn_ms", "tau_syn_inh_ms",
-    "w_contact_exc", "w_contact_inh", "avoid_asymmetry", "w_distance_exc", "w_distance_inh",
-    "w_avoid_vis", "w_target_vis", "w_vis_motor",
-    "cs_w_naive", "cs_w_max",
-    "stdp_a_plus", "stdp_a_minus", "stdp_tau_plus_ms", "stdp_tau_minus_ms",
-    "wheel_base_speed", "wheel_gain", "wheel_max_speed",
-)  # fmt: skip
+    "window_ms",
+    "dt_ms",
+    "trace_dt_ms",
+    "izh_a",
+    "izh_b",
+    "izh_c",
+    "izh_d",
+    "v_peak",
+    "v_floor",
+    "g_a",
+    "bias_init",
+    "bias_min",
+    "bias_max",
+    "i_ina",
+    "delta_vd",
+    "delta_vh",
+    "tan_charge",
+    "tan_threshold",
+    "tan_decay",
+    "sensor_bias",
+    "contact_current",
+    "distance_gain",
+    "touch_current",
+    "vision_gain",
+    "vision_floor",
+    "interneuron_bias",
+    "motor_tonic",
+    "motor_noise",
+    "tau_syn_ms",
+    "tau_syn_inh_ms",
+    "w_contact_exc",
+    "w_contact_inh",
+    "avoid_asymmetry",
+    "w_distance_exc",
+    "w_distance_inh",
+    "w_avoid_vis",
+    "w_target_vis",
+    "w_vis_motor",
+    "cs_w_naive",
+    "cs_w_max",
+    "stdp_a_plus",
+    "stdp_a_minus",
+    "stdp_tau_plus_ms",
+    "stdp_tau_minus_ms",
+    "wheel_base_speed",
+    "wheel_gain",
+    "wheel_max_speed",
+)
 #: The non-numeric fields and the values these brains implement.
 OTHER_FIELDS: tuple[str, ...] = ("cs_weights", "stdp_enabled", "stdp_gate")
 STDP_GATES = ("always", "target_sensor")
@@ -73,17 +109,18 @@ class Params:
 
     def __getattr__(self, name: str) -> float:
         try:
-            return self.__dict__["values"][name]
+            value: float = self.__dict__["values"][name]
+            return value
         except KeyError:
             raise AttributeError(name) from None
 
     @property
     def steps_per_window(self) -> int:
-        return int(round(self.values["window_ms"] / self.values["dt_ms"]))
+        return round(self.values["window_ms"] / self.values["dt_ms"])
 
     @property
     def steps_per_sample(self) -> int:
-        return int(round(self.values["trace_dt_ms"] / self.values["dt_ms"]))
+        return round(self.values["trace_dt_ms"] / self.values["dt_ms"])
 
 
 def _err(name: str, message: str) -> BrainConfigError:
@@ -98,8 +135,10 @@ def pretrained_weights_path() -> Path:
     if env:
         return Path(env)
     here = Path(__file__).resolve().parent
-    for p in (here.parent / "data" / "pretrained_weights.json",
-              here.parents[2] / "data" / "pretrained_weights.json"):  # fmt: skip
+    for p in (
+        here.parent / "data" / "pretrained_weights.json",
+        here.parents[2] / "data" / "pretrained_weights.json",
+    ):
         if p.is_file():
             return p
     raise BrainConfigError(
@@ -111,10 +150,10 @@ def pretrained_weights_path() -> Path:
 
 
 def _bits(hexes: Sequence[str]) -> tuple[float, float, float]:
-    xs = tuple(struct.unpack("<d", int(h, 16).to_bytes(8, "little"))[0] for h in hexes)
+    xs = [struct.unpack("<d", int(h, 16).to_bytes(8, "little"))[0] for h in hexes]
     if len(xs) != 3:
         raise BrainConfigError("pre-trained weights: expected three per interneuron")
-    return xs  # type: ignore[return-value]
+    return xs[0], xs[1], xs[2]
 
 
 def parse_params(brain: Any) -> Params:
@@ -126,25 +165,45 @@ def parse_params(brain: Any) -> Params:
     known = set(NUMERIC_FIELDS) | set(OTHER_FIELDS)
     for k in brain:
         if k not in known:
-            raise _err(k, "this brain does not implement this parameter (it knows the "
-                          "BrainParams of docs/MODEL.md as of protocol 2; refusing rather "
-                          "than ignoring it)")  # fmt: skip
+            raise _err(
+                k,
+                "this brain does not implement this parameter (it knows the "
+                "BrainParams of docs/MODEL.md as of protocol 2; refusing rather "
+                "than ignoring it)",
+            )
     for k in sorted(known - set(brain)):
         raise _err(k, "missing (the setup carries every BrainParams field)")
     values: dict[str, float] = {}
     for k in NUMERIC_FIELDS:
         x = brain[k]
-        if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
+        if (
+            isinstance(x, bool)
+            or not isinstance(x, (int, float))
+            or not math.isfinite(x)
+        ):
             raise _err(k, f"must be a finite number, got {x!r}")
         values[k] = float(x)
     if not isinstance(brain["stdp_enabled"], bool):
-        raise _err("stdp_enabled", f"must be true or false, got {brain['stdp_enabled']!r}")
+        raise _err(
+            "stdp_enabled", f"must be true or false, got {brain['stdp_enabled']!r}"
+        )
     gate = brain["stdp_gate"]
     if gate not in STDP_GATES:
-        raise _err("stdp_gate", f"{gate!r} is not implemented here (one of {STDP_GATES})")
+        raise _err(
+            "stdp_gate", f"{gate!r} is not implemented here (one of {STDP_GATES})"
+        )
     v = values
-    for k in ("dt_ms", "window_ms", "trace_dt_ms", "tau_syn_ms", "tau_syn_inh_ms",
-              "stdp_tau_plus_ms", "stdp_tau_minus_ms", "izh_a", "wheel_max_speed"):  # fmt: skip
+    for k in (
+        "dt_ms",
+        "window_ms",
+        "trace_dt_ms",
+        "tau_syn_ms",
+        "tau_syn_inh_ms",
+        "stdp_tau_plus_ms",
+        "stdp_tau_minus_ms",
+        "izh_a",
+        "wheel_max_speed",
+    ):
         if v[k] <= 0:
             raise _err(k, f"must be > 0, got {v[k]}")
     for k, step in (("window_ms", v["dt_ms"]), ("trace_dt_ms", v["dt_ms"])):
@@ -163,8 +222,12 @@ def parse_params(brain: Any) -> Params:
         data = json.loads(path.read_text())
         to_l, to_r = _bits(data["to_visln_bits"]), _bits(data["to_visrn_bits"])
     elif cs == "naive":
-        to_l = to_r = (v["cs_w_naive"],) * 3  # type: ignore[assignment]
-    elif isinstance(cs, dict) and set(cs) == {"explicit"} and isinstance(cs["explicit"], dict):
+        to_l = to_r = (v["cs_w_naive"], v["cs_w_naive"], v["cs_w_naive"])
+    elif (
+        isinstance(cs, dict)
+        and set(cs) == {"explicit"}
+        and isinstance(cs["explicit"], dict)
+    ):
         ex = cs["explicit"]
         if set(ex) != {"to_visln", "to_visrn"}:
             raise _err("cs_weights.explicit", "needs exactly to_visln and to_visrn")
@@ -172,18 +235,27 @@ def parse_params(brain: Any) -> Params:
         for name in ("to_visln", "to_visrn"):
             w = ex[name]
             if not isinstance(w, list) or len(w) != 3:
-                raise _err(f"cs_weights.explicit.{name}", "needs three weights [V0, V1, V2]")
+                raise _err(
+                    f"cs_weights.explicit.{name}", "needs three weights [V0, V1, V2]"
+                )
             for j, x in enumerate(w):
-                if isinstance(x, bool) or not isinstance(x, (int, float)) or not (
-                    0.0 <= x <= v["cs_w_max"]
+                if (
+                    isinstance(x, bool)
+                    or not isinstance(x, (int, float))
+                    or not (0.0 <= x <= v["cs_w_max"])
                 ):
-                    raise _err(f"cs_weights.explicit.{name}[{j}]",
-                               f"must lie in [0, cs_w_max = {v['cs_w_max']}], got {x!r}")  # fmt: skip
+                    raise _err(
+                        f"cs_weights.explicit.{name}[{j}]",
+                        f"must lie in [0, cs_w_max = {v['cs_w_max']}], got {x!r}",
+                    )
             ws.append(tuple(float(x) for x in w))
         to_l, to_r = ws[0], ws[1]  # type: ignore[assignment]
     else:
-        raise _err("cs_weights", f"{cs!r} is not implemented here ('pretrained', 'naive' or "
-                                 "{'explicit': ...})")  # fmt: skip
+        raise _err(
+            "cs_weights",
+            f"{cs!r} is not implemented here ('pretrained', 'naive' or "
+            "{'explicit': ...})",
+        )
     return Params(values, to_l, to_r, brain["stdp_enabled"], gate, dict(brain))
 
 
@@ -249,9 +321,12 @@ class Layout:
             (DL, o.mln, o.mrn, p.w_distance_exc, p.w_distance_inh),
             (DR, o.mrn, o.mln, p.w_distance_exc, p.w_distance_inh * cross),
         ):
-            edges += [Synapse(pre, own, w_exc, False), Synapse(pre, other, w_inh, False),
-                      Synapse(pre, o.visln, p.w_avoid_vis, False),
-                      Synapse(pre, o.visrn, p.w_avoid_vis, False)]  # fmt: skip
+            edges += [
+                Synapse(pre, own, w_exc, False),
+                Synapse(pre, other, w_inh, False),
+                Synapse(pre, o.visln, p.w_avoid_vis, False),
+                Synapse(pre, o.visrn, p.w_avoid_vis, False),
+            ]
         for m in range(k):
             edges.append(Synapse(module_neuron(m, TLC), o.visrn, p.w_target_vis, False))
             edges.append(Synapse(module_neuron(m, TRC), o.visln, p.w_target_vis, False))
@@ -261,12 +336,16 @@ class Layout:
                 edges.append(Synapse(pre, o.visrn, p.cs_to_visrn[j], True))
         edges.append(Synapse(o.visln, o.mln, p.w_vis_motor, False))
         edges.append(Synapse(o.visrn, o.mrn, p.w_vis_motor, False))
-        self.synapses = sorted(edges, key=lambda e: e.pre)  # stable, as Rust's sort_by_key
+        self.synapses = sorted(
+            edges, key=lambda e: e.pre
+        )  # stable, as Rust's sort_by_key
 
         names = [""] * self.n
         snap: list[SnapshotNeuron] = []
 
-        def push(name: str, role: str, module: str | None, net: int | None, tan: int | None):
+        def push(
+            name: str, role: str, module: str | None, net: int | None, tan: int | None
+        ) -> None:
             if net is not None:
                 names[net] = name
             snap.append(SnapshotNeuron(name, role, module, net, tan))
@@ -343,8 +422,17 @@ class ChaCha8:
 
     def _refill(self) -> None:
         c = self.block
-        init = [0x61707865, 0x3320646E, 0x79622D32, 0x6B206574, *self._key,
-                c & _MASK, c >> 32, 0, 0]  # fmt: skip
+        init = [
+            0x61707865,
+            0x3320646E,
+            0x79622D32,
+            0x6B206574,
+            *self._key,
+            c & _MASK,
+            c >> 32,
+            0,
+            0,
+        ]
         s = list(init)
         for _ in range(4):
             _quarter(s, 0, 4, 8, 12)
@@ -490,8 +578,14 @@ class SimulatorBrain(ABC):
         robot, seed, colours = setup["robot"], setup["seed"], setup["colours"]
         if not isinstance(robot, str) or not robot:
             raise BrainConfigError("setup.robot: must be a non-empty string")
-        if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 1 << 64:
-            raise BrainConfigError(f"setup.seed: must be an integer in [0, 2^64), got {seed!r}")
+        if (
+            isinstance(seed, bool)
+            or not isinstance(seed, int)
+            or not 0 <= seed < 1 << 64
+        ):
+            raise BrainConfigError(
+                f"setup.seed: must be an integer in [0, 2^64), got {seed!r}"
+            )
         if not isinstance(colours, list) or not colours:
             raise BrainConfigError("setup.colours: must be a non-empty list of names")
         for i, c in enumerate(colours):
@@ -544,7 +638,9 @@ class SimulatorBrain(ABC):
         """Current weight of every synapse of `self.layout.synapses`, in that order."""
 
     @abstractmethod
-    def _last_window_detail(self, trace_of: int | None) -> tuple[list[list[int]], list[float]]:
+    def _last_window_detail(
+        self, trace_of: int | None
+    ) -> tuple[list[list[int]], list[float]]:
         """Spike steps (0-based Euler step within the last window) of every internal neuron,
         and, if `trace_of` is given, that neuron's membrane trace over the last window (one
         sample per `trace_dt_ms`: `v` at the end of the interval, or `v_peak` if it spiked
@@ -557,29 +653,41 @@ class SimulatorBrain(ABC):
         if not isinstance(f, dict):
             raise FrameRejected("frame: expected a SensorFrame object")
         if f.get("robot") != self.robot:
-            raise FrameRejected(f"frame is for robot {f.get('robot')!r}, this brain is "
-                                f"{self.robot!r}")  # fmt: skip
+            raise FrameRejected(
+                f"frame is for robot {f.get('robot')!r}, this brain is {self.robot!r}"
+            )
         cols = f.get("colours")
         names = [c.get("colour") if isinstance(c, dict) else None for c in cols or []]
         if names != self.colours:
-            raise FrameRejected(f"frame colours {names} do not match the brain's modules "
-                                f"{self.colours} (names and order)")  # fmt: skip
+            raise FrameRejected(
+                f"frame colours {names} do not match the brain's modules "
+                f"{self.colours} (names and order)"
+            )
         tick = f.get("tick")
         if isinstance(tick, bool) or not isinstance(tick, int) or tick < 0:
             raise FrameRejected(f"frame tick {tick!r} is not a tick")
         if self.tick is not None and tick <= self.tick:
-            raise FrameRejected(f"frame tick {tick} is not after the last processed tick "
-                                f"{self.tick}")  # fmt: skip
+            raise FrameRejected(
+                f"frame tick {tick} is not after the last processed tick {self.tick}"
+            )
 
         def pair(name: str, kind: type, value: Any) -> None:
-            if not isinstance(value, list) or len(value) != 2 or not all(
-                isinstance(x, kind) and (kind is bool or not isinstance(x, bool))
-                for x in value
+            if (
+                not isinstance(value, list)
+                or len(value) != 2
+                or not all(
+                    isinstance(x, kind) and (kind is bool or not isinstance(x, bool))
+                    for x in value
+                )
             ):
                 raise FrameRejected(f"frame field {name} must be two {kind.__name__}s")
 
         def unit(name: str, x: Any) -> None:
-            if isinstance(x, bool) or not isinstance(x, (int, float)) or not 0.0 <= x <= 1.0:
+            if (
+                isinstance(x, bool)
+                or not isinstance(x, (int, float))
+                or not 0.0 <= x <= 1.0
+            ):
                 raise FrameRejected(f"frame field {name} = {x!r} is outside [0, 1]")
 
         pair("contact", bool, f.get("contact"))
@@ -588,10 +696,12 @@ class SimulatorBrain(ABC):
             raise FrameRejected("frame field distance must be two numbers")
         for i, x in enumerate(d):
             unit(f"distance[{i}]", x)
-        for k, c in enumerate(cols):
+        for k, c in enumerate(cols or []):
             vis = c.get("vision")
             if not isinstance(vis, list) or len(vis) != 3:
-                raise FrameRejected(f"frame field colours[{k}].vision must be three numbers")
+                raise FrameRejected(
+                    f"frame field colours[{k}].vision must be three numbers"
+                )
             for j, x in enumerate(vis):
                 unit(f"colours[{k}].vision[{j}]", x)
             pair(f"colours[{k}].touch", bool, c.get("touch"))
@@ -599,15 +709,24 @@ class SimulatorBrain(ABC):
         if not isinstance(sig, list):
             raise FrameRejected("frame field signals must be a list")
         for i, r in enumerate(sig):
-            if isinstance(r, bool) or not isinstance(r, (int, float)) or not -1.0 <= r <= 1.0:
-                raise FrameRejected(f"frame field signals[{i}] = {r!r} is outside [-1, 1]")
+            if (
+                isinstance(r, bool)
+                or not isinstance(r, (int, float))
+                or not -1.0 <= r <= 1.0
+            ):
+                raise FrameRejected(
+                    f"frame field signals[{i}] = {r!r} is outside [-1, 1]"
+                )
 
     def step(self, frame: dict[str, Any]) -> tuple[float, float]:
         """Process one SensorFrame (a dict) and return the wheel speeds (m/s). The same frame
         again (a resend) gets the same answer without stepping. Raises `FrameRejected` (state
         untouched, counted in `rejected`) for a frame that does not fit."""
-        model = {k: v for k, v in frame.items() if k not in ("protocol_version", "epoch")} \
-            if isinstance(frame, dict) else frame  # fmt: skip
+        model = (
+            {k: v for k, v in frame.items() if k not in ("protocol_version", "epoch")}
+            if isinstance(frame, dict)
+            else frame
+        )
         if self._last is not None and self._last[0] == model:
             return self._last[1]
         try:
@@ -636,7 +755,10 @@ class SimulatorBrain(ABC):
             gate = p.stdp_gate == "always" or bool(s["touch"][0] or s["touch"][1])
             for j in range(3):
                 learn[module_neuron(k, V0 + j)] = gate
-        self.noise = [p.motor_noise * uniform_pm1(self.rng), p.motor_noise * uniform_pm1(self.rng)]
+        self.noise = [
+            p.motor_noise * uniform_pm1(self.rng),
+            p.motor_noise * uniform_pm1(self.rng),
+        ]
         ext[lay.mln] = self.noise[0]
         ext[lay.mrn] = self.noise[1]
 
@@ -644,7 +766,9 @@ class SimulatorBrain(ABC):
         self.counts = list(counts)
         self.totals = [t + c for t, c in zip(self.totals, counts)]
         for k in range(len(self.colours)):
-            for _ in range(counts[module_neuron(k, TLC)] + counts[module_neuron(k, TRC)]):
+            for _ in range(
+                counts[module_neuron(k, TLC)] + counts[module_neuron(k, TRC)]
+            ):
                 self.adapt.on_target_spike(k)
         self.wheels = [wheel_speed(p, counts[lay.mln]), wheel_speed(p, counts[lay.mrn])]
         changed = False
@@ -707,24 +831,41 @@ class SimulatorBrain(ABC):
             if n.name == trace and n.net is not None:
                 want = n.net
         ran = self.tick is not None
-        steps, tr = self._last_window_detail(want) if ran else ([[] for _ in range(lay.n)], [])
-        neurons = []
+        steps, tr = (
+            self._last_window_detail(want) if ran else ([[] for _ in range(lay.n)], [])
+        )
+        neurons: list[dict[str, Any]] = []
         for n in lay.snapshot_neurons:
             if n.net is None:
                 assert n.tan is not None
-                neurons.append({"name": n.name, "role": n.role, "module": n.module,
-                                "v": self.adapt.eligibility[n.tan], "u": 0.0, "bias": 0.0,
-                                "input": 0.0, "spikes_last_step": 0, "spikes_total": 0,
-                                "spike_times_ms": []})  # fmt: skip
+                neurons.append(
+                    {
+                        "name": n.name,
+                        "role": n.role,
+                        "module": n.module,
+                        "v": self.adapt.eligibility[n.tan],
+                        "u": 0.0,
+                        "bias": 0.0,
+                        "input": 0.0,
+                        "spikes_last_step": 0,
+                        "spikes_total": 0,
+                        "spike_times_ms": [],
+                    }
+                )
                 continue
             i = n.net
             entry: dict[str, Any] = {
-                "name": n.name, "role": n.role, "module": n.module,
-                "v": state["v"][i], "u": state["u"][i], "bias": state["bias"][i],
+                "name": n.name,
+                "role": n.role,
+                "module": n.module,
+                "v": state["v"][i],
+                "u": state["u"][i],
+                "bias": state["bias"][i],
                 "input": state["input"][i],
-                "spikes_last_step": self.counts[i], "spikes_total": self.totals[i],
+                "spikes_last_step": self.counts[i],
+                "spikes_total": self.totals[i],
                 "spike_times_ms": [f32((s + 1) * p.dt_ms) for s in steps[i]],
-            }  # fmt: skip
+            }
             if ran and want == i:
                 entry["trace"] = tr
                 entry["trace_dt_ms"] = f32(p.trace_dt_ms)
@@ -735,11 +876,21 @@ class SimulatorBrain(ABC):
             "colours": list(self.colours),
             "bias": self.biases(),
             "neurons": neurons,
-            "synapses": [{"pre": lay.names[s.pre], "post": lay.names[s.post], "weight": w[e],
-                          "plastic": s.plastic} for e, s in enumerate(lay.synapses)],
-        }  # fmt: skip
+            "synapses": [
+                {
+                    "pre": lay.names[s.pre],
+                    "post": lay.names[s.post],
+                    "weight": w[e],
+                    "plastic": s.plastic,
+                }
+                for e, s in enumerate(lay.synapses)
+            ],
+        }
 
     def spike_counts(self) -> list[int]:
         """Spikes of the last window per neuron in snapshot order (T_aN: 0), as the replay
         compares them."""
-        return [0 if n.net is None else self.counts[n.net] for n in self.layout.snapshot_neurons]
+        return [
+            0 if n.net is None else self.counts[n.net]
+            for n in self.layout.snapshot_neurons
+        ]

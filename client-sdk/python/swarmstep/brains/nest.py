@@ -49,6 +49,7 @@ node in it, so each robot's network lives in a worker process of its own (`pytho
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import pickle
@@ -60,7 +61,14 @@ from typing import Any
 
 import numpy as np
 
-from .common import Layout, Params, SimulatorBrain, decay_factor, parse_params, resting_state
+from .common import (
+    Layout,
+    Params,
+    SimulatorBrain,
+    decay_factor,
+    parse_params,
+    resting_state,
+)
 
 #: Version this module was written and measured against (pyproject pins the same).
 NEST_VERSION = "3.10.0"
@@ -99,7 +107,9 @@ def _reset(nest: Any, dt_ms: float) -> None:
     nest.set(resolution=dt_ms, local_num_threads=1, print_time=False)
 
 
-def reference_counts(p: Params, cases: list[tuple[float, float]], ms: float = 300.0) -> list[int]:
+def reference_counts(
+    p: Params, cases: list[tuple[float, float]], ms: float = 300.0
+) -> list[int]:
     """Spikes in `ms` of isolated NEST `izhikevich` neurons, as this brain configures them,
     each from its bias's resting point with constant input: MODEL.md §2's protocol. Resets the
     NEST kernel of this process."""
@@ -107,13 +117,18 @@ def reference_counts(p: Params, cases: list[tuple[float, float]], ms: float = 30
     _reset(nest, p.dt_ms)
     pop = nest.Create("izhikevich", len(cases), params=neuron_params(p))
     rest = [resting_state(p, b) for b, _ in cases]
-    pop.set(V_m=[r[0] for r in rest], U_m=[r[1] for r in rest],
-            I_e=[b + i for b, i in cases])  # fmt: skip
+    pop.set(
+        V_m=[r[0] for r in rest],
+        U_m=[r[1] for r in rest],
+        I_e=[b + i for b, i in cases],
+    )
     sr = nest.Create("spike_recorder")
     nest.Connect(pop, sr)
     nest.Simulate(ms)
     senders = np.asarray(sr.get("events")["senders"], dtype=np.int64)
-    return [int(x) for x in np.bincount(senders - pop[0].global_id, minlength=len(cases))]
+    return [
+        int(x) for x in np.bincount(senders - pop[0].global_id, minlength=len(cases))
+    ]
 
 
 class NestNetwork:
@@ -130,7 +145,9 @@ class NestNetwork:
         n = lay.n
         self.pop = nest.Create("izhikevich", n, params=neuron_params(p))
         rest = [resting_state(p, x) for x in lay.bias]
-        self.pop.set(V_m=[r[0] for r in rest], U_m=[r[1] for r in rest], I_e=list(lay.bias))
+        self.pop.set(
+            V_m=[r[0] for r in rest], U_m=[r[1] for r in rest], I_e=list(lay.bias)
+        )
         self.ids = np.array(self.pop.tolist())
         self.bias = list(lay.bias)
         self.ext = [0.0] * n
@@ -140,6 +157,10 @@ class NestNetwork:
         self.fm = decay_factor(h, p.stdp_tau_minus_ms)
         self.w = [s.weight for s in lay.synapses]
         self.bundles: dict[int, Any] = {}
+        kernel = getattr(nest, "nestkernel_api", None) or sys.modules.get(
+            "nest.nestkernel_api"
+        )
+        self._set_status = getattr(kernel, "llapi_set_connection_status", None)
         self._profiles: dict[float, np.ndarray] = {}
         pre, post, wts, dls = [], [], [], []
         for e, s in enumerate(lay.synapses):
@@ -151,17 +172,29 @@ class NestNetwork:
             post.append(np.full(k, self.ids[s.post]))
             wts.append(s.weight * prof)
             dls.append(h * np.arange(1, k + 1))
-        nest.Connect(np.concatenate(pre), np.concatenate(post), "one_to_one",
-                     {"synapse_model": "static_synapse", "weight": np.concatenate(wts),
-                      "delay": np.concatenate(dls)})  # fmt: skip
+        nest.Connect(
+            np.concatenate(pre),
+            np.concatenate(post),
+            "one_to_one",
+            {
+                "synapse_model": "static_synapse",
+                "weight": np.concatenate(wts),
+                "delay": np.concatenate(dls),
+            },
+        )
         for e, s in enumerate(lay.synapses):
             if s.plastic:
                 conns = nest.GetConnections(self.pop[s.pre], self.pop[s.post])
-                order = np.rint(np.asarray(conns.get("delay"), dtype=float) / h).astype(int) - 1
+                order = (
+                    np.rint(np.asarray(conns.get("delay"), dtype=float) / h).astype(int)
+                    - 1
+                )
                 self.bundles[e] = (conns, order)
         self.sr = nest.Create("spike_recorder")
         nest.Connect(self.pop, self.sr)
-        self.mm = nest.Create("multimeter", params={"record_from": ["V_m"], "interval": h})
+        self.mm = nest.Create(
+            "multimeter", params={"record_from": ["V_m"], "interval": h}
+        )
         nest.Connect(self.mm, self.pop)
         self.plastic_out: list[list[int]] = [[] for _ in range(n)]
         self.plastic_in: list[list[int]] = [[] for _ in range(n)]
@@ -197,12 +230,20 @@ class NestNetwork:
 
     def _set_weight(self, e: int) -> None:
         conns, order = self.bundles[e]
-        conns.set(weight=(self.w[e] * self._profile(self.w[e])[order]).tolist())
+        ws = (self.w[e] * self._profile(self.w[e])[order]).tolist()
+        # `SynapseCollection.set` costs ~10 ms a call in checks (kernel status, MPI size);
+        # the kernel call it ends in takes a list of per-connection dicts and ~0.3 ms.
+        if self._set_status is not None:
+            self._set_status(conns._datum, [{"weight": w} for w in ws])
+        else:
+            conns.set(weight=ws)
 
     def _read_spikes(self, since: int = 0) -> tuple[np.ndarray, np.ndarray]:
         ev = self.sr.get("events")
         senders = np.asarray(ev["senders"], dtype=np.int64)[since:] - int(self.ids[0])
-        steps = np.rint((np.asarray(ev["times"], dtype=float)[since:] - self.t0) / self.h)
+        steps = np.rint(
+            (np.asarray(ev["times"], dtype=float)[since:] - self.t0) / self.h
+        )
         return senders, steps.astype(np.int64) - 1
 
     def run_window(self, ext: list[float], learn: list[bool]) -> list[int]:
@@ -212,13 +253,17 @@ class NestNetwork:
         self.sr.n_events = 0
         self.mm.n_events = 0
         self.t0 = float(nest.biological_time)
-        learning = p.stdp_enabled and any(learn[s.pre] for s in lay.synapses if s.plastic)
+        learning = p.stdp_enabled and any(
+            learn[s.pre] for s in lay.synapses if s.plastic
+        )
         counts = [0] * n
         steps: list[list[int]] = [[] for _ in range(n)]
         if not learning:
             nest.Simulate(self.steps * self.h)
             senders, at = self._read_spikes()
-            for i, s in sorted(zip(senders.tolist(), at.tolist()), key=lambda x: (x[1], x[0])):
+            for i, s in sorted(
+                zip(senders.tolist(), at.tolist()), key=lambda x: (x[1], x[0])
+            ):
                 steps[i].append(s)
             self._account(steps)
         else:
@@ -271,11 +316,15 @@ class NestNetwork:
             self._deliver(i, self._step_ie, self._step_ii)
             if learn[i]:
                 for e in self.plastic_out[i]:
-                    self.w[e] = max(self.w[e] - p.stdp_a_minus * self.x_post[syn[e].post], 0.0)
+                    self.w[e] = max(
+                        self.w[e] - p.stdp_a_minus * self.x_post[syn[e].post], 0.0
+                    )
                     changed.add(e)
             for e in self.plastic_in[i]:
                 if learn[syn[e].pre]:
-                    self.w[e] = min(self.w[e] + p.stdp_a_plus * self.x_pre[syn[e].pre], p.cs_w_max)
+                    self.w[e] = min(
+                        self.w[e] + p.stdp_a_plus * self.x_pre[syn[e].pre], p.cs_w_max
+                    )
                     changed.add(e)
         for i in fired:
             self.x_pre[i] += 1.0
@@ -292,7 +341,9 @@ class NestNetwork:
         n, big = self.lay.n, self.steps
         last = big - 1
 
-        def run(x: np.ndarray, f: float, adds: list[tuple[int, int, float]]) -> tuple[np.ndarray, np.ndarray]:
+        def run(
+            x: np.ndarray, f: float, adds: list[tuple[int, int, float]]
+        ) -> tuple[np.ndarray, np.ndarray]:
             end = x * f**big
             before_last = x * f**last
             for q, s, w in adds:
@@ -301,13 +352,17 @@ class NestNetwork:
                     before_last[q] += w * f ** (last - 1 - s)
             return end, before_last
 
-        exc, inh, bumps = [], [], []
+        exc: list[tuple[int, int, float]] = []
+        inh: list[tuple[int, int, float]] = []
+        bumps: list[tuple[int, int, float]] = []
         for i in range(n):
             for s in steps[i]:
                 bumps.append((i, s, 1.0))
                 for e, syn in enumerate(self.lay.synapses):
                     if syn.pre == i:
-                        (exc if self.w[e] >= 0.0 else inh).append((syn.post, s, self.w[e]))
+                        (exc if self.w[e] >= 0.0 else inh).append(
+                            (syn.post, s, self.w[e])
+                        )
         self.ie, ie_last = run(self.ie, self.fe, exc)
         self.ii, ii_last = run(self.ii, self.fi, inh)
         self.x_pre, _ = run(self.x_pre, self.fp, bumps)
@@ -318,14 +373,26 @@ class NestNetwork:
 
     def state(self) -> dict[str, list[float]]:
         st = self.pop.get(["V_m", "U_m"])
-        return {"v": [float(x) for x in st["V_m"]], "u": [float(x) for x in st["U_m"]],
-                "bias": list(self.bias), "input": [float(x) for x in self.inp]}  # fmt: skip
+        return {
+            "v": [float(x) for x in st["V_m"]],
+            "u": [float(x) for x in st["U_m"]],
+            "bias": list(self.bias),
+            "input": [float(x) for x in self.inp],
+        }
 
     def arrays(self) -> dict[str, list[float]]:
         st = self.state()
-        return {"v": st["v"], "u": st["u"], "bias": self.bias, "ext": self.ext,
-                "Ie": self.ie.tolist(), "Ii": self.ii.tolist(), "xpre": self.x_pre.tolist(),
-                "xpost": self.x_post.tolist(), "w": list(self.w)}  # fmt: skip
+        return {
+            "v": st["v"],
+            "u": st["u"],
+            "bias": self.bias,
+            "ext": self.ext,
+            "Ie": self.ie.tolist(),
+            "Ii": self.ii.tolist(),
+            "xpre": self.x_pre.tolist(),
+            "xpost": self.x_post.tolist(),
+            "w": list(self.w),
+        }
 
     def weights(self) -> list[float]:
         return list(self.w)
@@ -339,13 +406,20 @@ class NestNetwork:
             times = np.asarray(ev["times"], dtype=float)
             vm = np.asarray(ev["V_m"], dtype=float)
             sel = senders == self.ids[trace_of]
-            by_step = {int(round((t - self.t0) / self.h)) - 1: v for t, v in zip(times[sel], vm[sel])}
+            by_step = {
+                round((t - self.t0) / self.h) - 1: v
+                for t, v in zip(times[sel], vm[sel])
+            }
             sps = self.p.steps_per_sample
             spiked = set(steps[trace_of])
             for r in range(self.steps // sps):
                 s = (r + 1) * sps - 1
                 hit = any(x in spiked for x in range(s + 1 - sps, s + 1))
-                trace.append(float(np.float32(self.p.v_peak if hit else by_step.get(s, math.nan))))
+                trace.append(
+                    float(
+                        np.float32(self.p.v_peak if hit else by_step.get(s, math.nan))
+                    )
+                )
         return steps, trace
 
 
@@ -400,11 +474,15 @@ class NestBrain(SimulatorBrain):
     def _build(self) -> None:
         root = str(Path(__file__).resolve().parents[2])
         env = dict(os.environ)
-        env["PYTHONPATH"] = os.pathsep.join([root, *filter(None, [env.get("PYTHONPATH")])])
+        env["PYTHONPATH"] = os.pathsep.join(
+            [root, *filter(None, [env.get("PYTHONPATH")])]
+        )
         self._proc: subprocess.Popen[bytes] | None = subprocess.Popen(
             [sys.executable, "-m", "swarmstep.brains.nest", "--worker"],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env,
-        )  # fmt: skip
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            env=env,
+        )
         self._call("build", self.setup["brain"], self.colours)
 
     def _call(self, name: str, *args: Any) -> Any:
@@ -415,7 +493,9 @@ class NestBrain(SimulatorBrain):
             _send(proc.stdin, (name, args))
             status, result = _recv(proc.stdout)
         except (OSError, EOFError) as e:
-            raise RuntimeError(f"NEST worker of {self.robot} died (exit {proc.poll()}): {e}") from e
+            raise RuntimeError(
+                f"NEST worker of {self.robot} died (exit {proc.poll()}): {e}"
+            ) from e
         if status != "ok":
             raise RuntimeError(f"NEST worker of {self.robot}: {result}")
         return result
@@ -433,10 +513,8 @@ class NestBrain(SimulatorBrain):
         self._proc = None
 
     def __del__(self) -> None:
-        try:
+        with contextlib.suppress(Exception):  # at interpreter shutdown, anything goes
             self.close()
-        except Exception:  # noqa: BLE001 - interpreter shutdown
-            pass
 
     def _run_window(self, ext: list[float], learn: list[bool]) -> list[int]:
         return list(self._call("run_window", ext, learn))
@@ -445,7 +523,9 @@ class NestBrain(SimulatorBrain):
         self._call("set_bias", neuron, bias)
 
     def _state_arrays(self) -> dict[str, np.ndarray]:
-        return {k: np.asarray(v, dtype=np.float64) for k, v in self._call("arrays").items()}
+        return {
+            k: np.asarray(v, dtype=np.float64) for k, v in self._call("arrays").items()
+        }
 
     def _neuron_state(self) -> dict[str, list[float]]:
         return dict(self._call("state"))
@@ -453,7 +533,9 @@ class NestBrain(SimulatorBrain):
     def _weights(self) -> list[float]:
         return list(self._call("weights"))
 
-    def _last_window_detail(self, trace_of: int | None) -> tuple[list[list[int]], list[float]]:
+    def _last_window_detail(
+        self, trace_of: int | None
+    ) -> tuple[list[list[int]], list[float]]:
         steps, trace = self._call("detail", trace_of)
         return steps, trace
 

@@ -23,20 +23,28 @@ from typing import Any
 
 from .common import SimulatorBrain
 
-SIMULATORS = {"brian2": ("swarmstep.brains.brian2", "Brian2Brain"),
-              "nest": ("swarmstep.brains.nest", "NestBrain")}  # fmt: skip
+SIMULATORS = {
+    "brian2": ("swarmstep.brains.brian2", "Brian2Brain"),
+    "nest": ("swarmstep.brains.nest", "NestBrain"),
+}
 
 
 def brain_class(simulator: str) -> type[SimulatorBrain]:
     if simulator not in SIMULATORS:
-        raise ValueError(f"unknown simulator {simulator!r} (one of {sorted(SIMULATORS)})")
+        raise ValueError(
+            f"unknown simulator {simulator!r} (one of {sorted(SIMULATORS)})"
+        )
     module, name = SIMULATORS[simulator]
     cls: type[SimulatorBrain] = getattr(importlib.import_module(module), name)
     return cls
 
 
-def replay(recording: dict[str, Any], simulator: str, robot: str | None = None,
-           steps: int | None = None) -> list[dict[str, Any]]:  # fmt: skip
+def replay(
+    recording: dict[str, Any],
+    simulator: str,
+    robot: str | None = None,
+    steps: int | None = None,
+) -> list[dict[str, Any]]:
     """Agreement figures per robot (all robots of the recording unless `robot`)."""
     cls = brain_class(simulator)
     names: list[str] = recording["neurons"]
@@ -79,27 +87,51 @@ def replay(recording: dict[str, Any], simulator: str, robot: str | None = None,
             close = getattr(brain, "close", None)
             if close is not None:
                 close()
-        worst = sorted(((d, names[i]) for i, d in enumerate(per_neuron) if d), reverse=True)
-        out.append({
-            "robot": setup["robot"], "simulator": simulator, "steps": n_steps,
-            "steps_all_equal": same_steps, "pairs_equal": same_pairs, "pairs": pairs,
-            "wheels_equal": same_wheels, "spikes": ours, "reference_spikes": theirs,
-            "state_bits_equal": same_state if has_state else None,
-            "most_different": [{"neuron": nm, "abs_diff": d} for d, nm in worst[:4]],
-            "wall_s_per_step": wall / max(n_steps, 1),
-        })  # fmt: skip
+        worst = sorted(
+            ((d, names[i]) for i, d in enumerate(per_neuron) if d), reverse=True
+        )
+        out.append(
+            {
+                "robot": setup["robot"],
+                "simulator": simulator,
+                "steps": n_steps,
+                "steps_all_equal": same_steps,
+                "pairs_equal": same_pairs,
+                "pairs": pairs,
+                "wheels_equal": same_wheels,
+                "spikes": ours,
+                "reference_spikes": theirs,
+                "state_bits_equal": same_state if has_state else None,
+                "most_different": [
+                    {"neuron": nm, "abs_diff": d} for d, nm in worst[:4]
+                ],
+                "wall_s_per_step": wall / max(n_steps, 1),
+            }
+        )
     return out
 
 
 def markdown(rows: list[dict[str, Any]]) -> str:
-    head = ("| simulator | robot | robot steps | all neurons equal | (step, neuron) equal | "
-            "wheels equal | spikes (Rust) | v, u bits equal | most different (Σ|Δ|) |\n"
-            "|---|---|---:|---:|---:|---:|---:|---:|---|")  # fmt: skip
+    head = (
+        "| simulator | robot | robot steps | all neurons equal | (step, neuron) equal | "
+        "wheels equal | spikes (Rust) | v, u bits equal | most different (Σ|Δ|) |\n"
+        "|---|---|---:|---:|---:|---:|---:|---:|---|"
+    )
+
+    def pct(a: int, b: int) -> str:
+        return f"{a} ({100.0 * a / b:.1f} %)" if b else "—"
+
     lines = [head]
     for r in rows:
-        pct = lambda a, b: f"{a} ({100.0 * a / b:.1f} %)" if b else "—"  # noqa: E731
-        bits = "—" if r["state_bits_equal"] is None else pct(r["state_bits_equal"], r["steps"])
-        worst = ", ".join(f"{w['neuron']} {w['abs_diff']}" for w in r["most_different"]) or "none"
+        bits = (
+            "—"
+            if r["state_bits_equal"] is None
+            else pct(r["state_bits_equal"], r["steps"])
+        )
+        worst = (
+            ", ".join(f"{w['neuron']} {w['abs_diff']}" for w in r["most_different"])
+            or "none"
+        )
         lines.append(
             f"| {r['simulator']} | {r['robot']} | {r['steps']} | {pct(r['steps_all_equal'], r['steps'])} "
             f"| {pct(r['pairs_equal'], r['pairs'])} | {pct(r['wheels_equal'], r['steps'])} "
@@ -109,11 +141,16 @@ def markdown(rows: list[dict[str, Any]]) -> str:
 
 
 def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(prog="python -m swarmstep.brains.replay",
-                                 description=__doc__.splitlines()[0])  # fmt: skip
+    ap = argparse.ArgumentParser(
+        prog="python -m swarmstep.brains.replay", description=__doc__.splitlines()[0]
+    )
     ap.add_argument("recording", help="JSON written by the record_frames example")
-    ap.add_argument("--simulator", action="append", choices=sorted(SIMULATORS),
-                    help="repeatable; default: every simulator")  # fmt: skip
+    ap.add_argument(
+        "--simulator",
+        action="append",
+        choices=sorted(SIMULATORS),
+        help="repeatable; default: every simulator",
+    )
     ap.add_argument("--robot", help="only this robot")
     ap.add_argument("--steps", type=int, help="only the first N robot steps")
     ap.add_argument("--json", action="store_true", help="print JSON instead of a table")

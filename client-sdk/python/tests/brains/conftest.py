@@ -25,11 +25,30 @@ def recording() -> dict[str, Any]:
     cargo = shutil.which("cargo")
     assert cargo, "cargo is needed to record the reference brain's run"
     out = subprocess.run(
-        [cargo, "run", "-q", "-p", "swarmstep-server", "--example", "record_frames", "--",
-         "--preset", "paper-sim1", "--seed", "1", "--ticks", str(TICKS), "--state",
-         "--snapshot", TRACED],
-        cwd=ROOT, check=True, capture_output=True, text=True,
-    )  # fmt: skip
+        [
+            cargo,
+            "run",
+            "-q",
+            "-p",
+            "swarmstep-server",
+            "--example",
+            "record_frames",
+            "--",
+            "--preset",
+            "paper-sim1",
+            "--seed",
+            "1",
+            "--ticks",
+            str(TICKS),
+            "--state",
+            "--snapshot",
+            TRACED,
+        ],
+        cwd=ROOT,
+        check=True,
+        capture_output=True,
+        text=True,
+    )
     data: dict[str, Any] = json.loads(out.stdout)
     return data
 

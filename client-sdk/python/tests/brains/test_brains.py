@@ -5,7 +5,8 @@ the snapshot form the server's inspector reads, digests and refused frames."""
 from __future__ import annotations
 
 import copy
-from typing import Any, Iterator
+from collections.abc import Iterator
+from typing import Any
 
 import pytest
 
@@ -14,8 +15,16 @@ from swarmstep.brains.replay import brain_class, replay
 
 SIMULATORS = ["brian2", "nest"]
 #: MODEL.md §2: (bias, input, spikes in 300 ms from the bias's resting point).
-REFERENCE = [(20.0, 8.0, 8), (22.0, 8.0, 10), (20.0, 3.0, 2), (18.0, 6.0, 3),
-             (14.0, 8.5, 0), (14.0, 10.0, 3), (22.0, 0.0, 0), (20.0, 0.0, 0)]  # fmt: skip
+REFERENCE = [
+    (20.0, 8.0, 8),
+    (22.0, 8.0, 10),
+    (20.0, 3.0, 2),
+    (18.0, 6.0, 3),
+    (14.0, 8.5, 0),
+    (14.0, 10.0, 3),
+    (22.0, 0.0, 0),
+    (20.0, 0.0, 0),
+]
 
 
 @pytest.mark.parametrize("simulator", SIMULATORS)
@@ -45,10 +54,12 @@ def test_nest_default_integration_misses_the_first_reference_count(
         nb.neuron_params = lambda _p: default  # type: ignore[assignment]
         assert nb.reference_counts(p, [(20.0, 8.0)]) == [7]
     finally:
-        nb.neuron_params = orig  # type: ignore[assignment]
+        nb.neuron_params = orig
 
 
-def test_brian2_replays_the_reference_run_bit_for_bit(recording: dict[str, Any], ticks: int) -> None:
+def test_brian2_replays_the_reference_run_bit_for_bit(
+    recording: dict[str, Any], ticks: int
+) -> None:
     (row,) = replay(recording, "brian2", robot="r1")
     assert row["steps"] == ticks
     assert row["steps_all_equal"] == ticks, row
@@ -56,19 +67,25 @@ def test_brian2_replays_the_reference_run_bit_for_bit(recording: dict[str, Any],
     assert row["wheels_equal"] == ticks, row
 
 
-def test_nest_replays_the_reference_run_closely(recording: dict[str, Any], ticks: int) -> None:
+def test_nest_replays_the_reference_run_closely(
+    recording: dict[str, Any], ticks: int
+) -> None:
     """NEST integrates v in two half steps (see swarmstep.brains.nest): its neurons fire a
     little earlier, so counts differ now and then, mostly in the fast motor neurons."""
     (row,) = replay(recording, "nest", robot="r1")
     assert row["steps"] == ticks
     assert row["pairs_equal"] >= 0.95 * row["pairs"], row
-    assert abs(row["spikes"] - row["reference_spikes"]) <= 0.03 * row["reference_spikes"], row
+    assert (
+        abs(row["spikes"] - row["reference_spikes"]) <= 0.03 * row["reference_spikes"]
+    ), row
     assert row["steps_all_equal"] >= 0.25 * ticks, row
     assert row["state_bits_equal"] == 0  # another integration scheme: not the same bits
 
 
 @pytest.fixture(params=SIMULATORS)
-def brain_r1(request: pytest.FixtureRequest, setup_r1: dict[str, Any]) -> Iterator[SimulatorBrain]:
+def brain_r1(
+    request: pytest.FixtureRequest, setup_r1: dict[str, Any]
+) -> Iterator[SimulatorBrain]:
     b = brain_class(request.param)(copy.deepcopy(setup_r1))
     yield b
     close = getattr(b, "close", None)
@@ -94,8 +111,8 @@ def test_snapshot_has_the_reference_form(
         assert set(g) == set(w), g["name"]
         assert (g["role"], g["module"]) == (w["role"], w["module"])
         assert len(g["spike_times_ms"]) == g["spikes_last_step"]
-    traced = next(n for n in got["neurons"] if n["name"] == traced)
-    assert len(traced["trace"]) == 300 and traced["trace_dt_ms"] == 1.0
+    entry = next(n for n in got["neurons"] if n["name"] == traced)
+    assert len(entry["trace"]) == 300 and entry["trace_dt_ms"] == 1.0
     assert [(s["pre"], s["post"], s["plastic"]) for s in got["synapses"]] == [
         (s["pre"], s["post"], s["plastic"]) for s in want["synapses"]
     ]
@@ -106,7 +123,10 @@ def test_snapshot_has_the_reference_form(
         # The plastic weights went through the same STDP windows (r1 reached a target at
         # tick 9 and 20): same weights up to the spikes NEST's integration moved.
         for g, w in zip(got["synapses"], want["synapses"]):
-            assert abs(g["weight"] - w["weight"]) <= 0.1 * max(1.0, abs(w["weight"])), (g, w)
+            assert abs(g["weight"] - w["weight"]) <= 0.1 * max(1.0, abs(w["weight"])), (
+                g,
+                w,
+            )
 
 
 def test_digest_follows_the_state_and_a_refused_frame_changes_nothing(

@@ -13,9 +13,9 @@ from swarmstep.brains.common import (
     BrainConfigError,
     ChaCha8,
     Layout,
+    noise_rng,
     parse_params,
     uniform_pm1,
-    noise_rng,
 )
 
 
@@ -47,8 +47,17 @@ def test_layout_is_the_reference_network(setup_r1: dict[str, Any]) -> None:
     lay = Layout(p, ["blue", "yellow", "red", "violet"])
     assert lay.n == 28 and len(lay.snapshot_neurons) == 32 and len(lay.synapses) == 50
     assert [n.name for n in lay.snapshot_neurons][:10] == [
-        "CL", "CR", "DL", "DR", "TLC_blue", "TRC_blue", "V0_blue", "V1_blue", "V2_blue", "TaN_blue",
-    ]  # fmt: skip
+        "CL",
+        "CR",
+        "DL",
+        "DR",
+        "TLC_blue",
+        "TRC_blue",
+        "V0_blue",
+        "V1_blue",
+        "V2_blue",
+        "TaN_blue",
+    ]
     assert sum(s.plastic for s in lay.synapses) == 24
     # The pre-trained CS weights, bit for bit.
     assert p.cs_to_visln == (2.0, 30.527125563381123, 30.527125563381123)
@@ -93,19 +102,27 @@ def _keep_brain(setup_r1: dict[str, Any]) -> None:
         ({"adaptation_rule": "paper"}, "brain.adaptation_rule"),
         ({"stdp_gate": "scan"}, "brain.stdp_gate"),
         ({"cs_weights": "random"}, "brain.cs_weights"),
-        ({"cs_weights": {"explicit": {"to_visln": [1, 2, 99], "to_visrn": [0, 0, 0]}}},
-         "brain.cs_weights.explicit.to_visln[2]"),
+        (
+            {
+                "cs_weights": {
+                    "explicit": {"to_visln": [1, 2, 99], "to_visrn": [0, 0, 0]}
+                }
+            },
+            "brain.cs_weights.explicit.to_visln[2]",
+        ),
         ({"dt_ms": float("nan")}, "brain.dt_ms"),
         ({"window_ms": 300.1}, "brain.window_ms"),
         ({"stdp_enabled": "yes"}, "brain.stdp_enabled"),
     ],
-)  # fmt: skip
+)
 def test_refuses_what_it_does_not_implement_naming_the_field(
     change: dict[str, Any], field: str
 ) -> None:
     b = _brain()
     b.update(change)
-    with pytest.raises(BrainConfigError, match=field.replace("[", r"\[").replace("]", r"\]")):
+    with pytest.raises(
+        BrainConfigError, match=field.replace("[", r"\[").replace("]", r"\]")
+    ):
         parse_params(b)
 
 

@@ -1,0 +1,189 @@
+"""The cross-simulator study of docs/REPLICATION.md: the paper's experiment run to N rewards
+per seed with the Rust brain (in the server), the Brian2 brain and the NEST brain (remote
+brains, one process per session), against a running `swarmstep serve`.
+
+    swarmstep serve --http 127.0.0.1:8080 --zenoh tcp/127.0.0.1:7447 &
+    python -m swarmstep.brains.study --url http://127.0.0.1:8080 --connect tcp/127.0.0.1:7447 \\
+        --preset paper-sim1 --seeds 1..10 --rewards 60 --brain rust --brain brian2 --brain nest \\
+        --out study-sim1.json
+
+Per (brain, seed) it creates a session (`"brains": {robot: "remote"}` for a simulator brain),
+starts `python -m swarmstep.brains.<simulator>` for every robot of it, runs it until N rewards
+(`max_ticks` as budget), and keeps the session's summary: whether the division of labour held
+and from which reward, the mean robot steps per cycle over the first and the last five cycles,
+and the wall time per tick and per robot step (a tick's wall time over its robots: the brains
+of a session step one after another). A remote brain's counters must show no rejected
+message. The table it prints is the one of docs/REPLICATION.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+import time
+import urllib.error
+import urllib.request
+from typing import Any
+
+SIMULATORS = ("brian2", "nest")
+
+
+def _call(
+    url: str, method: str = "GET", body: Any = None, token: str | None = None
+) -> Any:
+    data = None if body is None else json.dumps(body).encode()
+    req = urllib.request.Request(url, data=data, method=method)
+    req.add_header("Content-Type", "application/json")
+    if token:
+        req.add_header("Authorization", f"Bearer {token}")
+    try:
+        with urllib.request.urlopen(req, timeout=60) as r:
+            text = r.read().decode()
+    except urllib.error.HTTPError as e:
+        raise RuntimeError(f"{method} {url}: {e.code} {e.read().decode()}") from e
+    return json.loads(text) if text else None
+
+
+def run_one(args: argparse.Namespace, brain: str, seed: int) -> dict[str, Any]:
+    api = args.url.rstrip("/")
+    body: dict[str, Any] = {"preset": args.preset, "seed": seed}
+    preset = _call(f"{api}/v1/presets/{args.preset}", token=args.token)
+    robots = [r["id"] for r in preset["robots"]]
+    if brain != "rust":
+        body["brains"] = {r: "remote" for r in robots}
+        body["remote"] = {"deadline": "wait", "timeout_ms": args.timeout_ms}
+    s = _call(f"{api}/v1/sessions", "POST", body, args.token)
+    sid = s["id"]
+    procs: list[subprocess.Popen[bytes]] = []
+    try:
+        if brain != "rust":
+            procs.append(
+                subprocess.Popen(
+                    [
+                        sys.executable,
+                        "-m",
+                        f"swarmstep.brains.{brain}",
+                        "--connect",
+                        args.connect,
+                        "--session",
+                        sid,
+                        "--robots",
+                        ",".join(robots),
+                        "--key",
+                        s["attach_key"],
+                    ]
+                )
+            )
+            deadline = time.monotonic() + args.attach_timeout_s
+            while _call(f"{api}/v1/sessions/{sid}", token=args.token)["status"] == (
+                "waiting_for_brains"
+            ):
+                if time.monotonic() > deadline:
+                    raise RuntimeError(f"{brain}: brains did not attach to {sid}")
+                time.sleep(0.5)
+        t0 = time.monotonic()
+        until = {"until": {"rewards": args.rewards}, "max_ticks": args.max_ticks}
+        _call(f"{api}/v1/sessions/{sid}/run", "POST", until, args.token)
+        while True:
+            st = _call(f"{api}/v1/sessions/{sid}", token=args.token)
+            if st["status"] not in ("running", "waiting_for_brains"):
+                break
+            time.sleep(1.0)
+        wall = time.monotonic() - t0
+        summary = _call(f"{api}/v1/sessions/{sid}/summary", token=args.token)
+        rejects = {
+            r: {k: b.get(k, 0) for k in ("rejects", "rejected_key", "foreign", "stale")}
+            for r, b in (st.get("brains") or {}).items()
+        }
+        ticks = max(int(summary["ticks"]), 1)
+        return {
+            "brain": brain,
+            "seed": seed,
+            "status": st["status"],
+            "rewards": summary["rewards"],
+            "ticks": summary["ticks"],
+            "division_of_labour": summary["division_of_labour"],
+            "division_of_labour_at": summary["division_of_labour_at"],
+            "first5_mean": summary["cycles"]["first5_mean"],
+            "last5_mean": summary["cycles"]["last5_mean"],
+            "wall_s_per_tick": wall / ticks,
+            "wall_s_per_robot_step": wall / ticks / len(robots),
+            "rejected": rejects,
+            "state_hash": summary["state_hash"],
+        }
+    finally:
+        for p in procs:
+            p.terminate()
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+        _call(f"{api}/v1/sessions/{sid}", "DELETE", token=args.token)
+
+
+def table(rows: list[dict[str, Any]], preset: str) -> str:
+    out = [
+        (
+            f"| {preset} | seeds | division of labour | held from reward (median, range) | "
+            "steps per cycle, first 5 → last 5 (mean) | wall time per robot step |"
+        ),
+        "|---|---:|---:|---|---|---:|",
+    ]
+    for brain in dict.fromkeys(r["brain"] for r in rows):
+        rs = [r for r in rows if r["brain"] == brain]
+        held = [r["division_of_labour_at"] for r in rs if r["division_of_labour"]]
+        first = [r["first5_mean"] for r in rs if r["first5_mean"] is not None]
+        last = [r["last5_mean"] for r in rs if r["last5_mean"] is not None]
+        at = f"{statistics.median(held):g} ({min(held)}–{max(held)})" if held else "—"
+        cyc = (
+            f"{statistics.mean(first):.1f} → {statistics.mean(last):.1f}"
+            if first and last
+            else "—"
+        )
+        wall = statistics.median(r["wall_s_per_robot_step"] for r in rs)
+        out.append(
+            f"| {brain} | {len(rs)} | {len(held)}/{len(rs)} | {at} | {cyc} | "
+            f"{wall * 1e3:.1f} ms |"
+        )
+    return "\n".join(out)
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(
+        prog="python -m swarmstep.brains.study", description=__doc__.splitlines()[0]
+    )
+    ap.add_argument("--url", default="http://127.0.0.1:8080")
+    ap.add_argument("--token", help="the server's --token, if it has one")
+    ap.add_argument(
+        "--connect", default="tcp/127.0.0.1:7447", help="the server's Zenoh"
+    )
+    ap.add_argument("--preset", default="paper-sim1")
+    ap.add_argument("--seeds", default="1..10", help="inclusive range A..B")
+    ap.add_argument("--rewards", type=int, default=60)
+    ap.add_argument("--max-ticks", type=int, default=20000)
+    ap.add_argument("--timeout-ms", type=int, default=30000)
+    ap.add_argument("--attach-timeout-s", type=float, default=300.0)
+    ap.add_argument(
+        "--brain", action="append", choices=("rust", *SIMULATORS), help="repeatable"
+    )
+    ap.add_argument("--out", help="write every run's figures here (JSON)")
+    args = ap.parse_args(argv)
+    a, _, b = args.seeds.partition("..")
+    seeds = range(int(a), int(b or a) + 1)
+    rows = []
+    for brain in args.brain or ["rust", *SIMULATORS]:
+        for seed in seeds:
+            row = run_one(args, brain, seed)
+            print(json.dumps(row), file=sys.stderr)
+            rows.append(row)
+            if args.out:
+                with open(args.out, "w") as f:
+                    json.dump(rows, f, indent=1)
+    print(table(rows, args.preset))
+
+
+if __name__ == "__main__":
+    main()

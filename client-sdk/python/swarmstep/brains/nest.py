@@ -410,16 +410,15 @@ class NestNetwork:
                 round((t - self.t0) / self.h) - 1: v
                 for t, v in zip(times[sel], vm[sel])
             }
+            # The multimeter hands over a step's sample one communication interval (here one
+            # step) later: the window's last one is the neuron's V_m now.
+            by_step[self.steps - 1] = float(self.pop[trace_of].get("V_m"))
             sps = self.p.steps_per_sample
             spiked = set(steps[trace_of])
             for r in range(self.steps // sps):
                 s = (r + 1) * sps - 1
                 hit = any(x in spiked for x in range(s + 1 - sps, s + 1))
-                trace.append(
-                    float(
-                        np.float32(self.p.v_peak if hit else by_step.get(s, math.nan))
-                    )
-                )
+                trace.append(float(np.float32(self.p.v_peak if hit else by_step[s])))
         return steps, trace
 
 

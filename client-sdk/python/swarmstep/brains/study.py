@@ -12,8 +12,9 @@ starts `python -m swarmstep.brains.<simulator>` for every robot of it, runs it u
 (`max_ticks` as budget), and keeps the session's summary: whether the division of labour held
 and from which reward, the mean robot steps per cycle over the first and the last five cycles,
 and the wall time per tick and per robot step (a tick's wall time over its robots: the brains
-of a session step one after another). A remote brain's counters must show no rejected
-message. The table it prints is the one of docs/REPLICATION.md.
+of a session step one after another; with `--jobs N` N sessions share the machine, which
+shows in that figure). A remote brain's counters must show no rejected message. The table it
+prints is the one of docs/REPLICATION.md.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ import sys
 import time
 import urllib.error
 import urllib.request
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 SIMULATORS = ("brian2", "nest")
@@ -170,13 +172,21 @@ def main(argv: list[str] | None = None) -> None:
         "--brain", action="append", choices=("rust", *SIMULATORS), help="repeatable"
     )
     ap.add_argument("--out", help="write every run's figures here (JSON)")
+    ap.add_argument(
+        "--jobs",
+        type=int,
+        default=1,
+        help="sessions run at once (one brain process each)",
+    )
     args = ap.parse_args(argv)
     a, _, b = args.seeds.partition("..")
     seeds = range(int(a), int(b or a) + 1)
-    rows = []
-    for brain in args.brain or ["rust", *SIMULATORS]:
-        for seed in seeds:
-            row = run_one(args, brain, seed)
+    plan = [
+        (brain, seed) for brain in args.brain or ["rust", *SIMULATORS] for seed in seeds
+    ]
+    rows: list[dict[str, Any]] = []
+    with ThreadPoolExecutor(max_workers=max(1, args.jobs)) as pool:
+        for row in pool.map(lambda bs: run_one(args, *bs), plan):
             print(json.dumps(row), file=sys.stderr)
             rows.append(row)
             if args.out:

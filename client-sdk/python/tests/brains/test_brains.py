@@ -5,9 +5,11 @@ the snapshot form the server's inspector reads, digests and refused frames."""
 from __future__ import annotations
 
 import copy
+import json
 from collections.abc import Iterator
 from typing import Any
 
+import numpy as np
 import pytest
 
 from swarmstep.brains.common import FrameRejected, SimulatorBrain, parse_params
@@ -113,6 +115,13 @@ def test_snapshot_has_the_reference_form(
         assert len(g["spike_times_ms"]) == g["spikes_last_step"]
     entry = next(n for n in got["neurons"] if n["name"] == traced)
     assert len(entry["trace"]) == 300 and entry["trace_dt_ms"] == 1.0
+    # What the server parses: strict JSON, every sample a number (the window's last sample
+    # is the neuron's potential at the end of the step, or v_peak if it spiked then).
+    json.dumps(got, allow_nan=False)
+    last_spiked = any(t > 299.0 for t in entry["spike_times_ms"])
+    assert entry["trace"][-1] == (
+        30.0 if last_spiked else float(np.float32(entry["v"]))
+    )
     assert [(s["pre"], s["post"], s["plastic"]) for s in got["synapses"]] == [
         (s["pre"], s["post"], s["plastic"]) for s in want["synapses"]
     ]

@@ -140,6 +140,19 @@ def markdown(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def wall_table(rows: list[dict[str, Any]], rust_s: float | None) -> str:
+    """Wall time per robot step of each brain on the recorded frames (the Rust brain's as the
+    recording measured it)."""
+    lines = ["| brain | robot | wall time per robot step |", "|---|---|---:|"]
+    if rust_s is not None:
+        lines.append(f"| rust (recording) | first robot | {rust_s * 1e3:.3f} ms |")
+    for r in rows:
+        lines.append(
+            f"| {r['simulator']} | {r['robot']} | {r['wall_s_per_step'] * 1e3:.1f} ms |"
+        )
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(
         prog="python -m swarmstep.brains.replay", description=__doc__.splitlines()[0]
@@ -160,7 +173,12 @@ def main(argv: list[str] | None = None) -> None:
     rows: list[dict[str, Any]] = []
     for sim in args.simulator or sorted(SIMULATORS):
         rows += replay(rec, sim, args.robot, args.steps)
-    print(json.dumps(rows, indent=1) if args.json else markdown(rows))
+    if args.json:
+        print(json.dumps(rows, indent=1))
+    else:
+        print(markdown(rows))
+        print()
+        print(wall_table(rows, rec.get("rust_wall_s_per_step")))
     sys.stdout.flush()
 
 

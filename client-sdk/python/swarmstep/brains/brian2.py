@@ -201,8 +201,17 @@ class Brian2Brain(SimulatorBrain):
         self.net = b2.Network(*objs)
         self._window = p.steps_per_window * p.dt_ms * b2.ms
         self._ran = False
-        # Brian2 calls gc.collect() at every run; with every object of the build (and of the
-        # caller) moved out of the collector's reach that costs microseconds, not 0.3 s.
+        # Brian2 calls gc.collect() at every run; with every live object (this build's and the
+        # caller's) moved out of the collector's reach (`gc.freeze`) that costs microseconds,
+        # not 0.3 s. Garbage is collected first, and `close` lets a dropped brain's go.
+        gc.collect()
+        gc.freeze()
+
+    def close(self) -> None:
+        """Let this brain's Brian2 objects be collected (they were frozen at the build)."""
+        self.net = self.g = self.syn = None
+        gc.unfreeze()
+        gc.collect()
         gc.freeze()
 
     def _run_window(self, ext: list[float], learn: list[bool]) -> list[int]:

@@ -49,7 +49,10 @@ def serve_main(
             "--key (or SWARMSTEP_ATTACH_KEY): the session's attach key is required"
         )
     # The package's protocol layer; imported here so the brains work without it (tests, replay).
-    from swarmstep import serve  # type: ignore[attr-defined]
+    try:
+        from swarmstep import serve  # type: ignore[attr-defined]
+    except ImportError as e:
+        sys.exit(f"swarmstep.serve (the remote-brain protocol) is not available here: {e}")
 
     serve(
         factory,

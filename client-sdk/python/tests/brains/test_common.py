@@ -63,8 +63,8 @@ def test_layout_is_the_reference_network(setup_r1: dict[str, Any]) -> None:
     assert p.cs_to_visln == (2.0, 30.527125563381123, 30.527125563381123)
 
 
-def test_adaptation_as_the_rust_unit_tests() -> None:
-    p = parse_params(_brain())
+def test_adaptation_as_the_rust_unit_tests(brain: dict[str, Any]) -> None:
+    p = parse_params(brain)
     a = Adaptation(p, 4)
     a.on_target_spike(0)
     a.on_target_spike(2)
@@ -84,16 +84,10 @@ def test_adaptation_as_the_rust_unit_tests() -> None:
     assert not Adaptation(p, 4).apply_signal(1.0)
 
 
-_BRAIN: dict[str, Any] = {}
-
-
-def _brain() -> dict[str, Any]:
-    return copy.deepcopy(_BRAIN)
-
-
-@pytest.fixture(autouse=True)
-def _keep_brain(setup_r1: dict[str, Any]) -> None:
-    _BRAIN.update(setup_r1["brain"])
+@pytest.fixture
+def brain(setup_r1: dict[str, Any]) -> dict[str, Any]:
+    """The session's BrainParams JSON (paper-sim1), a fresh copy per test."""
+    return copy.deepcopy(setup_r1["brain"])
 
 
 @pytest.mark.parametrize(
@@ -116,18 +110,17 @@ def _keep_brain(setup_r1: dict[str, Any]) -> None:
     ],
 )
 def test_refuses_what_it_does_not_implement_naming_the_field(
-    change: dict[str, Any], field: str
+    brain: dict[str, Any], change: dict[str, Any], field: str
 ) -> None:
-    b = _brain()
-    b.update(change)
+    b = {**brain, **change}
     with pytest.raises(
         BrainConfigError, match=field.replace("[", r"\[").replace("]", r"\]")
     ):
         parse_params(b)
 
 
-def test_refuses_a_missing_field() -> None:
-    b = _brain()
+def test_refuses_a_missing_field(brain: dict[str, Any]) -> None:
+    b = dict(brain)
     del b["motor_noise"]
     with pytest.raises(BrainConfigError, match="brain.motor_noise: missing"):
         parse_params(b)

@@ -257,7 +257,7 @@ impl FakeBrain {
                 };
                 let payload = match how {
                     Behaviour::WrongTick => reply(json!([command(tick + 1)]), json!([])),
-                    Behaviour::Garbage => "{\"tick\": 0, \"left\": ".to_string(),
+                    Behaviour::Garbage => "{\"tick\": 0, \"commands\": [{\"left\": ".to_string(),
                     Behaviour::WrongRobot => with(&|c| c["robot"] = json!("r2")),
                     Behaviour::OtherVersion => with(&|c| c["protocol_version"] = json!(99)),
                     Behaviour::OldEpoch => with(&|c| {

@@ -268,10 +268,25 @@ pub fn judge(frames: &[&SensorFrame], batch: &CommandBatch) -> Vec<(String, Verd
                         r.epoch, r.message
                     )),
                     Some(r) => Verdict::Reject(format!("the brain refused the frame: {}", r.message)),
-                    None => Verdict::Reject(format!(
-                        "the reply has no command for robot {} (answer every frame of the query)",
-                        f.robot
-                    )),
+                    None => {
+                        let others: Vec<&str> = batch
+                            .commands
+                            .iter()
+                            .map(|c| c.robot.as_str())
+                            .filter(|r| !frames.iter().any(|f| f.robot == *r))
+                            .collect();
+                        Verdict::Reject(if others.is_empty() {
+                            format!(
+                                "the reply has no command for robot {} (answer every frame of the query)",
+                                f.robot
+                            )
+                        } else {
+                            format!(
+                                "the reply has no command for robot {}, but commands for {others:?}, which the query did not ask for",
+                                f.robot
+                            )
+                        })
+                    }
                 },
             };
             (f.robot.clone(), verdict)

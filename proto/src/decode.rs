@@ -393,7 +393,10 @@ pub fn check_command_batch(b: &CommandBatch) -> Result<(), ConfigError> {
         finite(&at("left"), c.left)?;
         finite(&at("right"), c.right)?;
         if b.commands[..i].iter().any(|o| o.robot == c.robot) {
-            return Err(err(at("robot"), format!("robot {:?} appears twice", c.robot)));
+            return Err(err(
+                at("robot"),
+                format!("robot {:?} appears twice", c.robot),
+            ));
         }
     }
     for (i, r) in b.refused.iter().enumerate() {
@@ -412,8 +415,7 @@ pub fn command_batch(bytes: &[u8]) -> Result<CommandBatch, DecodeError> {
 /// Whether `d` is a SHA-256 as 64 lowercase hex digits.
 pub fn is_digest(d: &str) -> bool {
     d.len() == 64
-        && d
-            .bytes()
+        && d.bytes()
             .all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b))
 }
 
@@ -452,8 +454,9 @@ pub fn snapshot_reply(bytes: &[u8]) -> Result<SnapshotReply, DecodeError> {
     let r: SnapshotReply = json(bytes)?;
     version(r.protocol_version)?;
     match (&r.snapshot, &r.refused) {
-        (Some(s), None) => check_brain_snapshot(s)
-            .map_err(|e| err(format!("snapshot.{}", e.field), e.message))?,
+        (Some(s), None) => {
+            check_brain_snapshot(s).map_err(|e| err(format!("snapshot.{}", e.field), e.message))?
+        }
         (None, Some(_)) => {}
         _ => {
             return Err(err(
@@ -655,7 +658,10 @@ mod tests {
         assert_eq!(claim(&bytes(&claim_of(&[], true))).map(|c| c.all), Ok(true));
         assert_eq!(field_of(claim(&bytes(&claim_of(&[], false)))), "robots");
         assert_eq!(field_of(claim(&bytes(&claim_of(&["r1"], true)))), "robots");
-        assert_eq!(field_of(claim(&bytes(&claim_of(&["r1", "r1"], false)))), "robots[1]");
+        assert_eq!(
+            field_of(claim(&bytes(&claim_of(&["r1", "r1"], false)))),
+            "robots[1]"
+        );
         let mut bad = c.clone();
         bad.brain = "R1".into();
         assert_eq!(field_of(claim(&bytes(&bad))), "brain");

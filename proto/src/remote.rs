@@ -271,7 +271,10 @@ mod tests {
         assert_eq!(brain_of_key(&tick_key("s1", b)), Some(b));
         assert_eq!(brain_of_key("swarmstep/s1/claim"), None);
         assert_eq!(brain_of_key("other/s1/brain/x/tick"), None);
-        assert_eq!(parameter("what=snapshot;robot=r1;trace=V1", "robot"), Some("r1"));
+        assert_eq!(
+            parameter("what=snapshot;robot=r1;trace=V1", "robot"),
+            Some("r1")
+        );
         assert_eq!(parameter("what=digest", "robot"), None);
     }
 

@@ -65,8 +65,9 @@ fn quick_bench_prints_every_figure() {
     }
     percentiles(&r["http_neuron_query_ms"], "http_neuron_query_ms");
     percentiles(&r["remote_tick_overhead_us"], "remote_tick_overhead_us");
-    // 2 and 32 robots, brains in the bench's process and one swarmstep-brain process each
-    // (built with the workspace, so none is skipped here).
+    // 2 and 32 robots: one runner in the bench's process (2 only), one swarmstep-brain process for
+    // all, one process each (built with the workspace, so none is skipped here). The full bench
+    // adds 256 robots in one process.
     let cases: Vec<(u64, &str)> = r["remote"]
         .as_array()
         .expect("remote is a list")
@@ -75,6 +76,7 @@ fn quick_bench_prints_every_figure() {
             percentiles(&f["round_trip_us"], "remote[].round_trip_us");
             let o = &f["overhead_us"];
             assert!(o["p50"].as_f64() <= o["p99"].as_f64(), "{f}");
+            assert!(f["overhead_per_robot_us_p50"].is_number(), "{f}");
             (
                 f["robots"].as_u64().expect("robots"),
                 f["brains"].as_str().expect("brains"),
@@ -85,8 +87,9 @@ fn quick_bench_prints_every_figure() {
         cases,
         [
             (2, "in_process"),
+            (2, "one_process"),
             (2, "processes"),
-            (32, "in_process"),
+            (32, "one_process"),
             (32, "processes")
         ]
     );

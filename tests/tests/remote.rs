@@ -64,8 +64,7 @@ async fn paper_sim1_with_both_brains_remote_hashes_like_all_local() -> Result<()
     // The overhead figures, for the report (no assertion on timing).
     for r in ["r1", "r2"] {
         let b = &done["brains"][r];
-        assert_eq!(b["rejects"], 0, "{b}");
-        assert_eq!(b["rejected_key"], 0, "{b}");
+        common::assert_no_rejects(b);
         eprintln!(
             "{r}: {} replies, rtt p50 {} ms, p99 {} ms, {} ticks",
             b["replies"], b["rtt_p50_ms"], b["rtt_p99_ms"], done["tick"]

@@ -601,7 +601,11 @@ async fn a_brain_with_the_wrong_key_is_refused_and_counted_and_the_right_one_dri
     assert_eq!(b["attached"], true, "{done}");
     assert_eq!(counter(&done, "r1", "replies"), TICKS, "{done}");
     for owner_fault in ["rejects", "stale", "timeouts"] {
-        assert_eq!(counter(&done, "r1", owner_fault), 0, "{owner_fault}: {done}");
+        assert_eq!(
+            counter(&done, "r1", owner_fault),
+            0,
+            "{owner_fault}: {done}"
+        );
     }
     assert!(
         counter(&done, "r1", "foreign") > counter(&after_claim, "r1", "foreign"),
@@ -624,7 +628,15 @@ async fn a_brain_with_the_wrong_key_is_refused_and_counted_and_the_right_one_dri
         "{:.300}",
         schemas["SessionInfo"]
     );
-    for field in ["foreign", "stale", "rejects", "refused_claims", "replaced", "epoch", "brain"] {
+    for field in [
+        "foreign",
+        "stale",
+        "rejects",
+        "refused_claims",
+        "replaced",
+        "epoch",
+        "brain",
+    ] {
         assert!(
             schemas["BrainStatus"]["properties"][field].is_object(),
             "{field}: {:.300}",
@@ -659,8 +671,7 @@ async fn a_bad_digest_leaves_the_hash_incomplete(how: Behaviour, says: &str) -> 
 
 #[tokio::test(flavor = "multi_thread")]
 async fn a_digest_for_another_tick_is_refused_and_the_summary_says_so() -> Result<()> {
-    a_bad_digest_leaves_the_hash_incomplete(Behaviour::DigestForAnotherTick, "is for tick 18")
-        .await
+    a_bad_digest_leaves_the_hash_incomplete(Behaviour::DigestForAnotherTick, "is for tick 18").await
 }
 
 #[tokio::test(flavor = "multi_thread")]

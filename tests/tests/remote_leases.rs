@@ -50,12 +50,19 @@ async fn one_brain_process_serves_both_robots_and_hashes_like_all_local() -> Res
     let done = run_to(&server, &id, 300).await?;
     let (b1, b2) = (&done["brains"]["r1"], &done["brains"]["r2"]);
     assert_eq!(b1["brain"], b2["brain"], "one process holds both: {done}");
-    assert_eq!((&b1["epoch"], &b2["epoch"]), (&json!(1), &json!(1)), "{done}");
+    assert_eq!(
+        (&b1["epoch"], &b2["epoch"]),
+        (&json!(1), &json!(1)),
+        "{done}"
+    );
     assert_no_rejects(b1);
     assert_no_rejects(b2);
     let remote = server.get(&format!("/v1/sessions/{id}/summary")).await?;
     let local = server.run_local(json!({"ticks": 300})).await?;
-    assert_eq!(remote["state_hash"], local["state_hash"], "{remote}\n{local}");
+    assert_eq!(
+        remote["state_hash"], local["state_hash"],
+        "{remote}\n{local}"
+    );
     assert_eq!(remote["state_hash_complete"], true, "{remote}");
     Ok(())
 }
@@ -92,7 +99,10 @@ async fn a_reset_mid_run_with_both_brains_remote_runs_on_to_the_all_local_hash()
             status(s) == "paused" && s["brains"]["r1"]["attached"] == true
         })
         .await?;
-    assert_eq!(ready["brains"]["r1"]["epoch"], 2, "a reset is a new epoch: {ready}");
+    assert_eq!(
+        ready["brains"]["r1"]["epoch"], 2,
+        "a reset is a new epoch: {ready}"
+    );
     let stepped = server
         .post(&format!("/v1/sessions/{id}/step"), json!({"ticks": 300}))
         .await?;
@@ -111,7 +121,9 @@ async fn a_reset_mid_run_with_both_brains_remote_runs_on_to_the_all_local_hash()
     let log = events(&server, &id).await?;
     let attached = of_kind(&log, "brain_attached");
     assert!(
-        attached.iter().any(|e| e["tick"] == 0 && e["robot"] == "r1"),
+        attached
+            .iter()
+            .any(|e| e["tick"] == 0 && e["robot"] == "r1"),
         "the brain attached again at tick 0 after the reset: {log:?}"
     );
     Ok(())
@@ -142,7 +154,10 @@ async fn a_reset_to_another_seed_with_a_remote_brain_hashes_like_that_seed_local
     run_to(&server, &lid, 200).await?;
     let local = server.get(&format!("/v1/sessions/{lid}/summary")).await?;
     assert_eq!(remote["seed"], 7, "{remote}");
-    assert_eq!(remote["state_hash"], local["state_hash"], "{remote}\n{local}");
+    assert_eq!(
+        remote["state_hash"], local["state_hash"],
+        "{remote}\n{local}"
+    );
     Ok(())
 }
 
@@ -168,7 +183,10 @@ async fn a_finished_sessions_summary_does_not_change_when_its_brain_exits() -> R
     assert_eq!(after["state_hash_complete"], true, "{after}");
     let exported: Value = server
         .http
-        .get(format!("{}/v1/sessions/{id}/export/summary.json", server.url))
+        .get(format!(
+            "{}/v1/sessions/{id}/export/summary.json",
+            server.url
+        ))
         .send()
         .await?
         .json()
@@ -215,7 +233,10 @@ async fn a_second_brain_is_refused_and_a_take_over_fences_the_first() -> Result<
     assert_ne!(replaced["brains"]["r1"]["brain"], owner, "{replaced}");
     assert_eq!(replaced["brains"]["r1"]["epoch"], 2, "{replaced}");
     let (exit, stderr) = exit_of(&mut first.0).await?;
-    assert!(exit.success(), "the fenced brain ends cleanly: {exit}: {stderr}");
+    assert!(
+        exit.success(),
+        "the fenced brain ends cleanly: {exit}: {stderr}"
+    );
     assert!(stderr.contains("took over"), "{stderr}");
     let log = events(&server, &id).await?;
     let r = of_kind(&log, "brain_replaced");

@@ -156,9 +156,19 @@ impl<B: Brain> Server<B> {
         })
     }
 
-    fn signed(&self, kind: Kind, value: &impl serde::Serialize) -> Result<(String, String), String> {
+    fn signed(
+        &self,
+        kind: Kind,
+        value: &impl serde::Serialize,
+    ) -> Result<(String, String), String> {
         let text = serde_json::to_string(value).map_err(|e| e.to_string())?;
-        let sig = attach::sign(&self.key, kind, &self.session, &self.brain_id, text.as_bytes());
+        let sig = attach::sign(
+            &self.key,
+            kind,
+            &self.session,
+            &self.brain_id,
+            text.as_bytes(),
+        );
         Ok((text, sig))
     }
 
@@ -224,7 +234,9 @@ impl<B: Brain> Server<B> {
             .cloned()
             .collect();
         for r in &gone {
-            tracing::info!("robot {r} was taken over by another brain; this brain no longer serves it");
+            tracing::info!(
+                "robot {r} was taken over by another brain; this brain no longer serves it"
+            );
             self.robots.remove(r);
         }
         let robots: Vec<String> = q
@@ -456,12 +468,22 @@ pub async fn claim(
         protocol_version: PROTOCOL_VERSION,
         session: cfg.session.clone(),
         brain: brain.to_string(),
-        robots: if cfg.all { Vec::new() } else { cfg.robots.clone() },
+        robots: if cfg.all {
+            Vec::new()
+        } else {
+            cfg.robots.clone()
+        },
         all: cfg.all,
         take_over: cfg.take_over,
     })
     .map_err(zerr)?;
-    let sig = attach::sign(&cfg.key, Kind::Claim, &cfg.session, brain, request.as_bytes());
+    let sig = attach::sign(
+        &cfg.key,
+        Kind::Claim,
+        &cfg.session,
+        brain,
+        request.as_bytes(),
+    );
     loop {
         let replies = z
             .get(&key)

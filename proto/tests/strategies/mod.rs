@@ -209,15 +209,17 @@ pub fn sensor_frame() -> impl Strategy<Value = SensorFrame> {
         vec(f32s(), 0..3),
     )
         .prop_map(
-            |(protocol_version, tick, robot, epoch, contact, distance, colours, signals)| SensorFrame {
-                protocol_version,
-                tick,
-                robot,
-                epoch,
-                contact,
-                distance,
-                colours,
-                signals,
+            |(protocol_version, tick, robot, epoch, contact, distance, colours, signals)| {
+                SensorFrame {
+                    protocol_version,
+                    tick,
+                    robot,
+                    epoch,
+                    contact,
+                    distance,
+                    colours,
+                    signals,
+                }
             },
         )
 }
@@ -319,15 +321,22 @@ pub fn lease_query() -> impl Strategy<Value = LeaseQuery> {
 }
 
 pub fn frame_batch() -> impl Strategy<Value = FrameBatch> {
-    (any::<u32>(), text(), text(), any::<u64>(), vec(sensor_frame(), 0..3)).prop_map(
-        |(protocol_version, session, brain, tick, frames)| FrameBatch {
-            protocol_version,
-            session,
-            brain,
-            tick,
-            frames,
-        },
+    (
+        any::<u32>(),
+        text(),
+        text(),
+        any::<u64>(),
+        vec(sensor_frame(), 0..3),
     )
+        .prop_map(
+            |(protocol_version, session, brain, tick, frames)| FrameBatch {
+                protocol_version,
+                session,
+                brain,
+                tick,
+                frames,
+            },
+        )
 }
 
 pub fn refused() -> impl Strategy<Value = Refused> {
@@ -536,10 +545,16 @@ pub fn event() -> impl Strategy<Value = Event> {
                     below,
                 }
             }),
-        (any::<u64>(), text(), text())
-            .prop_map(|(tick, robot, brain)| Event::BrainAttached { tick, robot, brain }),
-        (any::<u64>(), text(), text())
-            .prop_map(|(tick, robot, brain)| Event::BrainDetached { tick, robot, brain }),
+        (any::<u64>(), text(), text()).prop_map(|(tick, robot, brain)| Event::BrainAttached {
+            tick,
+            robot,
+            brain
+        }),
+        (any::<u64>(), text(), text()).prop_map(|(tick, robot, brain)| Event::BrainDetached {
+            tick,
+            robot,
+            brain
+        }),
         (any::<u64>(), text(), text(), text()).prop_map(|(tick, robot, brain, previous)| {
             Event::BrainReplaced {
                 tick,

@@ -5,8 +5,8 @@ use super::error::{ApiError, ErrorBody};
 use super::extract::{Json, OptionalJson, Path};
 use super::presets::unknown_preset;
 use super::types::{
-    ResetRequest,
-    BodyErrors, CreateSession, LookupErrors, RunRequest, SessionErrors, SignalRequest, StepRequest,
+    BodyErrors, CreateSession, LookupErrors, ResetRequest, RunRequest, SessionErrors,
+    SignalRequest, StepRequest,
 };
 use crate::hosting::{MAX_TICK, SessionInfo, StepOutcome, Until};
 use crate::presets;

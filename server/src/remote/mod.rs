@@ -495,8 +495,14 @@ impl Link {
             };
         }
         let sig = signature_of(query.attachment());
-        if let Err(e) = attach::verify(&self.key, Kind::Claim, &self.id, &brain, &body, sig.as_deref())
-        {
+        if let Err(e) = attach::verify(
+            &self.key,
+            Kind::Claim,
+            &self.id,
+            &brain,
+            &body,
+            sig.as_deref(),
+        ) {
             return ClaimRead::Error {
                 robots,
                 why: wrong_key_message(&self.id, &brain, "the claim", e),
@@ -644,8 +650,12 @@ impl Link {
                         && a.session == self.id
                         && a.protocol_version == PROTOCOL_VERSION =>
                 {
-                    let mut asked: Vec<&str> =
-                        check.query.leases.iter().map(|l| l.robot.as_str()).collect();
+                    let mut asked: Vec<&str> = check
+                        .query
+                        .leases
+                        .iter()
+                        .map(|l| l.robot.as_str())
+                        .collect();
                     let mut got: Vec<&str> = a.robots.iter().map(String::as_str).collect();
                     asked.sort_unstable();
                     got.sort_unstable();
@@ -676,7 +686,12 @@ impl Link {
 
     /// Send every brain its batch at once (signed), then collect the answers (each within
     /// `deadline`): the first signed reply for the right session, brain and tick is the brain's.
-    pub fn exchange(&self, tick: u64, batches: &[Batch<'_>], deadline: Duration) -> Vec<BatchAnswer> {
+    pub fn exchange(
+        &self,
+        tick: u64,
+        batches: &[Batch<'_>],
+        deadline: Duration,
+    ) -> Vec<BatchAnswer> {
         let poll = poll_budget(batches.len());
         let sent: Vec<_> = batches
             .iter()
@@ -691,7 +706,8 @@ impl Link {
                 })
                 .map_err(zerr)
                 .and_then(|text| {
-                    let sig = attach::sign(&self.key, Kind::Frame, &self.id, b.brain, text.as_bytes());
+                    let sig =
+                        attach::sign(&self.key, Kind::Frame, &self.id, b.brain, text.as_bytes());
                     let (callback, replies) = replies();
                     self.session
                         .get(keys::tick_key(&self.id, b.brain))
@@ -745,19 +761,26 @@ impl Link {
                 Ok(sample) => {
                     let bytes = sample.payload().to_bytes();
                     let sig = signature_of(sample.attachment());
-                    if attach::verify(&self.key, Kind::Command, &self.id, brain, &bytes, sig.as_deref())
-                        .is_err()
+                    if attach::verify(
+                        &self.key,
+                        Kind::Command,
+                        &self.id,
+                        brain,
+                        &bytes,
+                        sig.as_deref(),
+                    )
+                    .is_err()
                     {
                         *foreign += 1;
                         continue;
                     }
                     return match swarmstep_proto::decode::json::<CommandBatch>(&bytes) {
-                        Ok(b) if b.protocol_version != PROTOCOL_VERSION => BatchOutcome::Rejected(
-                            format!(
+                        Ok(b) if b.protocol_version != PROTOCOL_VERSION => {
+                            BatchOutcome::Rejected(format!(
                                 "the reply speaks protocol version {}, the server {PROTOCOL_VERSION}",
                                 b.protocol_version
-                            ),
-                        ),
+                            ))
+                        }
                         Ok(b) if b.session != self.id || b.brain != brain || b.tick != tick => {
                             BatchOutcome::Rejected(format!(
                                 "the reply is for session {:?} brain {:?} tick {}; the query was session {:?} brain {brain:?} tick {tick}",
@@ -856,7 +879,14 @@ fn answer_of(key: &str, session: &str, brain: &str, replies: &Replies) -> Result
             Ok(sample) => {
                 let bytes = sample.payload().to_bytes();
                 let sig = signature_of(sample.attachment());
-                match attach::verify(key, Kind::StateReply, session, brain, &bytes, sig.as_deref()) {
+                match attach::verify(
+                    key,
+                    Kind::StateReply,
+                    session,
+                    brain,
+                    &bytes,
+                    sig.as_deref(),
+                ) {
                     Ok(()) => return Ok(bytes.into_owned()),
                     Err(e) => why = Some(wrong_key_message(session, brain, "a state reply", e)),
                 }
@@ -955,7 +985,13 @@ impl Brain for RemoteBrain {
             return Ok(d.clone());
         }
         let holder = self.holder()?;
-        let replies = ask(&self.session, &self.key, &self.id, &holder.brain, "what=digest")?;
+        let replies = ask(
+            &self.session,
+            &self.key,
+            &self.id,
+            &holder.brain,
+            "what=digest",
+        )?;
         let bytes = answer_of(&self.key, &self.id, &holder.brain, &replies)?;
         let batch: DigestBatch = swarmstep_proto::decode::json(&bytes)
             .map_err(|e| format!("the digests of brain {} are refused: {e}", holder.brain))?;
@@ -972,7 +1008,12 @@ impl Brain for RemoteBrain {
                 .find(|r| r.robot == self.robot)
                 .map_or_else(
                     || format!("brain {} gave no digest of {}", holder.brain, self.robot),
-                    |r| format!("brain {} refused the digest of {}: {}", holder.brain, self.robot, r.message),
+                    |r| {
+                        format!(
+                            "brain {} refused the digest of {}: {}",
+                            holder.brain, self.robot, r.message
+                        )
+                    },
                 )),
         }
     }
@@ -997,8 +1038,14 @@ impl Brain for RemoteBrain {
             (Some(s), _) => swarmstep_proto::decode::check_brain_snapshot(&s)
                 .map(|()| s)
                 .map_err(|e| format!("brain snapshot from {} refused: {e}", self.robot)),
-            (None, Some(why)) => Err(format!("the brain of {} refused a snapshot: {why}", self.robot)),
-            (None, None) => Err(format!("the brain of {} sent neither a snapshot nor a refusal", self.robot)),
+            (None, Some(why)) => Err(format!(
+                "the brain of {} refused a snapshot: {why}",
+                self.robot
+            )),
+            (None, None) => Err(format!(
+                "the brain of {} sent neither a snapshot nor a refusal",
+                self.robot
+            )),
         }
     }
 }

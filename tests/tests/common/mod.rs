@@ -144,7 +144,9 @@ pub fn spawn_brain_with(
 }
 
 /// Wait (bounded) for a child to exit; its status and its stderr.
-pub async fn exit_of(child: &mut std::process::Child) -> Result<(std::process::ExitStatus, String)> {
+pub async fn exit_of(
+    child: &mut std::process::Child,
+) -> Result<(std::process::ExitStatus, String)> {
     let start = Instant::now();
     let status = loop {
         if let Some(s) = child.try_wait()? {

@@ -293,7 +293,11 @@ impl RemoteHost {
         let holders: BTreeSet<String> = self
             .robots
             .values()
-            .filter_map(|l| l.holder.clone().or_else(|| l.offer.as_ref().map(|o| o.0.clone())))
+            .filter_map(|l| {
+                l.holder
+                    .clone()
+                    .or_else(|| l.offer.as_ref().map(|o| o.0.clone()))
+            })
             .collect();
         for b in holders {
             let link = self.brains.entry(b).or_default();
@@ -320,7 +324,8 @@ impl RemoteHost {
                 self.link.answer_claim(query, Err(why));
             }
             ClaimRead::Refused { brain, refusal } => {
-                self.link.answer_claim(query, Ok(self.refusal(&brain, refusal)));
+                self.link
+                    .answer_claim(query, Ok(self.refusal(&brain, refusal)));
             }
             ClaimRead::Claim(c) => {
                 let reply = match self.accept(&c, tick) {
@@ -605,9 +610,11 @@ impl RemoteHost {
         let link = self.brains.entry(b.to_string()).or_default();
         link.attached = true;
         let same = current.len() == asked.len()
-            && current
-                .iter()
-                .all(|c| asked.iter().any(|a| a.robot == c.robot && a.epoch == c.epoch));
+            && current.iter().all(|c| {
+                asked
+                    .iter()
+                    .any(|a| a.robot == c.robot && a.epoch == c.epoch)
+            });
         link.dirty = !same;
         link.reason = "attach";
         if link.dirty {
@@ -636,13 +643,7 @@ impl RemoteHost {
         }
         let options = self.options;
         if self.pending.is_none() {
-            let mut p = exp.begin_tick();
-            for f in &mut p.frames {
-                if let Some(l) = self.robots.get(&f.robot) {
-                    f.epoch = l.epoch;
-                }
-            }
-            self.pending = Some((p, BTreeMap::new()));
+            self.pending = Some((exp.begin_tick(), BTreeMap::new()));
         }
         let served: BTreeSet<String> = self
             .robots
@@ -652,6 +653,13 @@ impl RemoteHost {
             .collect();
         let (pending, got) = self.pending.as_mut()?;
         let tick = pending.tick;
+        // Under the robots' leases as they stand now: a take-over while the tick waits sends
+        // its frames again under the new owner's epoch.
+        for f in &mut pending.frames {
+            if let Some(l) = self.robots.get(&f.robot) {
+                f.epoch = l.epoch;
+            }
+        }
         let mut by_brain: BTreeMap<String, Vec<&swarmstep_proto::SensorFrame>> = BTreeMap::new();
         for f in &pending.frames {
             if got.contains_key(&f.robot) || !served.contains(&f.robot) {
@@ -737,7 +745,15 @@ impl RemoteHost {
             let why = if served.contains(robot) {
                 l.status.last_error.clone().unwrap_or_default()
             } else {
-                format!("no attached brain serves tick {tick}")
+                match l.holder.as_deref().map(|b| (b, self.brains.get(b))) {
+                    Some((b, Some(link))) if link.present => format!(
+                        "its brain (brain {b}) has not answered its lease query yet; no brain serves tick {tick}"
+                    ),
+                    Some((b, _)) => {
+                        format!("its brain detached (brain {b}); no brain serves tick {tick}")
+                    }
+                    None => format!("no brain holds it; no brain serves tick {tick}"),
+                }
             };
             match options.deadline {
                 Deadline::Wait => waiting.push(format!("{robot} ({why})")),
@@ -769,7 +785,9 @@ impl RemoteHost {
         self.stall = None;
         let (pending, got) = self.pending.take()?;
         self.applied = Some((pending.tick, got.clone()));
-        Some(exp.finish_tick(pending, got))
+        let done = exp.finish_tick(pending, got);
+        self.set_tick(exp.tick());
+        Some(done)
     }
 
     /// Ask every attached brain for the digests of the robots it holds, as the session stands at
@@ -795,9 +813,7 @@ impl RemoteHost {
                 }
                 let digest = match &answer {
                     Ok(batch) => match batch.digests.iter().find(|d| d.robot == *r) {
-                        Some(d) => {
-                            check_digest(d, r, l.epoch, expected_digest_tick(l.since, tick))
-                        }
+                        Some(d) => check_digest(d, r, l.epoch, expected_digest_tick(l.since, tick)),
                         None => Err(batch.refused.iter().find(|x| x.robot == *r).map_or_else(
                             || format!("brain {b} gave no digest of {r}"),
                             |x| format!("brain {b} refused the digest of {r}: {}", x.message),

@@ -100,7 +100,7 @@ impl Default for Arena {
 }
 
 /// A fixed box obstacle, centred at (x, y), rotated by `angle` (rad). It blocks robots, distance
-/// rays and the camera. Its centre must lie inside the arena.
+/// rays and the camera. The whole box, rotated, must lie inside the arena.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Obstacle {

@@ -379,6 +379,10 @@ mod tests {
             json::<SignalRecord>(b"{\"tick\": 1, \"value\": 1} x"),
             Err(DecodeError::Syntax { .. })
         ));
+        // A typo of `robots` is refused, not read as "every robot".
+        let e = signal_log(br#"[{"tick": 3, "value": -1, "robot": ["r1"]}]"#).unwrap_err();
+        assert!(e.to_string().contains("unknown field `robot`"), "{e}");
+        assert_eq!(e.field(), Some("[0].robot"), "{e}");
         let e = json::<SignalRecord>(b"{\"value\": 1}").unwrap_err();
         assert_eq!(e.field(), None);
         assert!(e.to_string().contains("missing field `tick`"), "{e}");

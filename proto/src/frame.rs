@@ -65,9 +65,12 @@ impl MotorCommand {
     }
 }
 
-/// One injected signal in a session's signal log: part of the session's ground state.
+/// One injected signal in a session's signal log: part of the session's ground state. Unknown
+/// fields are refused: a typo such as `"robot"` for `robots` would otherwise deliver the signal
+/// to every robot.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+#[serde(deny_unknown_fields)]
 pub struct SignalRecord {
     /// Tick whose frame carries the signal.
     pub tick: u64,

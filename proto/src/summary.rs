@@ -14,8 +14,12 @@ pub struct RunSummary {
     /// MODEL.md §5: every robot has a non-empty set of active colours, the sets are disjoint and
     /// cover every colour.
     pub division_of_labour: bool,
-    /// Reward index after which the division of labour first held (if it ever did).
-    pub division_of_labour_at: Option<u32>,
+    /// Rewards delivered when the division of labour first held (`null` if it never did). It
+    /// may have been lost again since: see `division_of_labour_held_from`.
+    pub division_of_labour_first_at: Option<u32>,
+    /// Rewards delivered when the division of labour began to hold without a break up to the
+    /// end of the run; `null` when it does not hold at the end.
+    pub division_of_labour_held_from: Option<u32>,
     /// Hex SHA-256 of the complete state: bodies, neurons, synapses, biases, chain.
     pub state_hash: String,
     pub robots: Vec<RobotSummary>,
@@ -44,4 +48,15 @@ pub struct CycleStats {
     pub last5_mean: Option<f64>,
     /// Robot steps of every completed cycle, in order.
     pub lengths: Vec<u64>,
+    /// Where the steps of each completed cycle went, aligned with `lengths` (they add up to
+    /// it): each tick is charged to the target active at its start and classified by the state
+    /// of the robot that went on to reach it — `avoid` (its contact or distance sensors report
+    /// an obstacle), else `travel` (the target is in its camera and its module for the colour
+    /// is active), else `search`.
+    #[serde(default)]
+    pub search: Vec<u64>,
+    #[serde(default)]
+    pub travel: Vec<u64>,
+    #[serde(default)]
+    pub avoid: Vec<u64>,
 }

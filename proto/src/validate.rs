@@ -371,6 +371,22 @@ fn check_obstacles(c: &ScenarioConfig) -> Result<(), ConfigError> {
                 ),
             ));
         }
+        // The whole box, rotated, must lie inside the arena's inner area: a box that pokes
+        // through a wall (or is larger than the arena) is a mistake, not a wall.
+        let (s, co) = o.angle.sin_cos();
+        let half_x = (co.abs() * o.width + s.abs() * o.height) / 2.0;
+        let half_y = (s.abs() * o.width + co.abs() * o.height) / 2.0;
+        let slack = 1e-4;
+        let (x0, x1, y0, y1) = (o.x - half_x, o.x + half_x, o.y - half_y, o.y + half_y);
+        if x0 < -slack || y0 < -slack || x1 > c.arena.width + slack || y1 > c.arena.height + slack {
+            return Err(err(
+                format!("obstacles[{i}]"),
+                format!(
+                    "the box spans x in [{x0}, {x1}] and y in [{y0}, {y1}], beyond the arena [0, {}] x [0, {}]: move it or make it smaller",
+                    c.arena.width, c.arena.height
+                ),
+            ));
+        }
     }
     Ok(())
 }
@@ -704,6 +720,33 @@ mod tests {
             angle: 0.0,
         });
         fails(&c, "obstacles[0].x");
+    }
+
+    #[test]
+    fn obstacle_must_fit_whole() {
+        // Centre inside, box far larger than the arena.
+        let mut c = base();
+        c.obstacles.push(Obstacle {
+            x: 1.5,
+            y: 1.0,
+            width: 5.0,
+            height: 0.2,
+            angle: 0.0,
+        });
+        fails(&c, "obstacles[0]");
+        // Fits unrotated against the wall, not once rotated.
+        let mut c = base();
+        let bar = Obstacle {
+            x: 1.5,
+            y: 0.1,
+            width: 1.0,
+            height: 0.2,
+            angle: 0.0,
+        };
+        c.obstacles.push(bar.clone());
+        assert_eq!(validate(&c), Ok(()));
+        c.obstacles[0].angle = 0.5;
+        fails(&c, "obstacles[0]");
     }
 
     #[test]

@@ -475,7 +475,13 @@ fn keep(c: &mut ScenarioConfig, k: &Keep) -> bool {
             let clear_of = |px: f32, py: f32, pr: f32| {
                 (px - x).powi(2) + (py - y).powi(2) > (reach + pr + 1e-3).powi(2)
             };
-            if !c.robots.iter().all(|q| clear_of(q.x, q.y, r))
+            // Inside the arena, whole (rotated box's bounding extent, with room).
+            let (s, co) = a.sin_cos();
+            let hx = (co.abs() * ow + s.abs() * oh) / 2.0 + 1e-3;
+            let hy = (s.abs() * ow + co.abs() * oh) / 2.0 + 1e-3;
+            let inside = *x - hx >= 0.0 && *x + hx <= w && *y - hy >= 0.0 && *y + hy <= h;
+            if !inside
+                || !c.robots.iter().all(|q| clear_of(q.x, q.y, r))
                 || !c.targets.iter().all(|t| clear_of(t.x, t.y, 0.0))
             {
                 return false;

@@ -453,23 +453,39 @@ pub fn run_summary() -> impl Strategy<Value = RunSummary> {
         option::of(f64s()),
         option::of(f64s()),
         vec(any::<u64>(), 0..4),
+        vec(any::<u64>(), 0..4),
     )
-        .prop_map(|(completed, first5_mean, last5_mean, lengths)| CycleStats {
-            completed,
-            first5_mean,
-            last5_mean,
-            lengths,
-        });
+        .prop_map(
+            |(completed, first5_mean, last5_mean, lengths, phase)| CycleStats {
+                completed,
+                first5_mean,
+                last5_mean,
+                search: phase.clone(),
+                travel: phase.iter().rev().copied().collect(),
+                avoid: phase,
+                lengths,
+            },
+        );
     (
         (text(), any::<u64>(), any::<u32>(), any::<u64>()),
-        (any::<bool>(), option::of(any::<u32>()), text()),
+        (
+            any::<bool>(),
+            option::of(any::<u32>()),
+            option::of(any::<u32>()),
+            text(),
+        ),
         vec(robot, 0..3),
         cycles,
     )
         .prop_map(
             |(
                 (preset, seed, rewards, ticks),
-                (division_of_labour, division_of_labour_at, state_hash),
+                (
+                    division_of_labour,
+                    division_of_labour_first_at,
+                    division_of_labour_held_from,
+                    state_hash,
+                ),
                 robots,
                 cycles,
             )| RunSummary {
@@ -478,7 +494,8 @@ pub fn run_summary() -> impl Strategy<Value = RunSummary> {
                 rewards,
                 ticks,
                 division_of_labour,
-                division_of_labour_at,
+                division_of_labour_first_at,
+                division_of_labour_held_from,
                 state_hash,
                 robots,
                 cycles,

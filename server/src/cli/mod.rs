@@ -1,7 +1,12 @@
 //! The command-line front end: `presets`, `run`, `sweep`. Each command is a plain function over
 //! parsed arguments; `main.rs` only parses and dispatches.
 
+pub mod grid;
 pub mod output;
 pub mod run;
+pub mod stats;
+pub mod sweep;
+mod sweep_out;
 
-pub use run::{RunArgs, SweepArgs, load_scenario, run_command, sweep_command};
+pub use run::{RunArgs, load_scenario, run_command};
+pub use sweep::{SweepArgs, sweep_command};

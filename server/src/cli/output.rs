@@ -18,11 +18,11 @@ pub const FILES: &[(&str, &str)] = &[
     ),
     (
         "targets.csv",
-        "cumulative targets reached per robot and colour at every reach (Fig. 8)",
+        "cumulative targets reached per robot and colour, one row per reach; tick = the robot step during which it was reached, numbered from 0 as in the events (Fig. 8)",
     ),
     (
         "trajectories.csv",
-        "pose of every robot at the end of every tick, with its cycle (Fig. 9)",
+        "pose of every robot at the end of every tick (tick numbered as in targets.csv: the row of a reach's tick is where the robot was right after it), with the cycle the tick belongs to as cycles.csv counts it; the start poses are config.json's (Fig. 9)",
     ),
     (
         "cycles.csv",
@@ -317,16 +317,27 @@ const ROBOT_COLOURS: [RGBColor; 6] = [
     RGBColor(60, 60, 60),
 ];
 
+const OBSTACLE_GREY: RGBColor = RGBColor(120, 120, 120);
+
+/// The four corners of an obstacle, rotated by its angle (counter-clockwise), in metres.
+fn obstacle_corners(o: &swarmstep_proto::config::Obstacle) -> [(f64, f64); 4] {
+    let (s, c) = f64::from(o.angle).sin_cos();
+    let (hw, hh) = (f64::from(o.width) / 2.0, f64::from(o.height) / 2.0);
+    let (x, y) = (f64::from(o.x), f64::from(o.y));
+    [(-hw, -hh), (hw, -hh), (hw, hh), (-hw, hh)]
+        .map(|(dx, dy)| (x + dx * c - dy * s, y + dx * s + dy * c))
+}
+
 fn plot_trajectories(exp: &Experiment) -> PlotResult {
     let h = exp.history();
     let cfg = exp.config();
     let (w, ht) = (cfg.arena.width as f64, cfg.arena.height as f64);
-    let last = h.poses().last().map_or(0, |p| p.cycle);
-    // The last *completed* cycle is the one before the cycle now running.
-    let shown: Vec<u32> = if last == 0 {
+    // The first cycle and the last completed one.
+    let completed = h.cycle_lengths().len() as u32;
+    let shown: Vec<u32> = if completed <= 1 {
         vec![0]
     } else {
-        vec![0, last - 1]
+        vec![0, completed - 1]
     };
     let px = 180.0;
     let size = ((w * px) as u32 + 60, (ht * px) as u32 + 50);
@@ -346,11 +357,9 @@ fn plot_trajectories(exp: &Experiment) -> PlotResult {
             .build_cartesian_2d(0f64..w, 0f64..ht)?;
         chart.configure_mesh().disable_mesh().draw()?;
         for o in &cfg.obstacles {
-            let (hw, hh) = (o.width as f64 / 2.0, o.height as f64 / 2.0);
-            let (x, y) = (o.x as f64, o.y as f64);
-            chart.draw_series(std::iter::once(Rectangle::new(
-                [(x - hw, y - hh), (x + hw, y + hh)],
-                RGBColor(120, 120, 120).filled(),
+            chart.draw_series(std::iter::once(Polygon::new(
+                obstacle_corners(o).to_vec(),
+                OBSTACLE_GREY.filled(),
             )))?;
         }
         for (i, t) in cfg.targets.iter().enumerate() {
@@ -370,11 +379,28 @@ fn plot_trajectories(exp: &Experiment) -> PlotResult {
         }
         for (r, id) in h.robots().iter().enumerate() {
             let col = ROBOT_COLOURS[r % ROBOT_COLOURS.len()];
-            let pts: Vec<(f64, f64)> = h
-                .poses()
-                .iter()
-                .filter(|p| p.cycle == cycle && p.robot as usize == r)
-                .map(|p| (p.x as f64, p.y as f64))
+            // A cycle's path starts where the robot stood when it began: the start pose for
+            // cycle 0, else the pose at the end of the previous cycle's last tick.
+            let mine = |p: &&crate::session::history::PosePoint| p.robot as usize == r;
+            let start = if cycle == 0 {
+                cfg.robots.get(r).map(|s| (s.x as f64, s.y as f64))
+            } else {
+                h.poses()
+                    .iter()
+                    .filter(mine)
+                    .take_while(|p| p.cycle < cycle)
+                    .last()
+                    .map(|p| (p.x as f64, p.y as f64))
+            };
+            let pts: Vec<(f64, f64)> = start
+                .into_iter()
+                .chain(
+                    h.poses()
+                        .iter()
+                        .filter(mine)
+                        .filter(|p| p.cycle == cycle)
+                        .map(|p| (p.x as f64, p.y as f64)),
+                )
                 .collect();
             if let Some(&start) = pts.first() {
                 chart
@@ -395,4 +421,67 @@ fn plot_trajectories(exp: &Experiment) -> PlotResult {
     root.present()?;
     drop(root);
     Ok(svg)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use swarmstep_proto::config::Obstacle;
+
+    /// The points of every `<polygon>` of `svg` filled with `fill`.
+    fn polygons(svg: &str, fill: &str) -> Vec<Vec<(f64, f64)>> {
+        svg.split("<polygon")
+            .skip(1)
+            .filter_map(|el| {
+                let el = &el[..el.find("/>")?];
+                if !el.contains(&format!("fill=\"{fill}\"")) {
+                    return None;
+                }
+                let pts = el.split("points=\"").nth(1)?.split('"').next()?;
+                Some(
+                    pts.split_whitespace()
+                        .filter_map(|p| {
+                            let (x, y) = p.split_once(',')?;
+                            Some((x.parse().ok()?, y.parse().ok()?))
+                        })
+                        .collect(),
+                )
+            })
+            .collect()
+    }
+
+    #[test]
+    fn trajectories_draw_obstacles_rotated() {
+        let mut cfg = crate::presets::get("paper-sim1").expect("preset");
+        let bar = Obstacle {
+            x: 1.9,
+            y: 1.0,
+            width: 0.6,
+            height: 0.1,
+            angle: 0.7,
+        };
+        cfg.obstacles.push(bar.clone());
+        let exp = Experiment::new(cfg, 1).expect("experiment");
+        let svg = String::from_utf8(render(&exp, &exp.summary(), "trajectories.svg").expect("svg"))
+            .expect("utf8");
+        let grey = "#787878";
+        let boxes = polygons(&svg, grey);
+        assert_eq!(boxes.len(), 1, "one obstacle polygon in {svg}");
+        let pts = &boxes[0];
+        assert_eq!(pts.len(), 4);
+        // Rotated by 0.7 rad: no two corners share an x or a y (an unrotated box has two
+        // pairs of each), and the long side keeps its slope of tan(0.7) (y grows downwards
+        // in SVG).
+        for i in 0..4 {
+            for j in i + 1..4 {
+                assert!((pts[i].0 - pts[j].0).abs() > 1.0, "{pts:?}");
+                assert!((pts[i].1 - pts[j].1).abs() > 1.0, "{pts:?}");
+            }
+        }
+        let (a, b) = (pts[0], pts[1]);
+        let slope = -(b.1 - a.1) / (b.0 - a.0);
+        assert!((slope - 0.7f64.tan()).abs() < 0.05, "slope {slope}");
+        let corners = obstacle_corners(&bar);
+        assert!((corners[1].1 - corners[0].1 - 0.6 * 0.7f64.sin()).abs() < 1e-6);
+    }
 }

@@ -1,10 +1,10 @@
-//! `swarmstep run` and `swarmstep sweep`: the paper's experiment, headless.
+//! `swarmstep run`: one experiment, headless, to N rewards; the scenario and signal-log loading
+//! that `sweep` shares.
 
 use crate::presets;
 use crate::session::{Experiment, StopCondition};
 use anyhow::{Context, bail};
 use indicatif::{ProgressBar, ProgressStyle};
-use rayon::prelude::*;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use swarmstep_proto::{RunSummary, ScenarioConfig, SignalRecord};
@@ -42,23 +42,6 @@ pub struct RunArgs {
     pub json: bool,
 }
 
-#[derive(Debug, Clone, clap::Args)]
-pub struct SweepArgs {
-    #[arg(long, default_value = "paper-sim1")]
-    pub preset: String,
-    #[arg(long)]
-    pub config: Option<PathBuf>,
-    /// Seed range, inclusive: `A..B` (e.g. `1..20`).
-    #[arg(long, default_value = "1..20")]
-    pub seeds: String,
-    #[arg(long, default_value_t = DEFAULT_REWARDS)]
-    pub rewards: u32,
-    #[arg(long, default_value_t = DEFAULT_MAX_TICKS)]
-    pub max_ticks: u64,
-    #[arg(long)]
-    pub json: bool,
-}
-
 /// The scenario a command runs: a config file if given, else the named preset.
 pub fn load_scenario(preset: &str, config: Option<&Path>) -> anyhow::Result<ScenarioConfig> {
     match config {
@@ -81,10 +64,13 @@ pub fn load_scenario(preset: &str, config: Option<&Path>) -> anyhow::Result<Scen
     }
 }
 
-fn load_signals(path: &Path) -> anyhow::Result<Vec<SignalRecord>> {
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("reading signal log {}", path.display()))?;
-    serde_json::from_str(&text).with_context(|| format!("parsing signal log {}", path.display()))
+/// A signal log file, checked by the same decoder as every other signal (unknown fields, values
+/// outside [−1, 1] and out-of-order ticks are refused, naming the entry).
+pub fn load_signals(path: &Path) -> anyhow::Result<Vec<SignalRecord>> {
+    let bytes =
+        std::fs::read(path).with_context(|| format!("reading signal log {}", path.display()))?;
+    swarmstep_proto::decode::signal_log(&bytes)
+        .with_context(|| format!("signal log {} is invalid", path.display()))
 }
 
 /// Run one experiment to `rewards` (or `max_ticks`), calling `progress` after every tick.
@@ -174,12 +160,17 @@ fn print_human(s: &RunSummary, out: Option<&Path>) {
             bias.join(" ")
         );
     }
-    match s.division_of_labour_at {
-        Some(at) if s.division_of_labour => {
-            println!("division of labour: yes (first reached after reward {at})")
-        }
-        Some(at) => println!("division of labour: not at the end (held after reward {at})"),
-        None => println!("division of labour: no"),
+    match (
+        s.division_of_labour_first_at,
+        s.division_of_labour_held_from,
+    ) {
+        (Some(first), Some(held)) => println!(
+            "division of labour: yes, held from reward {held} to the end (first reached at reward {first})"
+        ),
+        (Some(first), None) => println!(
+            "division of labour: not at the end (first reached at reward {first}, lost since)"
+        ),
+        _ => println!("division of labour: never reached"),
     }
     if let (Some(a), Some(b)) = (s.cycles.first5_mean, s.cycles.last5_mean) {
         println!("robot steps per cycle: first 5 cycles {a:.1}, last 5 cycles {b:.1}");
@@ -188,99 +179,4 @@ fn print_human(s: &RunSummary, out: Option<&Path>) {
     if let Some(dir) = out {
         println!("results written to {}", dir.display());
     }
-}
-
-/// Parse `A..B` (inclusive) or a single seed.
-pub fn parse_seed_range(text: &str) -> anyhow::Result<std::ops::RangeInclusive<u64>> {
-    let parse = |s: &str| {
-        s.trim()
-            .parse::<u64>()
-            .with_context(|| format!("--seeds: {s:?} is not a seed (want A..B)"))
-    };
-    let range = match text.split_once("..") {
-        Some((a, b)) => parse(a)?..=parse(b.trim_start_matches('='))?,
-        None => {
-            let s = parse(text)?;
-            s..=s
-        }
-    };
-    if range.is_empty() {
-        bail!("--seeds: {text:?} is empty (want A..B with A <= B)");
-    }
-    if range.end() - range.start() >= 100_000 {
-        bail!("--seeds: {text:?} has more than 100000 seeds");
-    }
-    Ok(range)
-}
-
-#[derive(Debug, serde::Serialize)]
-pub struct SweepSummary {
-    pub preset: String,
-    pub runs: Vec<RunSummary>,
-    /// How many runs ended in a full division of labour.
-    pub division_of_labour: usize,
-    /// How many runs held a full division of labour after some reward (even if it did not last).
-    pub division_of_labour_reached: usize,
-}
-
-pub fn sweep_command(args: &SweepArgs) -> anyhow::Result<SweepSummary> {
-    let cfg = load_scenario(&args.preset, args.config.as_deref())?;
-    let seeds: Vec<u64> = parse_seed_range(&args.seeds)?.collect();
-    let runs: Vec<RunSummary> = seeds
-        .par_iter()
-        .map(|&seed| {
-            run_experiment(cfg.clone(), seed, args.rewards, args.max_ticks, &[], |_| {})
-                .map(|e| e.summary())
-        })
-        .collect::<anyhow::Result<_>>()?;
-    let ok = runs.iter().filter(|r| r.division_of_labour).count();
-    let reached = runs
-        .iter()
-        .filter(|r| r.division_of_labour_at.is_some())
-        .count();
-    let summary = SweepSummary {
-        preset: cfg.name.clone(),
-        runs,
-        division_of_labour: ok,
-        division_of_labour_reached: reached,
-    };
-    if args.json {
-        println!("{}", serde_json::to_string(&summary)?);
-    } else {
-        println!(
-            "{}: {} of {} runs end in a full division of labour ({} held one at some reward)",
-            summary.preset,
-            ok,
-            summary.runs.len(),
-            reached
-        );
-        let mean = |f: fn(&RunSummary) -> Option<f64>| {
-            let v: Vec<f64> = summary.runs.iter().filter_map(f).collect();
-            (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
-        };
-        if let (Some(a), Some(b)) = (
-            mean(|r| r.cycles.first5_mean),
-            mean(|r| r.cycles.last5_mean),
-        ) {
-            println!("  mean robot steps per cycle: first 5 cycles {a:.1}, last 5 cycles {b:.1}");
-        }
-        for r in &summary.runs {
-            let at = r
-                .division_of_labour_at
-                .map_or("-".to_string(), |a| a.to_string());
-            let cyc = match (r.cycles.first5_mean, r.cycles.last5_mean) {
-                (Some(a), Some(b)) => format!("{a:.1} -> {b:.1}"),
-                _ => "-".into(),
-            };
-            println!(
-                "  seed {:>4}: division {:<5} first at reward {:>3}  steps/cycle {:<14} {}",
-                r.seed,
-                r.division_of_labour,
-                at,
-                cyc,
-                &r.state_hash[..16]
-            );
-        }
-    }
-    Ok(summary)
 }

@@ -31,7 +31,7 @@ pub enum StopCondition {
     Rewards(u32),
     /// After this many ticks in total.
     Ticks(u64),
-    /// As soon as a full division of labour holds after a reward.
+    /// As soon as a full division of labour holds.
     DivisionOfLabour,
 }
 
@@ -75,7 +75,11 @@ pub struct Experiment {
     /// Module biases of every robot after the last tick, `[robot][colour]`.
     biases: Vec<Vec<f64>>,
     i_ina: f64,
-    division_at: Option<u32>,
+    /// Rewards delivered when a full division of labour first held.
+    division_first_at: Option<u32>,
+    /// Rewards delivered when the division of labour that holds now began; `None` while it
+    /// does not hold.
+    division_held_from: Option<u32>,
 }
 
 impl Experiment {
@@ -137,9 +141,10 @@ impl Experiment {
             remote_bias: vec![Vec::new(); n],
             biases,
             i_ina,
-            division_at: None,
+            division_first_at: None,
+            division_held_from: None,
         };
-        exp.history.record_pose(&exp.world, 0);
+        exp.track_division();
         Ok(exp)
     }
 
@@ -207,7 +212,7 @@ impl Experiment {
         match stop {
             StopCondition::Rewards(n) => self.rewards_delivered >= n,
             StopCondition::Ticks(n) => self.tick() >= n,
-            StopCondition::DivisionOfLabour => self.division_at.is_some(),
+            StopCondition::DivisionOfLabour => self.division_held_from.is_some(),
         }
     }
 
@@ -335,49 +340,75 @@ impl Experiment {
             commands.push(cmd);
         }
 
+        // The biases of the frames (those before this tick's signals) are in `biases` until
+        // `update_biases` below; classify first.
+        self.history
+            .record_senses(&frames, self.world.chain_position(), &self.biases);
         if let Some(index) = reward_now {
             self.rewards_delivered = index;
         }
-        self.update_biases(tick, &mut events);
+        if self.update_biases(tick, &mut events) {
+            self.track_division();
+        }
         if let Some(index) = reward_now {
             self.history.record_reward(index, tick, &self.biases);
-            if self.division_at.is_none() && self.division_of_labour() {
-                self.division_at = Some(index);
-            }
         }
 
         let before = events.len();
+        let cycle = self.world.rewards();
         let advanced = self.world.advance(&commands, &mut events);
         if let Err(e) = advanced {
             if !e.applied() {
                 return Err(e.into());
             }
             // The tick happened (with the offending wheels stopped): record it, then report.
-            self.record_tick(before, &events);
+            self.record_tick(tick, cycle, before, &events);
             return Err(e.into());
         }
-        self.record_tick(before, &events);
+        self.record_tick(tick, cycle, before, &events);
         Ok(events)
     }
 
-    fn record_tick(&mut self, first_new: usize, events: &[Event]) {
+    /// Record what tick `tick` (of cycle `cycle`, the chains completed before it began) did.
+    fn record_tick(&mut self, tick: u64, cycle: u32, first_new: usize, events: &[Event]) {
         for ev in &events[first_new..] {
             if let Event::Reward { tick, index, .. } = ev {
                 self.reward_due = Some((tick + 1, *index));
             }
             self.history.record_event(ev);
         }
-        self.history.record_pose(&self.world, self.world.rewards());
+        self.history.record_pose(&self.world, tick, cycle);
     }
 
-    fn update_biases(&mut self, tick: u64, events: &mut Vec<Event>) {
+    /// Biases change only when a signal is applied, so the division of labour is re-checked
+    /// only then (`changed`): it may be lost again after it first held, by a later reward or
+    /// an injected punishment.
+    fn track_division(&mut self) {
+        if self.division_of_labour() {
+            let now = Some(self.rewards_delivered);
+            self.division_first_at = self.division_first_at.or(now);
+            self.division_held_from = self.division_held_from.or(now);
+        } else {
+            self.division_held_from = None;
+        }
+    }
+
+    /// Read every brain's biases after a tick, push the I_ina crossings; returns whether any
+    /// bias changed.
+    fn update_biases(&mut self, tick: u64, events: &mut Vec<Event>) -> bool {
         let colours = self.world.colours();
+        let mut changed = false;
         for (r, brain) in self.brains.iter().enumerate() {
             let now = if self.remote[r] {
                 self.remote_bias[r].clone()
             } else {
                 brain.biases()
             };
+            changed |= now.len() != self.biases[r].len()
+                || now
+                    .iter()
+                    .zip(&self.biases[r])
+                    .any(|(a, b)| a.to_bits() != b.to_bits());
             for (k, (&old, &new)) in self.biases[r].iter().zip(&now).enumerate() {
                 let was_below = old <= self.i_ina;
                 let is_below = new <= self.i_ina;
@@ -399,6 +430,7 @@ impl Experiment {
             }
             self.biases[r] = now;
         }
+        changed
     }
 
     /// Colours above I_ina, per robot.
@@ -490,15 +522,16 @@ impl Experiment {
             rewards: self.rewards_delivered,
             ticks: self.tick(),
             division_of_labour: self.division_of_labour(),
-            division_of_labour_at: self.division_at,
+            division_of_labour_first_at: self.division_first_at,
+            division_of_labour_held_from: self.division_held_from,
             state_hash: self.state_hash(),
             robots,
-            cycles: cycle_stats(self.history.cycle_lengths()),
+            cycles: cycle_stats(self.history.cycle_lengths(), self.history.cycle_phases()),
         }
     }
 }
 
-fn cycle_stats(lengths: &[u64]) -> CycleStats {
+fn cycle_stats(lengths: &[u64], phases: &[super::history::CyclePhases]) -> CycleStats {
     let mean = |s: &[u64]| (!s.is_empty()).then(|| s.iter().sum::<u64>() as f64 / s.len() as f64);
     let n = lengths.len();
     CycleStats {
@@ -506,5 +539,8 @@ fn cycle_stats(lengths: &[u64]) -> CycleStats {
         first5_mean: mean(&lengths[..n.min(5)]),
         last5_mean: mean(&lengths[n.saturating_sub(5)..]),
         lengths: lengths.to_vec(),
+        search: phases.iter().map(|p| p.search).collect(),
+        travel: phases.iter().map(|p| p.travel).collect(),
+        avoid: phases.iter().map(|p| p.avoid).collect(),
     }
 }

@@ -18,7 +18,7 @@ use crate::pretrain::PretrainedWeights;
 use rand_chacha::ChaCha8Rng;
 use rand_core::{RngCore, SeedableRng};
 use sha2::{Digest, Sha256};
-use swarmstep_proto::brain::{CsWeights, StdpGate};
+use swarmstep_proto::brain::{CsWeights, Exploration, StdpGate};
 use swarmstep_proto::{
     BrainParams, BrainSnapshot, ConfigError, MotorCommand, NeuronSnapshot, PROTOCOL_VERSION,
     SensorFrame, SynapseSnapshot,
@@ -95,6 +95,9 @@ pub struct SpikingBrain {
     noise: [f64; 2],
     tick: Option<u64>,
     wheels: [f32; 2],
+    /// `exploration: scan`: robot steps since the robot last had a target in view (or was
+    /// avoiding), modulo one scan-and-wander round.
+    scan_phase: u32,
     rejected: u64,
     last_error: Option<BrainError>,
     /// Stable neuron order of snapshots: CL, CR, DL, DR, per colour TLC, TRC, V0, V1, V2, TaN,
@@ -208,6 +211,7 @@ impl SpikingBrain {
             noise: [0.0; 2],
             tick: None,
             wheels: [0.0; 2],
+            scan_phase: 0,
             rejected: 0,
             last_error: None,
             neurons,
@@ -423,6 +427,24 @@ impl SpikingBrain {
             wheel(self.net.spikes_step[o.mln]),
             wheel(self.net.spikes_step[o.mrn]),
         ];
+        if p.exploration == Exploration::Scan {
+            // "In view" is what this brain sees: a vision neuron fired (an inactivated module
+            // is blind). Avoidance keeps its priority over the scan.
+            let spiked = |i: usize| self.net.spikes_step[i] > 0;
+            let seen = (0..self.colours.len())
+                .any(|k| (0..3).any(|j| spiked(network::module_neuron(k, V0 + j))));
+            let avoiding = [CL, CR, DL, DR].into_iter().any(spiked);
+            if seen || avoiding {
+                self.scan_phase = 0;
+            } else {
+                if self.scan_phase < p.scan_steps {
+                    let s = p.scan_speed as f32;
+                    self.wheels = [-s, s];
+                }
+                self.scan_phase =
+                    (self.scan_phase + 1) % p.scan_steps.saturating_add(p.scan_wander_steps);
+            }
+        }
 
         // Signals after the window: a target touched in this frame counts for a reward
         // delivered with it.
@@ -583,6 +605,7 @@ impl Brain for SpikingBrain {
         h.u64((pos >> 64) as u64);
         self.noise.iter().for_each(|&x| h.f64(x));
         self.wheels.iter().for_each(|&x| h.f32(x));
+        h.u64(u64::from(self.scan_phase));
         h.u64(self.rejected);
     }
 }
@@ -604,6 +627,7 @@ pub fn vision_current(p: &BrainParams, f: f32) -> f64 {
 mod golden_tests {
     use super::*;
     use swarmstep_proto::ColourSense;
+    use swarmstep_proto::brain::{AdaptationRule, Inactivation};
 
     const COLOURS: [&str; 6] = ["blue", "red", "yellow", "violet", "green", "cyan"];
 
@@ -686,6 +710,7 @@ mod golden_tests {
             (
                 "naive, STDP always, tau+ != tau-",
                 BrainParams {
+                    stdp_enabled: true,
                     cs_weights: CsWeights::Naive,
                     stdp_gate: StdpGate::Always,
                     stdp_tau_plus_ms: 15.0,
@@ -708,6 +733,7 @@ mod golden_tests {
             (
                 "coarse step, 1 colour",
                 BrainParams {
+                    stdp_enabled: true,
                     dt_ms: 0.5,
                     trace_dt_ms: 2.0,
                     window_ms: 200.0,
@@ -718,12 +744,39 @@ mod golden_tests {
             ),
             ("six colours", d(), 6),
             (
-                "STDP off",
+                "the first version: STDP on, vision-only inactivation",
                 BrainParams {
-                    stdp_enabled: false,
+                    stdp_enabled: true,
+                    inactivation: Inactivation::Vision,
                     ..d()
                 },
                 2,
+            ),
+            (
+                "balanced rule, 6 colours",
+                BrainParams {
+                    adaptation_rule: AdaptationRule::Balanced,
+                    ..d()
+                },
+                6,
+            ),
+            (
+                "no adaptation (the control)",
+                BrainParams {
+                    adaptation_rule: AdaptationRule::None,
+                    ..d()
+                },
+                4,
+            ),
+            (
+                "scan exploration",
+                BrainParams {
+                    exploration: Exploration::Scan,
+                    scan_steps: 3,
+                    scan_wander_steps: 2,
+                    ..d()
+                },
+                3,
             ),
         ]
     }
@@ -736,17 +789,23 @@ mod golden_tests {
             .enumerate()
             .map(|(i, (_, p, k))| run_digest(p, *k, 11 + i as u64, 520))
             .collect();
-        for (i, (name, _, _)) in variants().iter().enumerate() {
-            assert_eq!(got[i], pinned[i], "{name}");
-        }
+        let names: Vec<&str> = variants().iter().map(|v| v.0).collect();
+        assert_eq!(got, pinned, "digests of {names:?}");
     }
 
-    const PINNED: [&str; 6] = [
-        "6cf12bd5cc2dadfc61791f5db50150ccbde13dff15fa4f9c9deba047c5c50abf",
-        "b0b7684d107a37cf1bca8c4f90699294bb0d029f2d76be581d80145965abfaa7",
-        "4f39107a5bfc68b70ec452aada793c6280c79ab56a013d5482d1675f51b4ffe9",
-        "676b51f3aa659b9408abb8d28884ec9ee252f2dcbb941076e5b54e51b92301ec",
-        "7e2ed8de7a71892432705a7c5343112f0ba819f9041224c7c4274176ce554034",
-        "634bd884f5d7c2034ec70868b52b2657f581fcb6e1b48095a24040fe35267bb2",
+    /// Changed on purpose with `adaptation_rule`, `inactivation`, `exploration` and the frozen
+    /// STDP default: new parameters enter the digest (the hash covers the parameters' JSON),
+    /// the default variant now runs with STDP frozen and `inactivation: module`, and the
+    /// last three variants are new.
+    const PINNED: [&str; 9] = [
+        "a35ba53bd106b33f8e21c83fb4103906ab1f0ad9f966e8710a7cdbfa56a6ef69",
+        "25414a064afd07e4af6c0d4ddd97bd783a00f8ff5a081026b24d3db68df3ea38",
+        "1c29edb435701ae1c5a6e8760deb22083ae151214f2ed95ff7209bedcaa298f8",
+        "902619717725acc5964a8ce2c8ed5edd84b2564e1493ef0447ffa1fe85be5929",
+        "13d1fcd587375bb3a2bb095040088e8dc09601fea71b2da8e6c2049f3c70e5df",
+        "1b563390075c1c854dd1364b79ac00c69d4e8e946a97dd04eec5469a2fdf284c",
+        "704bf9dce70162ef05c5a035d66ad28ae643ce724b8921d27d502edf8df72934",
+        "978ecc36e8af3c3a99ce0764937b1f96064e1f80f65de4f13feaffbbe033f664",
+        "6c5fede5f32594394446a63b5ce263688345539094a28d41aa14ed95217b4f5a",
     ];
 }

@@ -1570,10 +1570,19 @@ mod kernel_tests {
 
     pub(super) fn cases() -> Vec<(BrainParams, usize)> {
         let d = BrainParams::default;
+        // STDP on in the first two: the experiment's default freezes it, these cases test
+        // that the kernels agree on the learning path too.
         vec![
-            (d(), 4),
             (
                 BrainParams {
+                    stdp_enabled: true,
+                    ..d()
+                },
+                4,
+            ),
+            (
+                BrainParams {
+                    stdp_enabled: true,
                     stdp_tau_plus_ms: 15.0,
                     stdp_tau_minus_ms: 25.0,
                     cs_weights: CsWeights::Naive,

@@ -74,7 +74,7 @@ pub struct BrainParams {
     /// never fires without a stimulus. **Paper**: 22.
     pub bias_max: f64,
     /// Inactivation current: a module with `B_k ≤ i_ina` is inactivated (its vision neurons
-    /// cannot fire even at full input). **Paper**: 14.
+    /// cannot fire even at full input). In [bias_min, bias_init). **Paper**: 14.
     pub i_ina: f64,
     /// ΔV_D: depolarisation of each charged (visited) module on reward r = +1. **Paper**: 1.8.
     pub delta_vd: f64,
@@ -90,6 +90,18 @@ pub struct BrainParams {
     /// Factor the trace is multiplied by after every robot step, in [0, 1]. **Assumed**: 1,
     /// a latch that holds until the next signal clears it (MODEL.md §4).
     pub tan_decay: f64,
+    /// How a signal changes the biases (MODEL.md §4): `paper` (ΔV_D on each charged module,
+    /// ΔV_H on every other one, per charged module), `balanced` (each charged module gains
+    /// ΔV_D and the others lose ΔV_D/(n − 1) each, so a robot's total bias is kept for any
+    /// number n of colours; `delta_vh` is not used) or `none` (biases never adapt: the control
+    /// team of the team-performance study). Default `paper`.
+    pub adaptation_rule: AdaptationRule,
+    /// What an inactivated module (`B_k ≤ i_ina`) still does (MODEL.md §4): `module` (the
+    /// paper's reading, "no longer sensitive to external stimuli": its vision is silent *and*
+    /// its target sensors no longer charge its T_aN) or `vision` (only its vision is silent; a
+    /// target it bumps into blind still charges it, as the first version did). Default
+    /// `module`: measured, it keeps the division of labour for good (MODEL.md §4).
+    pub inactivation: Inactivation,
 
     // --- Sensor encoding (MODEL.md §3, all assumed) -----------------------------------------
     /// Bias of the contact, distance and target-sensor neurons: just below the rheobase so
@@ -124,6 +136,20 @@ pub struct BrainParams {
     /// robot step from the robot's seeded RNG: the random heading drift of exploration.
     /// **Assumed**, tuned: 1.5.
     pub motor_noise: f64,
+    /// How a robot with no target in view explores (MODEL.md §3): `wander` (the paper's
+    /// "random motion": tonic drive plus noise) or `scan` (an extension after the paper's own
+    /// suggestion: first turn in place for `scan_steps` robot steps, then wander for
+    /// `scan_wander_steps`, and again, until a target comes into view). Default `wander`.
+    pub exploration: Exploration,
+    /// Scan: robot steps of one turn in place. **Assumed**: 6 (at 0.1 m/s per wheel and the
+    /// default 0.18 m wheel base, 1.1 rad per step: a full turn, no gap wider than the camera's
+    /// 1.6 rad between two frames).
+    pub scan_steps: u32,
+    /// Scan: robot steps of wandering between two scans. **Assumed**: 6.
+    pub scan_wander_steps: u32,
+    /// Scan: wheel speed of the turn in place (m/s; left backwards, right forwards).
+    /// **Assumed**: 0.1.
+    pub scan_speed: f64,
 
     // --- Synapses (current-based, exponentially decaying; all assumed) --------------------
     /// Decay time constant of the synaptic current (ms). **Assumed**: 5.
@@ -165,7 +191,10 @@ pub struct BrainParams {
     pub cs_w_max: f64,
 
     // --- STDP (MODEL.md §3) ---------------------------------------------------------------
-    /// Whether STDP acts on the CS synapses during the experiment. **Assumed**: on.
+    /// Whether STDP acts on the CS synapses during the experiment. Default off: the paper's
+    /// network "was already trained, using the STDP rule, only to outline the effect of
+    /// specialization", so the pre-trained weights stay fixed; on, they drift and the division
+    /// of labour with them (MODEL.md §3).
     pub stdp_enabled: bool,
     /// When STDP acts on module k's CS synapses. **Assumed**, tuned: `target_sensor` — only
     /// during robot steps in which one of module k's target sensors (the US) is stimulated,
@@ -217,6 +246,8 @@ impl Default for BrainParams {
             tan_charge: 1.0,
             tan_threshold: 0.5,
             tan_decay: 1.0,
+            adaptation_rule: AdaptationRule::Paper,
+            inactivation: Inactivation::Module,
             sensor_bias: 20.0,
             contact_current: 20.0,
             distance_gain: 20.0,
@@ -226,6 +257,10 @@ impl Default for BrainParams {
             interneuron_bias: 10.0,
             motor_tonic: 35.0,
             motor_noise: 1.5,
+            exploration: Exploration::Wander,
+            scan_steps: 6,
+            scan_wander_steps: 6,
+            scan_speed: 0.1,
             tau_syn_ms: 5.0,
             tau_syn_inh_ms: 20.0,
             w_contact_exc: 60.0,
@@ -239,7 +274,7 @@ impl Default for BrainParams {
             cs_weights: CsWeights::Pretrained,
             cs_w_naive: 2.0,
             cs_w_max: 40.0,
-            stdp_enabled: true,
+            stdp_enabled: false,
             stdp_gate: StdpGate::TargetSensor,
             stdp_a_plus: 0.5,
             stdp_a_minus: 0.55,
@@ -270,6 +305,39 @@ fn err(field: &str, message: impl Into<String>) -> ConfigError {
 fn is_multiple(x: f64, step: f64) -> bool {
     let n = (x / step).round();
     n >= 1.0 && (n * step - x).abs() <= 1e-9 * x
+}
+
+/// How a signal changes the module biases (see `BrainParams::adaptation_rule`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AdaptationRule {
+    /// ΔV_D on each charged module, ΔV_H on every other module, per charged module.
+    #[default]
+    Paper,
+    /// ΔV_D on each charged module, −ΔV_D/(n − 1) on each of the n − 1 others.
+    Balanced,
+    /// No change: the biases stay at `bias_init` (the control team).
+    None,
+}
+
+/// What an inactivated module still does (see `BrainParams::inactivation`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Inactivation {
+    /// Vision silent, and the target sensors no longer charge T_aN.
+    #[default]
+    Module,
+    /// Vision silent only.
+    Vision,
+}
+
+/// How a robot explores with no target in view (see `BrainParams::exploration`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Exploration {
+    #[default]
+    Wander,
+    Scan,
 }
 
 /// When STDP is active on a module's CS synapses (see `BrainParams::stdp_gate`).
@@ -457,6 +525,15 @@ impl BrainParams {
                 ),
             ));
         }
+        if self.i_ina < self.bias_min || self.i_ina >= self.bias_init {
+            return Err(err(
+                "i_ina",
+                format!(
+                    "{} must lie in [bias_min, bias_init) = [{}, {}): at or above the start bias every module would start inactivated",
+                    self.i_ina, self.bias_min, self.bias_init
+                ),
+            ));
+        }
         if !(0.0..=1.0).contains(&self.avoid_asymmetry) {
             return Err(err(
                 "avoid_asymmetry",
@@ -569,6 +646,24 @@ impl BrainParams {
                 }
             }
         }
+        if !self.scan_speed.is_finite()
+            || self.scan_speed <= 0.0
+            || self.scan_speed > self.wheel_max_speed
+        {
+            return Err(err(
+                "scan_speed",
+                format!(
+                    "must lie in (0, wheel_max_speed = {}] m/s, got {}",
+                    self.wheel_max_speed, self.scan_speed
+                ),
+            ));
+        }
+        if self.scan_steps == 0 {
+            return Err(err(
+                "scan_steps",
+                "must be at least 1 (a scan of no steps is `exploration: wander`)",
+            ));
+        }
         if self.wheel_base_speed.abs() > self.wheel_max_speed {
             return Err(err(
                 "wheel_base_speed",
@@ -675,6 +770,25 @@ mod tests {
             }),
             "brain.vision_gain"
         );
+        // I_ina above the start bias is blamed on itself, not on the vision gain it would also
+        // make impossible.
+        assert_eq!(field_of(BrainParams { i_ina: 25.0, ..d() }), "brain.i_ina");
+        assert_eq!(field_of(BrainParams { i_ina: -1.0, ..d() }), "brain.i_ina");
+        assert_eq!(field_of(BrainParams { i_ina: 20.0, ..d() }), "brain.i_ina");
+        assert_eq!(
+            field_of(BrainParams {
+                scan_speed: 0.5,
+                ..d()
+            }),
+            "brain.scan_speed"
+        );
+        assert_eq!(
+            field_of(BrainParams {
+                scan_steps: 0,
+                ..d()
+            }),
+            "brain.scan_steps"
+        );
         assert_eq!(
             field_of(BrainParams {
                 tan_decay: 1.5,
@@ -736,6 +850,14 @@ mod tests {
             }
         );
         assert!(serde_json::from_str::<BrainParams>(r#"{"window": 300}"#).is_err());
+        let p: BrainParams = serde_json::from_str(
+            r#"{"adaptation_rule": "balanced", "inactivation": "vision", "exploration": "scan"}"#,
+        )
+        .expect("options");
+        assert_eq!(p.adaptation_rule, AdaptationRule::Balanced);
+        assert_eq!(p.inactivation, Inactivation::Vision);
+        assert_eq!(p.exploration, Exploration::Scan);
+        assert!(serde_json::from_str::<BrainParams>(r#"{"adaptation_rule": "fair"}"#).is_err());
         let round: BrainParams =
             serde_json::from_str(&serde_json::to_string(&BrainParams::default()).expect("ser"))
                 .expect("de");

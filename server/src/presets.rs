@@ -10,7 +10,11 @@ use swarmstep_proto::ScenarioConfig;
 const PRESETS: &[(&str, &str)] = &[
     ("paper-sim1", include_str!("../presets/paper-sim1.json")),
     ("paper-sim2", include_str!("../presets/paper-sim2.json")),
-    ("swarm-6", include_str!("../presets/swarm-6.json")),
+    ("swarm-2x3", include_str!("../presets/swarm-2x3.json")),
+    ("swarm-3x3", include_str!("../presets/swarm-3x3.json")),
+    ("swarm-3x6", include_str!("../presets/swarm-3x6.json")),
+    ("swarm-4x4", include_str!("../presets/swarm-4x4.json")),
+    ("swarm-6x6", include_str!("../presets/swarm-6x6.json")),
 ];
 
 /// Names of the presets.
@@ -83,6 +87,7 @@ pub fn scaled_swarm(robots: usize) -> ScenarioConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use swarmstep_proto::brain::AdaptationRule;
 
     #[test]
     fn every_preset_parses_and_validates() {
@@ -101,7 +106,18 @@ mod tests {
                 .unwrap_or_else(|e| panic!("preset {name} does not build a world: {e}"));
         }
         assert_eq!(all().len(), PRESETS.len());
-        assert_eq!(names(), vec!["paper-sim1", "paper-sim2", "swarm-6"]);
+        assert_eq!(
+            names(),
+            vec![
+                "paper-sim1",
+                "paper-sim2",
+                "swarm-2x3",
+                "swarm-3x3",
+                "swarm-3x6",
+                "swarm-4x4",
+                "swarm-6x6"
+            ]
+        );
         assert!(get("no-such-preset").is_none());
     }
 
@@ -119,8 +135,22 @@ mod tests {
 
         let sim2 = get("paper-sim2").expect("paper-sim2");
         assert_eq!(sim2.chain, ["blue", "red", "yellow", "violet"]);
-        let swarm = get("swarm-6").expect("swarm-6");
-        assert_eq!((swarm.robots.len(), swarm.chain.len()), (6, 6));
+        // The multi-robot presets: robots x colours as named, with the balanced rule; the
+        // paper presets keep the paper's.
+        for (name, robots, colours) in [
+            ("swarm-2x3", 2, 3),
+            ("swarm-3x3", 3, 3),
+            ("swarm-3x6", 3, 6),
+            ("swarm-4x4", 4, 4),
+            ("swarm-6x6", 6, 6),
+        ] {
+            let c = get(name).expect(name);
+            assert_eq!((c.robots.len(), c.chain.len()), (robots, colours), "{name}");
+            assert_eq!(c.brain.adaptation_rule, AdaptationRule::Balanced, "{name}");
+        }
+        assert_eq!(sim1.brain.adaptation_rule, AdaptationRule::Paper);
+        assert_eq!(sim2.brain.adaptation_rule, AdaptationRule::Paper);
+        assert!(!sim1.brain.stdp_enabled && !sim2.brain.stdp_enabled);
     }
 
     #[test]

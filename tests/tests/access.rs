@@ -226,7 +226,7 @@ async fn sizes_beyond_the_limits_are_refused_with_413_or_429() -> Result<()> {
     )?;
     // Six robots, five allowed.
     let (status, body) = s
-        .send(s.post("/v1/sessions", json!({"preset": "swarm-6"})))
+        .send(s.post("/v1/sessions", json!({"preset": "swarm-6x6"})))
         .await?;
     assert_eq!(status, StatusCode::PAYLOAD_TOO_LARGE, "{body}");
     assert_eq!(code(&body), "too_large");

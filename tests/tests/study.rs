@@ -1,0 +1,110 @@
+//! The science the CLI answers: the multi-robot presets divide the labour with the balanced
+//! rule, the no-adaptation control is the paper's deltas set to zero, and the steps of every
+//! cycle are accounted for (search + travel + avoid = cycle length). Short sweeps only: the
+//! full tables are docs/STUDY.md's commands.
+
+use swarmstep_tests::{last_json_line, run_ok};
+
+fn sweep(args: &[&str]) -> serde_json::Value {
+    let mut all = vec!["sweep", "--json"];
+    all.extend_from_slice(args);
+    last_json_line(&run_ok(&all))
+}
+
+#[test]
+fn multi_robot_presets_divide_the_labour_with_the_balanced_rule() {
+    for preset in [
+        "swarm-2x3",
+        "swarm-3x3",
+        "swarm-3x6",
+        "swarm-4x4",
+        "swarm-6x6",
+    ] {
+        let s = sweep(&["--preset", preset, "--seeds", "1..2", "--rewards", "100"]);
+        let dol = &s["cells"][0]["division_of_labour"];
+        assert_eq!(dol["n"], 2, "{preset}");
+        assert_eq!(
+            dol["count"], 2,
+            "{preset}: not every run ends in a full division of labour: {dol}"
+        );
+    }
+}
+
+#[test]
+fn the_control_is_the_paper_without_deltas() {
+    let none = sweep(&[
+        "--preset",
+        "paper-sim1",
+        "--seeds",
+        "3",
+        "--rewards",
+        "4",
+        "--set",
+        "brain.adaptation_rule=none",
+    ]);
+    let zero = sweep(&[
+        "--preset",
+        "paper-sim1",
+        "--seeds",
+        "3",
+        "--rewards",
+        "4",
+        "--set",
+        "brain.delta_vd=0",
+        "--set",
+        "brain.delta_vh=0",
+    ]);
+    let (a, b) = (&none["runs"][0], &zero["runs"][0]);
+    assert_eq!(a["ticks"], b["ticks"]);
+    assert_eq!(a["cycles"], b["cycles"]);
+    for r in a["robots"].as_array().expect("robots") {
+        for (_, bias) in r["bias"].as_object().expect("bias") {
+            assert_eq!(bias.as_f64(), Some(20.0), "{r}");
+        }
+    }
+}
+
+#[test]
+fn the_steps_of_every_cycle_are_search_travel_or_avoid() {
+    let s = sweep(&[
+        "--preset",
+        "paper-sim2",
+        "--seeds",
+        "1..2",
+        "--rewards",
+        "6",
+        "--set",
+        "brain.exploration=wander,scan",
+        "--late",
+        "3",
+    ]);
+    let runs = s["runs"].as_array().expect("runs");
+    assert_eq!(runs.len(), 4);
+    let mut scanned_differs = false;
+    for r in runs {
+        let c = &r["cycles"];
+        let n = c["lengths"].as_array().expect("lengths").len();
+        assert_eq!(n, 6);
+        for i in 0..n {
+            let sum: u64 = ["search", "travel", "avoid"]
+                .iter()
+                .map(|k| c[k][i].as_u64().expect("phase"))
+                .sum();
+            assert_eq!(Some(sum), c["lengths"][i].as_u64(), "cycle {i} of {r}");
+        }
+        assert!(
+            c["travel"]
+                .as_array()
+                .expect("travel")
+                .iter()
+                .any(|t| t != 0)
+        );
+    }
+    for seed in 0..2 {
+        scanned_differs |= runs[seed]["cycles"] != runs[2 + seed]["cycles"];
+    }
+    assert!(scanned_differs, "scanning changed nothing");
+    for cell in s["cells"].as_array().expect("cells") {
+        assert!(cell["late_search"]["mean"].as_f64().is_some(), "{cell}");
+    }
+}

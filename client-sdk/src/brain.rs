@@ -744,13 +744,20 @@ mod golden_tests {
             ),
             ("six colours", d(), 6),
             (
-                "the first version: STDP on, vision-only inactivation",
+                "the first version: STDP on",
                 BrainParams {
                     stdp_enabled: true,
-                    inactivation: Inactivation::Vision,
                     ..d()
                 },
                 2,
+            ),
+            (
+                "module inactivation",
+                BrainParams {
+                    inactivation: Inactivation::Module,
+                    ..d()
+                },
+                4,
             ),
             (
                 "balanced rule, 6 colours",
@@ -795,9 +802,8 @@ mod golden_tests {
 
     /// Changed on purpose with `adaptation_rule`, `inactivation`, `exploration` and the frozen
     /// STDP default: new parameters enter the digest (the hash covers the parameters' JSON),
-    /// the default variant now runs with STDP frozen and `inactivation: module`, and the
-    /// last three variants are new.
-    const PINNED: [&str; 9] = [
+    /// the default variant now runs with STDP frozen, and the last four variants are new.
+    const PINNED: [&str; 10] = [
         "a35ba53bd106b33f8e21c83fb4103906ab1f0ad9f966e8710a7cdbfa56a6ef69",
         "25414a064afd07e4af6c0d4ddd97bd783a00f8ff5a081026b24d3db68df3ea38",
         "1c29edb435701ae1c5a6e8760deb22083ae151214f2ed95ff7209bedcaa298f8",
@@ -807,5 +813,6 @@ mod golden_tests {
         "704bf9dce70162ef05c5a035d66ad28ae643ce724b8921d27d502edf8df72934",
         "978ecc36e8af3c3a99ce0764937b1f96064e1f80f65de4f13feaffbbe033f664",
         "6c5fede5f32594394446a63b5ce263688345539094a28d41aa14ed95217b4f5a",
+        "",
     ];
 }

@@ -96,11 +96,13 @@ pub struct BrainParams {
     /// number n of colours; `delta_vh` is not used) or `none` (biases never adapt: the control
     /// team of the team-performance study). Default `paper`.
     pub adaptation_rule: AdaptationRule,
-    /// What an inactivated module (`B_k ≤ i_ina`) still does (MODEL.md §4): `module` (the
-    /// paper's reading, "no longer sensitive to external stimuli": its vision is silent *and*
-    /// its target sensors no longer charge its T_aN) or `vision` (only its vision is silent; a
-    /// target it bumps into blind still charges it, as the first version did). Default
-    /// `module`: measured, it keeps the division of labour for good (MODEL.md §4).
+    /// What an inactivated module (`B_k ≤ i_ina`) still does (MODEL.md §4): `vision` (its
+    /// vision neurons, the ones the bias acts on, are silent; a target it bumps into blind
+    /// still charges its T_aN through the target sensors) or `module` (its target sensors no
+    /// longer charge its T_aN either: the module as a whole is "no longer sensitive to external
+    /// stimuli"). Default `vision`: measured, `module` can lose a colour for good — once no
+    /// robot's module for it is above I_ina, nobody can be charged for it again — while
+    /// `vision` recovers (MODEL.md §4).
     pub inactivation: Inactivation,
 
     // --- Sensor encoding (MODEL.md §3, all assumed) -----------------------------------------
@@ -247,7 +249,7 @@ impl Default for BrainParams {
             tan_threshold: 0.5,
             tan_decay: 1.0,
             adaptation_rule: AdaptationRule::Paper,
-            inactivation: Inactivation::Module,
+            inactivation: Inactivation::Vision,
             sensor_bias: 20.0,
             contact_current: 20.0,
             distance_gain: 20.0,
@@ -324,11 +326,11 @@ pub enum AdaptationRule {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Inactivation {
-    /// Vision silent, and the target sensors no longer charge T_aN.
-    #[default]
-    Module,
     /// Vision silent only.
+    #[default]
     Vision,
+    /// Vision silent, and the target sensors no longer charge T_aN.
+    Module,
 }
 
 /// How a robot explores with no target in view (see `BrainParams::exploration`).

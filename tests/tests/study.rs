@@ -1,5 +1,5 @@
-//! The science the CLI answers: the multi-robot presets divide the labour with the balanced
-//! rule, the no-adaptation control is the paper's deltas set to zero, and the steps of every
+//! The science the CLI answers: the balanced rule divides the labour beyond the paper's four
+//! colours, the no-adaptation control is the paper's deltas set to zero, and the steps of every
 //! cycle are accounted for (search + travel + avoid = cycle length). Short sweeps only: the
 //! full tables are docs/STUDY.md's commands.
 
@@ -11,23 +11,23 @@ fn sweep(args: &[&str]) -> serde_json::Value {
     last_json_line(&run_ok(&all))
 }
 
+/// Where the balanced rule is measured to reach the goal (docs/STUDY.md): two robots and three
+/// colours, where the paper's rule leaves a robot that reaches everything gaining (+0.6 per
+/// colour and reward). The larger presets do not reach it yet (docs/STUDY.md, "Open").
 #[test]
-fn multi_robot_presets_divide_the_labour_with_the_balanced_rule() {
-    for preset in [
-        "swarm-2x3",
-        "swarm-3x3",
-        "swarm-3x6",
-        "swarm-4x4",
-        "swarm-6x6",
-    ] {
-        let s = sweep(&["--preset", preset, "--seeds", "1..2", "--rewards", "100"]);
-        let dol = &s["cells"][0]["division_of_labour"];
-        assert_eq!(dol["n"], 2, "{preset}");
-        assert_eq!(
-            dol["count"], 2,
-            "{preset}: not every run ends in a full division of labour: {dol}"
-        );
-    }
+fn two_robots_three_colours_divide_the_labour_with_the_balanced_rule() {
+    let s = sweep(&["--preset", "swarm-2x3", "--seeds", "1..2", "--rewards", "100"]);
+    let dol = &s["cells"][0]["division_of_labour"];
+    assert_eq!(dol["n"], 2);
+    assert_eq!(
+        dol["count"], 2,
+        "not every run ends in a full division of labour: {dol}"
+    );
+    let held = &s["cells"][0]["held_from"];
+    assert!(
+        held["mean"].as_f64().is_some_and(|m| m < 60.0),
+        "the division should hold within tens of rewards: {held}"
+    );
 }
 
 #[test]

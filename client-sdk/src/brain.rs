@@ -804,15 +804,15 @@ mod golden_tests {
     /// STDP default: new parameters enter the digest (the hash covers the parameters' JSON),
     /// the default variant now runs with STDP frozen, and the last four variants are new.
     const PINNED: [&str; 10] = [
-        "a35ba53bd106b33f8e21c83fb4103906ab1f0ad9f966e8710a7cdbfa56a6ef69",
-        "25414a064afd07e4af6c0d4ddd97bd783a00f8ff5a081026b24d3db68df3ea38",
-        "1c29edb435701ae1c5a6e8760deb22083ae151214f2ed95ff7209bedcaa298f8",
-        "902619717725acc5964a8ce2c8ed5edd84b2564e1493ef0447ffa1fe85be5929",
-        "13d1fcd587375bb3a2bb095040088e8dc09601fea71b2da8e6c2049f3c70e5df",
+        "2f72b25f9216e4ed22646be2180f3f3634576331d0c295f841f2d9a151100d76",
+        "dc55369309ad828e69c8c91d6f3dd94341fe6f6dcf448d47f3ca5120ea26d8b1",
+        "22fcde4690404f338ac1717cf03c3f143a54988be4afceae8f572447e8a8948e",
+        "f28a50c11a0aa2397ff36f11ae56c790e153fe18a496f43031c54e904dfed46c",
+        "1f1676e8ed94f0a97196ea79c1fce5ea415d5362ebd16e9032407e5c0ffc84df",
         "1b563390075c1c854dd1364b79ac00c69d4e8e946a97dd04eec5469a2fdf284c",
-        "704bf9dce70162ef05c5a035d66ad28ae643ce724b8921d27d502edf8df72934",
-        "978ecc36e8af3c3a99ce0764937b1f96064e1f80f65de4f13feaffbbe033f664",
-        "6c5fede5f32594394446a63b5ce263688345539094a28d41aa14ed95217b4f5a",
-        "",
+        "3c5b4b446eec9713005c2c26e2c246161b946c309e4d21b62629545db75a60cc",
+        "17ef0616e3cff9ee5d66cf95db340c4cce5932c560cf000de68d017165b305d7",
+        "887ed1fc4ed232a4ae5a1aa8e0c93681d2909629291f8f5e7f82b75deae9f6cf",
+        "a493cf63c100c67cbcf2598cf336f8a527c5f4705db27568184249425ac35580",
     ];
 }

@@ -32,28 +32,10 @@ fn two_robots_three_colours_divide_the_labour_with_the_balanced_rule() {
 
 #[test]
 fn the_control_is_the_paper_without_deltas() {
-    let none = sweep(&[
-        "--preset",
-        "paper-sim1",
-        "--seeds",
-        "3",
-        "--rewards",
-        "4",
-        "--set",
-        "brain.adaptation_rule=none",
-    ]);
-    let zero = sweep(&[
-        "--preset",
-        "paper-sim1",
-        "--seeds",
-        "3",
-        "--rewards",
-        "4",
-        "--set",
-        "brain.delta_vd=0",
-        "--set",
-        "brain.delta_vh=0",
-    ]);
+    let base = ["--preset", "paper-sim1", "--seeds", "3", "--rewards", "4"];
+    let with = |set: &[&str]| sweep(&[&base[..], set].concat());
+    let none = with(&["--set", "brain.adaptation_rule=none"]);
+    let zero = with(&["--set", "brain.delta_vd=0", "--set", "brain.delta_vh=0"]);
     let (a, b) = (&none["runs"][0], &zero["runs"][0]);
     assert_eq!(a["ticks"], b["ticks"]);
     assert_eq!(a["cycles"], b["cycles"]);

@@ -264,7 +264,9 @@ class Client:
         body = SignalRequest(
             value=value, robots=list(robots) if robots is not None else None, at_tick=at_tick
         )
-        return self._get("post_signal", SignalRecord.from_json, params={"id": id}, body=body.to_json())
+        return self._get(
+            "post_signal", SignalRecord.from_json, params={"id": id}, body=body.to_json()
+        )
 
     def signals(self, id: str) -> list[SignalRecord]:
         """``GET /v1/sessions/{id}/signals``: the signal log (``swarmstep run --signals`` replays

@@ -19,6 +19,7 @@ import weakref
 from collections.abc import Sequence
 from pathlib import Path
 from types import TracebackType
+from typing import Any
 
 from .errors import ServerStartError
 
@@ -81,7 +82,7 @@ class LocalServer:
         self._logdir = tempfile.TemporaryDirectory(prefix="swarmstep-serve-")
         self.log_path = Path(self._logdir.name) / "serve.log"
         self._proc: subprocess.Popen[str] | None = None
-        self._finalizer: weakref.finalize | None = None
+        self._finalizer: weakref.finalize[Any, Any] | None = None
 
     def start(self) -> LocalServer:
         """Start it and wait for its announced address; raises ServerStartError if it exits."""
@@ -124,7 +125,9 @@ class LocalServer:
         log.close()
         assert proc.stdout is not None
         first: list[str] = []
-        reader = threading.Thread(target=lambda: first.append(proc.stdout.readline() if proc.stdout else ""), daemon=True)
+        reader = threading.Thread(
+            target=lambda: first.append(proc.stdout.readline() if proc.stdout else ""), daemon=True
+        )
         reader.start()
         reader.join(self.start_timeout)
         line = first[0].strip() if first else ""

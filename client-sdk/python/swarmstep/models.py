@@ -9,13 +9,12 @@ DecodeError naming it) and ``to_json``; ``raw`` keeps the JSON object as the ser
 
 from __future__ import annotations
 
-from collections.abc import Callable
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, ClassVar, Literal, NamedTuple, TypeAlias, cast
 
 from . import _decode as d
-
 
 # What a session does when a remote brain misses its deadline (or is detached).
 Deadline: TypeAlias = Literal["wait", "hold", "fail"]
@@ -996,7 +995,7 @@ class BrainDetachedEvent:
 
 @dataclass(frozen=True)
 class UnknownEvent:
-    """An event of a type this version of the package does not know (kept whole in `raw`)."""
+    """An event of a type this version does not know (kept whole in `raw`)."""
 
     type: str
     seq: int
@@ -1434,7 +1433,7 @@ class WorldSnapshot:
         return out
 
 
-# SSE event name of the live stream -> the decoder of its `data` (JSON, or an integer).
+# SSE event name of the live stream -> the decoder of its `data`.
 STREAM_DATA: dict[str, Callable[[Any, str], Any]] = {
     "status": SessionInfo.from_json,
     "tick": TickFrame.from_json,

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Iterator
+from collections.abc import Generator, Iterator
 from dataclasses import dataclass, field
 from types import TracebackType
 from typing import Any
@@ -88,7 +88,7 @@ class EventStream(Iterator[StreamMessage]):
             query["since"] = str(self._since)
         return headers, query
 
-    def _messages(self) -> Iterator[StreamMessage]:
+    def _messages(self) -> Generator[StreamMessage, None, None]:
         first = True
         down_since: float | None = None
         while True:

@@ -37,13 +37,17 @@ DecodeError naming it) and ``to_json``; ``raw`` keeps the JSON object as the ser
 
 from __future__ import annotations
 
-from collections.abc import Callable
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Literal, NamedTuple, TypeAlias, cast
 
-from . import _decode as d
-'''
+from . import _decode as d'''
+
+
+RAW_FIELD = (
+    "    raw: dict[str, Any] = dataclasses.field(default_factory=dict, repr=False, compare=False)"
+)
 
 
 def _ref_name(ref: str) -> str:
@@ -64,7 +68,11 @@ def _doc(text: str | None, indent: str) -> list[str]:
         lines.extend(wrapped)
     if len(lines) == 1:
         return [f'{indent}"""{lines[0]}"""']
-    return [f'{indent}"""{lines[0]}'] + [f"{indent}{x}" if x else "" for x in lines[1:]] + [f'{indent}"""']
+    return (
+        [f'{indent}"""{lines[0]}']
+        + [f"{indent}{x}" if x else "" for x in lines[1:]]
+        + [f'{indent}"""']
+    )
 
 
 @dataclass
@@ -90,7 +98,8 @@ class Generator:
         if not variants:
             return False
         return all(
-            v.get("type") == "object" and "enum" in v.get("properties", {}).get("type", {}) for v in variants
+            v.get("type") == "object" and "enum" in v.get("properties", {}).get("type", {})
+            for v in variants
         )
 
     def _is_enum(self, schema: dict[str, Any]) -> bool:
@@ -123,14 +132,24 @@ class Generator:
             return Kind("bool", "d.as_bool", "{v}", nullable)
         if types == "array":
             item = self.kind(schema.get("items", {}))
-            enc = "{v}" if item.encode == "{v}" else "[" + item.encode.format(v="x") + " for x in {v}]"
+            enc = (
+                "{v}"
+                if item.encode == "{v}"
+                else "[" + item.encode.format(v="x") + " for x in {v}]"
+            )
             return Kind(f"list[{item.annotation}]", f"d.as_list({item.decoder})", enc, nullable)
         if types == "object":
             extra = schema.get("additionalProperties")
             if isinstance(extra, dict):
                 item = self.kind(extra)
-                enc = "{v}" if item.encode == "{v}" else "{{k: " + item.encode.format(v="x") + " for k, x in {v}.items()}}"
-                return Kind(f"dict[str, {item.annotation}]", f"d.as_map({item.decoder})", enc, nullable)
+                enc = (
+                    "{v}"
+                    if item.encode == "{v}"
+                    else "{{k: " + item.encode.format(v="x") + " for k, x in {v}.items()}}"
+                )
+                return Kind(
+                    f"dict[str, {item.annotation}]", f"d.as_map({item.decoder})", enc, nullable
+                )
             return Kind("dict[str, Any]", "d.as_json_object", "{v}", nullable)
         return Kind("Any", "d.as_any", "{v}", nullable)
 
@@ -183,9 +202,13 @@ class Generator:
             if desc:
                 o.extend(_comment(desc, "    "))
             o.append(f"    {_attr(p)}: {ann}{default}")
-        o.append("    raw: dict[str, Any] = dataclasses.field(default_factory=dict, repr=False, compare=False)")
+        o.append(RAW_FIELD)
         # from_json
-        o += ["", "    @classmethod", f"    def from_json(cls, value: Any, where: str = \"{name}\") -> {name}:"]
+        o += [
+            "",
+            "    @classmethod",
+            f'    def from_json(cls, value: Any, where: str = "{name}") -> {name}:',
+        ]
         o.append("        o = d.obj(value, where)")
         o.append("        return cls(")
         for p, k, is_req in fields:
@@ -220,7 +243,9 @@ class Generator:
             f"    return cast({name}, d.as_str(value, where))",
         ]
 
-    def emit_tagged_union(self, name: str, schema: dict[str, Any], extra: dict[str, Any] | None) -> None:
+    def emit_tagged_union(
+        self, name: str, schema: dict[str, Any], extra: dict[str, Any] | None
+    ) -> None:
         """One class per variant (named after its `type`), the union alias, and its decoder.
 
         `extra` holds the properties an `allOf` adds to every variant (SeqEvent's `seq`)."""
@@ -232,23 +257,37 @@ class Generator:
             cls = _camel(tag) + name.removeprefix("Seq")
             props = dict(extra_props)
             props.update(v["properties"])
-            self.emit_class(cls, v.get("description"), props, list(extra_req) + list(v.get("required", [])), ("type", tag))
+            self.emit_class(
+                cls,
+                v.get("description"),
+                props,
+                list(extra_req) + list(v.get("required", [])),
+                ("type", tag),
+            )
             variants.append((tag, cls))
         unknown = f"Unknown{name.removeprefix('Seq')}"
         self.out += ["", "", "@dataclass(frozen=True)", f"class {unknown}:"]
-        self.out.append('    """An event of a type this version of the package does not know (kept whole in `raw`)."""')
+        self.out.append(
+            '    """An event of a type this version does not know (kept whole in `raw`)."""'
+        )
         self.out.append("")
         self.out.append("    type: str")
         for p in extra_req:
             self.out.append(f"    {p}: {self.kind(extra_props[p]).annotation}")
         self.out.append("    tick: int | None")
-        self.out.append("    raw: dict[str, Any] = dataclasses.field(default_factory=dict, repr=False, compare=False)")
-        self.out += ["", "    def to_json(self) -> dict[str, Any]:", "        return dict(self.raw)"]
+        self.out.append(RAW_FIELD)
+        self.out += [
+            "",
+            "    def to_json(self) -> dict[str, Any]:",
+            "        return dict(self.raw)",
+        ]
         members = [c for _, c in variants] + [unknown]
         self.out += ["", "", f"{name}: TypeAlias = ("]
         self.out += [f"    {c}" if i == 0 else f"    | {c}" for i, c in enumerate(members)]
         self.out.append(")")
-        self.out.append(f"_{_snake(name).upper()}_TYPES: dict[str, Callable[[Any, str], {name}]] = {{")
+        self.out.append(
+            f"_{_snake(name).upper()}_TYPES: dict[str, Callable[[Any, str], {name}]] = {{"
+        )
         self.out += [f'    "{t}": {c}.from_json,' for t, c in variants]
         self.out += [
             "}",
@@ -264,7 +303,9 @@ class Generator:
         self.out.append(f"        return {unknown}(")
         self.out.append("            type=kind,")
         for p in extra_req:
-            self.out.append(f'            {p}=d.req(o, "{p}", {self.kind(extra_props[p]).decoder}, where),')
+            self.out.append(
+                f'            {p}=d.req(o, "{p}", {self.kind(extra_props[p]).decoder}, where),'
+            )
         self.out.append('            tick=d.opt(o, "tick", d.as_int, where),')
         self.out.append("            raw=o,")
         self.out.append("        )")
@@ -279,7 +320,11 @@ class Generator:
             content = data.get("contentSchema")
             decoder = self.kind(content).decoder if content else "d.as_int"
             rows.append(f'    "{event}": {decoder},')
-        self.out += ["", "", "# SSE event name of the live stream -> the decoder of its `data` (JSON, or an integer)."]
+        self.out += [
+            "",
+            "",
+            "# SSE event name of the live stream -> the decoder of its `data`.",
+        ]
         self.out.append("STREAM_DATA: dict[str, Callable[[Any, str], Any]] = {")
         self.out += rows
         self.out.append("}")
@@ -348,13 +393,22 @@ class Generator:
                 self.out.extend(_comment(schema.get("description"), ""))
                 self.out.append(f"{name}: TypeAlias = Any")
             elif schema.get("type") == "object" or "properties" in schema:
-                self.emit_class(name, schema.get("description"), schema.get("properties", {}), schema.get("required", []))
+                self.emit_class(
+                    name,
+                    schema.get("description"),
+                    schema.get("properties", {}),
+                    schema.get("required", []),
+                )
         if "StreamMessage" in self.schemas:
             self.emit_stream("StreamMessage", self.schemas["StreamMessage"])
         self.emit_routes()
         text = "\n".join(self.out) + "\n"
+        # isort's rule: one blank line between the imports and a first statement that is no def.
+        text = text.replace("_decode as d\n\n\n#", "_decode as d\n\n#", 1)
         if "ClassVar" in text:
-            text = text.replace("from typing import Any, Literal,", "from typing import Any, ClassVar, Literal,", 1)
+            text = text.replace(
+                "from typing import Any, Literal,", "from typing import Any, ClassVar, Literal,", 1
+            )
         return text
 
 
@@ -392,7 +446,9 @@ def main() -> int:
     src.add_argument("--url", help="a running server, e.g. http://127.0.0.1:8080")
     src.add_argument("--file", type=Path, help="an OpenAPI document saved to a file")
     p.add_argument("--out", type=Path, default=OUT)
-    p.add_argument("--check", action="store_true", help="do not write; exit 1 if the file would change")
+    p.add_argument(
+        "--check", action="store_true", help="do not write; exit 1 if the file would change"
+    )
     args = p.parse_args()
     if args.url:
         with urllib.request.urlopen(args.url.rstrip("/") + "/openapi.json", timeout=10) as r:

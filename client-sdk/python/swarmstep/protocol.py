@@ -1,0 +1,482 @@
+"""The remote-brain wire of docs/PROTOCOL.md (version 3): messages, key expressions, signatures.
+
+Pure: no Zenoh, no IO. Every message a brain receives is decoded here into a typed value that
+keeps its JSON as ``raw``; every message a brain sends is built here. Invariant: the bytes that
+are signed are the bytes that are sent (``Signer.sign`` over the encoded payload).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import hmac
+import json
+import math
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from . import _decode as d
+from .errors import DecodeError
+
+PROTOCOL_VERSION = 3
+
+# The kinds of signed messages (the first word of the signed text).
+CLAIM = "claim"
+CLAIM_REPLY = "claim-reply"
+LEASE = "lease"
+LEASE_REPLY = "lease-reply"
+FRAME = "frame"
+COMMAND = "command"
+STATE = "state"
+STATE_REPLY = "state-reply"
+
+_HEX64 = re.compile(r"^[0-9a-f]{64}$")
+_BRAIN_ID = re.compile(r"^[0-9a-f]{32}$")
+
+
+# -- key expressions ---------------------------------------------------------------------------
+def claim_key(session: str) -> str:
+    return f"swarmstep/{session}/claim"
+
+
+def lease_key(session: str, brain: str) -> str:
+    return f"swarmstep/{session}/brain/{brain}/lease"
+
+
+def tick_key(session: str, brain: str) -> str:
+    return f"swarmstep/{session}/brain/{brain}/tick"
+
+
+def state_key(session: str, brain: str) -> str:
+    return f"swarmstep/{session}/brain/{brain}/state"
+
+
+def alive_key(session: str, brain: str) -> str:
+    return f"swarmstep/{session}/brain/{brain}/alive"
+
+
+def session_token_key(session: str) -> str:
+    return f"swarmstep/{session}/session"
+
+
+def is_brain_id(text: str) -> bool:
+    """Whether `text` is a brain id: 32 lowercase hex digits."""
+    return bool(_BRAIN_ID.match(text))
+
+
+def is_digest(text: str) -> bool:
+    """Whether `text` is a digest the server accepts: 64 lowercase hex digits."""
+    return bool(_HEX64.match(text))
+
+
+# -- signatures --------------------------------------------------------------------------------
+class Signer:
+    """HMAC-SHA256 signatures under a session's attach key, for one brain id:
+    ``hex(HMAC(key, "<kind> <session>/<brain>\\n" + body))``."""
+
+    def __init__(self, key: str, session: str, brain: str) -> None:
+        self._key = key.encode()
+        self._scope = f"{session}/{brain}\n".encode()
+
+    def sign(self, kind: str, body: bytes | str) -> str:
+        if isinstance(body, str):
+            body = body.encode()
+        text = kind.encode() + b" " + self._scope + body
+        return hmac.new(self._key, text, hashlib.sha256).hexdigest()
+
+    def valid(self, kind: str, body: bytes | str, signature: bytes | str | None) -> bool:
+        """Whether `signature` (a Zenoh attachment's bytes) signs `body` as `kind`."""
+        if signature is None:
+            return False
+        if isinstance(signature, str):
+            signature = signature.encode()
+        return hmac.compare_digest(self.sign(kind, body).encode(), signature.strip().lower())
+
+
+def encode(message: Mapping[str, Any]) -> bytes:
+    """The payload bytes of a message (compact JSON, UTF-8)."""
+    return json.dumps(message, separators=(",", ":"), allow_nan=False).encode()
+
+
+def decode_json(body: bytes, where: str) -> dict[str, Any]:
+    try:
+        value = json.loads(body)
+    except (ValueError, UnicodeDecodeError) as e:
+        raise DecodeError(where, f"not JSON: {e}") from e
+    return d.obj(value, where)
+
+
+def check_version(o: Mapping[str, Any], where: str) -> None:
+    version = o.get("protocol_version")
+    if version != PROTOCOL_VERSION:
+        raise DecodeError(
+            f"{where}.protocol_version",
+            f"protocol version {version}, this brain speaks {PROTOCOL_VERSION}",
+        )
+
+
+# -- what the server sends ---------------------------------------------------------------------
+@dataclass(frozen=True)
+class Setup:
+    """What a brain gets for one robot when its claim is accepted, or with a reset's lease.
+
+    ``index``: the robot's place in the session; ``seed``: the seed of the robot's brain (derived
+    from the session seed); ``colours``: the order of ``Frame.colours`` and of the ``bias`` a
+    brain reports; ``brain``: the parameters of the reference spiking brain (``BrainParams``,
+    as ``swarmstep presets --show NAME`` prints them under ``brain``); ``tick``: the session's
+    tick when the setup was made (0 after a reset). ``raw`` is the JSON object as sent."""
+
+    robot: str
+    index: int
+    seed: int
+    colours: list[str]
+    brain: dict[str, Any]
+    tick: int
+    raw: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
+
+    @classmethod
+    def from_json(cls, value: Any, where: str = "setup") -> Setup:
+        o = d.obj(value, where)
+        return cls(
+            robot=d.req(o, "robot", d.as_str, where),
+            index=d.req(o, "index", d.as_int, where),
+            seed=d.req(o, "seed", d.as_int, where),
+            colours=d.req(o, "colours", d.as_list(d.as_str), where),
+            brain=d.req(o, "brain", d.as_json_object, where),
+            tick=d.req(o, "tick", d.as_int, where),
+            raw=o,
+        )
+
+
+@dataclass(frozen=True)
+class ColourSense:
+    """What a robot senses of one colour: ``vision`` (left, centre, right camera sector filled by
+    the active target of this colour, in [0, 1]) and ``touch`` (the robot reached that target
+    during the previous tick, under its left / right front)."""
+
+    colour: str
+    vision: tuple[float, float, float]
+    touch: tuple[bool, bool]
+
+    @classmethod
+    def from_json(cls, value: Any, where: str = "colour") -> ColourSense:
+        o = d.obj(value, where)
+        vision = d.req(o, "vision", d.as_list(d.as_float), where)
+        touch = d.req(o, "touch", d.as_list(d.as_bool), where)
+        _length(vision, 3, f"{where}.vision")
+        _length(touch, 2, f"{where}.touch")
+        return cls(
+            colour=d.req(o, "colour", d.as_str, where),
+            vision=(vision[0], vision[1], vision[2]),
+            touch=(touch[0], touch[1]),
+        )
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One robot's sensor frame for one tick (docs/PROTOCOL.md, "One tick").
+
+    ``contact``: contact sensors (left, right); ``distance``: proximity (left, right) in [0, 1];
+    ``colours``: one :class:`ColourSense` per colour, in the setup's colour order; ``signals``:
+    rewards (+) and punishments (−) in [−1, 1] delivered at this tick (apply them after
+    integrating the frame); ``epoch``: the lease it is sent under. ``raw`` is the JSON object as
+    sent (what a brain written against the wire format reads)."""
+
+    tick: int
+    robot: str
+    epoch: int
+    contact: tuple[bool, bool]
+    distance: tuple[float, float]
+    colours: list[ColourSense]
+    signals: list[float]
+    raw: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
+
+    @classmethod
+    def from_json(cls, value: Any, where: str = "frame") -> Frame:
+        o = d.obj(value, where)
+        check_version(o, where)
+        contact = d.req(o, "contact", d.as_list(d.as_bool), where)
+        distance = d.req(o, "distance", d.as_list(d.as_float), where)
+        _length(contact, 2, f"{where}.contact")
+        _length(distance, 2, f"{where}.distance")
+        return cls(
+            tick=d.req(o, "tick", d.as_int, where),
+            robot=d.req(o, "robot", d.as_str, where),
+            epoch=d.req(o, "epoch", d.as_int, where),
+            contact=(contact[0], contact[1]),
+            distance=(distance[0], distance[1]),
+            colours=d.req(o, "colours", d.as_list(ColourSense.from_json), where),
+            signals=d.opt(o, "signals", d.as_list(d.as_float), where) or [],
+            raw=o,
+        )
+
+    @property
+    def signal(self) -> float:
+        """The sum of this tick's signals (0 when there are none)."""
+        return math.fsum(self.signals)
+
+
+@dataclass(frozen=True)
+class Lease:
+    """One robot a brain holds: its epoch, and a setup when its brain must be built afresh."""
+
+    robot: str
+    epoch: int
+    setup: Setup | None
+
+    @classmethod
+    def from_json(cls, value: Any, where: str = "lease") -> Lease:
+        o = d.obj(value, where)
+        return cls(
+            robot=d.req(o, "robot", d.as_str, where),
+            epoch=d.req(o, "epoch", d.as_int, where),
+            setup=d.opt(o, "setup", Setup.from_json, where),
+        )
+
+
+@dataclass(frozen=True)
+class LeaseQuery:
+    """The server's lease query: the whole set of robots this brain holds from now on."""
+
+    challenge: str
+    reason: str
+    leases: list[Lease]
+
+    @classmethod
+    def from_json(cls, value: Any, session: str, brain: str) -> LeaseQuery:
+        where = "lease query"
+        o = d.obj(value, where)
+        check_version(o, where)
+        _same(o, "session", session, where)
+        _same(o, "brain", brain, where)
+        return cls(
+            challenge=d.req(o, "challenge", d.as_str, where),
+            reason=d.opt(o, "reason", d.as_str, where) or "",
+            leases=d.req(o, "leases", d.as_list(Lease.from_json), where),
+        )
+
+
+@dataclass(frozen=True)
+class BadFrame:
+    """A frame of a tick query that could not be decoded: refused with ``message``."""
+
+    robot: str | None
+    epoch: int | None
+    message: str
+
+
+@dataclass(frozen=True)
+class TickQuery:
+    """The frames of one tick for (some of) the robots a brain holds."""
+
+    tick: int
+    frames: list[Frame | BadFrame]
+
+    @classmethod
+    def from_json(cls, value: Any, session: str, brain: str) -> TickQuery:
+        where = "tick query"
+        o = d.obj(value, where)
+        check_version(o, where)
+        _same(o, "session", session, where)
+        _same(o, "brain", brain, where)
+        tick = d.req(o, "tick", d.as_int, where)
+        raw_frames = d.req(o, "frames", d.as_list(d.as_any), where)
+        frames: list[Frame | BadFrame] = []
+        for i, f in enumerate(raw_frames):
+            try:
+                frame = Frame.from_json(f, f"frames[{i}]")
+                if frame.tick != tick:
+                    raise DecodeError(
+                        f"frames[{i}].tick", f"{frame.tick} in a query of tick {tick}"
+                    )
+                frames.append(frame)
+            except DecodeError as e:
+                robot = f.get("robot") if isinstance(f, dict) else None
+                epoch = f.get("epoch") if isinstance(f, dict) else None
+                frames.append(
+                    BadFrame(
+                        robot if isinstance(robot, str) else None,
+                        epoch if isinstance(epoch, int) and not isinstance(epoch, bool) else None,
+                        str(e),
+                    )
+                )
+        return cls(tick=tick, frames=frames)
+
+
+@dataclass(frozen=True)
+class StateQuery:
+    """A state query: ``what`` is ``digest`` or ``snapshot`` (with ``robot`` and maybe
+    ``trace``); ``text`` is its parameters exactly as sent (what the signature covers)."""
+
+    what: str
+    robot: str | None
+    trace: str | None
+    text: str
+
+    @classmethod
+    def parse(cls, text: str) -> StateQuery:
+        params = dict(kv.split("=", 1) for kv in re.split(r"[;&]", text) if "=" in kv)
+        return cls(
+            what=params.get("what", "digest"),
+            robot=params.get("robot"),
+            trace=params.get("trace"),
+            text=text,
+        )
+
+
+# -- what a brain sends ------------------------------------------------------------------------
+def claim(session: str, brain: str, robots: Sequence[str] | None, take_over: bool) -> bytes:
+    """A claim of ``robots`` (``None``: every remote robot of the session)."""
+    message: dict[str, Any] = {
+        "protocol_version": PROTOCOL_VERSION,
+        "session": session,
+        "brain": brain,
+        "robots": list(robots) if robots is not None else [],
+        "take_over": take_over,
+    }
+    if robots is None:
+        message["all"] = True
+    return encode(message)
+
+
+@dataclass(frozen=True)
+class ClaimReply:
+    """The server's answer to a claim: setups, or a refusal (``refused_code``)."""
+
+    setups: list[Setup]
+    refused_code: str | None
+    refused_message: str | None
+
+    @classmethod
+    def from_json(cls, value: Any, session: str, brain: str) -> ClaimReply:
+        where = "claim reply"
+        o = d.obj(value, where)
+        check_version(o, where)
+        _same(o, "session", session, where)
+        _same(o, "brain", brain, where)
+        refused = d.opt(o, "refused", d.as_json_object, where)
+        return cls(
+            setups=d.opt(o, "setups", d.as_list(Setup.from_json), where) or [],
+            refused_code=str(refused.get("code", "refused")) if refused else None,
+            refused_message=str(refused.get("message", "")) if refused else None,
+        )
+
+
+def lease_reply(session: str, brain: str, challenge: str, robots: Sequence[str]) -> bytes:
+    return encode(
+        {
+            "protocol_version": PROTOCOL_VERSION,
+            "session": session,
+            "brain": brain,
+            "answer": challenge,
+            "robots": list(robots),
+        }
+    )
+
+
+def command(
+    tick: int, robot: str, epoch: int, left: float, right: float, bias: Sequence[float] | None
+) -> dict[str, Any]:
+    """One command of a tick reply."""
+    out: dict[str, Any] = {
+        "protocol_version": PROTOCOL_VERSION,
+        "tick": tick,
+        "robot": robot,
+        "epoch": epoch,
+        "left": left,
+        "right": right,
+    }
+    if bias is not None:
+        out["bias"] = list(bias)
+    return out
+
+
+def refusal(robot: str | None, epoch: int | None, tick: int, message: str) -> dict[str, Any]:
+    """One refusal of a tick reply."""
+    return {"robot": robot, "epoch": epoch, "tick": tick, "message": message}
+
+
+def tick_reply(
+    session: str,
+    brain: str,
+    tick: int,
+    commands: Sequence[Mapping[str, Any]],
+    refused: Sequence[Mapping[str, Any]],
+) -> bytes:
+    return encode(
+        {
+            "protocol_version": PROTOCOL_VERSION,
+            "session": session,
+            "brain": brain,
+            "tick": tick,
+            "commands": list(commands),
+            "refused": list(refused),
+        }
+    )
+
+
+def digests_reply(
+    session: str,
+    brain: str,
+    digests: Sequence[Mapping[str, Any]],
+    refused: Sequence[Mapping[str, Any]],
+) -> bytes:
+    return encode(
+        {
+            "protocol_version": PROTOCOL_VERSION,
+            "session": session,
+            "brain": brain,
+            "digests": list(digests),
+            "refused": list(refused),
+        }
+    )
+
+
+def snapshot_reply(
+    session: str,
+    brain: str,
+    robot: str,
+    epoch: int | None,
+    snapshot: Mapping[str, Any] | None,
+    refused: str | None,
+) -> bytes:
+    message: dict[str, Any] = {
+        "protocol_version": PROTOCOL_VERSION,
+        "session": session,
+        "brain": brain,
+        "robot": robot,
+        "epoch": epoch,
+    }
+    if snapshot is not None:
+        message["snapshot"] = dict(snapshot)
+    else:
+        message["refused"] = refused or "no snapshot"
+    return encode(message)
+
+
+def wheels(value: Any, robot: str) -> tuple[float, float]:
+    """A brain's ``step`` result as two finite wheel speeds, or a TypeError/ValueError saying
+    what is wrong with it."""
+    try:
+        left, right = value
+        left, right = float(left), float(right)
+    except (TypeError, ValueError) as e:
+        raise TypeError(
+            f"the brain of {robot} returned {value!r} from step(): expected (left, right) wheel "
+            "speeds in m/s"
+        ) from e
+    if not (math.isfinite(left) and math.isfinite(right)):
+        raise ValueError(f"the brain of {robot} returned wheel speeds {left}, {right}: not finite")
+    return left, right
+
+
+def _length(values: Sequence[Any], n: int, where: str) -> None:
+    if len(values) != n:
+        raise DecodeError(where, f"expected {n} values, got {len(values)}")
+
+
+def _same(o: Mapping[str, Any], key: str, expected: str, where: str) -> None:
+    got = o.get(key)
+    if got != expected:
+        raise DecodeError(f"{where}.{key}", f"{got!r}, this brain is {expected!r}")

@@ -1,0 +1,360 @@
+"""One brain process's Zenoh side (docs/PROTOCOL.md, version 3): claim, queryables, token.
+
+A :class:`Link` claims robots, declares the brain's three queryables and its liveliness token,
+checks every query's signature in Zenoh's callback (an unsigned or wrongly signed query gets
+``reply_err`` there and goes no further) and hands the valid ones to its owner as typed requests
+through a queue, in arrival order. The owner — :func:`swarmstep.serve`, or an environment of
+``swarmstep.gym`` — answers them with :meth:`Link.answer_lease`, :meth:`Link.answer_tick` and
+:meth:`Link.answer_state`. Invariant: every reply is signed over the exact bytes sent, and each
+query is answered at most once and then dropped (finalised).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import queue
+import secrets
+import threading
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import zenoh
+
+from . import protocol as p
+from .errors import AttachError, ClaimRefused, DecodeError
+
+log = logging.getLogger("swarmstep.remote")
+
+DEFAULT_CONNECT = "tcp/127.0.0.1:7447"
+# How long the session's token may be missing, while connected, before the session is taken for
+# ended (a router restarting in between takes about a second).
+SESSION_GRACE = 3.0
+RETRY = 0.2
+
+
+def client_config(endpoints: Sequence[str]) -> zenoh.Config:
+    """A client-mode session to `endpoints`, multicast scouting off, reconnecting by itself."""
+    config: zenoh.Config = zenoh.Config.from_json5(
+        json.dumps(
+            {
+                "mode": "client",
+                "connect": {
+                    "endpoints": list(endpoints),
+                    "retry": {
+                        "period_init_ms": 200,
+                        "period_max_ms": 1000,
+                        "period_increase_factor": 2.0,
+                    },
+                },
+                "scouting": {"multicast": {"enabled": False}},
+            }
+        )
+    )
+    return config
+
+
+def open_session(endpoints: Sequence[str], give_up: float) -> zenoh.Session:
+    """Open a client session; a client fails at once while nothing listens, so retry for up to
+    `give_up` seconds."""
+    start = time.monotonic()
+    while True:
+        try:
+            return zenoh.open(client_config(endpoints))
+        except zenoh.ZError as e:
+            if time.monotonic() - start > give_up:
+                raise AttachError(f"cannot connect to {', '.join(endpoints)}: {e}") from e
+            time.sleep(RETRY)
+
+
+@dataclass
+class LeaseRequest:
+    """A lease query to answer with :meth:`Link.answer_lease`."""
+
+    query: zenoh.Query
+    lease: p.LeaseQuery
+
+
+@dataclass
+class TickRequest:
+    """A tick query to answer with :meth:`Link.answer_tick`."""
+
+    query: zenoh.Query
+    tick: p.TickQuery
+
+
+@dataclass
+class StateRequest:
+    """A state query to answer with :meth:`Link.answer_state`."""
+
+    query: zenoh.Query
+    state: p.StateQuery
+
+
+Request = LeaseRequest | TickRequest | StateRequest
+
+
+class Link:
+    """A brain's presence in one session: one brain id, one Zenoh session, its queryables.
+
+    ``lease_handler``, when given, answers lease queries inside Zenoh's callback instead of
+    queueing them (for an owner that may be blocked in an HTTP call while the server asks).
+    """
+
+    def __init__(
+        self,
+        connect: str | Sequence[str],
+        session: str,
+        key: str,
+        *,
+        brain_id: str | None = None,
+        give_up: float = 60.0,
+        session_grace: float = SESSION_GRACE,
+        lease_handler: Callable[[LeaseRequest], None] | None = None,
+    ) -> None:
+        if not key:
+            raise AttachError(
+                "no attach key: give the session's attach_key (POST /v1/sessions answers it)"
+            )
+        self.endpoints = [connect] if isinstance(connect, str) else list(connect)
+        self.session = session
+        self.brain = brain_id or secrets.token_hex(16)
+        if not p.is_brain_id(self.brain):
+            raise ValueError(f"brain id {self.brain!r} is not 32 lowercase hex digits")
+        self.signer = p.Signer(key, session, self.brain)
+        self.give_up = give_up
+        self.session_grace = session_grace
+        self.requests: queue.Queue[Request] = queue.Queue()
+        self._lease_handler = lease_handler
+        self._z: zenoh.Session | None = None
+        self._declared: list[Any] = []
+        self._token: Any = None
+        self._gone = threading.Event()
+        self._missing_since: float | None = None
+        #: Signed queries refused because they did not decode (wrong session, version, shape).
+        self.undecodable = 0
+        #: Queries refused for a missing or wrong signature.
+        self.foreign = 0
+
+    # -- lifecycle ---------------------------------------------------------------------------
+    def open(self) -> None:
+        if self._z is None:
+            self._z = open_session(self.endpoints, self.give_up)
+
+    @property
+    def z(self) -> zenoh.Session:
+        if self._z is None:
+            raise RuntimeError("the link is not open")
+        return self._z
+
+    def claim(self, robots: Sequence[str] | None, take_over: bool = False) -> list[p.Setup]:
+        """Claim ``robots`` (``None``: every remote robot) until the session answers: the setups,
+        or ClaimRefused / AttachError with the server's words."""
+        self.open()
+        payload = p.claim(self.session, self.brain, robots, take_over)
+        signature = self.signer.sign(p.CLAIM, payload)
+        start = time.monotonic()
+        while True:
+            replies = self.z.get(
+                p.claim_key(self.session),
+                payload=payload,
+                attachment=signature,
+                target=zenoh.QueryTarget.ALL,
+                consolidation=zenoh.ConsolidationMode.NONE,
+                timeout=2.0,
+            )
+            error = None
+            for reply in replies:
+                if reply.ok is None:
+                    error = reply.err.payload.to_string() if reply.err is not None else "error"
+                    continue
+                body = reply.ok.payload.to_bytes()
+                attachment = reply.ok.attachment
+                if not self.signer.valid(
+                    p.CLAIM_REPLY, body, attachment.to_bytes() if attachment else None
+                ):
+                    continue  # not the server's
+                answer = p.ClaimReply.from_json(
+                    p.decode_json(body, "claim reply"), self.session, self.brain
+                )
+                if answer.refused_code is not None:
+                    raise ClaimRefused(answer.refused_code, answer.refused_message or "")
+                return answer.setups
+            if error is not None:
+                # "wrong attach key for session …", or another protocol version.
+                raise AttachError(error)
+            if time.monotonic() - start > self.give_up:
+                raise AttachError(
+                    f"no session {self.session} answers {p.claim_key(self.session)} at "
+                    f"{', '.join(self.endpoints)}"
+                )
+            time.sleep(RETRY)
+
+    def start(self) -> None:
+        """Declare the queryables, then the liveliness token (the server then sends a lease
+        query)."""
+        z = self.z
+        s, b = self.session, self.brain
+        self._declared.append(z.declare_queryable(p.lease_key(s, b), self._on_lease))
+        self._declared.append(z.declare_queryable(p.tick_key(s, b), self._on_tick))
+        self._declared.append(z.declare_queryable(p.state_key(s, b), self._on_state))
+        self._declared.append(
+            z.liveliness().declare_subscriber(p.session_token_key(s), self._on_session)
+        )
+        self._token = z.liveliness().declare_token(p.alive_key(s, b))
+
+    def detach(self) -> None:
+        """Undeclare the token (the server sees the brain go) and the queryables."""
+        if self._token is not None:
+            self._token.undeclare()
+            self._token = None
+        for decl in reversed(self._declared):
+            decl.undeclare()
+        self._declared.clear()
+        while True:  # queries still queued: finalise them so the server is not left waiting
+            try:
+                r = self.requests.get_nowait()
+            except queue.Empty:
+                break
+            finalise(r.query)
+
+    def close(self) -> None:
+        self.detach()
+        if self._z is not None:
+            self._z.close()  # type: ignore[no-untyped-call]
+            self._z = None
+
+    def next(self, timeout: float) -> Request | None:
+        """The next valid query, or None after `timeout` seconds."""
+        try:
+            return self.requests.get(timeout=timeout)
+        except queue.Empty:
+            return None
+
+    # -- the session's token -----------------------------------------------------------------
+    def connected(self) -> bool:
+        info = self.z.info
+        return bool(list(info.routers_zid()) or list(info.peers_zid()))
+
+    def session_ended(self) -> bool:
+        """Whether the session has ended: its token missing for ``session_grace`` seconds while
+        this brain is connected (a dropped connection alone does not end it)."""
+        if not self._gone.is_set() or not self.connected():
+            self._missing_since = None
+            return False
+        replies = self.z.liveliness().get(p.session_token_key(self.session), timeout=1.0)
+        if any(r.ok is not None for r in replies):
+            self._gone.clear()
+            self._missing_since = None
+            return False
+        now = time.monotonic()
+        if self._missing_since is None:
+            self._missing_since = now
+        return now - self._missing_since >= self.session_grace
+
+    def _on_session(self, sample: zenoh.Sample) -> None:
+        if sample.kind == zenoh.SampleKind.DELETE:
+            self._gone.set()
+        else:
+            self._gone.clear()
+
+    # -- queries in ----------------------------------------------------------------------------
+    def _signed(self, query: zenoh.Query, kind: str, body: bytes) -> bool:
+        attachment = query.attachment
+        if self.signer.valid(kind, body, attachment.to_bytes() if attachment else None):
+            return True
+        self.foreign += 1
+        _reply_err(query, f"refused: the {kind} query is not signed with this brain's attach key")
+        return False
+
+    def _on_lease(self, query: zenoh.Query) -> None:
+        body = _body(query)
+        if not self._signed(query, p.LEASE, body):
+            return
+        try:
+            lease = p.LeaseQuery.from_json(
+                p.decode_json(body, "lease query"), self.session, self.brain
+            )
+        except DecodeError as e:
+            self._undecodable(query, e)
+            return
+        request = LeaseRequest(query, lease)
+        if self._lease_handler is not None:
+            try:
+                self._lease_handler(request)
+            except Exception:
+                log.exception("lease handler failed")
+                finalise(query)
+        else:
+            self.requests.put(request)
+
+    def _on_tick(self, query: zenoh.Query) -> None:
+        body = _body(query)
+        if not self._signed(query, p.FRAME, body):
+            return
+        try:
+            tick = p.TickQuery.from_json(
+                p.decode_json(body, "tick query"), self.session, self.brain
+            )
+        except DecodeError as e:
+            self._undecodable(query, e)
+            return
+        self.requests.put(TickRequest(query, tick))
+
+    def _on_state(self, query: zenoh.Query) -> None:
+        text = str(query.parameters)
+        if not self._signed(query, p.STATE, text.encode()):
+            return
+        self.requests.put(StateRequest(query, p.StateQuery.parse(text)))
+
+    def _undecodable(self, query: zenoh.Query, e: DecodeError) -> None:
+        # Signed, so the server's, but nothing in it can be answered: say why.
+        self.undecodable += 1
+        log.warning("a signed query this brain cannot read: %s", e)
+        _reply_err(query, f"this brain cannot read the query: {e}")
+
+    # -- answers out ---------------------------------------------------------------------------
+    def answer_lease(self, request: LeaseRequest, robots: Sequence[str]) -> None:
+        body = p.lease_reply(self.session, self.brain, request.lease.challenge, robots)
+        self._reply(request.query, p.lease_key(self.session, self.brain), p.LEASE_REPLY, body)
+
+    def answer_tick(
+        self,
+        request: TickRequest,
+        commands: Sequence[Mapping[str, Any]],
+        refused: Sequence[Mapping[str, Any]],
+    ) -> None:
+        body = p.tick_reply(self.session, self.brain, request.tick.tick, commands, refused)
+        self._reply(request.query, p.tick_key(self.session, self.brain), p.COMMAND, body)
+
+    def answer_state(self, request: StateRequest, body: bytes) -> None:
+        self._reply(request.query, p.state_key(self.session, self.brain), p.STATE_REPLY, body)
+
+    def _reply(self, query: zenoh.Query, key: str, kind: str, body: bytes) -> None:
+        try:
+            query.reply(key, body, attachment=self.signer.sign(kind, body))
+        except zenoh.ZError as e:
+            # The query timed out on the server's side meanwhile; it asks again.
+            log.debug("reply not sent: %s", e)
+        finally:
+            finalise(query)
+
+
+def finalise(query: zenoh.Query) -> None:
+    """Drop a query once it is answered (or given up): the server's side then ends at once."""
+    query.drop()  # type: ignore[no-untyped-call]
+
+
+def _body(query: zenoh.Query) -> bytes:
+    return query.payload.to_bytes() if query.payload is not None else b""
+
+
+def _reply_err(query: zenoh.Query, text: str) -> None:
+    try:
+        query.reply_err(text)
+    except zenoh.ZError:
+        pass
+    finally:
+        finalise(query)

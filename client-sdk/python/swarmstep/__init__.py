@@ -6,6 +6,7 @@
 - ``swarmstep.gym`` — Gymnasium and PettingZoo environments (``pip install swarmstep[gym]``).
 """
 
+from .brain import Brain, ServeResult, serve
 from .client import Client, Session
 from .errors import (
     ApiError,
@@ -17,22 +18,30 @@ from .errors import (
     TransportError,
 )
 from .local import LocalServer
+from .protocol import PROTOCOL_VERSION, ColourSense, Frame, Setup
 from .stream import EventStream, StreamMessage
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "PROTOCOL_VERSION",
     "ApiError",
     "AttachError",
+    "Brain",
     "ClaimRefused",
     "Client",
+    "ColourSense",
     "DecodeError",
     "EventStream",
+    "Frame",
     "LocalServer",
+    "ServeResult",
     "ServerStartError",
     "Session",
+    "Setup",
     "StreamMessage",
     "SwarmstepError",
     "TransportError",
     "__version__",
+    "serve",
 ]

@@ -73,12 +73,14 @@ BrainFactory = Callable[[Setup], Brain]
 @dataclass
 class ServeResult:
     """How :func:`serve` ended: ``reason`` is ``session_ended``, ``taken_over``, ``ticks``
-    (the ``ticks`` limit) or ``stopped`` (the ``stop`` event)."""
+    (the ``ticks`` limit) or ``stopped`` (the ``stop`` event); ``ticks`` counts the ticks it
+    stepped, ``frames`` the frames (one per robot and tick)."""
 
     reason: str
     brain: str
     robots: list[str]
     ticks: int
+    frames: int
 
 
 @dataclass
@@ -100,6 +102,7 @@ class _Host:
         self.link = link
         self.held: dict[str, _Held] = {}
         self.ticks = 0
+        self.frames = 0
         self.attached = False
         self.taken_over = False
         self.failure: BaseException | None = None
@@ -166,7 +169,8 @@ class _Host:
         stepped = False
         for frame in query.frames:
             if isinstance(frame, p.BadFrame):
-                refused.append(p.refusal(frame.robot, frame.epoch, query.tick, frame.message))
+                if frame.robot is not None and frame.epoch is not None:
+                    refused.append(p.refusal(frame.robot, frame.epoch, query.tick, frame.message))
                 continue
             answer, why = self._command(frame)
             if answer is not None:
@@ -203,6 +207,7 @@ class _Host:
             return None, f"the brain of {frame.robot} raised {e!r}"
         command = p.command(frame.tick, frame.robot, frame.epoch, left, right, bias)
         held.last_tick, held.last_command = frame.tick, command
+        self.frames += 1
         return command, "stepped"
 
     # -- state ---------------------------------------------------------------------------------
@@ -213,11 +218,11 @@ class _Host:
             robot = q.robot or ""
             held = self.held.get(robot)
             if held is None:
-                body = p.snapshot_reply(
-                    s, b, robot, None, None, f"this brain does not hold {robot}"
-                )
+                body = p.snapshot_reply(s, b, robot, 0, None, f"this brain does not hold {robot}")
             else:
-                body = p.snapshot_reply(s, b, robot, held.epoch, *self._snapshot(held, q.trace))
+                body = p.snapshot_reply(
+                    s, b, robot, held.epoch or 0, *self._snapshot(held, q.trace)
+                )
             self.link.answer_state(request, body)
             return
         digests: list[dict[str, Any]] = []
@@ -227,24 +232,33 @@ class _Host:
                 digest = held.brain.digest()
             except Exception as e:
                 refused.append(
-                    {"robot": robot, "epoch": held.epoch, "message": f"digest() raised {e!r}"}
+                    {"robot": robot, "epoch": held.epoch or 0, "message": f"digest() raised {e!r}"}
                 )
                 continue
             if digest is None:
                 refused.append(
-                    {"robot": robot, "epoch": held.epoch, "message": "this brain keeps no digest"}
+                    {
+                        "robot": robot,
+                        "epoch": held.epoch or 0,
+                        "message": "this brain keeps no digest",
+                    }
                 )
             elif not p.is_digest(digest):
                 refused.append(
                     {
                         "robot": robot,
-                        "epoch": held.epoch,
+                        "epoch": held.epoch or 0,
                         "message": f"digest {digest!r} is not 64 lowercase hex digits",
                     }
                 )
             else:
                 digests.append(
-                    {"robot": robot, "epoch": held.epoch, "tick": held.last_tick, "digest": digest}
+                    {
+                        "robot": robot,
+                        "epoch": held.epoch or 0,
+                        "tick": held.last_tick,
+                        "digest": digest,
+                    }
                 )
         self.link.answer_state(request, p.digests_reply(s, b, digests, refused))
 
@@ -332,7 +346,7 @@ def serve(
                     break
             else:
                 host.on_state(request)
-        return ServeResult(reason, link.brain, sorted(host.held), host.ticks)
+        return ServeResult(reason, link.brain, sorted(host.held), host.ticks, host.frames)
     finally:
         link.close()
         host.close()

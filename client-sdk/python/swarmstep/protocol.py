@@ -392,8 +392,9 @@ def command(
     return out
 
 
-def refusal(robot: str | None, epoch: int | None, tick: int, message: str) -> dict[str, Any]:
-    """One refusal of a tick reply."""
+def refusal(robot: str, epoch: int, tick: int, message: str) -> dict[str, Any]:
+    """One refusal of a tick reply. A frame too broken to name its robot and epoch cannot be
+    refused: leave it out (the server counts the missing entry as a reject)."""
     return {"robot": robot, "epoch": epoch, "tick": tick, "message": message}
 
 
@@ -437,7 +438,7 @@ def snapshot_reply(
     session: str,
     brain: str,
     robot: str,
-    epoch: int | None,
+    epoch: int,
     snapshot: Mapping[str, Any] | None,
     refused: str | None,
 ) -> bytes:

@@ -137,7 +137,7 @@ class Lockstep:
         why = "this robot is driven by a Python environment: it keeps no brain state"
         if request.state.what == "snapshot":
             robot = request.state.robot or ""
-            body = p.snapshot_reply(s, b, robot, self.epochs.get(robot), None, why)
+            body = p.snapshot_reply(s, b, robot, self.epochs.get(robot, 0), None, why)
         else:
             refused = [
                 {"robot": r, "epoch": e, "message": why} for r, e in sorted(self.epochs.items())
@@ -170,7 +170,8 @@ class Lockstep:
             epochs = dict(self.epochs)
         for f in request.tick.frames:
             if isinstance(f, p.BadFrame):
-                refused.append(p.refusal(f.robot, f.epoch, tick, f.message))
+                if f.robot is not None and f.epoch is not None:
+                    refused.append(p.refusal(f.robot, f.epoch, tick, f.message))
             elif epochs.get(f.robot) != f.epoch:
                 refused.append(
                     p.refusal(f.robot, f.epoch, tick, f"epoch {f.epoch} is not this brain's lease")

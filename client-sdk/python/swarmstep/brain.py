@@ -20,12 +20,12 @@ from typing import Any
 from . import protocol as p
 from .protocol import Frame, Setup
 from .remote import (
-    DEFAULT_CONNECT,
     SESSION_GRACE,
     LeaseRequest,
     Link,
     StateRequest,
     TickRequest,
+    default_connect,
 )
 
 log = logging.getLogger("swarmstep.serve")
@@ -283,7 +283,7 @@ def serve(
     *,
     session: str,
     key: str | None = None,
-    connect: str | Sequence[str] = DEFAULT_CONNECT,
+    connect: str | Sequence[str] | None = None,
     robots: Sequence[str] | None = None,
     take_over: bool = False,
     brain_id: str | None = None,
@@ -296,7 +296,8 @@ def serve(
     ``brain_factory(setup)``, until the session ends.
 
     ``key`` is the session's ``attach_key`` (default ``$SWARMSTEP_ATTACH_KEY``); ``connect`` the
-    Zenoh endpoint(s) of the server or of a router. ``take_over=True`` replaces the robots'
+    Zenoh endpoint(s) of the server or of a router (default ``$SWARMSTEP_ZENOH``, else
+    ``tcp/127.0.0.1:7447``). ``take_over=True`` replaces the robots'
     current owners (a hung or restarted brain) instead of being refused with ``held``.
     ``ticks`` stops after that many ticks; ``stop`` (an event set from another thread) stops
     at once. Connecting and claiming are retried for ``give_up`` seconds; a dropped connection
@@ -311,7 +312,12 @@ def serve(
 
     key = key if key is not None else os.environ.get("SWARMSTEP_ATTACH_KEY", "")
     link = Link(
-        connect, session, key, brain_id=brain_id, give_up=give_up, session_grace=session_grace
+        connect or default_connect(),
+        session,
+        key,
+        brain_id=brain_id,
+        give_up=give_up,
+        session_grace=session_grace,
     )
     host = _Host(brain_factory, link)
     reason = "stopped"

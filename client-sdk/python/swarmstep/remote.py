@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 import queue
 import secrets
 import threading
@@ -33,6 +34,11 @@ DEFAULT_CONNECT = "tcp/127.0.0.1:7447"
 # ended (a router restarting in between takes about a second).
 SESSION_GRACE = 3.0
 RETRY = 0.2
+
+
+def default_connect() -> str:
+    """The Zenoh endpoint of the server: ``$SWARMSTEP_ZENOH``, else the server's default."""
+    return os.environ.get("SWARMSTEP_ZENOH") or DEFAULT_CONNECT
 
 
 def client_config(endpoints: Sequence[str]) -> zenoh.Config:

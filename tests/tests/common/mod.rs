@@ -74,8 +74,8 @@ pub fn assert_no_rejects(brain: &Value) {
     );
 }
 
-/// The Python example brain (`client-sdk/examples/python/braitenberg.py`) serving `robot` of
-/// `session` through `connect`, with `key`.
+/// The Python example brain (`client-sdk/examples/python/braitenberg.py`, on the `swarmstep`
+/// package's source tree) serving `robot` of `session` through `connect`, with `key`.
 pub fn python_brain(connect: &str, session: &str, key: &str, robot: &str) -> Result<Kill> {
     python_brain_with(connect, session, key, robot, &[])
 }
@@ -88,16 +88,18 @@ pub fn python_brain_with(
     robot: &str,
     more: &[&str],
 ) -> Result<Kill> {
-    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../client-sdk/examples/python/braitenberg.py");
+    let client_sdk = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../client-sdk");
+    let script = client_sdk.join("examples/python/braitenberg.py");
+    let package = client_sdk.join("python");
     let probe = Command::new("python3")
-        .args(["-c", "import zenoh"])
+        .args(["-c", "import swarmstep"])
+        .env("PYTHONPATH", &package)
         .output();
     match probe {
         Ok(out) if out.status.success() => {}
         Ok(out) => bail!(
-            "the Python example needs the `eclipse-zenoh` package (.ci/run installs it: \
-             python3 -m pip install eclipse-zenoh==1.10.2): {}",
+            "the Python example needs the swarmstep package's dependencies (.ci/run installs \
+             them: python3 -m pip install ./client-sdk/python): {}",
             String::from_utf8_lossy(&out.stderr).trim()
         ),
         Err(e) => bail!("the Python example needs python3 on PATH: {e}"),
@@ -105,6 +107,7 @@ pub fn python_brain_with(
     Ok(Kill(
         Command::new("python3")
             .arg(&script)
+            .env("PYTHONPATH", &package)
             .args(attach_args(connect, session, key, robot))
             .args(more)
             .stdout(Stdio::piped())

@@ -21,7 +21,7 @@ from ..client import Client
 from ..errors import ApiError, SwarmstepError
 from ..local import LocalServer
 from ..protocol import Frame
-from ..remote import DEFAULT_CONNECT, LeaseRequest, Link, StateRequest, TickRequest, finalise
+from ..remote import LeaseRequest, Link, StateRequest, TickRequest, default_connect, finalise
 
 log = logging.getLogger("swarmstep.gym")
 
@@ -239,7 +239,7 @@ class Runner:
             server = self._local.url
             connect = self._local.zenoh
         self.client = Client(server, token)
-        self.connect: str | Sequence[str] = connect or DEFAULT_CONNECT
+        self.connect: str | Sequence[str] = connect or default_connect()
         self.preset = preset
         self.config: dict[str, Any] = (
             dict(config) if config is not None else self.client.preset(preset or "")

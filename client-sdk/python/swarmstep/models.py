@@ -785,6 +785,10 @@ class TargetReachedEvent:
             raw=o,
         )
 
+    @property
+    def type(self) -> str:
+        return self.TYPE
+
     def to_json(self) -> dict[str, Any]:
         out: dict[str, Any] = {}
         out["type"] = self.TYPE
@@ -817,6 +821,10 @@ class TargetActivatedEvent:
             chain_index=d.req(o, "chain_index", d.as_int, where),
             raw=o,
         )
+
+    @property
+    def type(self) -> str:
+        return self.TYPE
 
     def to_json(self) -> dict[str, Any]:
         out: dict[str, Any] = {}
@@ -852,6 +860,10 @@ class RewardEvent:
             raw=o,
         )
 
+    @property
+    def type(self) -> str:
+        return self.TYPE
+
     def to_json(self) -> dict[str, Any]:
         out: dict[str, Any] = {}
         out["type"] = self.TYPE
@@ -883,6 +895,10 @@ class SignalEvent:
             robots=d.req(o, "robots", d.as_list(d.as_str), where),
             raw=o,
         )
+
+    @property
+    def type(self) -> str:
+        return self.TYPE
 
     def to_json(self) -> dict[str, Any]:
         out: dict[str, Any] = {}
@@ -922,6 +938,10 @@ class BiasCrossedEvent:
             raw=o,
         )
 
+    @property
+    def type(self) -> str:
+        return self.TYPE
+
     def to_json(self) -> dict[str, Any]:
         out: dict[str, Any] = {}
         out["type"] = self.TYPE
@@ -955,6 +975,10 @@ class BrainAttachedEvent:
             raw=o,
         )
 
+    @property
+    def type(self) -> str:
+        return self.TYPE
+
     def to_json(self) -> dict[str, Any]:
         out: dict[str, Any] = {}
         out["type"] = self.TYPE
@@ -983,6 +1007,10 @@ class BrainDetachedEvent:
             robot=d.req(o, "robot", d.as_str, where),
             raw=o,
         )
+
+    @property
+    def type(self) -> str:
+        return self.TYPE
 
     def to_json(self) -> dict[str, Any]:
         out: dict[str, Any] = {}

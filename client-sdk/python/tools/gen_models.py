@@ -216,6 +216,8 @@ class Generator:
             o.append(f'            {_attr(p)}={getter}(o, "{p}", {k.decoder}, where),')
         o.append("            raw=o,")
         o.append("        )")
+        if tag is not None:
+            o += ["", "    @property", "    def type(self) -> str:", "        return self.TYPE"]
         # to_json
         o += ["", "    def to_json(self) -> dict[str, Any]:"]
         o.append("        out: dict[str, Any] = {}")

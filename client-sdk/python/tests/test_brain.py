@@ -46,9 +46,10 @@ class Circler(swarmstep.Brain):
         return hashlib.sha256(state.encode()).hexdigest()
 
     def snapshot(self, trace: str | None = None) -> Mapping[str, Any]:
-        neuron: dict[str, Any] = {"name": "N", "role": "motor", "module": None, "v": -65.0, "u": 0.0,
-                  "bias": 0.0, "input": 0.0, "spikes_last_step": 0, "spikes_total": len(self.ticks),
-                  "spike_times_ms": []}  # fmt: skip
+        neuron: dict[str, Any] = {
+            "name": "N", "role": "motor", "module": None, "v": -65.0, "u": 0.0, "bias": 0.0,
+            "input": 0.0, "spikes_last_step": 0, "spikes_total": len(self.ticks), "spike_times_ms": [],
+        }  # fmt: skip
         if trace == "N":
             neuron |= {"trace": [-65.0, -64.0], "trace_dt_ms": 1.0}
         return {"neurons": [neuron], "synapses": []}

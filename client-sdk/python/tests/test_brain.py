@@ -48,7 +48,8 @@ class Circler(swarmstep.Brain):
     def snapshot(self, trace: str | None = None) -> Mapping[str, Any]:
         neuron: dict[str, Any] = {
             "name": "N", "role": "motor", "module": None, "v": -65.0, "u": 0.0, "bias": 0.0,
-            "input": 0.0, "spikes_last_step": 0, "spikes_total": len(self.ticks), "spike_times_ms": [],
+            "input": 0.0, "spikes_last_step": 0, "spikes_total": len(self.ticks),
+            "spike_times_ms": [],
         }  # fmt: skip
         if trace == "N":
             neuron |= {"trace": [-65.0, -64.0], "trace_dt_ms": 1.0}

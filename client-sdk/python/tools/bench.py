@@ -1,0 +1,139 @@
+#!/usr/bin/env python3
+"""Steps per second of the Python side, on paper-sim1 with both robots remote (BENCHMARKS.md).
+
+- ``pettingzoo``: the PettingZoo env, both robots driven from Python (constant actions);
+- ``python-brain``: a ``swarmstep.Brain`` (the Braitenberg example's) serving both robots from
+  one process while the session free-runs;
+- ``swarmstep-brain``: the Rust runner with the reference spiking brain, same session shape;
+- ``local``: the same session with both brains in the server, for reference.
+
+    python3 tools/bench.py --binary target/release/swarmstep --ticks 2000 --repeat 3
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+import swarmstep
+from swarmstep.gym import parallel_env
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "examples" / "python"))
+from braitenberg import Braitenberg
+
+
+def timed_run(client: swarmstep.Client, id: str, ticks: int) -> float:
+    """Run the session to ``ticks`` and return the wall time of the run, in seconds."""
+    start = time.perf_counter()
+    client.run(id, until={"ticks": ticks})
+    while client.session(id).status != "finished":
+        time.sleep(0.002)
+    return time.perf_counter() - start
+
+
+def pettingzoo(server: swarmstep.LocalServer, ticks: int) -> float:
+    env = parallel_env("paper-sim1", server=server.url, connect=server.zenoh, max_cycles=ticks)
+    try:
+        env.reset(seed=1)
+        actions = {a: np.array([0.1, 0.09], dtype=np.float32) for a in env.possible_agents}
+        start = time.perf_counter()
+        while env.agents:
+            env.step(actions)
+        return time.perf_counter() - start
+    finally:
+        env.close()
+
+
+def python_brain(server: swarmstep.LocalServer, ticks: int) -> float:
+    c = swarmstep.Client(server.url)
+    s = c.create_session("paper-sim1", brains={"r1": "remote", "r2": "remote"})
+    stop = threading.Event()
+    t = threading.Thread(
+        target=swarmstep.serve,
+        args=(Braitenberg,),
+        kwargs={"session": s.id, "key": s.attach_key, "connect": server.zenoh, "stop": stop},
+        daemon=True,
+    )
+    t.start()
+    while c.session(s.id).status != "paused":
+        time.sleep(0.01)
+    c.step(s.id, 20)  # warm up
+    try:
+        return timed_run(c, s.id, ticks + 20)
+    finally:
+        stop.set()
+        t.join(10)
+        c.delete_session(s.id)
+
+
+def rust_brain(server: swarmstep.LocalServer, ticks: int) -> float:
+    c = swarmstep.Client(server.url)
+    s = c.create_session("paper-sim1", brains={"r1": "remote", "r2": "remote"})
+    exe = Path(server.binary).with_name("swarmstep-brain")
+    p = subprocess.Popen(
+        [str(exe), "--connect", server.zenoh, "--session", s.id, "--robots", "r1,r2",
+         "--key", s.attach_key],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    try:
+        while c.session(s.id).status != "paused":
+            time.sleep(0.01)
+        c.step(s.id, 20)
+        return timed_run(c, s.id, ticks + 20)
+    finally:
+        p.kill()
+        p.wait()
+        c.delete_session(s.id)
+
+
+def local(server: swarmstep.LocalServer, ticks: int) -> float:
+    c = swarmstep.Client(server.url)
+    s = c.create_session("paper-sim1")
+    c.step(s.id, 20)
+    try:
+        return timed_run(c, s.id, ticks + 20)
+    finally:
+        c.delete_session(s.id)
+
+
+CASES: dict[str, Callable[[swarmstep.LocalServer, int], float]] = {
+    "pettingzoo": pettingzoo,
+    "python-brain": python_brain,
+    "swarmstep-brain": rust_brain,
+    "local": local,
+}
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--binary", help="the swarmstep binary (default: $SWARMSTEP_BIN or PATH)")
+    p.add_argument("--ticks", type=int, default=2000)
+    p.add_argument("--repeat", type=int, default=3)
+    p.add_argument("--only", choices=sorted(CASES), action="append")
+    args = p.parse_args()
+    results = {}
+    with swarmstep.LocalServer(args.binary) as server:
+        for name in args.only or list(CASES):
+            times = [CASES[name](server, args.ticks) for _ in range(args.repeat)]
+            rates = sorted(args.ticks / t for t in times)
+            results[name] = {
+                "ticks": args.ticks,
+                "steps_per_s_median": round(statistics.median(rates), 1),
+                "steps_per_s_all": [round(r, 1) for r in rates],
+                "ms_per_step_median": round(1000 / statistics.median(rates), 3),
+            }
+            print(f"{name:16} {results[name]['steps_per_s_median']:8.1f} steps/s  {rates}")
+    print(json.dumps(results))
+
+
+if __name__ == "__main__":
+    main()

@@ -11,6 +11,7 @@ again is answered with the same command; the frames returned are the server's bi
 from __future__ import annotations
 
 import logging
+import queue
 import threading
 import time
 from collections.abc import Mapping, Sequence
@@ -110,7 +111,7 @@ class Lockstep:
         while True:
             try:
                 request = self.link.requests.get_nowait()
-            except Exception:
+            except queue.Empty:
                 return
             self._take(request, tick)
 
@@ -118,7 +119,15 @@ class Lockstep:
         if isinstance(request, TickRequest):
             asked = request.tick.tick
             answered = self._answered
-            if answered is not None and asked == answered[0]:
+            with self._lock:
+                epochs = dict(self.epochs)
+            if any(
+                isinstance(f, p.Frame) and epochs.get(f.robot) != f.epoch
+                for f in request.tick.frames
+            ):
+                # Asked before a reset or a take-over: no longer this brain's to answer.
+                finalise(request.query)
+            elif answered is not None and asked == answered[0]:
                 self.link.answer_tick(request, answered[1], [])  # our answer was lost
             elif asked == tick:
                 if self.pending is not None:
@@ -184,13 +193,27 @@ class Lockstep:
         self.link.answer_tick(request, commands, refused)
 
     def forget(self) -> None:
-        """Drop the open tick (before a reset)."""
+        """Drop the open tick and every tick query still queued (before a reset)."""
         if self.pending is not None:
             finalise(self.pending.query)
             self.pending = None
         self._answered = None
+        while True:
+            try:
+                request = self.link.requests.get_nowait()
+            except queue.Empty:
+                return
+            if isinstance(request, StateRequest):
+                self._on_state(request)
+            else:
+                finalise(request.query)
 
     def _check_session(self, tick: int) -> None:
+        with self._lock:
+            if self._lease_count and not self.epochs:
+                raise EnvError(
+                    f"session {self.session}: the robots were taken over by another brain"
+                )
         try:
             s = self.client.session(self.session)
         except ApiError as e:

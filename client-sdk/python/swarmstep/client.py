@@ -11,7 +11,6 @@ import os
 import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from types import TracebackType
 from typing import Any, TypeVar
 from urllib.parse import quote
 
@@ -19,6 +18,7 @@ import httpx
 
 from . import _decode as d
 from . import models
+from ._closing import Closing
 from .errors import ApiError, DecodeError, TransportError
 from .models import (
     CreateSession,
@@ -54,7 +54,7 @@ DEFAULT_URL = "http://127.0.0.1:8080"
 STOPPED = ("paused", "finished", "failed")
 
 
-class Client:
+class Client(Closing):
     """A client of one ``swarmstep serve``.
 
     ``base_url`` defaults to ``$SWARMSTEP_URL`` or ``http://127.0.0.1:8080``; ``token`` (default
@@ -88,17 +88,6 @@ class Client:
     def close(self) -> None:
         """Close the connection pool."""
         self._http.close()
-
-    def __enter__(self) -> Client:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
 
     def __repr__(self) -> str:
         return f"Client({self.base_url!r})"

@@ -18,9 +18,9 @@ import time
 import weakref
 from collections.abc import Sequence
 from pathlib import Path
-from types import TracebackType
 from typing import Any
 
+from ._closing import Closing
 from .errors import ServerStartError
 
 ANNOUNCE = "listening on "
@@ -48,7 +48,7 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
-class LocalServer:
+class LocalServer(Closing):
     """``swarmstep serve --http 127.0.0.1:0 --zenoh tcp/127.0.0.1:PORT`` as a child process.
 
     ``url`` is the HTTP address it announced, ``zenoh`` the endpoint brains connect to. The
@@ -173,16 +173,12 @@ class LocalServer:
         """What the server wrote to stderr so far."""
         return self.log_path.read_text(errors="replace") if self.log_path.exists() else ""
 
+    def close(self) -> None:
+        """Stop it (``stop()``)."""
+        self.stop()
+
     def __enter__(self) -> LocalServer:
         return self.start() if self._proc is None else self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.stop()
 
     def __repr__(self) -> str:
         return f"LocalServer(url={self.url!r}, zenoh={self.zenoh!r}, pid={self.pid})"

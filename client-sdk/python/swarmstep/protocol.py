@@ -246,10 +246,7 @@ class LeaseQuery:
     @classmethod
     def from_json(cls, value: Any, session: str, brain: str) -> LeaseQuery:
         where = "lease query"
-        o = d.obj(value, where)
-        check_version(o, where)
-        _same(o, "session", session, where)
-        _same(o, "brain", brain, where)
+        o = opened(value, where, session, brain)
         return cls(
             challenge=d.req(o, "challenge", d.as_str, where),
             reason=d.opt(o, "reason", d.as_str, where) or "",
@@ -276,10 +273,7 @@ class TickQuery:
     @classmethod
     def from_json(cls, value: Any, session: str, brain: str) -> TickQuery:
         where = "tick query"
-        o = d.obj(value, where)
-        check_version(o, where)
-        _same(o, "session", session, where)
-        _same(o, "brain", brain, where)
+        o = opened(value, where, session, brain)
         tick = d.req(o, "tick", d.as_int, where)
         raw_frames = d.req(o, "frames", d.as_list(d.as_any), where)
         frames: list[Frame | BadFrame] = []
@@ -351,10 +345,7 @@ class ClaimReply:
     @classmethod
     def from_json(cls, value: Any, session: str, brain: str) -> ClaimReply:
         where = "claim reply"
-        o = d.obj(value, where)
-        check_version(o, where)
-        _same(o, "session", session, where)
-        _same(o, "brain", brain, where)
+        o = opened(value, where, session, brain)
         refused = d.opt(o, "refused", d.as_json_object, where)
         return cls(
             setups=d.opt(o, "setups", d.as_list(Setup.from_json), where) or [],
@@ -363,16 +354,15 @@ class ClaimReply:
         )
 
 
-def lease_reply(session: str, brain: str, challenge: str, robots: Sequence[str]) -> bytes:
+def envelope(session: str, brain: str, **fields: Any) -> bytes:
+    """A message of a brain: the version, session and brain, then ``fields``, encoded."""
     return encode(
-        {
-            "protocol_version": PROTOCOL_VERSION,
-            "session": session,
-            "brain": brain,
-            "answer": challenge,
-            "robots": list(robots),
-        }
+        {"protocol_version": PROTOCOL_VERSION, "session": session, "brain": brain, **fields}
     )
+
+
+def lease_reply(session: str, brain: str, challenge: str, robots: Sequence[str]) -> bytes:
+    return envelope(session, brain, answer=challenge, robots=list(robots))
 
 
 def command(
@@ -405,16 +395,7 @@ def tick_reply(
     commands: Sequence[Mapping[str, Any]],
     refused: Sequence[Mapping[str, Any]],
 ) -> bytes:
-    return encode(
-        {
-            "protocol_version": PROTOCOL_VERSION,
-            "session": session,
-            "brain": brain,
-            "tick": tick,
-            "commands": list(commands),
-            "refused": list(refused),
-        }
-    )
+    return envelope(session, brain, tick=tick, commands=list(commands), refused=list(refused))
 
 
 def digests_reply(
@@ -423,15 +404,7 @@ def digests_reply(
     digests: Sequence[Mapping[str, Any]],
     refused: Sequence[Mapping[str, Any]],
 ) -> bytes:
-    return encode(
-        {
-            "protocol_version": PROTOCOL_VERSION,
-            "session": session,
-            "brain": brain,
-            "digests": list(digests),
-            "refused": list(refused),
-        }
-    )
+    return envelope(session, brain, digests=list(digests), refused=list(refused))
 
 
 def snapshot_reply(
@@ -442,18 +415,9 @@ def snapshot_reply(
     snapshot: Mapping[str, Any] | None,
     refused: str | None,
 ) -> bytes:
-    message: dict[str, Any] = {
-        "protocol_version": PROTOCOL_VERSION,
-        "session": session,
-        "brain": brain,
-        "robot": robot,
-        "epoch": epoch,
-    }
     if snapshot is not None:
-        message["snapshot"] = dict(snapshot)
-    else:
-        message["refused"] = refused or "no snapshot"
-    return encode(message)
+        return envelope(session, brain, robot=robot, epoch=epoch, snapshot=dict(snapshot))
+    return envelope(session, brain, robot=robot, epoch=epoch, refused=refused or "no snapshot")
 
 
 def wheels(value: Any, robot: str) -> tuple[float, float]:
@@ -470,6 +434,15 @@ def wheels(value: Any, robot: str) -> tuple[float, float]:
     if not (math.isfinite(left) and math.isfinite(right)):
         raise ValueError(f"the brain of {robot} returned wheel speeds {left}, {right}: not finite")
     return left, right
+
+
+def opened(value: Any, where: str, session: str, brain: str) -> dict[str, Any]:
+    """A message's object, checked to be of this version, session and brain."""
+    o = d.obj(value, where)
+    check_version(o, where)
+    _same(o, "session", session, where)
+    _same(o, "brain", brain, where)
+    return o
 
 
 def _length(values: Sequence[Any], n: int, where: str) -> None:

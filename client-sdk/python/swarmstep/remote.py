@@ -20,7 +20,7 @@ import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 import zenoh
 
@@ -28,6 +28,7 @@ from . import protocol as p
 from .errors import AttachError, ClaimRefused, DecodeError
 
 log = logging.getLogger("swarmstep.remote")
+T = TypeVar("T")
 
 DEFAULT_CONNECT = "tcp/127.0.0.1:7447"
 # How long the session's token may be missing, while connected, before the session is taken for
@@ -275,39 +276,37 @@ class Link:
         _reply_err(query, f"refused: the {kind} query is not signed with this brain's attach key")
         return False
 
-    def _on_lease(self, query: zenoh.Query) -> None:
+    def _read(
+        self, query: zenoh.Query, kind: str, decode: Callable[[Any, str, str], T]
+    ) -> T | None:
+        """The query's message if it is signed as ``kind`` and decodes; else it is refused."""
         body = _body(query)
-        if not self._signed(query, p.LEASE, body):
-            return
+        if not self._signed(query, kind, body):
+            return None
         try:
-            lease = p.LeaseQuery.from_json(
-                p.decode_json(body, "lease query"), self.session, self.brain
-            )
+            return decode(p.decode_json(body, f"{kind} query"), self.session, self.brain)
         except DecodeError as e:
             self._undecodable(query, e)
+            return None
+
+    def _on_lease(self, query: zenoh.Query) -> None:
+        lease = self._read(query, p.LEASE, p.LeaseQuery.from_json)
+        if lease is None:
             return
         request = LeaseRequest(query, lease)
-        if self._lease_handler is not None:
-            try:
-                self._lease_handler(request)
-            except Exception:
-                log.exception("lease handler failed")
-                finalise(query)
-        else:
+        if self._lease_handler is None:
             self.requests.put(request)
-
-    def _on_tick(self, query: zenoh.Query) -> None:
-        body = _body(query)
-        if not self._signed(query, p.FRAME, body):
             return
         try:
-            tick = p.TickQuery.from_json(
-                p.decode_json(body, "tick query"), self.session, self.brain
-            )
-        except DecodeError as e:
-            self._undecodable(query, e)
-            return
-        self.requests.put(TickRequest(query, tick))
+            self._lease_handler(request)
+        except Exception:
+            log.exception("lease handler failed")
+            finalise(query)
+
+    def _on_tick(self, query: zenoh.Query) -> None:
+        tick = self._read(query, p.FRAME, p.TickQuery.from_json)
+        if tick is not None:
+            self.requests.put(TickRequest(query, tick))
 
     def _on_state(self, query: zenoh.Query) -> None:
         text = str(query.parameters)

@@ -10,11 +10,11 @@ import json
 import time
 from collections.abc import Generator, Iterator
 from dataclasses import dataclass, field
-from types import TracebackType
 from typing import Any
 
 import httpx
 
+from ._closing import Closing
 from .errors import ApiError, DecodeError, TransportError
 from .models import STREAM_DATA
 
@@ -34,7 +34,7 @@ class StreamMessage:
     text: str = field(default="", repr=False)
 
 
-class EventStream(Iterator[StreamMessage]):
+class EventStream(Closing, Iterator[StreamMessage]):
     """Iterator over a session's live stream; see :meth:`swarmstep.Client.stream`."""
 
     def __init__(
@@ -67,17 +67,6 @@ class EventStream(Iterator[StreamMessage]):
     def close(self) -> None:
         """Close the connection; the iterator ends."""
         self._gen.close()
-
-    def __enter__(self) -> EventStream:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
 
     def _request(self) -> tuple[dict[str, str], dict[str, str]]:
         headers = {"Accept": "text/event-stream"}

@@ -87,12 +87,38 @@ def _wheels(action: Any, space: spaces.Box, who: str) -> tuple[float, float]:
     return float(a[0]), float(a[1])
 
 
-class _Render:
-    """Text rendering of the session's world (``render_mode="ansi"``)."""
+class _SessionEnv:
+    """What both environments share: the runner, the render mode, the reward function."""
 
+    metadata: dict[str, Any]
     runner: Runner
+    render_mode: str | None
+    reward_fn: RewardFn
 
-    def _ansi(self) -> str:
+    def _open(
+        self,
+        preset: str | None,
+        config: Mapping[str, Any] | None,
+        render_mode: str | None,
+        reward: RewardFn | None,
+        **runner: Any,
+    ) -> Runner:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode {render_mode!r}: this environment renders only 'ansi'")
+        self.render_mode = render_mode
+        self.reward_fn = reward or _signal
+        self.runner = Runner(preset=preset if config is None else None, config=config, **runner)
+        return self.runner
+
+    @property
+    def session_id(self) -> str | None:
+        """The session this environment drives (created at the first reset)."""
+        return self.runner.session_id
+
+    def render(self) -> str | None:
+        """``ansi``: the tick, the rewards, the active colour and every robot's pose."""
+        if self.render_mode != "ansi":
+            return None
         if self.runner.session_id is None:
             return "(not reset yet)"
         w = self.runner.client.world(self.runner.session_id)
@@ -102,7 +128,7 @@ class _Render:
         return f"tick {w.tick}  rewards {w.rewards}  active {w.active_colour}  {robots}\n"
 
 
-class SwarmstepEnv(_Render, gymnasium.Env[dict[str, Any], np.ndarray]):
+class SwarmstepEnv(_SessionEnv, gymnasium.Env[dict[str, Any], np.ndarray]):
     """One robot of a swarmstep session as a Gymnasium environment.
 
     ``robot`` (default: the scenario's first) is driven by the actions; the other robots keep
@@ -135,11 +161,11 @@ class SwarmstepEnv(_Render, gymnasium.Env[dict[str, Any], np.ndarray]):
         timeout_ms: int = 60_000,
         frame_timeout: float = 60.0,
     ) -> None:
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode {render_mode!r}: this environment renders only 'ansi'")
-        probe = Runner(
-            preset=preset if config is None else None,
-            config=config,
+        probe = self._open(
+            preset,
+            config,
+            render_mode,
+            reward,
             driven=None,
             seed=seed,
             server=server,
@@ -149,21 +175,13 @@ class SwarmstepEnv(_Render, gymnasium.Env[dict[str, Any], np.ndarray]):
             timeout_ms=timeout_ms,
             frame_timeout=frame_timeout,
         )
-        self.runner = probe
         self.robot = robot if robot is not None else probe.robots[0]
         probe.drive_only(self.robot)
-        self.render_mode = render_mode
         self.observation_space = frame_space(len(probe.colours))
         self._wheel_space = wheel_space(probe.max_speed)
         self.action_space = self._wheel_space
         self.max_steps = max_steps
-        self.reward_fn: RewardFn = reward or _signal
         self._steps = 0
-
-    @property
-    def session_id(self) -> str | None:
-        """The session this environment drives (created at the first reset)."""
-        return self.runner.session_id
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -182,15 +200,12 @@ class SwarmstepEnv(_Render, gymnasium.Env[dict[str, Any], np.ndarray]):
         truncated = self.max_steps is not None and self._steps >= self.max_steps
         return observation(frame), float(self.reward_fn(frame)), False, truncated, _info(frame)
 
-    def render(self) -> str | None:
-        return self._ansi() if self.render_mode == "ansi" else None
-
     def close(self) -> None:
         self.runner.close()
         super().close()
 
 
-class SwarmstepParallelEnv(_Render, ParallelEnv[str, Obs, np.ndarray]):  # type: ignore[misc]
+class SwarmstepParallelEnv(_SessionEnv, ParallelEnv[str, Obs, np.ndarray]):  # type: ignore[misc]
     """Every robot of a swarmstep session as a PettingZoo ``ParallelEnv``, one agent each.
 
     All robots are remote brains driven by the actions, in lockstep: a ``step`` answers one tick
@@ -219,11 +234,11 @@ class SwarmstepParallelEnv(_Render, ParallelEnv[str, Obs, np.ndarray]):  # type:
         timeout_ms: int = 60_000,
         frame_timeout: float = 60.0,
     ) -> None:
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode {render_mode!r}: this environment renders only 'ansi'")
-        self.runner = Runner(
-            preset=preset if config is None else None,
-            config=config,
+        self._open(
+            preset,
+            config,
+            render_mode,
+            reward,
             driven=None,
             seed=seed,
             server=server,
@@ -235,16 +250,10 @@ class SwarmstepParallelEnv(_Render, ParallelEnv[str, Obs, np.ndarray]):  # type:
         )
         self.possible_agents = list(self.runner.robots)
         self.agents: list[str] = []
-        self.render_mode = render_mode
         self.max_cycles = max_cycles
-        self.reward_fn: RewardFn = reward or _signal
         self._obs_space = frame_space(len(self.runner.colours))
         self._act_space = wheel_space(self.runner.max_speed)
         self._cycles = 0
-
-    @property
-    def session_id(self) -> str | None:
-        return self.runner.session_id
 
     @functools.cache  # noqa: B019 - one space object per agent, as PettingZoo asks
     def observation_space(self, agent: str) -> spaces.Space[Any]:
@@ -292,9 +301,6 @@ class SwarmstepParallelEnv(_Render, ParallelEnv[str, Obs, np.ndarray]):  # type:
         if truncated:
             self.agents = []
         return obs, rewards, terminations, truncations, infos
-
-    def render(self) -> str | None:
-        return self._ansi() if self.render_mode == "ansi" else None
 
     def close(self) -> None:
         self.runner.close()

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from . import protocol as p
+from .errors import ClaimRefused
 from .protocol import Frame, Setup
 from .remote import (
     SESSION_GRACE,
@@ -117,6 +118,23 @@ class _Host:
                 f"brain_factory returned {type(brain).__name__}, not a swarmstep.Brain subclass"
             )
         self.held[setup.robot] = _Held(setup, brain, epoch)
+
+    def reclaim(self, robots: Sequence[str] | None) -> None:
+        """Claim the robots again (the session's token came back): robots already held keep
+        their brains, others get one built from their setup."""
+        claimed = list(robots) if robots is not None else None
+        try:
+            setups = self.link.claim(claimed, take_over=False)
+        except ClaimRefused as e:
+            if e.code != "held":
+                raise
+            log.info("brain %s: %s", self.link.brain, e)
+            self.taken_over = True
+            return
+        for setup in setups:
+            if setup.robot not in self.held:
+                self.build(setup, None)
+        log.info("brain %s claimed its robots of %s again", self.link.brain, self.link.session)
 
     def drop(self, robot: str) -> None:
         held = self.held.pop(robot, None)
@@ -330,6 +348,12 @@ def serve(
             if stop is not None and stop.is_set():
                 reason = "stopped"
                 break
+            if link.returned.is_set():
+                link.returned.clear()
+                host.reclaim(robots)
+                if host.taken_over:
+                    reason = "taken_over"
+                    break
             request = link.next(0.25)
             if request is None:
                 if link.session_ended():

@@ -139,6 +139,10 @@ class Link:
         self._declared: list[Any] = []
         self._token: Any = None
         self._gone = threading.Event()
+        #: Set when the session's token comes back after it went (the server restarted, or the
+        #: link to it): the owner claims its robots again, which a server that still knows this
+        #: brain accepts with the same leases.
+        self.returned = threading.Event()
         self._missing_since: float | None = None
         #: Signed queries refused because they did not decode (wrong session, version, shape).
         self.undecodable = 0
@@ -265,6 +269,8 @@ class Link:
         if sample.kind == zenoh.SampleKind.DELETE:
             self._gone.set()
         else:
+            if self._gone.is_set():
+                self.returned.set()
             self._gone.clear()
 
     # -- queries in ----------------------------------------------------------------------------

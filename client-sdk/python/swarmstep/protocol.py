@@ -203,7 +203,7 @@ class Frame:
         return cls(
             tick=d.req(o, "tick", d.as_int, where),
             robot=d.req(o, "robot", d.as_str, where),
-            epoch=d.req(o, "epoch", d.as_int, where),
+            epoch=d.opt(o, "epoch", d.as_int, where) or 0,
             contact=(contact[0], contact[1]),
             distance=(distance[0], distance[1]),
             colours=d.req(o, "colours", d.as_list(ColourSense.from_json), where),

@@ -30,6 +30,7 @@ from .models import (
     NeuronSnapshot,
     PresetInfo,
     RemoteOptions,
+    ResetRequest,
     RobotView,
     RunRequest,
     RunSummary,
@@ -220,7 +221,7 @@ class Client(Closing):
     def reset(self, id: str, *, seed: int | None = None) -> SessionInfo:
         """``POST /v1/sessions/{id}/reset``: back to tick 0 with an empty signal log (under
         ``seed`` if given, else the session's seed)."""
-        body = {"seed": seed} if seed is not None else None
+        body = ResetRequest(seed=seed).to_json() if seed is not None else None
         return self._get("reset", SessionInfo.from_json, params={"id": id}, body=body)
 
     def wait(self, id: str, timeout: float | None = None, *, poll: float = 0.05) -> SessionInfo:

@@ -36,27 +36,42 @@ def _literal_Status(value: Any, where: str) -> Status:
 
 @dataclass(frozen=True)
 class BrainStatus:
-    """A remote brain's attach state and counters, in `GET /v1/sessions/{id}`."""
+    """A remote robot's lease, attach state and counters, in `GET /v1/sessions/{id}`
+    (docs/PROTOCOL.md).
+    """
 
-    # A brain serves the robot and has proved it holds the session's attach key (a liveliness
-    # token alone does not attach).
+    # A brain holds the robot and serves it now: its token is there and it answered its lease
+    # query (a liveliness token alone does not attach).
     attached: bool
     # Commands applied.
     replies: int
     # Frames not answered within the deadline (or with no brain to answer).
     timeouts: int
-    # Replies refused: wrong tick, wrong robot, other protocol version, unparseable, refused.
+    # The owner's answers refused: a signed refusal, a missing command, a wrong tick or protocol
+    # version, non-finite wheels, a digest that is not for the session's tick.
     rejects: int
-    # Messages refused for a missing or wrong attach key: setup queries, answers to the attach
-    # check, commands. Never applied; not in `rejects`.
-    rejected_key: int
+    # Signed answers under an epoch that is not the robot's lease now (a fenced owner, or a
+    # brain that has not taken a reset yet). Never applied.
+    stale: int
+    # Messages that were not the owner's: unsigned, signed with another key, or error replies
+    # (an intruder, a brain given the wrong key). Never applied; they say nothing about the
+    # owner's health.
+    foreign: int
+    # Signed claims for the robot that were refused (it was held by another brain).
+    refused_claims: int
+    # Times the robot was taken over by another brain.
+    replaced: int
     # Ticks that applied the last command again (`hold` policy).
     holds: int
     # Tick from which the brain now attached serves frames.
     attached_at_tick: int | None = None
+    # The id of the brain process that holds the robot (32 hex digits).
+    brain: str | None = None
+    # The epoch of its lease: it goes up with every new owner and every reset.
+    epoch: int | None = None
     # The last rejection or timeout, in words.
     last_error: str | None = None
-    # Round trip of the frame/command exchange over the last 1024 replies (ms).
+    # Round trip of the brain's tick query over the last 1024 replies (ms).
     rtt_p50_ms: float | None = None
     rtt_p99_ms: float | None = None
     raw: dict[str, Any] = dataclasses.field(default_factory=dict, repr=False, compare=False)
@@ -69,9 +84,14 @@ class BrainStatus:
             replies=d.req(o, "replies", d.as_int, where),
             timeouts=d.req(o, "timeouts", d.as_int, where),
             rejects=d.req(o, "rejects", d.as_int, where),
-            rejected_key=d.req(o, "rejected_key", d.as_int, where),
+            stale=d.req(o, "stale", d.as_int, where),
+            foreign=d.req(o, "foreign", d.as_int, where),
+            refused_claims=d.req(o, "refused_claims", d.as_int, where),
+            replaced=d.req(o, "replaced", d.as_int, where),
             holds=d.req(o, "holds", d.as_int, where),
             attached_at_tick=d.opt(o, "attached_at_tick", d.as_int, where),
+            brain=d.opt(o, "brain", d.as_str, where),
+            epoch=d.opt(o, "epoch", d.as_int, where),
             last_error=d.opt(o, "last_error", d.as_str, where),
             rtt_p50_ms=d.opt(o, "rtt_p50_ms", d.as_float, where),
             rtt_p99_ms=d.opt(o, "rtt_p99_ms", d.as_float, where),
@@ -84,10 +104,17 @@ class BrainStatus:
         out["replies"] = self.replies
         out["timeouts"] = self.timeouts
         out["rejects"] = self.rejects
-        out["rejected_key"] = self.rejected_key
+        out["stale"] = self.stale
+        out["foreign"] = self.foreign
+        out["refused_claims"] = self.refused_claims
+        out["replaced"] = self.replaced
         out["holds"] = self.holds
         if self.attached_at_tick is not None:
             out["attached_at_tick"] = self.attached_at_tick
+        if self.brain is not None:
+            out["brain"] = self.brain
+        if self.epoch is not None:
+            out["epoch"] = self.epoch
         if self.last_error is not None:
             out["last_error"] = self.last_error
         if self.rtt_p50_ms is not None:
@@ -538,6 +565,29 @@ class RemoteOptions:
 
 
 @dataclass(frozen=True)
+class ResetRequest:
+    """`POST /v1/sessions/{id}/reset` (the body may be left out)."""
+
+    # Reset under this seed instead of the session's own (the session's seed becomes it).
+    seed: int | None = None
+    raw: dict[str, Any] = dataclasses.field(default_factory=dict, repr=False, compare=False)
+
+    @classmethod
+    def from_json(cls, value: Any, where: str = "ResetRequest") -> ResetRequest:
+        o = d.obj(value, where)
+        return cls(
+            seed=d.opt(o, "seed", d.as_int, where),
+            raw=o,
+        )
+
+    def to_json(self) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        if self.seed is not None:
+            out["seed"] = self.seed
+        return out
+
+
+@dataclass(frozen=True)
 class RewardBias:
     """Biases of every robot right after one reward."""
 
@@ -728,6 +778,11 @@ class RunSummary:
     cycles: CycleStats
     # Reward index after which the division of labour first held (if it ever did).
     division_of_labour_at: int | None = None
+    # Whether `state_hash` covers every brain. A remote brain's digest is taken when the session
+    # stops; where it could not be had, `state_hash` covers the world and the other brains only,
+    # and `state_hash_missing` names the robots left out.
+    state_hash_complete: bool | None = None
+    state_hash_missing: list[str] | None = None
     raw: dict[str, Any] = dataclasses.field(default_factory=dict, repr=False, compare=False)
 
     @classmethod
@@ -743,6 +798,8 @@ class RunSummary:
             robots=d.req(o, "robots", d.as_list(RobotSummary.from_json), where),
             cycles=d.req(o, "cycles", CycleStats.from_json, where),
             division_of_labour_at=d.opt(o, "division_of_labour_at", d.as_int, where),
+            state_hash_complete=d.opt(o, "state_hash_complete", d.as_bool, where),
+            state_hash_missing=d.opt(o, "state_hash_missing", d.as_list(d.as_str), where),
             raw=o,
         )
 
@@ -758,6 +815,10 @@ class RunSummary:
         out["cycles"] = self.cycles.to_json()
         if self.division_of_labour_at is not None:
             out["division_of_labour_at"] = self.division_of_labour_at
+        if self.state_hash_complete is not None:
+            out["state_hash_complete"] = self.state_hash_complete
+        if self.state_hash_missing is not None:
+            out["state_hash_missing"] = self.state_hash_missing
         return out
 
 
@@ -957,12 +1018,15 @@ class BiasCrossedEvent:
 
 @dataclass(frozen=True)
 class BrainAttachedEvent:
-    """A remote brain attached to `robot`; it serves frames from `tick` on."""
+    """Remote brain `brain` (a brain process's id) attached to `robot`: it answered its lease query
+    and serves frames from `tick` on.
+    """
 
     TYPE: ClassVar[str] = "brain_attached"
     seq: int
     tick: int
     robot: str
+    brain: str | None = None
     raw: dict[str, Any] = dataclasses.field(default_factory=dict, repr=False, compare=False)
 
     @classmethod
@@ -972,6 +1036,7 @@ class BrainAttachedEvent:
             seq=d.req(o, "seq", d.as_int, where),
             tick=d.req(o, "tick", d.as_int, where),
             robot=d.req(o, "robot", d.as_str, where),
+            brain=d.opt(o, "brain", d.as_str, where),
             raw=o,
         )
 
@@ -985,17 +1050,20 @@ class BrainAttachedEvent:
         out["seq"] = self.seq
         out["tick"] = self.tick
         out["robot"] = self.robot
+        if self.brain is not None:
+            out["brain"] = self.brain
         return out
 
 
 @dataclass(frozen=True)
 class BrainDetachedEvent:
-    """The remote brain of `robot` detached (closed, killed or lost) at `tick`."""
+    """The remote brain `brain` of `robot` detached (closed, killed or lost) at `tick`."""
 
     TYPE: ClassVar[str] = "brain_detached"
     seq: int
     tick: int
     robot: str
+    brain: str | None = None
     raw: dict[str, Any] = dataclasses.field(default_factory=dict, repr=False, compare=False)
 
     @classmethod
@@ -1005,6 +1073,7 @@ class BrainDetachedEvent:
             seq=d.req(o, "seq", d.as_int, where),
             tick=d.req(o, "tick", d.as_int, where),
             robot=d.req(o, "robot", d.as_str, where),
+            brain=d.opt(o, "brain", d.as_str, where),
             raw=o,
         )
 
@@ -1018,6 +1087,47 @@ class BrainDetachedEvent:
         out["seq"] = self.seq
         out["tick"] = self.tick
         out["robot"] = self.robot
+        if self.brain is not None:
+            out["brain"] = self.brain
+        return out
+
+
+@dataclass(frozen=True)
+class BrainReplacedEvent:
+    """Brain `brain` took `robot` over from brain `previous` at `tick`; `previous` is fenced."""
+
+    TYPE: ClassVar[str] = "brain_replaced"
+    seq: int
+    tick: int
+    robot: str
+    brain: str
+    previous: str
+    raw: dict[str, Any] = dataclasses.field(default_factory=dict, repr=False, compare=False)
+
+    @classmethod
+    def from_json(cls, value: Any, where: str = "BrainReplacedEvent") -> BrainReplacedEvent:
+        o = d.obj(value, where)
+        return cls(
+            seq=d.req(o, "seq", d.as_int, where),
+            tick=d.req(o, "tick", d.as_int, where),
+            robot=d.req(o, "robot", d.as_str, where),
+            brain=d.req(o, "brain", d.as_str, where),
+            previous=d.req(o, "previous", d.as_str, where),
+            raw=o,
+        )
+
+    @property
+    def type(self) -> str:
+        return self.TYPE
+
+    def to_json(self) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        out["type"] = self.TYPE
+        out["seq"] = self.seq
+        out["tick"] = self.tick
+        out["robot"] = self.robot
+        out["brain"] = self.brain
+        out["previous"] = self.previous
         return out
 
 
@@ -1042,6 +1152,7 @@ SeqEvent: TypeAlias = (
     | BiasCrossedEvent
     | BrainAttachedEvent
     | BrainDetachedEvent
+    | BrainReplacedEvent
     | UnknownEvent
 )
 _SEQ_EVENT_TYPES: dict[str, Callable[[Any, str], SeqEvent]] = {
@@ -1052,6 +1163,7 @@ _SEQ_EVENT_TYPES: dict[str, Callable[[Any, str], SeqEvent]] = {
     "bias_crossed": BiasCrossedEvent.from_json,
     "brain_attached": BrainAttachedEvent.from_json,
     "brain_detached": BrainDetachedEvent.from_json,
+    "brain_replaced": BrainReplacedEvent.from_json,
 }
 
 

@@ -116,6 +116,14 @@ def wait_status(client: Client, id: str, status: str, timeout: float = 30.0) -> 
         time.sleep(0.02)
 
 
+def advance(client: Client, id: str, ticks: int) -> None:
+    """Run ``ticks`` more ticks and wait for them, bounded (a brain that never answers fails the
+    test instead of hanging it)."""
+    client.run(id, until={"ticks": client.session(id).tick + ticks})
+    s = client.wait(id, timeout=60)
+    assert s.status == "finished", (s.status, s.reason)
+
+
 def counters(client: Client, id: str, robot: str) -> dict[str, Any]:
     brains = client.session(id).raw["brains"]
     return dict(brains[robot])
@@ -130,7 +138,7 @@ def test_a_brain_subclass_drives_a_robot_with_no_rejected_messages(
         b := Serving(Circler, session=s.id, robots=["r1"], key=s.attach_key, connect=server.zenoh)
     )
     wait_status(client, s.id, "paused")
-    client.step(s.id, 30)
+    advance(client, s.id, 30)
     c = counters(client, s.id, "r1")
     assert (c["replies"], c["rejects"], c["stale"], c["timeouts"], c["foreign"]) == (
         30,
@@ -192,7 +200,7 @@ def test_one_process_serves_every_remote_robot_and_a_reset_rebuilds_the_brains(
     Circler.built.clear()
     serving.append(b := Serving(Circler, session=s.id, key=s.attach_key, connect=server.zenoh))
     wait_status(client, s.id, "paused")
-    client.step(s.id, 25)
+    advance(client, s.id, 25)
     first = client.summary(s.id).state_hash
     r1, r2 = counters(client, s.id, "r1"), counters(client, s.id, "r2")
     assert r1["brain"] == r2["brain"] and r1["replies"] == r2["replies"] == 25
@@ -201,7 +209,7 @@ def test_one_process_serves_every_remote_robot_and_a_reset_rebuilds_the_brains(
     wait_status(client, s.id, "paused")
     assert sorted((x.robot, x.tick) for x in Circler.built[2:]) == [("r1", 0), ("r2", 0)]
     assert counters(client, s.id, "r1")["epoch"] == r1["epoch"] + 1
-    client.step(s.id, 25)
+    advance(client, s.id, 25)
     assert client.summary(s.id).state_hash == first  # a fresh brain from tick 0: the same run
     client.delete_session(s.id)
     assert b.join(20).robots == ["r1", "r2"]
@@ -223,12 +231,11 @@ def test_a_killed_brain_is_replaced_by_a_restarted_one_and_a_hung_one_by_taking_
     procs = [example(server, s)]
     try:
         wait_status(client, s.id, "paused")
-        client.step(s.id, 10)
-        procs[0].kill()  # killed: its token goes, the robot is free to claim
+        advance(client, s.id, 10)
+        procs[0].kill()  # killed; restarted at once, before the server may have seen it go
         procs[0].wait()
-        procs.append(example(server, s))
-        wait_status(client, s.id, "paused", timeout=30)
-        client.step(s.id, 10)
+        procs.append(example(server, s, "--take-over"))
+        advance(client, s.id, 10)
         c = counters(client, s.id, "r1")
         assert c["replies"] == 20 and c["rejects"] == 0, c
         # Hung (stopped, its token still there): only a take-over replaces it.
@@ -244,17 +251,17 @@ def test_a_killed_brain_is_replaced_by_a_restarted_one_and_a_hung_one_by_taking_
             )
         assert refused.value.code == "held"
         procs.append(example(server, s, "--take-over"))
-        client.step(s.id, 10)
+        advance(client, s.id, 10)
         c = counters(client, s.id, "r1")
-        assert c["replaced"] >= 1 and c["rejects"] == 0, c
+        assert c["replaced"] >= 2 and c["rejects"] == 0 and c["replies"] == 30, c
         types = [e.type for e in client.events(s.id).events]
         assert "brain_replaced" in types
         # The fenced brain wakes up, learns from its lease query that r1 is gone, and ends.
         procs[1].send_signal(signal.SIGCONT)
         out, _ = procs[1].communicate(timeout=20)
         assert procs[1].returncode == 0 and "taken_over" in out, out
-        client.step(s.id, 5)
-        assert counters(client, s.id, "r1")["stale"] >= 0
+        advance(client, s.id, 5)
+        assert counters(client, s.id, "r1")["replies"] == 35
     finally:
         for p in procs:
             if p.poll() is None:

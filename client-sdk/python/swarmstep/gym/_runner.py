@@ -192,6 +192,25 @@ class Lockstep:
         self._answered = (tick, commands)
         self.link.answer_tick(request, commands, refused)
 
+    def answer_open(self, stopped: bool) -> None:
+        """Answer the open tick, and any tick asked meanwhile, with both wheels stopped."""
+        while True:
+            try:
+                request = self.link.requests.get_nowait()
+            except queue.Empty:
+                break
+            if isinstance(request, TickRequest):
+                if self.pending is not None:
+                    finalise(self.pending.query)
+                self.pending = request
+            elif isinstance(request, StateRequest):
+                self._on_state(request)
+        if self.pending is not None and stopped:
+            wheels = {
+                f.robot: (0.0, 0.0) for f in self.pending.tick.frames if isinstance(f, p.Frame)
+            }
+            self.answer(wheels)
+
     def forget(self) -> None:
         """Drop the open tick and every tick query still queued (before a reset)."""
         if self.pending is not None:
@@ -329,11 +348,26 @@ class Runner:
     def _reset_session(self, seed: int | None) -> None:
         assert self.session_id is not None and self.lockstep is not None
         lockstep = self.lockstep
-        try:
-            self.client.pause(self.session_id)
-        except ApiError as e:
-            if e.code != "wrong_state":
-                raise
+        # A pause is read between two ticks: while the session waits for this brain's answer to
+        # an open tick, it lands only once that tick is answered. So pause from another thread
+        # and answer the open ticks (wheels stopped: the episode is being thrown away) meanwhile.
+        failure: list[BaseException] = []
+        session_id = self.session_id
+
+        def pause() -> None:
+            try:
+                self.client.pause(session_id)
+            except ApiError as e:
+                if e.code != "wrong_state":
+                    failure.append(e)
+
+        pausing = threading.Thread(target=pause, daemon=True)
+        pausing.start()
+        while pausing.is_alive():
+            lockstep.answer_open(stopped=True)
+            pausing.join(0.01)
+        if failure:
+            raise failure[0]
         lockstep.forget()
         leases = lockstep.lease_count
         try:

@@ -182,7 +182,8 @@ async fn the_python_braitenberg_example_drives_a_robot() -> Result<()> {
     let b = &after_step["brains"]["r1"];
     assert_eq!(b["replies"], 20, "{after_step}");
     assert_eq!(b["rejects"], 0, "{after_step}");
-    assert_eq!(b["rejected_key"], 0, "{after_step}");
+    assert_eq!(b["stale"], 0, "{after_step}");
+    assert_eq!(b["foreign"], 0, "{after_step}");
     assert_eq!(b["timeouts"], 0, "{after_step}");
     let after = server.get(&format!("/v1/sessions/{id}/robots/r1")).await?;
     let dist = |a: &Value, b: &Value| -> Option<f64> {

@@ -14,8 +14,14 @@ use std::fmt::Write as _;
 use std::path::Path;
 use std::process::{Child, Command};
 
-/// The schemathesis release `.ci/run` installs; a run is reproducible for one release and seed.
-const SCHEMATHESIS: &str = "4.32.5";
+/// The schemathesis release `tests/run` installs (pinned in tests/requirements.txt, read from
+/// there); a run is reproducible for one release and seed.
+fn pinned() -> &'static str {
+    include_str!("../requirements.txt")
+        .lines()
+        .find_map(|l| l.trim().strip_prefix("schemathesis=="))
+        .expect("tests/requirements.txt pins schemathesis")
+}
 /// Test cases per operation and phase: the whole run takes under a minute on two shared cores.
 const EXAMPLES: u32 = 100;
 /// Seed of the generated requests.
@@ -58,18 +64,19 @@ fn require_schemathesis() {
     let version = match &probe {
         Ok(out) if out.status.success() => String::from_utf8_lossy(&out.stdout).into_owned(),
         _ => panic!(
-            "schemathesis is not installed: run .ci/run, which installs it \
-             (python3 -m pip install schemathesis=={SCHEMATHESIS}); probe: {probe:?}"
+            "schemathesis is not installed: run tests/run, which installs it \
+             (python3 -m pip install -r tests/requirements.txt); probe: {probe:?}"
         ),
     };
+    let want = pinned();
     assert!(
-        version.trim_end().ends_with(SCHEMATHESIS),
-        "this test is pinned to schemathesis {SCHEMATHESIS}, found {version:?}: run .ci/run \
-         (python3 -m pip install schemathesis=={SCHEMATHESIS})"
+        version.trim_end().ends_with(want),
+        "this test is pinned to schemathesis {want}, found {version:?}: run tests/run \
+         (python3 -m pip install -r tests/requirements.txt)"
     );
 }
 
-/// `python3 -m schemathesis.cli`: the module of the interpreter `.ci/run` installs it into.
+/// `python3 -m schemathesis.cli`: the module of the interpreter `tests/run` installs it into.
 fn schemathesis() -> Command {
     let mut cmd = Command::new("python3");
     cmd.args(["-m", "schemathesis.cli"]);
@@ -330,7 +337,8 @@ async fn schemathesis_finds_no_server_error_and_no_answer_the_document_does_not_
         ops.len()
     );
     println!(
-        "schemathesis {SCHEMATHESIS}, seed {SEED}: {generated} test cases over {} operations, no failures",
+        "schemathesis {}, seed {SEED}: {generated} test cases over {} operations, no failures",
+        pinned(),
         ops.len()
     );
 }

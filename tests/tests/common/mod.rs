@@ -98,7 +98,7 @@ pub fn python_brain_with(
     match probe {
         Ok(out) if out.status.success() => {}
         Ok(out) => bail!(
-            "the Python example needs the swarmstep package's dependencies (.ci/run installs \
+            "the Python example needs the swarmstep package's dependencies (tests/run installs \
              them: python3 -m pip install ./client-sdk/python): {}",
             String::from_utf8_lossy(&out.stderr).trim()
         ),

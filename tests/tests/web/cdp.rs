@@ -34,7 +34,7 @@ fn chromium_path() -> PathBuf {
     assert!(
         path.exists(),
         "Chromium is not installed at {}: the web page test needs a real browser. \
-         Install it with `apt-get install chromium` (.ci/run does), or set CHROMIUM to a Chromium binary.",
+         Install it with `apt-get install chromium` (tests/run does), or set CHROMIUM to a Chromium binary.",
         path.display()
     );
     path

@@ -97,7 +97,7 @@ def run_one(args: argparse.Namespace, brain: str, seed: int) -> dict[str, Any]:
         wall = time.monotonic() - t0
         summary = _call(f"{api}/v1/sessions/{sid}/summary", token=args.token)
         rejects = {
-            r: {k: b.get(k, 0) for k in ("rejects", "rejected_key", "foreign", "stale")}
+            r: {k: b.get(k, 0) for k in ("rejects", "foreign", "stale", "timeouts")}
             for r, b in (st.get("brains") or {}).items()
         }
         ticks = max(int(summary["ticks"]), 1)

@@ -14,7 +14,7 @@ use crate::Brain;
 use crate::adaptation::Adaptation;
 use crate::hash::StateHasher;
 use crate::network::{self, CL, CR, CsInit, DL, DR, Kernel, Network, Outputs, TLC, TRC, V0};
-use crate::pretrain::PretrainedWeights;
+use crate::weights::PretrainedWeights;
 use rand_chacha::ChaCha8Rng;
 use rand_core::{RngCore, SeedableRng};
 use sha2::{Digest, Sha256};
@@ -141,7 +141,9 @@ impl SpikingBrain {
             }
         }
         let cs = match &params.cs_weights {
-            CsWeights::Pretrained => PretrainedWeights::checked_in()?.cs_init(),
+            CsWeights::Pretrained => PretrainedWeights::checked_in()
+                .map_err(BrainError::PretrainedWeights)?
+                .cs_init(),
             CsWeights::Naive => CsInit {
                 to_visln: [params.cs_w_naive; 3],
                 to_visrn: [params.cs_w_naive; 3],

@@ -14,6 +14,7 @@ pub mod neuron;
 pub mod pretrain;
 #[cfg(feature = "remote")]
 pub mod remote;
+pub mod weights;
 
 pub use brain::{BrainError, SpikingBrain};
 pub use hash::StateHasher;

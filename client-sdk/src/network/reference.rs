@@ -162,7 +162,7 @@ impl Reference {
 
 #[test]
 fn the_window_is_the_plain_integration_bit_for_bit() {
-    use super::kernel_tests::{CS, cases, drive};
+    use super::kernel::kernel_tests::{CS, cases, drive};
     for (p, colours) in cases() {
         for kernel in [Kernel::Portable, Kernel::Avx2] {
             let mut net = Network::new(&p, colours, CS);

@@ -5,6 +5,7 @@
 pub mod api;
 pub mod bench;
 pub mod cli;
+pub mod export;
 pub mod hosting;
 pub mod presets;
 pub mod remote;

@@ -8,7 +8,7 @@ use super::types::{
     EventsPage, EventsQuery, ExportFile, HistoryView, LookupErrors, NeuronFilter, NeuronList,
     ReachView, RewardBias, RobotView, SessionErrors, SynapseList,
 };
-use crate::cli::output;
+use crate::export;
 use crate::hosting::frame_of;
 use crate::session::Experiment;
 use axum::extract::State;
@@ -424,12 +424,12 @@ pub async fn export_list(
 ) -> Result<Json<Vec<ExportFile>>, ApiError> {
     let session = app.registry.get(&id)?;
     let contents = |f: &str| {
-        output::FILES
+        export::FILES
             .iter()
             .find(|(n, _)| *n == f)
             .map_or("what each file holds, and the run's identity", |(_, c)| *c)
     };
-    let files = output::file_names()
+    let files = export::file_names()
         .map(|f| ExportFile {
             file: f.to_string(),
             contents: contents(f).to_string(),
@@ -462,14 +462,14 @@ pub async fn export_file(
     Path((id, file)): Path<(String, String)>,
 ) -> Result<Response, ApiError> {
     let session = app.registry.get(&id)?;
-    if !output::file_names().any(|f| f == file) {
+    if !export::file_names().any(|f| f == file) {
         return Err(ApiError::not_found(
-            output::OutputError::UnknownFile(file).to_string(),
+            export::OutputError::UnknownFile(file).to_string(),
         ));
     }
-    let content_type = output::content_type(&file);
+    let content_type = export::content_type(&file);
     let bytes = session
-        .query(move |exp, _| output::render(exp, &exp.summary(), &file))
+        .query(move |exp, _| export::render(exp, &exp.summary(), &file))
         .await?
         .map_err(|e| ApiError::internal(e.to_string()))?;
     Ok(([(header::CONTENT_TYPE, content_type)], bytes).into_response())

@@ -2,7 +2,6 @@
 //! parsed arguments; `main.rs` only parses and dispatches.
 
 pub mod grid;
-pub mod output;
 pub mod run;
 pub mod stats;
 pub mod sweep;

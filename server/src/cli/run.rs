@@ -136,7 +136,7 @@ pub fn run_command(args: &RunArgs) -> anyhow::Result<RunSummary> {
     }
     let summary = exp.summary();
     if let Some(dir) = &args.out {
-        super::output::write_all(&exp, &summary, dir)
+        crate::export::write_all(&exp, &summary, dir)
             .with_context(|| format!("writing results to {}", dir.display()))?;
     }
     if args.json {

@@ -1,7 +1,7 @@
-//! `--out DIR`: the data behind the paper's figures as CSV, a JSON manifest, and SVG plots of
-//! the bias curves (Fig. 5/7) and cumulative targets reached (Fig. 8). Each file is rendered to
-//! bytes by [`render`], which both `--out DIR` and the HTTP export (`/v1/sessions/{id}/export`)
-//! call, so the two can never disagree.
+//! The export files of a run: the data behind the paper's figures as CSV, a JSON manifest, and
+//! SVG plots of the bias curves (Fig. 5/7) and cumulative targets reached (Fig. 8). Each file is
+//! rendered to bytes by [`render`], which both `swarmstep run --out DIR` and the HTTP export
+//! (`/v1/sessions/{id}/export`) call, so the two can never disagree; neither CLI nor API owns it.
 
 use crate::session::Experiment;
 use anyhow::Context;

@@ -174,9 +174,17 @@ class CycleStats:
     completed: int
     # Robot steps of every completed cycle, in order.
     lengths: list[int]
+    avoid: list[int] | None = None
     # Mean robot steps per cycle over the first five and the last five completed cycles.
     first5_mean: float | None = None
     last5_mean: float | None = None
+    # Where the steps of each completed cycle went, aligned with `lengths` (they add up to it):
+    # each tick is charged to the target active at its start and classified by the state of the
+    # robot that went on to reach it — `avoid` (its contact or distance sensors report an
+    # obstacle), else `travel` (the target is in its camera and its module for the colour is
+    # active), else `search`.
+    search: list[int] | None = None
+    travel: list[int] | None = None
     raw: dict[str, Any] = dataclasses.field(default_factory=dict, repr=False, compare=False)
 
     @classmethod
@@ -185,8 +193,11 @@ class CycleStats:
         return cls(
             completed=d.req(o, "completed", d.as_int, where),
             lengths=d.req(o, "lengths", d.as_list(d.as_int), where),
+            avoid=d.opt(o, "avoid", d.as_list(d.as_int), where),
             first5_mean=d.opt(o, "first5_mean", d.as_float, where),
             last5_mean=d.opt(o, "last5_mean", d.as_float, where),
+            search=d.opt(o, "search", d.as_list(d.as_int), where),
+            travel=d.opt(o, "travel", d.as_list(d.as_int), where),
             raw=o,
         )
 
@@ -194,10 +205,16 @@ class CycleStats:
         out: dict[str, Any] = {}
         out["completed"] = self.completed
         out["lengths"] = self.lengths
+        if self.avoid is not None:
+            out["avoid"] = self.avoid
         if self.first5_mean is not None:
             out["first5_mean"] = self.first5_mean
         if self.last5_mean is not None:
             out["last5_mean"] = self.last5_mean
+        if self.search is not None:
+            out["search"] = self.search
+        if self.travel is not None:
+            out["travel"] = self.travel
         return out
 
 
@@ -776,8 +793,12 @@ class RunSummary:
     robots: list[RobotSummary]
     # Team performance: robot steps per completed cycle.
     cycles: CycleStats
-    # Reward index after which the division of labour first held (if it ever did).
-    division_of_labour_at: int | None = None
+    # Rewards delivered when the division of labour first held (`null` if it never did). It may
+    # have been lost again since: see `division_of_labour_held_from`.
+    division_of_labour_first_at: int | None = None
+    # Rewards delivered when the division of labour began to hold without a break up to the end
+    # of the run; `null` when it does not hold at the end.
+    division_of_labour_held_from: int | None = None
     # Whether `state_hash` covers every brain. A remote brain's digest is taken when the session
     # stops; where it could not be had, `state_hash` covers the world and the other brains only,
     # and `state_hash_missing` names the robots left out.
@@ -797,7 +818,8 @@ class RunSummary:
             state_hash=d.req(o, "state_hash", d.as_str, where),
             robots=d.req(o, "robots", d.as_list(RobotSummary.from_json), where),
             cycles=d.req(o, "cycles", CycleStats.from_json, where),
-            division_of_labour_at=d.opt(o, "division_of_labour_at", d.as_int, where),
+            division_of_labour_first_at=d.opt(o, "division_of_labour_first_at", d.as_int, where),
+            division_of_labour_held_from=d.opt(o, "division_of_labour_held_from", d.as_int, where),
             state_hash_complete=d.opt(o, "state_hash_complete", d.as_bool, where),
             state_hash_missing=d.opt(o, "state_hash_missing", d.as_list(d.as_str), where),
             raw=o,
@@ -813,8 +835,10 @@ class RunSummary:
         out["state_hash"] = self.state_hash
         out["robots"] = [x.to_json() for x in self.robots]
         out["cycles"] = self.cycles.to_json()
-        if self.division_of_labour_at is not None:
-            out["division_of_labour_at"] = self.division_of_labour_at
+        if self.division_of_labour_first_at is not None:
+            out["division_of_labour_first_at"] = self.division_of_labour_first_at
+        if self.division_of_labour_held_from is not None:
+            out["division_of_labour_held_from"] = self.division_of_labour_held_from
         if self.state_hash_complete is not None:
             out["state_hash_complete"] = self.state_hash_complete
         if self.state_hash_missing is not None:
@@ -1276,7 +1300,10 @@ class SessionInfo:
 
 @dataclass(frozen=True)
 class SignalRecord:
-    """One injected signal in a session's signal log: part of the session's ground state."""
+    """One injected signal in a session's signal log: part of the session's ground state. Unknown
+    fields are refused: a typo such as `"robot"` for `robots` would otherwise deliver the signal
+    to every robot.
+    """
 
     # Tick whose frame carries the signal.
     tick: int

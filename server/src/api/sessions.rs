@@ -210,7 +210,7 @@ pub async fn pause(
     request_body(content = Option<ResetRequest>, description = "Optional: `{\"seed\": N}` to reset under another seed"),
     responses(
         (status = 200, body = SessionInfo),
-        SessionErrors,
+        BodyErrors,
         (status = 409, description = "Running: pause first (`wrong_state`)", body = ErrorBody),
     )
 )]

@@ -108,7 +108,7 @@ def run_one(args: argparse.Namespace, brain: str, seed: int) -> dict[str, Any]:
             "rewards": summary["rewards"],
             "ticks": summary["ticks"],
             "division_of_labour": summary["division_of_labour"],
-            "division_of_labour_at": summary["division_of_labour_at"],
+            "division_of_labour_held_from": summary["division_of_labour_held_from"],
             "first5_mean": summary["cycles"]["first5_mean"],
             "last5_mean": summary["cycles"]["last5_mean"],
             "wall_s_per_tick": wall / ticks,
@@ -136,7 +136,7 @@ def table(rows: list[dict[str, Any]], preset: str) -> str:
     ]
     for brain in dict.fromkeys(r["brain"] for r in rows):
         rs = [r for r in rows if r["brain"] == brain]
-        held = [r["division_of_labour_at"] for r in rs if r["division_of_labour"]]
+        held = [r["division_of_labour_held_from"] for r in rs if r["division_of_labour"]]
         first = [r["first5_mean"] for r in rs if r["first5_mean"] is not None]
         last = [r["last5_mean"] for r in rs if r["last5_mean"] is not None]
         at = f"{statistics.median(held):g} ({min(held)}–{max(held)})" if held else "—"

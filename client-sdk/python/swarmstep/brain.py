@@ -13,6 +13,7 @@ from __future__ import annotations
 import abc
 import logging
 import threading
+import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -30,6 +31,9 @@ from .remote import (
 )
 
 log = logging.getLogger("swarmstep.serve")
+
+# Seconds a failing brain keeps its link open after its last answer, so that answer leaves first.
+LINGER = 0.5
 
 
 class Brain(abc.ABC):
@@ -370,6 +374,11 @@ def serve(
             elif isinstance(request, TickRequest):
                 host.on_tick(request)
                 if host.failure is not None:
+                    # Leave (no more queries reach this brain), then let the refusal just sent
+                    # go out before the link closes: closing at once can drop it, and the
+                    # server would see the brain go without its reason.
+                    link.detach()
+                    time.sleep(LINGER)
                     raise host.failure
                 if ticks is not None and host.ticks >= ticks:
                     reason = "ticks"

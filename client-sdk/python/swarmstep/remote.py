@@ -35,6 +35,9 @@ DEFAULT_CONNECT = "tcp/127.0.0.1:7447"
 # ended (a router restarting in between takes about a second).
 SESSION_GRACE = 3.0
 RETRY = 0.2
+# The error reply zenoh itself gives a query that got no final answer before its timeout (a
+# server busy for longer, a peer that has stopped): not the server's word; the claim is sent again.
+QUERY_TIMEOUT = "Timeout"
 
 
 def default_connect() -> str:
@@ -179,7 +182,9 @@ class Link:
             error = None
             for reply in replies:
                 if reply.ok is None:
-                    error = reply.err.payload.to_string() if reply.err is not None else "error"
+                    message = reply.err.payload.to_string() if reply.err is not None else "error"
+                    if message != QUERY_TIMEOUT:  # no answer in time is not a refusal: ask again
+                        error = message
                     continue
                 body = reply.ok.payload.to_bytes()
                 attachment = reply.ok.attachment

@@ -290,6 +290,6 @@ def test_a_wrong_key_and_a_broken_brain_are_stopped_with_their_reason(
     with pytest.raises(RuntimeError, match="no wheels today"):
         swarmstep.serve(Broken, session=s.id, robots=["r1"], key=s.attach_key, connect=server.zenoh)
     c = counters(client, s.id, "r1")
-    assert c["rejects"] >= 1 and "no wheels today" in (c["last_error"] or ""), c
+    assert c["rejects"] >= 1 and "no wheels today" in (c["last_error"] or ""), repr(c)
     assert client.session(s.id).tick == 3  # the tick stays open for a brain that works
     client.delete_session(s.id)

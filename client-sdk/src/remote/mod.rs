@@ -27,6 +27,9 @@ pub const SESSION_GONE_GRACE: Duration = Duration::from_secs(3);
 /// [`RECONNECT_MAX_MS`].
 const RECONNECT_INIT_MS: u64 = 200;
 const RECONNECT_MAX_MS: u64 = 1000;
+/// The error reply zenoh itself gives a query that got no final answer before its timeout (a
+/// server busy for longer, a peer that has stopped): not the server's word, so a claim is sent again.
+const QUERY_TIMEOUT: &str = "Timeout";
 
 /// Why a remote brain stopped.
 #[derive(Debug, thiserror::Error)]
@@ -532,7 +535,10 @@ pub async fn claim(
                 }
                 Err(e) => {
                     let message = e.payload().try_to_string().unwrap_or_default().into_owned();
-                    refusal = Some(message);
+                    // No answer before the query's timeout is not the server's word: ask again.
+                    if message != QUERY_TIMEOUT {
+                        refusal = Some(message);
+                    }
                 }
             }
         }

@@ -704,12 +704,28 @@ impl RemoteHost {
                     continue;
                 };
                 l.status.foreign += x.foreign;
-                if matches!(x.outcome, BatchOutcome::Timeout | BatchOutcome::NoBrain) {
-                    l.status.timeouts += 1;
-                    l.status.last_error = Some(format!(
-                        "no command for tick {tick} from brain {} within {} ms",
-                        x.brain, options.timeout_ms
-                    ));
+                match x.outcome {
+                    BatchOutcome::Timeout => {
+                        l.status.timeouts += 1;
+                        l.status.last_error = Some(format!(
+                            "no command for tick {tick} from brain {} within {} ms",
+                            x.brain, options.timeout_ms
+                        ));
+                    }
+                    BatchOutcome::NoBrain => {
+                        l.status.timeouts += 1;
+                        // The brain's own word on this tick (a refusal) says more: keep it.
+                        let own = format!("tick {tick}: ");
+                        if l.status.last_error.as_ref().is_some_and(|e| e.starts_with(&own)) {
+                            continue;
+                        }
+                        l.status.last_error = Some(format!(
+                            "the query of tick {tick} ended without an answer from brain {} (it \
+                             went, or dropped the query)",
+                            x.brain
+                        ));
+                    }
+                    _ => {}
                 }
             }
             for (robot, verdict) in verdicts {

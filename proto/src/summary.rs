@@ -35,13 +35,37 @@ pub struct RobotSummary {
     pub targets_reached: BTreeMap<String, u32>,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct CycleStats {
     pub completed: u32,
     /// Mean robot steps per cycle over the first five and the last five completed cycles.
     pub first5_mean: Option<f64>,
     pub last5_mean: Option<f64>,
-    /// Robot steps of every completed cycle, in order.
+    /// Robot steps of every completed cycle, in order; past the server's history limit, of
+    /// every `lengths_every`-th (the first, then evenly over the run).
     pub lengths: Vec<u64>,
+    /// 1 unless `lengths` is decimated (then absent from older summaries, which kept all).
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub lengths_every: u64,
+}
+
+impl Default for CycleStats {
+    fn default() -> Self {
+        CycleStats {
+            completed: 0,
+            first5_mean: None,
+            last5_mean: None,
+            lengths: Vec::new(),
+            lengths_every: 1,
+        }
+    }
+}
+
+fn one() -> u64 {
+    1
+}
+
+fn is_one(n: &u64) -> bool {
+    *n == 1
 }

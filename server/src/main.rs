@@ -74,6 +74,13 @@ struct ServeArgs {
     /// Largest request body, in bytes.
     #[arg(long, default_value_t = Limits::default().max_body_bytes)]
     max_body_bytes: usize,
+    /// Values each recorded series of a session keeps at most (biases per reward, reaches,
+    /// cycle lengths, pose points): past it the series are decimated and the poses keep the
+    /// first half and the latest, so a session left running for days stays within bounded
+    /// memory (docs/API.md, Limits).
+    #[arg(long, default_value_t = Limits::default().history_limit as u64,
+          value_parser = clap::value_parser!(u64).range(16..))]
+    history_limit: u64,
     /// Nice levels (Linux) the threads that step sessions sit below the server, 0 to 19: above 0
     /// the HTTP API answers first when sessions keep every core busy (other busy processes on
     /// the machine then come first too); 0 leaves them at the server's priority.
@@ -139,6 +146,7 @@ fn serve(args: ServeArgs) -> anyhow::Result<()> {
                 max_step_ticks: args.max_step_ticks,
                 max_body_bytes: args.max_body_bytes,
                 session_nice: args.session_nice,
+                history_limit: usize::try_from(args.history_limit).unwrap_or(usize::MAX),
                 ..Limits::default()
             },
             token,

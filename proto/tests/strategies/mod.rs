@@ -453,13 +453,17 @@ pub fn run_summary() -> impl Strategy<Value = RunSummary> {
         option::of(f64s()),
         option::of(f64s()),
         vec(any::<u64>(), 0..4),
+        1..=4u64,
     )
-        .prop_map(|(completed, first5_mean, last5_mean, lengths)| CycleStats {
-            completed,
-            first5_mean,
-            last5_mean,
-            lengths,
-        });
+        .prop_map(
+            |(completed, first5_mean, last5_mean, lengths, lengths_every)| CycleStats {
+                completed,
+                first5_mean,
+                last5_mean,
+                lengths,
+                lengths_every,
+            },
+        );
     (
         (text(), any::<u64>(), any::<u32>(), any::<u64>()),
         (any::<bool>(), option::of(any::<u32>()), text()),

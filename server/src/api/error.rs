@@ -29,7 +29,8 @@ pub struct ErrorBody {
 pub struct ErrorDetail {
     /// Stable code: `bad_request`, `invalid_json`, `unsupported_media_type`, `payload_too_large`,
     /// `invalid_field`, `not_found`, `method_not_allowed`, `unauthorized`, `wrong_state`,
-    /// `too_many_sessions`, `too_many_subscribers`, `too_large`, `limit`, `busy`, `shutting_down`, `session_failed`,
+    /// `too_many_sessions`, `too_many_subscribers`, `too_large`, `limit`, `busy`, `not_durable`,
+    /// `shutting_down`, `session_failed`,
     /// `internal`.
     pub code: String,
     /// What went wrong and what to do about it; names the field at fault.
@@ -97,6 +98,9 @@ impl From<HostError> for ApiError {
             },
             HostError::Limit(_) => ApiError::new(StatusCode::TOO_MANY_REQUESTS, "limit", message),
             HostError::Busy(_) => ApiError::new(StatusCode::SERVICE_UNAVAILABLE, "busy", message),
+            HostError::NotDurable(_) => {
+                ApiError::new(StatusCode::SERVICE_UNAVAILABLE, "not_durable", message)
+            }
             HostError::ShuttingDown => {
                 ApiError::new(StatusCode::SERVICE_UNAVAILABLE, "shutting_down", message)
             }

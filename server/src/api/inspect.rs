@@ -5,8 +5,8 @@ use super::AppState;
 use super::error::{ApiError, ErrorBody};
 use super::extract::{Json, Path, Query};
 use super::types::{
-    EventsPage, EventsQuery, ExportFile, HistoryView, LookupErrors, NeuronFilter, NeuronList,
-    ReachView, RewardBias, RobotView, SessionErrors, SynapseList,
+    EventsPage, EventsQuery, ExportFile, HistoryView, KeptEvery, LookupErrors, NeuronFilter,
+    NeuronList, ReachView, RewardBias, RobotView, SessionErrors, SynapseList,
 };
 use crate::cli::output;
 use crate::hosting::frame_of;
@@ -347,6 +347,7 @@ fn history_of(exp: &Experiment) -> HistoryView {
             tick: x.tick,
             robot: robots[x.robot].clone(),
             colour: colours[x.colour].clone(),
+            count: x.count,
         })
         .collect();
     HistoryView {
@@ -356,6 +357,13 @@ fn history_of(exp: &Experiment) -> HistoryView {
         targets_reached,
         reaches,
         cycle_lengths: h.cycle_lengths().to_vec(),
+        kept_every: KeptEvery {
+            rewards: h.rewards_every(),
+            reaches: h.reaches_every(),
+            cycle_lengths: h.cycle_lengths_every(),
+        },
+        cycles_completed: h.cycles_completed(),
+        limit: h.limit(),
     }
 }
 

@@ -6,11 +6,17 @@ use super::types::Health;
 use axum::extract::State;
 use std::sync::OnceLock;
 
-/// Liveness, the version, and how many sessions are hosted.
+/// Liveness, the version, how many sessions are hosted, and whether the data dir takes writes.
 #[utoipa::path(get, path = "/healthz", tag = "meta", responses((status = 200, body = Health)))]
 pub async fn healthz(State(app): State<AppState>) -> Json<Health> {
+    let data_dir = app.registry.data_dir_state().await;
+    let degraded = data_dir
+        .as_ref()
+        .is_some_and(|d| !d.writable || !d.not_durable.is_empty());
     let status = if app.registry.is_shutting_down() {
         "shutting_down"
+    } else if degraded {
+        "degraded"
     } else {
         "ok"
     };
@@ -18,6 +24,7 @@ pub async fn healthz(State(app): State<AppState>) -> Json<Health> {
         status: status.into(),
         version: env!("CARGO_PKG_VERSION").into(),
         sessions: app.registry.len(),
+        data_dir,
     })
 }
 

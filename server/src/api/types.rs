@@ -223,6 +223,20 @@ pub struct ReachView {
     pub tick: u64,
     pub robot: String,
     pub colour: String,
+    /// Targets of this colour the robot has reached so far, this one included.
+    pub count: u32,
+}
+
+/// Which entries of each series are kept: every one (1), or past the history limit every
+/// `n`-th (the first, then evenly over the whole run).
+#[derive(Debug, Serialize, ToSchema)]
+pub struct KeptEvery {
+    #[schema(minimum = 1)]
+    pub rewards: u64,
+    #[schema(minimum = 1)]
+    pub reaches: u64,
+    #[schema(minimum = 1)]
+    pub cycle_lengths: u64,
 }
 
 /// What a session has recorded: the data behind the paper's figures.
@@ -230,14 +244,20 @@ pub struct ReachView {
 pub struct HistoryView {
     pub robots: Vec<String>,
     pub colours: Vec<String>,
-    /// Bias of every (robot, colour) after every reward (Fig. 5/7).
+    /// Bias of every (robot, colour) after every reward (Fig. 5/7), or after every
+    /// `kept_every.rewards`-th.
     pub rewards: Vec<RewardBias>,
-    /// Targets reached so far, `[robot][colour]` (Fig. 8 totals).
+    /// Targets reached so far, `[robot][colour]` (Fig. 8 totals; always exact).
     pub targets_reached: BTreeMap<String, BTreeMap<String, u32>>,
-    /// Every target reached, in order.
+    /// Every target reached, in order, or every `kept_every.reaches`-th.
     pub reaches: Vec<ReachView>,
-    /// Robot steps of every completed cycle.
+    /// Robot steps of every completed cycle, or of every `kept_every.cycle_lengths`-th.
     pub cycle_lengths: Vec<u64>,
+    pub kept_every: KeptEvery,
+    /// Cycles completed (always exact).
+    pub cycles_completed: u64,
+    /// Values each series keeps at most (`swarmstep serve --history-limit`).
+    pub limit: usize,
 }
 
 /// `?since=&limit=` of the event log.
@@ -280,10 +300,15 @@ pub struct ExportFile {
 /// `GET /healthz`.
 #[derive(Debug, Serialize, ToSchema)]
 pub struct Health {
-    /// `ok`, or `shutting_down`.
+    /// `ok`; `degraded` when the data dir takes no writes or a session's journal cannot be
+    /// written (`data_dir` says which); `shutting_down`.
+    #[schema(pattern = "^(ok|degraded|shutting_down)$")]
     pub status: String,
     pub version: String,
     pub sessions: usize,
+    /// With `--data-dir`: whether it takes writes now, and which sessions are not durable.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub data_dir: Option<crate::hosting::DataDirState>,
 }
 
 /// One message of the live stream as an SSE client reads it: its `event` type, its `data`, and

@@ -101,17 +101,12 @@ pub fn render(exp: &Experiment, summary: &RunSummary, file: &str) -> Result<Vec<
             s
         }
         "targets.csv" => {
-            let mut counts = vec![vec![0u32; colours.len()]; robots.len()];
             let mut s = String::from("tick,robot,colour,cumulative\n");
             for reach in h.reaches() {
-                counts[reach.robot][reach.colour] += 1;
                 let _ = writeln!(
                     s,
                     "{},{},{},{}",
-                    reach.tick,
-                    robots[reach.robot],
-                    colours[reach.colour],
-                    counts[reach.robot][reach.colour]
+                    reach.tick, robots[reach.robot], colours[reach.colour], reach.count
                 );
             }
             s
@@ -152,6 +147,11 @@ pub fn render(exp: &Experiment, summary: &RunSummary, file: &str) -> Result<Vec<
                 "seed": summary.seed,
                 "state_hash": summary.state_hash,
                 "trajectories_truncated": h.poses_truncated(),
+                "kept_every": {
+                    "rewards": h.rewards_every(),
+                    "reaches": h.reaches_every(),
+                    "cycle_lengths": h.cycle_lengths_every(),
+                },
                 "files": FILES.iter().map(|(f, what)| serde_json::json!({"file": f, "contents": what})).collect::<Vec<_>>(),
             });
             pretty(&manifest, file)?
@@ -287,10 +287,10 @@ fn plot_targets(exp: &Experiment) -> PlotResult {
             let mut pts = vec![(0u64, 0u32)];
             for reach in h.reaches().iter().filter(|x| x.robot == r && x.colour == k) {
                 pts.push((reach.tick, n));
-                n += 1;
+                n = reach.count;
                 pts.push((reach.tick, n));
             }
-            pts.push((max_x, n));
+            pts.push((max_x, h.reached(r, k)));
             chart
                 .draw_series(LineSeries::new(pts, col.stroke_width(2)))?
                 .label(c.as_str())

@@ -4,28 +4,32 @@
 //!
 //! One line is one entry, written with a single `write` on a file opened for appending, before
 //! the request it records is answered: once a request has returned, a crash of the server
-//! process (even `kill -9`) loses none of it. Creation, signals, resets and deletion are also
-//! flushed to the disk (`fsync`), so they survive a power cut too; the ticks of a free-running
-//! session are written at every reward and at least every [`ADVANCE_EVERY`] ticks.
+//! process (even `kill -9`) loses none of it. Creation, signals, resets and status changes are
+//! also flushed to the disk (`fsync`), so they survive a power cut too; the ticks of a
+//! free-running session are written at every reward and at least every [`ADVANCE_EVERY`] ticks.
 //!
-//! A restarted server reads every journal back ([`read`]) and replays it: the experiment is
-//! deterministic, so replaying the ground state rebuilds the world, the brains, the history and
-//! the numbered events bit for bit (the driver checks nothing else is needed). A line cut short
-//! by a crash is dropped, and the file is cut back to its last whole line.
+//! *Invariant*: the file holds whole entries up to [`Journal`]'s known length. A write that
+//! fails (a full or read-only disk) is cut back off, so that the next write that succeeds
+//! continues whole lines; only a last line torn by a crash is ever cut when a journal is read
+//! back ([`read`]), and what is cut is kept aside in `journal.torn`. A damaged line anywhere
+//! else leaves the file exactly as it is: the session comes back `failed`, naming the line.
 
 use super::{RemoteOptions, SeqEvent, Until};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::fs::{File, OpenOptions};
-use std::io::{self, BufRead, BufReader, Write};
+use std::io::{self, BufRead, BufReader, Read, Seek, Write};
 use std::path::{Path, PathBuf};
 use swarmstep_proto::{Event, MotorCommand, ScenarioConfig, SignalRecord};
 
 /// A free-running session writes how far it is at least this often (and at every reward).
 pub const ADVANCE_EVERY: u64 = 1000;
 
-const JOURNAL: &str = "journal.jsonl";
+/// The journal's file name in a session's directory.
+pub const JOURNAL: &str = "journal.jsonl";
 const EVENTS: &str = "events.jsonl";
+/// Where the torn last line cut off a journal is kept.
+const TORN: &str = "journal.torn";
 
 /// What a session was created with: the first entry of every journal.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -41,7 +45,9 @@ pub struct Created {
     pub attach_key: String,
 }
 
-/// One line of a journal.
+/// One line of a journal. New kinds of entry are added, never changed: a journal written by a
+/// newer server with an entry this one does not know reads back as damaged at that line (the
+/// session is restored `failed`, naming it), never as something else.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(tag = "op", rename_all = "snake_case")]
 pub enum Entry {
@@ -70,6 +76,7 @@ pub enum Entry {
         until: Until,
         max_ticks: Option<u64>,
     },
+    /// Paused: by request, or at the end of a step (also of a finished session stepped on).
     Paused {
         reason: String,
     },
@@ -83,7 +90,8 @@ pub enum Entry {
     },
     /// Back to tick 0, same config and seed, empty signal log.
     Reset,
-    /// The session was deleted: a restarted server does not bring it back.
+    /// The session was deleted (written by older servers, which kept deleted sessions'
+    /// directories; a server reading it removes the directory).
     Deleted,
 }
 
@@ -92,7 +100,14 @@ impl Entry {
     fn synced(&self) -> bool {
         matches!(
             self,
-            Entry::Created(_) | Entry::Signal { .. } | Entry::Reset | Entry::Deleted
+            Entry::Created(_)
+                | Entry::Signal { .. }
+                | Entry::Reset
+                | Entry::Deleted
+                | Entry::Run { .. }
+                | Entry::Paused { .. }
+                | Entry::Finished { .. }
+                | Entry::Failed { .. }
         )
     }
 }
@@ -102,6 +117,11 @@ pub struct Journal {
     dir: PathBuf,
     file: File,
     events: File,
+    /// Bytes of whole entries in the file.
+    len: u64,
+    /// A failed write may have left part of a line past `len`, and cutting it off failed too:
+    /// cut it before the next write.
+    dirty: bool,
 }
 
 fn append_to(path: &Path) -> io::Result<File> {
@@ -115,12 +135,12 @@ fn line_of<T: Serialize>(value: &T) -> io::Result<Vec<u8>> {
 }
 
 /// Make a new entry of a directory durable (its name, not only its contents).
-fn sync_dir(dir: &Path) -> io::Result<()> {
+pub fn sync_dir(dir: &Path) -> io::Result<()> {
     File::open(dir)?.sync_all()
 }
 
 impl Journal {
-    /// Start the journal of a new session in `dir` (which must not hold one yet).
+    /// Start the journal of a session in `dir` (which must not hold one yet).
     pub fn create(dir: &Path, created: Created) -> io::Result<Journal> {
         std::fs::create_dir_all(dir)?;
         let path = dir.join(JOURNAL);
@@ -128,7 +148,8 @@ impl Journal {
             .create_new(true)
             .append(true)
             .open(&path)?;
-        file.write_all(&line_of(&Entry::Created(Box::new(created)))?)?;
+        let line = line_of(&Entry::Created(Box::new(created)))?;
+        file.write_all(&line)?;
         file.sync_data()?;
         sync_dir(dir)?;
         if let Some(parent) = dir.parent() {
@@ -138,30 +159,61 @@ impl Journal {
             events: append_to(&dir.join(EVENTS))?,
             dir: dir.to_path_buf(),
             file,
+            len: line.len() as u64,
+            dirty: false,
         })
     }
 
-    /// Reopen the journal of `dir` for appending, after [`read`].
-    pub fn reopen(dir: &Path) -> io::Result<Journal> {
+    /// Reopen the journal of `dir` for appending, after [`read`] found `good_len` bytes of whole
+    /// entries in it: a torn last line past them is cut off here (and kept in `journal.torn`).
+    pub fn reopen(dir: &Path, good_len: u64) -> io::Result<Journal> {
+        let path = dir.join(JOURNAL);
+        let mut file = OpenOptions::new().append(true).read(true).open(&path)?;
+        let on_disk = file.metadata()?.len();
+        if on_disk > good_len {
+            let mut tail = Vec::new();
+            file.seek(io::SeekFrom::Start(good_len))?;
+            file.read_to_end(&mut tail)?;
+            std::fs::write(dir.join(TORN), &tail)?;
+            file.set_len(good_len)?;
+            file.sync_all()?;
+        }
         Ok(Journal {
-            file: append_to(&dir.join(JOURNAL))?,
+            file,
             events: append_to(&dir.join(EVENTS))?,
             dir: dir.to_path_buf(),
+            len: good_len,
+            dirty: false,
         })
     }
 
-    pub fn dir(&self) -> &Path {
-        &self.dir
-    }
-
-    /// Append one entry (one `write`); creation, signals, resets and deletions also reach the
-    /// disk before this returns.
+    /// Append one entry (one `write`); status changes, creation, signals and resets also reach
+    /// the disk before this returns. A write that fails leaves the file as it was before it.
     pub fn append(&mut self, entry: &Entry) -> io::Result<()> {
-        self.file.write_all(&line_of(entry)?)?;
-        if entry.synced() {
-            self.file.sync_data()?;
+        if self.dirty {
+            self.file.set_len(self.len)?;
+            self.dirty = false;
         }
-        Ok(())
+        let line = line_of(entry)?;
+        let written = self.file.write_all(&line).and_then(|()| {
+            if entry.synced() {
+                self.file.sync_data()
+            } else {
+                Ok(())
+            }
+        });
+        match written {
+            Ok(()) => {
+                self.len += line.len() as u64;
+                Ok(())
+            }
+            Err(e) => {
+                // Whatever part of the line reached the file is cut off again, so that the
+                // next line that can be written follows a whole one.
+                self.dirty = self.file.set_len(self.len).is_err();
+                Err(e)
+            }
+        }
     }
 
     /// Append an event as it happens.
@@ -188,80 +240,147 @@ impl Journal {
     }
 }
 
-/// Append the `deleted` entry to the journal in `dir` and flush it to the disk. Safe while the
-/// session's thread still appends: each entry is one `write` to a file opened for appending.
-pub fn mark_deleted(dir: &Path) -> io::Result<()> {
-    let mut file = OpenOptions::new().append(true).open(dir.join(JOURNAL))?;
-    file.write_all(&line_of(&Entry::Deleted)?)?;
-    file.sync_data()
+/// Move a damaged journal of `dir` aside, to `journal.damaged-N.jsonl` (the first free N), so
+/// that a new journal can start there; returns the new name.
+pub fn set_aside(dir: &Path) -> io::Result<String> {
+    for n in 1.. {
+        let name = format!("journal.damaged-{n}.jsonl");
+        let to = dir.join(&name);
+        if !to.exists() {
+            std::fs::rename(dir.join(JOURNAL), &to)?;
+            sync_dir(dir)?;
+            return Ok(name);
+        }
+    }
+    unreachable!("some N is free")
 }
 
 /// What [`read`] found in a session's directory.
 #[derive(Debug)]
 pub struct Recovered {
     pub created: Created,
-    /// Every entry after the first, in order.
+    /// Every whole entry after the first, in order (up to a damaged line, if there is one).
     pub entries: Vec<Entry>,
-    /// Whether a torn last line was dropped.
-    pub torn: bool,
+    /// Bytes of whole entries, from the start of the file.
+    pub good_len: u64,
+    /// The last line was torn by a crash: this many bytes past `good_len` are to be cut.
+    pub torn: Option<u64>,
+    /// A damaged line before the last one: the entries stop before it, and the file must stay
+    /// as it is.
+    pub damage: Option<Damage>,
 }
 
 impl Recovered {
+    /// Written by an older server that kept deleted sessions' directories.
     pub fn deleted(&self) -> bool {
         self.entries.iter().any(|e| matches!(e, Entry::Deleted))
     }
 }
 
-/// Read the journal of `dir`, cutting off a line torn by a crash. `Ok(None)`: the directory holds
-/// no journal (e.g. it only has the files of an older server's shutdown).
-pub fn read(dir: &Path) -> io::Result<Option<Recovered>> {
+/// A line of a journal that cannot be read back.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Damage {
+    /// 1-based.
+    pub line: usize,
+    pub message: String,
+}
+
+impl std::fmt::Display for Damage {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{} line {}: {}", JOURNAL, self.line, self.message)
+    }
+}
+
+/// Why a session's directory cannot be restored at all.
+#[derive(Debug, thiserror::Error)]
+pub enum ReadError {
+    #[error("cannot read {JOURNAL}: {0}")]
+    Io(#[from] io::Error),
+    /// The first line, which holds the session's config, is damaged or not a creation.
+    #[error("{0}")]
+    NoCreation(Damage),
+}
+
+/// Why `line` is not an entry, in words; `None` if it is one.
+fn damage_of(line: &[u8]) -> Result<Entry, String> {
+    serde_json::from_slice::<Entry>(line).map_err(|e| {
+        let op = serde_json::from_slice::<serde_json::Value>(line)
+            .ok()
+            .and_then(|v| v.get("op").and_then(|o| o.as_str()).map(str::to_string));
+        match op {
+            Some(op) if e.to_string().starts_with("unknown variant") => format!(
+                "an entry of an unknown kind, {op:?} (written by a newer swarmstep?); this server cannot replay it"
+            ),
+            _ => format!("not a journal entry: {e}"),
+        }
+    })
+}
+
+/// Read the journal of `dir` back. Reads only: a torn last line is reported in
+/// [`Recovered::torn`] and cut off by [`Journal::reopen`]. `Ok(None)`: the directory holds no
+/// journal, or an empty one (a creation that never completed, so never acknowledged).
+pub fn read(dir: &Path) -> Result<Option<Recovered>, ReadError> {
     let path = dir.join(JOURNAL);
     let file = match File::open(&path) {
         Ok(f) => f,
         Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(None),
-        Err(e) => return Err(e),
+        Err(e) => return Err(e.into()),
     };
     let mut reader = BufReader::new(file);
     let mut entries = Vec::new();
     let mut good = 0u64;
-    let mut torn = false;
+    let mut torn = None;
+    let mut damage = None;
     let mut buf = Vec::new();
+    let mut line = 0usize;
     loop {
         buf.clear();
         let n = reader.read_until(b'\n', &mut buf)?;
         if n == 0 {
             break;
         }
+        line += 1;
         let whole = buf.last() == Some(&b'\n');
-        match serde_json::from_slice::<Entry>(&buf) {
-            Ok(e) if whole => {
+        let parsed = if whole {
+            damage_of(&buf)
+        } else {
+            Err("the line has no end".into())
+        };
+        match parsed {
+            Ok(e) => {
                 entries.push(e);
                 good += n as u64;
             }
-            _ => {
-                torn = true;
+            Err(why) => {
+                let last = reader.fill_buf()?.is_empty();
+                // A crash while writing leaves a last line that is cut short (or, after a power
+                // cut, not JSON at all): that line was never acknowledged. Anything else is
+                // damage the file must keep for whoever investigates it.
+                let is_json = whole && serde_json::from_slice::<serde_json::Value>(&buf).is_ok();
+                if last && !is_json && line > 1 {
+                    torn = Some(n as u64);
+                } else {
+                    damage = Some(Damage { line, message: why });
+                }
                 break;
             }
         }
     }
-    if torn {
-        OpenOptions::new().write(true).open(&path)?.set_len(good)?;
-    }
     let mut entries = entries.into_iter();
-    match entries.next() {
-        Some(Entry::Created(created)) => Ok(Some(Recovered {
+    match (entries.next(), damage) {
+        (Some(Entry::Created(created)), damage) => Ok(Some(Recovered {
             created: *created,
             entries: entries.collect(),
+            good_len: good,
             torn,
+            damage,
         })),
-        Some(_) => Err(io::Error::new(
-            io::ErrorKind::InvalidData,
-            format!(
-                "{}: the first entry is not the session's creation",
-                path.display()
-            ),
-        )),
-        None => Ok(None),
+        (Some(_), _) => Err(ReadError::NoCreation(Damage {
+            line: 1,
+            message: "the first entry is not the session's creation".into(),
+        })),
+        (None, Some(d)) => Err(ReadError::NoCreation(d)),
+        (None, None) => Ok(None),
     }
 }
 
@@ -280,47 +399,132 @@ mod tests {
         }
     }
 
-    #[test]
-    fn entries_come_back_in_order_and_a_torn_line_is_cut_off() {
-        let dir = tempfile::tempdir().expect("tempdir");
-        let d = dir.path().join("s1");
-        let mut j = Journal::create(&d, created()).expect("create");
-        j.append(&Entry::Advanced { tick: 10 }).expect("append");
-        j.append(&Entry::Signal {
-            at: 10,
+    fn signal(at: u64) -> Entry {
+        Entry::Signal {
+            at,
             record: SignalRecord {
-                tick: 12,
+                tick: at + 2,
                 value: -1.0,
                 robots: vec![],
             },
-        })
-        .expect("append");
-        drop(j);
+        }
+    }
+
+    fn journal_with(d: &Path, entries: &[Entry]) {
+        let mut j = Journal::create(d, created()).expect("create");
+        for e in entries {
+            j.append(e).expect("append");
+        }
+    }
+
+    #[test]
+    fn entries_come_back_in_order_and_a_torn_line_is_cut_off_and_kept() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let d = dir.path().join("s1");
+        journal_with(&d, &[Entry::Advanced { tick: 10 }, signal(10)]);
         // A crash in the middle of a line.
         let mut f = append_to(&d.join(JOURNAL)).expect("open");
         f.write_all(b"{\"op\":\"advanced\",\"ti").expect("write");
         drop(f);
 
         let r = read(&d).expect("read").expect("journal");
-        assert!(r.torn);
+        assert_eq!(r.torn, Some(20));
+        assert!(r.damage.is_none());
         assert_eq!(r.created.seed, 7);
         assert_eq!(r.entries.len(), 2);
         assert!(matches!(r.entries[0], Entry::Advanced { tick: 10 }));
         assert!(matches!(&r.entries[1], Entry::Signal { at: 10, record } if record.tick == 12));
-        assert!(!r.deleted());
+        let before = std::fs::metadata(d.join(JOURNAL)).expect("meta").len();
+        assert_eq!(before, r.good_len + 20, "reading cuts nothing");
 
-        // The torn tail is gone: appending again gives whole lines.
-        let mut j = Journal::reopen(&d).expect("reopen");
-        j.append(&Entry::Deleted).expect("append");
+        // Reopening cuts the torn tail (kept aside): appending again gives whole lines.
+        let mut j = Journal::reopen(&d, r.good_len).expect("reopen");
+        assert_eq!(
+            std::fs::read(d.join(TORN)).expect("torn kept"),
+            b"{\"op\":\"advanced\",\"ti"
+        );
+        j.append(&Entry::Reset).expect("append");
         let r = read(&d).expect("read").expect("journal");
-        assert!(!r.torn);
+        assert!(r.torn.is_none());
         assert_eq!(r.entries.len(), 3);
-        assert!(r.deleted());
     }
 
     #[test]
-    fn a_directory_without_a_journal_is_not_a_session() {
+    fn a_damaged_line_before_the_last_is_reported_and_nothing_is_cut() {
         let dir = tempfile::tempdir().expect("tempdir");
-        assert!(read(dir.path()).expect("read").is_none());
+        let d = dir.path().join("s1");
+        journal_with(
+            &d,
+            &[
+                Entry::Advanced { tick: 10 },
+                signal(10),
+                Entry::Advanced { tick: 20 },
+            ],
+        );
+        let path = d.join(JOURNAL);
+        let text = std::fs::read_to_string(&path).expect("read");
+        let damaged = text.replacen("{\"op\":\"signal\"", "{\"op\":\"sig#al\"", 1);
+        std::fs::write(&path, &damaged).expect("write");
+        let r = read(&d).expect("read").expect("journal");
+        assert_eq!(r.damage.as_ref().map(|d| d.line), Some(3), "{:?}", r.damage);
+        assert!(r.torn.is_none());
+        assert_eq!(r.entries.len(), 1);
+        assert_eq!(std::fs::read_to_string(&path).expect("read"), damaged);
+
+        // A valid JSON last line of an unknown kind is damage too, never a torn line.
+        journal_with(&dir.path().join("s2"), &[Entry::Advanced { tick: 5 }]);
+        let p2 = dir.path().join("s2").join(JOURNAL);
+        let mut f = append_to(&p2).expect("open");
+        f.write_all(b"{\"op\":\"digest\",\"tick\":5}\n")
+            .expect("write");
+        drop(f);
+        let r = read(&dir.path().join("s2"))
+            .expect("read")
+            .expect("journal");
+        let damage = r.damage.expect("damage");
+        assert_eq!(damage.line, 3);
+        assert!(damage.message.contains("\"digest\""), "{damage}");
+        assert!(r.torn.is_none());
+    }
+
+    #[test]
+    fn a_damaged_first_line_is_an_error_and_an_empty_journal_is_not_a_session() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let d = dir.path().join("s1");
+        journal_with(&d, &[Entry::Advanced { tick: 10 }]);
+        let path = d.join(JOURNAL);
+        let mut bytes = std::fs::read(&path).expect("read");
+        bytes[0] = b'#';
+        std::fs::write(&path, &bytes).expect("write");
+        match read(&d) {
+            Err(ReadError::NoCreation(damage)) => assert_eq!(damage.line, 1),
+            other => panic!("{other:?}"),
+        }
+        assert_eq!(std::fs::read(&path).expect("read"), bytes);
+
+        std::fs::write(&path, b"").expect("write");
+        assert!(read(&d).expect("read").is_none());
+        assert!(
+            read(dir.path()).expect("read").is_none(),
+            "no journal at all"
+        );
+    }
+
+    #[test]
+    fn a_failed_write_leaves_whole_lines() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let d = dir.path().join("s1");
+        let mut j = Journal::create(&d, created()).expect("create");
+        j.append(&Entry::Advanced { tick: 1 }).expect("append");
+        // A partial line, as a full disk leaves it, past the known length.
+        j.file.write_all(b"{\"op\":\"adv").expect("write");
+        j.dirty = true;
+        j.append(&Entry::Advanced { tick: 2 }).expect("append");
+        let r = read(&d).expect("read").expect("journal");
+        assert!(r.torn.is_none() && r.damage.is_none());
+        assert!(matches!(
+            r.entries[..],
+            [Entry::Advanced { tick: 1 }, Entry::Advanced { tick: 2 }]
+        ));
     }
 }

@@ -169,6 +169,11 @@ pub struct SessionInfo {
     /// When failed: what went wrong.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub error: Option<String>,
+    /// With a data dir, when the session's journal cannot be written now (a full or read-only
+    /// disk): why. Every mutating request is then refused with 503 `not_durable` until a write
+    /// succeeds again.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub not_durable: Option<String>,
     /// Signals in the session's signal log.
     pub signals: usize,
     /// Whether a full division of labour holds now (MODEL.md §5).
@@ -179,6 +184,18 @@ pub struct SessionInfo {
     /// Deadline policy for remote brains (absent when every brain is local).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub remote: Option<RemoteOptions>,
+}
+
+/// The data dir as `GET /healthz` reports it.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct DataDirState {
+    /// A small file could just be written, flushed and removed there.
+    pub writable: bool,
+    /// Why not, when it could not.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+    /// Sessions whose journal cannot be written now (`not_durable` in their status).
+    pub not_durable: Vec<String>,
 }
 
 /// Why a hosting request was refused; the API maps each to a status code.
@@ -200,8 +217,14 @@ pub enum HostError {
     /// A limit across the server is reached for now (429).
     #[error("{0}")]
     Limit(String),
-    #[error("session {0:?} did not answer in time: it is inside a long tick; try again")]
+    #[error(
+        "session {0:?} did not answer in time (it is inside a long tick, or restoring); the request was not applied: try again"
+    )]
     Busy(String),
+    /// The session's journal cannot be written (or the data dir cannot take a new one): the
+    /// request was not applied (503).
+    #[error("not durable: {0}")]
+    NotDurable(String),
     #[error("the server is shutting down")]
     ShuttingDown,
     /// A tick failed: the session is now `failed`.

@@ -1,10 +1,12 @@
 //! The registry of live sessions: creation (with its limits), lookup, deletion, and shutdown of
 //! every session's thread.
 
-use super::driver::{self, Command, QueryFn, Reply, Shared, StepOutcome, StopReason};
+use super::driver::{
+    self, Claim, Command, Envelope, QueryFn, Reply, Shared, StepOutcome, StopReason,
+};
 use super::events::EventLog;
 use super::journal::{self, Created};
-use super::{HostError, RemoteOptions, SessionInfo, Status, StreamItem, Until};
+use super::{DataDirState, HostError, RemoteOptions, SessionInfo, Status, StreamItem, Until};
 use crate::session::Experiment;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -40,6 +42,9 @@ pub struct Limits {
     /// 0, the HTTP workers run first whenever sessions keep every core busy, so the API answers
     /// within milliseconds under any load. Results never depend on it.
     pub session_nice: i32,
+    /// Values each recorded series of a session keeps at most (`session::History`): a session
+    /// left running for days must not grow the server's memory without bound.
+    pub history_limit: usize,
 }
 
 impl Default for Limits {
@@ -54,6 +59,7 @@ impl Default for Limits {
             max_body_bytes: 1 << 20,
             reply_timeout: Duration::from_secs(10),
             session_nice: super::priority::DEFAULT_SESSION_NICE,
+            history_limit: crate::session::DEFAULT_HISTORY_LIMIT,
         }
     }
 }
@@ -80,10 +86,10 @@ fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
 }
 
 impl Registry {
-    /// A registry; with `data_dir`, session ids continue after those already written there so
-    /// that a restarted server does not overwrite them.
+    /// A registry; with `data_dir`, session ids continue after those already used there (also
+    /// by deleted sessions) so that a restarted server never reuses one.
     pub fn new(limits: Limits, data_dir: Option<PathBuf>) -> Registry {
-        let first = data_dir.as_deref().map_or(1, |d| highest_written(d) + 1);
+        let first = data_dir.as_deref().map_or(1, next_unused);
         Registry {
             sessions: Mutex::new(BTreeMap::new()),
             next_id: AtomicU64::new(first),
@@ -190,11 +196,11 @@ impl Registry {
             remote_brains_refusal(&sessions, remote_brains, self.limits.max_remote_brains)
         };
         if let Some(e) = refusal {
-            let _ = handle.commands.send(Command::Stop {
-                reason: StopReason::Deleted,
-                write_to: None,
-            });
-            self.mark_deleted(&id);
+            handle.stop(StopReason::Deleted, None);
+            drop(sessions);
+            if let Some(d) = &self.data_dir {
+                let _ = remove_session_dir(d, &id);
+            }
             return Err(e);
         }
         sessions.insert(n, handle.clone());
@@ -205,35 +211,60 @@ impl Registry {
     }
 
     /// Bring back every session a server with this data dir wrote, by replaying its journal in
-    /// the session's own thread (it answers requests once the replay is done). Deleted sessions
-    /// stay deleted; a directory that cannot be read is reported and left alone.
+    /// the session's own thread (it answers requests once the replay is done). A journal that
+    /// cannot be read, or whose first line is damaged, is listed as a `failed` session naming
+    /// the file and the line (and the file is left as it is); the leftovers of deleted
+    /// sessions are removed.
     pub async fn restore(&self) -> usize {
         let Some(data_dir) = self.data_dir.clone() else {
             return 0;
         };
-        let mut ids: Vec<u64> = std::fs::read_dir(data_dir.join("sessions"))
-            .map(|entries| {
-                entries
-                    .filter_map(|e| e.ok())
-                    .filter_map(|e| e.file_name().to_str().and_then(parse_id))
-                    .collect()
-            })
-            .unwrap_or_default();
+        let sessions = data_dir.join("sessions");
+        let mut ids = Vec::new();
+        if let Ok(entries) = std::fs::read_dir(&sessions) {
+            for e in entries.filter_map(|e| e.ok()) {
+                let name = e.file_name();
+                let Some(name) = name.to_str() else { continue };
+                if let Some(n) = parse_id(name) {
+                    ids.push(n);
+                } else if name.ends_with(DELETED_SUFFIX) {
+                    // A delete was answered, and the server stopped before the directory was gone.
+                    if let Err(err) = std::fs::remove_dir_all(e.path()) {
+                        tracing::warn!(dir = %e.path().display(), "cannot remove a deleted session's directory: {err}");
+                    }
+                }
+            }
+        }
         ids.sort_unstable();
         let mut restored = 0;
         for n in ids {
             let id = format!("s{n}");
             let dir = session_dir(&data_dir, &id);
             let recovered = match journal::read(&dir) {
-                Ok(Some(r)) if !r.deleted() => r,
-                Ok(_) => continue,
+                Ok(Some(r)) if r.deleted() => {
+                    // Written by an older server, which kept deleted sessions' directories.
+                    if let Err(e) = remove_session_dir(&data_dir, &id) {
+                        tracing::warn!(session = %id, "cannot remove the directory of a deleted session: {e}");
+                    }
+                    continue;
+                }
+                Ok(Some(r)) => r,
+                Ok(None) => {
+                    tracing::warn!(session = %id, dir = %dir.display(), "no journal, or an empty one (a creation that never completed): not a session");
+                    continue;
+                }
                 Err(e) => {
-                    tracing::error!(session = %id, dir = %dir.display(), "cannot read its journal: {e}");
+                    let why = format!(
+                        "cannot restore it: sessions/{id}/{e}; the file is left as it was. DELETE /v1/sessions/{id} removes the session's directory"
+                    );
+                    tracing::error!(session = %id, dir = %dir.display(), "{why}");
+                    lock(&self.sessions).insert(n, Arc::new(SessionHandle::broken(&id, why)));
+                    restored += 1;
                     continue;
                 }
             };
-            if recovered.torn {
-                tracing::warn!(session = %id, "its journal ended in a torn line (a crash while writing); dropped it");
+            if let Some(bytes) = recovered.torn {
+                tracing::warn!(session = %id, "its journal ended in a line torn by a crash while writing ({bytes} bytes, kept in journal.torn); cut it off");
             }
             let c = recovered.created.clone();
             let remote_brains = remote_brain_count(&c.config);
@@ -258,21 +289,33 @@ impl Registry {
                     restored += 1;
                 }
                 Err(e) => {
-                    tracing::error!(session = %id, dir = %dir.display(), "cannot restore it: {e}")
+                    let why = format!("cannot restore it: {e}");
+                    tracing::error!(session = %id, dir = %dir.display(), "{why}");
+                    lock(&self.sessions).insert(n, Arc::new(SessionHandle::broken(&id, why)));
+                    restored += 1;
                 }
             }
         }
         restored
     }
 
-    /// Record in a session's journal that it is deleted (before the delete is answered).
-    fn mark_deleted(&self, id: &str) {
-        if let Some(d) = &self.data_dir {
-            let dir = session_dir(d, id);
-            if let Err(e) = journal::mark_deleted(&dir) {
-                tracing::error!(session = %id, dir = %dir.display(), "cannot mark it deleted: {e}");
-            }
-        }
+    /// Whether the data dir takes writes now (a small file is written, flushed and removed),
+    /// and which sessions' journals cannot be written; `None` without a data dir.
+    pub async fn data_dir_state(&self) -> Option<DataDirState> {
+        let dir = self.data_dir.clone()?;
+        let probe = tokio::task::spawn_blocking(move || probe_writable(&dir))
+            .await
+            .unwrap_or_else(|e| Err(std::io::Error::other(e.to_string())));
+        let not_durable = lock(&self.sessions)
+            .values()
+            .filter(|s| s.info().not_durable.is_some())
+            .map(|s| s.id.clone())
+            .collect();
+        Some(DataDirState {
+            writable: probe.is_ok(),
+            error: probe.err().map(|e| e.to_string()),
+            not_durable,
+        })
     }
 
     /// Start a session's thread and wait until its experiment is built.
@@ -304,6 +347,7 @@ impl Registry {
             max_ticks: None,
             stopped_by: None,
             error: None,
+            not_durable: None,
             signals: 0,
             division_of_labour: false,
             brains: BTreeMap::new(),
@@ -326,6 +370,7 @@ impl Registry {
             },
             plan,
             self.limits.session_nice,
+            self.limits.history_limit,
         )
         .map_err(|e| HostError::Internal(format!("starting the session thread: {e}")))?;
         match ready.await {
@@ -340,7 +385,7 @@ impl Registry {
         let handle = Arc::new(SessionHandle {
             id: id.to_string(),
             remote_brains,
-            commands,
+            commands: Some(commands),
             shared,
             reply_timeout: self.limits.reply_timeout,
             shutdown: self.shutdown.subscribe(),
@@ -348,16 +393,32 @@ impl Registry {
         Ok((handle, thread))
     }
 
-    /// Remove a session; its thread ends after the tick in flight.
+    /// Remove a session; its thread ends after the tick in flight. With a data dir its
+    /// directory is removed too: it is renamed away (durably) before this returns, so a restart
+    /// never brings it back, and then deleted.
     pub fn delete(&self, id: &str) -> Result<(), HostError> {
-        let handle = parse_id(id)
-            .and_then(|n| lock(&self.sessions).remove(&n))
+        let n = parse_id(id).ok_or_else(|| HostError::NoSession(id.to_string()))?;
+        let mut sessions = lock(&self.sessions);
+        let handle = sessions
+            .get(&n)
+            .cloned()
             .ok_or_else(|| HostError::NoSession(id.to_string()))?;
-        self.mark_deleted(id);
-        let _ = handle.commands.send(Command::Stop {
-            reason: StopReason::Deleted,
-            write_to: None,
-        });
+        if let Some(d) = &self.data_dir {
+            let next = self.next_id.load(Ordering::Relaxed);
+            remember_next_id(d, next)
+                .and_then(|()| match remove_session_dir(d, id) {
+                    // Nothing to remove is fine; anything else keeps the session as it is.
+                    Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
+                    other => other,
+                })
+                .map_err(|e| {
+                    HostError::NotDurable(format!(
+                        "cannot remove the session's directory (sessions/{id}) from the data dir: {e}; the session is kept"
+                    ))
+                })?;
+        }
+        sessions.remove(&n);
+        handle.stop(StopReason::Deleted, None);
         Ok(())
     }
 
@@ -370,10 +431,7 @@ impl Registry {
         }
         for (_, s) in sessions.iter() {
             let write_to = self.data_dir.as_ref().map(|d| session_dir(d, &s.id));
-            let _ = s.commands.send(Command::Stop {
-                reason: StopReason::Shutdown,
-                write_to,
-            });
+            s.stop(StopReason::Shutdown, write_to);
         }
     }
 
@@ -456,20 +514,89 @@ pub fn session_dir(data_dir: &Path, id: &str) -> PathBuf {
     data_dir.join("sessions").join(id)
 }
 
+/// A session id: `s` and a number written without sign or leading zeros (`s1`, not `s01`,
+/// `s+1` or `s001`), so that every session has exactly one name.
 fn parse_id(id: &str) -> Option<u64> {
-    id.strip_prefix('s').and_then(|n| n.parse().ok())
+    let digits = id.strip_prefix('s')?;
+    if digits.is_empty()
+        || !digits.bytes().all(|b| b.is_ascii_digit())
+        || (digits.len() > 1 && digits.starts_with('0'))
+    {
+        return None;
+    }
+    digits.parse().ok()
 }
 
-fn highest_written(data_dir: &Path) -> u64 {
-    std::fs::read_dir(data_dir.join("sessions"))
+/// A deleted session's directory while it is being removed: `sessions/<id>.deleted`.
+const DELETED_SUFFIX: &str = ".deleted";
+/// The lowest session id never used, kept in the data dir (deletes remove directories, so the
+/// directories alone do not tell).
+const NEXT_ID: &str = "next-session-id";
+
+/// Rename a session's directory away (durably), then remove it.
+fn remove_session_dir(data_dir: &Path, id: &str) -> std::io::Result<()> {
+    let sessions = data_dir.join("sessions");
+    let to = sessions.join(format!("{id}{DELETED_SUFFIX}"));
+    std::fs::rename(sessions.join(id), &to)?;
+    journal::sync_dir(&sessions)?;
+    std::thread::spawn(move || {
+        if let Err(e) = std::fs::remove_dir_all(&to) {
+            tracing::warn!(dir = %to.display(), "cannot remove a deleted session's directory (retried at the next start): {e}");
+        }
+    });
+    Ok(())
+}
+
+/// Record that ids below `next` are used (atomically: a new file renamed over the old one).
+fn remember_next_id(data_dir: &Path, next: u64) -> std::io::Result<()> {
+    if read_next_id(data_dir) >= next {
+        return Ok(());
+    }
+    let tmp = data_dir.join(format!("{NEXT_ID}.tmp"));
+    {
+        let mut f = std::fs::File::create(&tmp)?;
+        std::io::Write::write_all(&mut f, format!("{next}\n").as_bytes())?;
+        f.sync_all()?;
+    }
+    std::fs::rename(&tmp, data_dir.join(NEXT_ID))?;
+    journal::sync_dir(data_dir)
+}
+
+fn read_next_id(data_dir: &Path) -> u64 {
+    std::fs::read_to_string(data_dir.join(NEXT_ID))
+        .ok()
+        .and_then(|t| t.trim().parse().ok())
+        .unwrap_or(1)
+}
+
+/// The lowest id above every session written in the data dir, and every one deleted there.
+fn next_unused(data_dir: &Path) -> u64 {
+    let highest = std::fs::read_dir(data_dir.join("sessions"))
         .map(|entries| {
             entries
                 .filter_map(|e| e.ok())
-                .filter_map(|e| e.file_name().to_str().and_then(parse_id))
+                .filter_map(|e| {
+                    let name = e.file_name().to_str()?.to_string();
+                    parse_id(name.strip_suffix(DELETED_SUFFIX).unwrap_or(&name))
+                })
                 .max()
                 .unwrap_or(0)
         })
-        .unwrap_or(0)
+        .unwrap_or(0);
+    (highest + 1).max(read_next_id(data_dir))
+}
+
+/// Write, flush and remove a small file in `dir`: whether the data dir takes writes now.
+fn probe_writable(dir: &Path) -> std::io::Result<()> {
+    std::fs::create_dir_all(dir.join("sessions"))?;
+    let probe = dir.join(".write-probe");
+    let written = (|| {
+        let mut f = std::fs::File::create(&probe)?;
+        std::io::Write::write_all(&mut f, b"swarmstep\n")?;
+        f.sync_all()
+    })();
+    let _ = std::fs::remove_file(&probe);
+    written
 }
 
 /// One live session as the API holds it: a command channel to its thread, its status mirror and
@@ -478,15 +605,57 @@ pub struct SessionHandle {
     id: String,
     /// Robots of this session whose brains are remote.
     remote_brains: usize,
-    commands: mpsc::Sender<Command>,
+    /// `None`: a session that could not be restored (it answers only with its status).
+    commands: Option<mpsc::Sender<Envelope>>,
     shared: Arc<Shared>,
     reply_timeout: Duration,
     shutdown: watch::Receiver<bool>,
 }
 
 impl SessionHandle {
+    /// A session of the data dir that cannot be restored: listed, `failed` with `why`, and
+    /// good only for `DELETE`.
+    fn broken(id: &str, why: String) -> SessionHandle {
+        let info = SessionInfo {
+            id: id.to_string(),
+            preset: String::new(),
+            seed: 0,
+            attach_key: String::new(),
+            status: Status::Failed,
+            reason: why.clone(),
+            tick: 0,
+            rewards: 0,
+            robots: Vec::new(),
+            colours: Vec::new(),
+            until: None,
+            max_ticks: None,
+            stopped_by: None,
+            error: Some(why),
+            not_durable: None,
+            signals: 0,
+            division_of_labour: false,
+            brains: BTreeMap::new(),
+            remote: None,
+        };
+        SessionHandle {
+            id: id.to_string(),
+            remote_brains: 0,
+            commands: None,
+            shared: Arc::new(Shared::new(info, 1)),
+            reply_timeout: Duration::ZERO,
+            shutdown: watch::channel(false).1,
+        }
+    }
+
     pub fn id(&self) -> &str {
         &self.id
+    }
+
+    /// Tell the session's thread to stop after its tick in flight.
+    fn stop(&self, reason: StopReason, write_to: Option<PathBuf>) {
+        if let Some(c) = &self.commands {
+            let _ = c.send(Command::Stop { reason, write_to }.into());
+        }
     }
 
     /// Current status, without asking the session's thread.
@@ -589,15 +758,32 @@ impl SessionHandle {
         make: impl FnOnce(Reply<T>) -> Command,
         timeout: Option<Duration>,
     ) -> Result<T, HostError> {
-        let (tx, rx) = oneshot::channel();
-        if self.commands.send(make(tx)).is_err() {
+        let Some(commands) = &self.commands else {
+            return Err(HostError::WrongState(format!(
+                "session {} could not be restored ({}); DELETE /v1/sessions/{} removes it",
+                self.id,
+                self.info().reason,
+                self.id
+            )));
+        };
+        let (tx, mut rx) = oneshot::channel();
+        let claim = timeout.map(|_| Claim::default());
+        let envelope = Envelope {
+            claim: claim.clone(),
+            command: make(tx),
+        };
+        if commands.send(envelope).is_err() {
             return Err(self.gone());
         }
-        let answer = match timeout {
-            Some(d) => tokio::time::timeout(d, rx)
-                .await
-                .map_err(|_| HostError::Busy(self.id.clone()))?,
-            None => rx.await,
+        let answer = match (timeout, claim) {
+            (Some(d), Some(claim)) => match tokio::time::timeout(d, &mut rx).await {
+                Ok(answer) => answer,
+                // Given up before the thread took it: it never will, so the request is refused
+                // for real. Taken meanwhile: the thread is at it, wait for its answer.
+                Err(_) if claim.cancel() => return Err(HostError::Busy(self.id.clone())),
+                Err(_) => rx.await,
+            },
+            _ => rx.await,
         };
         answer.unwrap_or_else(|_| Err(self.gone()))
     }

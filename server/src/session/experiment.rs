@@ -162,6 +162,11 @@ impl Experiment {
     pub fn history(&self) -> &History {
         &self.history
     }
+    /// Keep at most `limit` values per recorded series (see [`History`]); set before the first
+    /// tick. Changes nothing of the state (or `state_hash`).
+    pub fn limit_history(&mut self, limit: usize) {
+        self.history.set_limit(limit);
+    }
     pub fn signals(&self) -> &[SignalRecord] {
         &self.signals
     }
@@ -176,6 +181,14 @@ impl Experiment {
 
     /// Schedule a signal. `tick` must not be in the past; robots must exist; value in [−1, 1].
     pub fn inject(&mut self, signal: SignalRecord) -> Result<(), ExperimentError> {
+        self.check_signal(&signal)?;
+        let pos = self.signals.partition_point(|s| s.tick <= signal.tick);
+        self.signals.insert(pos, signal);
+        Ok(())
+    }
+
+    /// Whether [`Experiment::inject`] would take `signal`, changing nothing.
+    pub fn check_signal(&self, signal: &SignalRecord) -> Result<(), ExperimentError> {
         if !signal.value.is_finite() || !(-1.0..=1.0).contains(&signal.value) {
             return Err(ExperimentError::Signal(format!(
                 "value: must be a number in [-1, 1] (1 = reward, -1 = punishment), got {}",
@@ -197,8 +210,6 @@ impl Experiment {
                 )));
             }
         }
-        let pos = self.signals.partition_point(|s| s.tick <= signal.tick);
-        self.signals.insert(pos, signal);
         Ok(())
     }
 
@@ -493,18 +504,19 @@ impl Experiment {
             division_of_labour_at: self.division_at,
             state_hash: self.state_hash(),
             robots,
-            cycles: cycle_stats(self.history.cycle_lengths()),
+            cycles: cycle_stats(&self.history),
         }
     }
 }
 
-fn cycle_stats(lengths: &[u64]) -> CycleStats {
+fn cycle_stats(h: &History) -> CycleStats {
     let mean = |s: &[u64]| (!s.is_empty()).then(|| s.iter().sum::<u64>() as f64 / s.len() as f64);
-    let n = lengths.len();
+    let (first, last) = h.first_and_last_cycles();
     CycleStats {
-        completed: n as u32,
-        first5_mean: mean(&lengths[..n.min(5)]),
-        last5_mean: mean(&lengths[n.saturating_sub(5)..]),
-        lengths: lengths.to_vec(),
+        completed: u32::try_from(h.cycles_completed()).unwrap_or(u32::MAX),
+        first5_mean: mean(first),
+        last5_mean: mean(&last),
+        lengths: h.cycle_lengths().to_vec(),
+        lengths_every: h.cycle_lengths_every(),
     }
 }

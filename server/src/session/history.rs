@@ -1,5 +1,13 @@
 //! What a session records as it runs: the data behind the paper's figures (biases per reward,
 //! targets reached, trajectories per cycle, cycle lengths).
+//!
+//! *Invariant*: memory is bounded whatever the length of the run. Each series keeps at most
+//! [`History::limit`] values: past it, biases per reward, reaches and cycle lengths are
+//! decimated (every second entry kept is dropped and from then on only every `2^k`-th entry is
+//! recorded, so the kept entries span the whole run evenly, the first always among them), and
+//! poses keep the first half of the limit and the latest points. Totals (targets reached per
+//! robot and colour, cycles completed, the first and last five cycle lengths) stay exact. What
+//! is kept depends only on the order of what happened, so a replay keeps the same.
 
 use std::collections::BTreeMap;
 use swarmstep_proto::{Event, ScenarioConfig};
@@ -21,6 +29,8 @@ pub struct Reach {
     pub tick: u64,
     pub robot: usize,
     pub colour: usize,
+    /// Targets of this colour the robot has reached so far, this one included.
+    pub count: u32,
 }
 
 /// One recorded pose: robot `robot` at the end of tick `tick`, during cycle `cycle`
@@ -35,44 +45,107 @@ pub struct PosePoint {
     pub heading: f32,
 }
 
+/// A series that keeps at most `limit` entries by decimation: it keeps the entries whose index
+/// is a multiple of `every`, and doubles `every` (dropping every second entry it holds) when
+/// it would hold more.
+#[derive(Debug, Clone)]
+struct Sampled<T> {
+    kept: Vec<T>,
+    every: u64,
+    seen: u64,
+    limit: usize,
+}
+
+impl<T> Sampled<T> {
+    fn new(limit: usize) -> Sampled<T> {
+        Sampled {
+            kept: Vec::new(),
+            every: 1,
+            seen: 0,
+            limit: limit.max(2),
+        }
+    }
+
+    fn push(&mut self, value: T) {
+        if self.seen % self.every == 0 {
+            self.kept.push(value);
+            while self.kept.len() > self.limit {
+                let mut i = 0usize;
+                self.kept.retain(|_| {
+                    i += 1;
+                    i % 2 == 1
+                });
+                self.every *= 2;
+            }
+        }
+        self.seen += 1;
+    }
+
+    fn set_limit(&mut self, limit: usize) {
+        self.limit = limit.max(2);
+    }
+}
+
 /// Recorded history of one session.
 #[derive(Debug, Clone)]
 pub struct History {
     robots: Vec<String>,
     colours: Vec<String>,
-    rewards: Vec<RewardRow>,
-    reaches: Vec<Reach>,
+    rewards: Sampled<RewardRow>,
+    reaches: Sampled<Reach>,
     /// `[robot][colour]` targets reached.
     reached: Vec<Vec<u32>>,
     /// `[robot][colour]` reward index of the first fall to I_ina or below.
     inactivated: Vec<Vec<Option<u32>>>,
-    cycle_lengths: Vec<u64>,
+    cycle_lengths: Sampled<u64>,
+    /// The first five and the last five cycle lengths, whatever the decimation.
+    first_cycles: Vec<u64>,
+    last_cycles: std::collections::VecDeque<u64>,
+    /// The first points up to half the limit, then the latest ones.
     poses: Vec<PosePoint>,
-    /// Poses are kept until this many points, then no more (a long session must not grow
-    /// without bound); `poses_truncated` tells.
-    pose_limit: usize,
+    limit: usize,
     poses_truncated: bool,
 }
 
-/// Default cap on recorded pose points (about 24 MB).
-pub const DEFAULT_POSE_LIMIT: usize = 1_000_000;
+/// Values kept per recorded series by default: about 8 MB of pose points, and as much again for
+/// the other series together, at most.
+pub const DEFAULT_HISTORY_LIMIT: usize = 250_000;
 
 impl History {
     pub fn new(_config: &ScenarioConfig, world: &World) -> History {
         let nr = world.robot_ids().len();
         let nc = world.colours().len();
-        History {
+        let mut h = History {
             robots: world.robot_ids().to_vec(),
             colours: world.colours().to_vec(),
-            rewards: Vec::new(),
-            reaches: Vec::new(),
+            rewards: Sampled::new(2),
+            reaches: Sampled::new(2),
             reached: vec![vec![0; nc]; nr],
             inactivated: vec![vec![None; nc]; nr],
-            cycle_lengths: Vec::new(),
+            cycle_lengths: Sampled::new(2),
+            first_cycles: Vec::new(),
+            last_cycles: std::collections::VecDeque::new(),
             poses: Vec::new(),
-            pose_limit: DEFAULT_POSE_LIMIT,
+            limit: 0,
             poses_truncated: false,
-        }
+        };
+        h.set_limit(DEFAULT_HISTORY_LIMIT);
+        h
+    }
+
+    /// Keep at most `limit` values per series from now on (bias values for the biases per
+    /// reward, points for the poses, at least two ticks' worth). Set before the first tick.
+    pub fn set_limit(&mut self, limit: usize) {
+        let cells = (self.robots.len() * self.colours.len()).max(1);
+        self.limit = limit.max(2 * self.robots.len()).max(2);
+        self.rewards.set_limit(limit / cells);
+        self.reaches.set_limit(limit);
+        self.cycle_lengths.set_limit(limit);
+    }
+
+    /// Values kept per series at most.
+    pub fn limit(&self) -> usize {
+        self.limit
     }
 
     pub fn robots(&self) -> &[String] {
@@ -81,11 +154,19 @@ impl History {
     pub fn colours(&self) -> &[String] {
         &self.colours
     }
+    /// Biases after every reward, or after every `rewards_every()`-th past the limit.
     pub fn rewards(&self) -> &[RewardRow] {
-        &self.rewards
+        &self.rewards.kept
     }
+    pub fn rewards_every(&self) -> u64 {
+        self.rewards.every
+    }
+    /// Every target reached, or every `reaches_every()`-th past the limit.
     pub fn reaches(&self) -> &[Reach] {
-        &self.reaches
+        &self.reaches.kept
+    }
+    pub fn reaches_every(&self) -> u64 {
+        self.reaches.every
     }
     pub fn poses(&self) -> &[PosePoint] {
         &self.poses
@@ -93,8 +174,23 @@ impl History {
     pub fn poses_truncated(&self) -> bool {
         self.poses_truncated
     }
+    /// Every completed cycle's length, or every `cycle_lengths_every()`-th past the limit.
     pub fn cycle_lengths(&self) -> &[u64] {
-        &self.cycle_lengths
+        &self.cycle_lengths.kept
+    }
+    pub fn cycle_lengths_every(&self) -> u64 {
+        self.cycle_lengths.every
+    }
+    /// Cycles completed.
+    pub fn cycles_completed(&self) -> u64 {
+        self.cycle_lengths.seen
+    }
+    /// The lengths of the first five completed cycles and of the last five.
+    pub fn first_and_last_cycles(&self) -> (&[u64], Vec<u64>) {
+        (
+            &self.first_cycles,
+            self.last_cycles.iter().copied().collect(),
+        )
     }
     pub fn reached(&self, robot: usize, colour: usize) -> u32 {
         self.reached[robot][colour]
@@ -139,20 +235,36 @@ impl History {
                         tick: *tick,
                         robot: r,
                         colour: k,
+                        count: self.reached[r][k],
                     });
                 }
             }
-            Event::Reward { cycle_ticks, .. } => self.cycle_lengths.push(*cycle_ticks),
+            Event::Reward { cycle_ticks, .. } => {
+                self.cycle_lengths.push(*cycle_ticks);
+                if self.first_cycles.len() < 5 {
+                    self.first_cycles.push(*cycle_ticks);
+                }
+                if self.last_cycles.len() == 5 {
+                    self.last_cycles.pop_front();
+                }
+                self.last_cycles.push_back(*cycle_ticks);
+            }
             _ => {}
         }
     }
 
-    /// Record every robot's pose at the end of the current tick.
+    /// Record every robot's pose at the end of the current tick; past the limit, the oldest
+    /// half of the points after the first half of the limit make room (whole ticks).
     pub(crate) fn record_pose(&mut self, world: &World, cycle: u32) {
         let poses = world.poses();
-        if self.poses.len() + poses.len() > self.pose_limit {
+        let n = self.robots.len().max(1);
+        if self.poses.len() + n > self.limit {
             self.poses_truncated = true;
-            return;
+            let head = (self.limit / 2) / n * n;
+            let tail = self.poses.len().saturating_sub(head);
+            let drop = (tail / 2).div_ceil(n).max(1) * n;
+            let end = (head + drop).min(self.poses.len());
+            self.poses.drain(head..end);
         }
         let tick = world.tick();
         for (i, (x, y, heading)) in poses.enumerate() {
@@ -165,5 +277,51 @@ impl History {
                 heading,
             });
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_sampled_series_keeps_an_even_spread_of_at_most_its_limit() {
+        let mut s = Sampled::new(10);
+        for i in 0..1000u64 {
+            s.push(i);
+            assert!(s.kept.len() <= 10);
+            assert!(s.kept.iter().all(|v| v % s.every == 0), "{:?}", s.kept);
+            assert_eq!(
+                s.kept.len() as u64,
+                i / s.every + 1,
+                "every multiple up to {i}"
+            );
+        }
+        assert_eq!(s.kept[0], 0);
+        assert_eq!(s.every, 128);
+        assert_eq!(s.seen, 1000);
+    }
+
+    #[test]
+    fn poses_keep_the_first_half_and_the_latest_within_the_limit() {
+        let config = crate::presets::get("paper-sim1").expect("preset");
+        let mut exp = crate::session::Experiment::new(config, 1).expect("build");
+        exp.limit_history(100);
+        for _ in 0..500 {
+            exp.step().expect("step");
+        }
+        let h = exp.history();
+        let poses = h.poses();
+        assert!(poses.len() <= 100, "{}", poses.len());
+        assert!(h.poses_truncated());
+        assert_eq!(poses[0].tick, 0, "the start is kept");
+        assert_eq!(poses.last().map(|p| p.tick), Some(500), "so is the latest");
+        assert!(poses.windows(2).all(|w| w[0].tick <= w[1].tick));
+        // Totals stay exact whatever is kept.
+        let reached: u32 = (0..2)
+            .flat_map(|r| (0..4).map(move |k| (r, k)))
+            .map(|(r, k)| h.reached(r, k))
+            .sum();
+        assert!(reached as usize >= h.reaches().len());
     }
 }

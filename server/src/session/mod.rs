@@ -8,4 +8,4 @@ mod experiment;
 pub mod history;
 
 pub use experiment::{Experiment, ExperimentError, PendingTick, StopCondition, robot_seed};
-pub use history::History;
+pub use history::{DEFAULT_HISTORY_LIMIT, History};

@@ -2,7 +2,7 @@
 //! the job in hand.
 //!
 //! *Invariant*: a command is taken only between ticks, and what it changes is journalled before
-//! it is answered.
+//! it is answered; a mutating command on a session whose journal cannot be written is refused.
 
 use super::status::status_word;
 use super::{Command, Driver, Job, Rest, StopReason, build, panic_message, write_ground_state};
@@ -35,33 +35,34 @@ pub struct StepOutcome {
 impl Driver {
     pub(super) fn handle(&mut self, command: Command) {
         match command {
-            Command::Step { ticks, reply } => match self.startable("step") {
-                Ok(()) => {
-                    let start = self.exp.tick();
-                    self.job = Some(Job::Step {
-                        target: start + ticks,
-                        start,
-                        events: Vec::new(),
-                        reply,
-                    });
-                    self.changed();
+            Command::Step { ticks, reply } => {
+                match self.recover().and_then(|()| self.startable("step")) {
+                    Ok(()) => {
+                        let start = self.exp.tick();
+                        self.job = Some(Job::Step {
+                            target: start + ticks,
+                            start,
+                            events: Vec::new(),
+                            reply,
+                        });
+                        self.changed();
+                    }
+                    Err(e) => {
+                        let _ = reply.send(Err(e));
+                    }
                 }
-                Err(e) => {
-                    let _ = reply.send(Err(e));
-                }
-            },
+            }
             Command::Run {
                 until,
                 max_ticks,
                 reply,
             } => {
                 let r = self
-                    .startable("run")
+                    .recover()
+                    .and_then(|()| self.startable("run"))
                     .and_then(|()| self.check_run(until, max_ticks))
                     .and_then(|()| {
-                        if !self.note(Entry::Run { until, max_ticks }) {
-                            return Err(HostError::SessionFailed(self.reason()));
-                        }
+                        self.note_first(Entry::Run { until, max_ticks })?;
                         self.job = Some(Job::Run { until, max_ticks });
                         self.changed();
                         Ok(self.info())
@@ -69,18 +70,19 @@ impl Driver {
                 let _ = reply.send(r);
             }
             Command::Pause { reply } => {
-                let r = match self.job.take() {
-                    None => Err(HostError::WrongState(format!(
+                let r = match self.recover().map(|()| self.job.take()) {
+                    Err(e) => Err(e),
+                    Ok(None) => Err(HostError::WrongState(format!(
                         "session is {} ({}), not running: there is nothing to pause",
                         status_word(self.status()),
                         self.reason()
                     ))),
-                    Some(job @ Job::Step { .. }) => {
+                    Ok(Some(job @ Job::Step { .. })) => {
                         self.job = Some(job);
                         self.finish_step(Some("paused"));
                         Ok(self.info())
                     }
-                    Some(Job::Run { .. }) => {
+                    Ok(Some(Job::Run { .. })) => {
                         let reason = format!("paused by request at tick {}", self.exp.tick());
                         let tick = self.exp.tick();
                         if self.note(Entry::Advanced { tick })
@@ -92,7 +94,7 @@ impl Driver {
                             self.changed();
                             Ok(self.info())
                         } else {
-                            Err(HostError::SessionFailed(self.reason()))
+                            Err(self.lost())
                         }
                     }
                 };
@@ -105,7 +107,7 @@ impl Driver {
                         self.reason()
                     )))
                 } else {
-                    self.reset()
+                    self.recover().and_then(|()| self.reset())
                 };
                 let _ = reply.send(r);
             }
@@ -115,7 +117,10 @@ impl Driver {
                 at_tick,
                 reply,
             } => {
-                let _ = reply.send(self.signal(value, robots, at_tick));
+                let r = self
+                    .recover()
+                    .and_then(|()| self.signal(value, robots, at_tick));
+                let _ = reply.send(r);
             }
             Command::Query(f) => {
                 // A panicking query drops its reply channel (the caller sees an internal error);
@@ -166,15 +171,13 @@ impl Driver {
     pub(super) fn reset(&mut self) -> Result<SessionInfo, HostError> {
         let config = self.exp.config().clone();
         let seed = self.exp.seed();
-        let (id, zenoh) = (self.id.clone(), self.zenoh.clone());
-        let key = self.shared.info().attach_key;
         match catch_unwind(AssertUnwindSafe(|| {
-            build(&id, zenoh.as_ref(), &key, config, seed)
+            build(&self.id, &self.how, config, seed)
         })) {
             Ok(Ok(exp)) => {
-                if !self.note(Entry::Reset) {
-                    return Err(HostError::SessionFailed(self.reason()));
-                }
+                // A damaged journal is set aside for a new one; then the reset is written.
+                self.repair()?;
+                self.note_first(Entry::Reset)?;
                 self.exp = exp;
                 self.unpublish();
                 if let Some(host) = &mut self.remote {
@@ -223,15 +226,16 @@ impl Driver {
             value,
             robots,
         };
-        match self.exp.inject(record.clone()) {
+        match self.exp.check_signal(&record) {
             Ok(()) => {
                 let at = self.exp.tick();
-                if !self.note(Entry::Signal {
+                self.note_first(Entry::Signal {
                     at,
                     record: record.clone(),
-                }) {
-                    return Err(HostError::SessionFailed(self.reason()));
-                }
+                })?;
+                self.exp
+                    .inject(record.clone())
+                    .map_err(|e| HostError::Internal(e.to_string()))?;
                 self.mirror();
                 Ok(record)
             }
@@ -334,14 +338,20 @@ impl Driver {
         };
         let done = self.exp.tick() - start;
         let tick = self.exp.tick();
-        if !self.note(Entry::Advanced { tick }) {
-            let _ = reply.send(Err(HostError::SessionFailed(self.reason())));
-            return;
-        }
-        self.rest = Rest::Paused(match interrupted {
+        let reason = match interrupted {
             None => format!("stepped {done} ticks"),
             Some(why) => format!("{why} during a step, after {done} ticks"),
-        });
+        };
+        // The status is journalled too: a finished session stepped on is paused after a restart.
+        if !(self.note(Entry::Advanced { tick })
+            && self.note(Entry::Paused {
+                reason: reason.clone(),
+            }))
+        {
+            let _ = reply.send(Err(self.lost()));
+            return;
+        }
+        self.rest = Rest::Paused(reason);
         self.changed();
         let _ = reply.send(Ok(StepOutcome {
             tick: self.exp.tick(),
@@ -368,20 +378,32 @@ impl Driver {
         self.changed();
     }
 
+    /// The session fails: its job ends, and the failure is journalled.
     pub(super) fn fail(&mut self, message: String) {
+        self.set_failed(message.clone());
+        let tick = self.exp.tick();
+        self.note(Entry::Failed { tick, message });
+    }
+
+    /// End the job in hand (a step in flight answers with the failure) and stand failed.
+    pub(super) fn set_failed(&mut self, message: String) {
         if let Some(Job::Step { reply, .. }) = self.job.take() {
-            let _ = reply.send(Err(HostError::SessionFailed(message.clone())));
-        }
-        if self.journal.is_some() {
-            let tick = self.exp.tick();
-            self.note(Entry::Failed {
-                tick,
-                message: message.clone(),
-            });
+            let _ = reply.send(Err(match self.not_durable() {
+                Some(why) => HostError::NotDurable(why),
+                None => HostError::SessionFailed(message.clone()),
+            }));
         }
         self.rest = Rest::Failed(message);
         self.unpublish();
         self.changed();
+    }
+
+    /// The answer to a request whose change could not be journalled (the session failed).
+    pub(super) fn lost(&self) -> HostError {
+        match self.not_durable() {
+            Some(why) => HostError::NotDurable(why),
+            None => HostError::SessionFailed(self.reason()),
+        }
     }
 
     pub(super) fn stop(&mut self, reason: StopReason, write_to: Option<&Path>) {
@@ -398,9 +420,9 @@ impl Driver {
             }
             None => {}
         }
-        // A delete is journalled by the registry before it is answered; a shutdown records how
-        // far the session got.
-        if reason == StopReason::Shutdown {
+        // A delete removes the session's directory (the registry does, before it answers); a
+        // shutdown records how far the session got, if its journal can be written.
+        if reason == StopReason::Shutdown && self.not_durable().is_none() {
             let tick = self.exp.tick();
             self.note(Entry::Advanced { tick });
         }

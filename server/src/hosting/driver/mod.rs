@@ -15,6 +15,7 @@ use crate::session::{Experiment, ExperimentError};
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
+use std::sync::atomic::{AtomicU8, Ordering};
 use std::sync::mpsc::{Receiver, TryRecvError};
 use std::time::{Duration, Instant};
 use swarmstep_proto::{ScenarioConfig, SignalRecord};
@@ -80,6 +81,48 @@ pub(crate) enum Command {
     },
 }
 
+/// A command as the channel carries it, with the claim of the request that sent it when that
+/// request may give up waiting.
+pub(crate) struct Envelope {
+    pub claim: Option<Claim>,
+    pub command: Command,
+}
+
+impl From<Command> for Envelope {
+    fn from(command: Command) -> Envelope {
+        Envelope {
+            claim: None,
+            command,
+        }
+    }
+}
+
+/// A request's claim on its command: the session's thread takes it before it acts on the
+/// command, and the request cancels it when it gives up waiting. Whichever comes first wins, so
+/// a request answered `busy` was never applied and never will be.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct Claim(Arc<AtomicU8>);
+
+const PENDING: u8 = 0;
+const TAKEN: u8 = 1;
+const CANCELLED: u8 = 2;
+
+impl Claim {
+    /// The thread's side: `false` if the request gave up (drop the command).
+    pub fn take(&self) -> bool {
+        self.0
+            .compare_exchange(PENDING, TAKEN, Ordering::AcqRel, Ordering::Acquire)
+            .is_ok()
+    }
+
+    /// The request's side: `false` if the thread already acts on it (wait for its answer).
+    pub fn cancel(&self) -> bool {
+        self.0
+            .compare_exchange(PENDING, CANCELLED, Ordering::AcqRel, Ordering::Acquire)
+            .is_ok()
+    }
+}
+
 enum Job {
     Step {
         target: u64,
@@ -100,25 +143,35 @@ enum Rest {
     Failed(String),
 }
 
+/// What a session's thread builds its experiment with (again at every reset).
+pub(crate) struct Build {
+    pub zenoh: Option<zenoh::Session>,
+    /// The session's attach key.
+    pub key: String,
+    /// Values kept per recorded series (`swarmstep serve --history-limit`).
+    pub history_limit: usize,
+}
+
 /// Build the experiment: remote robots get a [`RemoteBrain`] stand-in.
 pub(super) fn build(
     id: &str,
-    zenoh: Option<&zenoh::Session>,
-    key: &str,
+    how: &Build,
     config: ScenarioConfig,
     seed: u64,
 ) -> Result<Experiment, ExperimentError> {
-    match zenoh {
+    let mut exp = match &how.zenoh {
         Some(z) => Experiment::with_remote(config, seed, |robot, _| {
-            Box::new(RemoteBrain::new(z, id, robot, key))
-        }),
-        None => Experiment::new(config, seed),
-    }
+            Box::new(RemoteBrain::new(z, id, robot, &how.key))
+        })?,
+        None => Experiment::new(config, seed)?,
+    };
+    exp.limit_history(how.history_limit);
+    Ok(exp)
 }
 
 struct Driver {
     id: String,
-    zenoh: Option<zenoh::Session>,
+    how: Build,
     remote: Option<RemoteHost>,
     exp: Experiment,
     shared: Arc<Shared>,
@@ -126,8 +179,9 @@ struct Driver {
     job: Option<Job>,
     rest: Rest,
     last_frame: Option<Instant>,
-    /// With a data dir: the session's journal (`hosting::journal`).
-    journal: Option<super::journal::Journal>,
+    /// With a data dir: the session's journal (`hosting::journal`) and whether it can be
+    /// written.
+    durable: Option<replay::Durable>,
     /// Ticks run since the journal last recorded how far the session is.
     since_advance: u64,
 }
@@ -140,11 +194,12 @@ pub(crate) fn spawn(
     config: ScenarioConfig,
     seed: u64,
     shared: Arc<Shared>,
-    commands: Receiver<Command>,
+    commands: Receiver<Envelope>,
     ready: oneshot::Sender<Result<(), HostError>>,
     side: RemoteSide,
     plan: Plan,
     nice: i32,
+    history_limit: usize,
 ) -> std::io::Result<std::thread::JoinHandle<()>> {
     let id = id.to_string();
     std::thread::Builder::new()
@@ -158,10 +213,12 @@ pub(crate) fn spawn(
                     return;
                 }
             };
-            let zenoh = side.zenoh.clone();
-            let built = catch_unwind(AssertUnwindSafe(|| {
-                build(&id, zenoh.as_ref(), &side.key, config, seed)
-            }));
+            let how = Build {
+                zenoh: side.zenoh.clone(),
+                key: side.key.clone(),
+                history_limit,
+            };
+            let built = catch_unwind(AssertUnwindSafe(|| build(&id, &how, config, seed)));
             let exp = match built {
                 Ok(Ok(exp)) => exp,
                 Ok(Err(e)) => {
@@ -176,7 +233,7 @@ pub(crate) fn spawn(
                     return;
                 }
             };
-            let (journal, recovered) = match replay::open(plan) {
+            let (durable, recovered) = match replay::open(plan, &id) {
                 Ok(j) => j,
                 Err(e) => {
                     let _ = ready.send(Err(e));
@@ -184,7 +241,7 @@ pub(crate) fn spawn(
                 }
             };
             let mut driver = Driver {
-                journal,
+                durable,
                 since_advance: 0,
                 exp,
                 shared,
@@ -201,7 +258,7 @@ pub(crate) fn spawn(
                 ),
                 last_frame: None,
                 id,
-                zenoh,
+                how,
                 remote,
             };
             driver.mirror();
@@ -241,7 +298,7 @@ pub(super) fn panic_message(panic: &(dyn std::any::Any + Send)) -> String {
 }
 
 impl Driver {
-    fn serve(mut self, commands: Receiver<Command>) {
+    fn serve(mut self, commands: Receiver<Envelope>) {
         loop {
             // Idle: sleep until asked. Busy: look for a command between every two ticks, so
             // that queries, signals and pauses wait for at most one tick.
@@ -264,6 +321,12 @@ impl Driver {
                     Ok(c) => Some(c),
                     Err(_) => return,
                 }
+            };
+            // A request that gave up waiting (answered `busy`) is dropped here, unapplied.
+            let command = match command {
+                Some(Envelope { claim: Some(c), .. }) if !c.take() => continue,
+                Some(e) => Some(e.command),
+                None => None,
             };
             match command {
                 Some(Command::Stop { reason, write_to }) => {

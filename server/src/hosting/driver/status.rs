@@ -74,6 +74,7 @@ impl Driver {
             Rest::Failed(why) if self.job.is_none() => Some(why.clone()),
             _ => None,
         };
+        info.not_durable = self.not_durable();
     }
 
     /// Bring the registry's mirror up to date (after every tick: cheap, a few fields).

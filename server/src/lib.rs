@@ -11,5 +11,6 @@ pub mod remote;
 pub mod server;
 pub mod session;
 pub mod sim;
+pub mod transport;
 
 pub use server::{ServeConfig, run};

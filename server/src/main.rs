@@ -81,6 +81,16 @@ struct ServeArgs {
     #[arg(long, default_value_t = Limits::default().history_limit as u64,
           value_parser = clap::value_parser!(u64).range(16..))]
     history_limit: u64,
+    /// Milliseconds a client may take to send a request's line and headers (also how long an
+    /// idle keep-alive connection stays open) before the server drops the connection.
+    #[arg(long, default_value_t = Limits::default().header_timeout.as_millis() as u64,
+          value_parser = clap::value_parser!(u64).range(1..))]
+    header_timeout_ms: u64,
+    /// Milliseconds a request body may pause before the server answers 408 and drops the
+    /// connection.
+    #[arg(long, default_value_t = Limits::default().body_timeout.as_millis() as u64,
+          value_parser = clap::value_parser!(u64).range(1..))]
+    body_timeout_ms: u64,
     /// Nice levels (Linux) the threads that step sessions sit below the server, 0 to 19: above 0
     /// the HTTP API answers first when sessions keep every core busy (other busy processes on
     /// the machine then come first too); 0 leaves them at the server's priority.
@@ -147,6 +157,8 @@ fn serve(args: ServeArgs) -> anyhow::Result<()> {
                 max_body_bytes: args.max_body_bytes,
                 session_nice: args.session_nice,
                 history_limit: usize::try_from(args.history_limit).unwrap_or(usize::MAX),
+                header_timeout: std::time::Duration::from_millis(args.header_timeout_ms),
+                body_timeout: std::time::Duration::from_millis(args.body_timeout_ms),
                 ..Limits::default()
             },
             token,

@@ -74,9 +74,8 @@ pub async fn run(
         tracing::info!("shutting down: stopping sessions after their tick in flight");
         stopping.begin_shutdown();
     };
-    let served = axum::serve(listener, app)
-        .with_graceful_shutdown(signal)
-        .await;
+    let header_timeout = registry.limits().header_timeout;
+    let served = crate::transport::serve(listener, app, header_timeout, signal).await;
     registry.begin_shutdown();
     registry.wait_stopped().await;
     if let Some(z) = zenoh

@@ -1,8 +1,10 @@
 //! Bearer-token access to the API (`swarmstep serve --token`): every route but `/healthz` and the
 //! web page's static files asks for `Authorization: Bearer TOKEN`.
 //!
-//! Browsers cannot set a header on an `EventSource`, so the token is also taken from an
-//! `access_token` query parameter (RFC 6750 §2.3), which the web page uses for its live stream.
+//! Browsers cannot set a header on an `EventSource`, so the live stream (and only it) also takes
+//! the token as an `access_token` query parameter (RFC 6750 §2.3), which the web page uses; a
+//! token in the query string of any other route is refused, so it does not end up in logs and
+//! histories where it is not needed.
 //! The comparison takes the same time whatever the first wrong byte, so the token cannot be
 //! guessed byte by byte from response times.
 
@@ -18,8 +20,21 @@ fn is_open(path: &str) -> bool {
     path == "/healthz" || path == "/" || path.starts_with("/web/")
 }
 
-/// The token a request presents, from its `Authorization` header or its `access_token` query
-/// parameter.
+/// The one route that takes the token in its query string: `/v1/sessions/{id}/stream`.
+fn is_stream(path: &str) -> bool {
+    path.strip_prefix("/v1/sessions/")
+        .and_then(|rest| rest.strip_suffix("/stream"))
+        .is_some_and(|id| !id.is_empty() && !id.contains('/'))
+}
+
+/// The `access_token` query parameter of a request, if it has one.
+fn query_token(req: &Request) -> Option<String> {
+    let query = req.uri().query()?;
+    form_urlencoded(query).find_map(|(k, v)| (k == "access_token").then_some(v))
+}
+
+/// The token a request presents, from its `Authorization` header or (on the live stream) its
+/// `access_token` query parameter.
 fn presented(req: &Request) -> Option<String> {
     if let Some(value) = req.headers().get(header::AUTHORIZATION) {
         let value = value.to_str().ok()?;
@@ -28,8 +43,10 @@ fn presented(req: &Request) -> Option<String> {
             .eq_ignore_ascii_case("bearer")
             .then(|| token.trim().to_string());
     }
-    let query = req.uri().query()?;
-    form_urlencoded(query).find_map(|(k, v)| (k == "access_token").then_some(v))
+    if is_stream(req.uri().path()) {
+        return query_token(req);
+    }
+    None
 }
 
 /// `k=v&k=v` pairs of a query string, percent-decoded.
@@ -64,9 +81,12 @@ fn decode(s: &str) -> Option<String> {
     String::from_utf8(out).ok()
 }
 
-/// The request without its `access_token` query parameter, so that routes whose query
-/// parameters are checked strictly never see it.
+/// The live stream's request without its `access_token` query parameter, so that its strict
+/// query check never sees it. Other routes keep it, and refuse it as an unknown parameter.
 fn without_token(mut req: Request) -> Request {
+    if !is_stream(req.uri().path()) {
+        return req;
+    }
     let Some(query) = req.uri().query() else {
         return req;
     };
@@ -97,8 +117,8 @@ fn same(a: &[u8], b: &[u8]) -> bool {
 /// The middleware: passes requests that present the server's token (or need none).
 pub async fn require_token(State(state): State<AppState>, req: Request, next: Next) -> Response {
     let Some(token) = state.token.as_deref() else {
-        // A server without a token ignores one presented, in the query string too: a client that
-        // always sends it (the web page's stream) must not meet a route's strict query check.
+        // A server without a token ignores one presented, also in the live stream's query
+        // string: the web page always sends it there.
         return next.run(without_token(req)).await;
     };
     if is_open(req.uri().path()) {
@@ -107,6 +127,9 @@ pub async fn require_token(State(state): State<AppState>, req: Request, next: Ne
     match presented(&req) {
         Some(t) if same(t.as_bytes(), token.as_bytes()) => next.run(without_token(req)).await,
         Some(_) => unauthorized("the bearer token is wrong"),
+        None if query_token(&req).is_some() => unauthorized(
+            "`access_token` in the query string is taken only by the live stream (GET /v1/sessions/{id}/stream, for EventSource); send `Authorization: Bearer TOKEN`",
+        ),
         None => unauthorized(
             "this server needs a token: send `Authorization: Bearer TOKEN` (the token given to `swarmstep serve --token` or SWARMSTEP_TOKEN)",
         ),
@@ -135,7 +158,7 @@ pub fn document(doc: &mut utoipa::openapi::OpenApi) {
         "access_token",
         SecurityScheme::ApiKey(ApiKey::Query(ApiKeyValue::with_description(
             "access_token",
-            "The same token as a query parameter, for clients that cannot set a header (EventSource)",
+            "The same token as a query parameter, taken only by the live stream (for EventSource, which cannot set a header)",
         ))),
     );
     let unauthorized = super::types::error_response(
@@ -156,11 +179,17 @@ pub fn document(doc: &mut utoipa::openapi::OpenApi) {
             op.responses
                 .responses
                 .insert("401".into(), unauthorized.clone());
-            op.security = Some(vec![
+            let mut ways = vec![
                 SecurityRequirement::default(),
                 SecurityRequirement::new("bearer", Vec::<String>::new()),
-                SecurityRequirement::new("access_token", Vec::<String>::new()),
-            ]);
+            ];
+            if is_stream(&path.replace("{id}", "s1")) {
+                ways.push(SecurityRequirement::new(
+                    "access_token",
+                    Vec::<String>::new(),
+                ));
+            }
+            op.security = Some(ways);
         }
     }
 }
@@ -203,6 +232,14 @@ mod tests {
         );
         assert!(decode("%zz").is_none());
         assert!(decode("%4").is_none());
+    }
+
+    #[test]
+    fn only_the_stream_takes_a_query_token() {
+        assert!(is_stream("/v1/sessions/s1/stream"));
+        assert!(!is_stream("/v1/sessions//stream"));
+        assert!(!is_stream("/v1/sessions/s1/x/stream"));
+        assert!(!is_stream("/v1/sessions/s1/events"));
     }
 
     #[test]

@@ -2,7 +2,7 @@
 //! becomes `{"error": {"code", "message"}}` with the right status.
 
 use crate::hosting::HostError;
-use axum::extract::rejection::{JsonRejection, PathRejection, QueryRejection};
+use axum::extract::rejection::{PathRejection, QueryRejection};
 use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
 use serde::Serialize;
@@ -108,47 +108,6 @@ impl From<HostError> for ApiError {
                 ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, "session_failed", message)
             }
             HostError::Internal(_) => ApiError::internal(message),
-        }
-    }
-}
-
-impl From<JsonRejection> for ApiError {
-    fn from(rejection: JsonRejection) -> ApiError {
-        match rejection {
-            // serde_path_to_error puts the path of the bad field first: "ticks: invalid type ...".
-            JsonRejection::JsonDataError(e) => {
-                let text = e.body_text();
-                let detail = text
-                    .strip_prefix("Failed to deserialize the JSON body into the target type: ")
-                    .unwrap_or(&text);
-                ApiError::new(
-                    StatusCode::UNPROCESSABLE_ENTITY,
-                    "invalid_field",
-                    format!("request body: {detail}"),
-                )
-            }
-            JsonRejection::JsonSyntaxError(e) => {
-                let text = e.body_text();
-                let detail = text
-                    .strip_prefix("Failed to parse the request body as JSON: ")
-                    .unwrap_or(&text);
-                ApiError::new(
-                    StatusCode::BAD_REQUEST,
-                    "invalid_json",
-                    format!("request body is not valid JSON: {detail}"),
-                )
-            }
-            JsonRejection::MissingJsonContentType(_) => ApiError::new(
-                StatusCode::UNSUPPORTED_MEDIA_TYPE,
-                "unsupported_media_type",
-                "send the request body as JSON with the header `Content-Type: application/json`",
-            ),
-            other if other.status() == StatusCode::PAYLOAD_TOO_LARGE => ApiError::new(
-                StatusCode::PAYLOAD_TOO_LARGE,
-                "payload_too_large",
-                "request body is larger than the server's limit (1 MiB by default); send a smaller body",
-            ),
-            other => ApiError::new(other.status(), "bad_request", other.body_text()),
         }
     }
 }

@@ -1,23 +1,147 @@
 //! Extractors that wrap axum's own so that their rejections come back as [`ApiError`]s, in the
 //! API's JSON error shape (STACK.md: axum's default rejections are plain text).
+//!
+//! *Invariant*: a body that is not JSON is 400 `invalid_json`; a JSON body of the wrong shape
+//! (a wrong type, a missing, unknown or duplicate field, a number out of range) is 422
+//! `invalid_field` naming the field by its path (`until.ticks`, `config.targets[0].x`).
 
 use super::error::ApiError;
+use axum::extract::rejection::BytesRejection;
 use axum::extract::{FromRequest, FromRequestParts, Request};
 use axum::http::request::Parts;
+use axum::http::{HeaderMap, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use serde::Serialize;
 use serde::de::DeserializeOwned;
+use serde_path_to_error::Segment;
 
 /// A JSON body in, or a JSON body out.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Json<T>(pub T);
 
+/// `application/json`, or any `application/…+json`, with or without parameters.
+fn is_json(headers: &HeaderMap) -> bool {
+    let Some(value) = headers
+        .get(header::CONTENT_TYPE)
+        .and_then(|v| v.to_str().ok())
+    else {
+        return false;
+    };
+    let essence = value
+        .split(';')
+        .next()
+        .unwrap_or_default()
+        .trim()
+        .to_ascii_lowercase();
+    essence == "application/json"
+        || essence
+            .strip_prefix("application/")
+            .is_some_and(|sub| sub.ends_with("+json"))
+}
+
+/// A JSON path as the API names fields: `until.ticks`, `config.targets[0].x`.
+fn field_of(path: &serde_path_to_error::Path) -> String {
+    let mut out = String::new();
+    for segment in path.iter() {
+        match segment {
+            Segment::Seq { index } => out.push_str(&format!("[{index}]")),
+            Segment::Map { key } | Segment::Enum { variant: key } => {
+                if !out.is_empty() {
+                    out.push('.');
+                }
+                out.push_str(key);
+            }
+            Segment::Unknown => {}
+        }
+    }
+    out
+}
+
+/// The field a serde message names (`unknown field `tics``, `missing field `ticks``), for an
+/// error at the top of the body.
+fn named_in(message: &str) -> Option<String> {
+    let start = message.find('`')? + 1;
+    let len = message[start..].find('`')?;
+    Some(message[start..start + len].to_string())
+}
+
+/// Whether `source` (or what caused it) is a body read that timed out.
+fn timed_out(source: &(dyn std::error::Error + 'static)) -> bool {
+    let mut e = Some(source);
+    while let Some(err) = e {
+        if err.is::<tower_http::timeout::TimeoutError>() {
+            return true;
+        }
+        e = err.source();
+    }
+    false
+}
+
+fn body_error(rejection: BytesRejection) -> ApiError {
+    if rejection.status() == StatusCode::PAYLOAD_TOO_LARGE {
+        return ApiError::new(
+            StatusCode::PAYLOAD_TOO_LARGE,
+            "payload_too_large",
+            "request body is larger than the server's limit (swarmstep serve --max-body-bytes, 1 MiB by default); send a smaller body",
+        );
+    }
+    if std::error::Error::source(&rejection).is_some_and(timed_out) || timed_out(&rejection) {
+        return ApiError::new(
+            StatusCode::REQUEST_TIMEOUT,
+            "request_timeout",
+            "request body: the client sent no data for longer than the server waits (swarmstep serve --body-timeout-ms)",
+        );
+    }
+    ApiError::bad_request(format!(
+        "request body could not be read: {}",
+        rejection.body_text()
+    ))
+}
+
+/// Parse `bytes` as a `T`: 400 if it is not JSON at all, 422 naming the field otherwise.
+pub fn parse<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> {
+    let not_json = |e: serde_json::Error| {
+        ApiError::new(
+            StatusCode::BAD_REQUEST,
+            "invalid_json",
+            format!("request body is not valid JSON: {e}"),
+        )
+    };
+    let mut de = serde_json::Deserializer::from_slice(bytes);
+    let e = match serde_path_to_error::deserialize::<_, T>(&mut de) {
+        Ok(v) => return de.end().map(|()| v).map_err(not_json),
+        Err(e) => e,
+    };
+    if let Err(syntax) = serde_json::from_slice::<serde::de::IgnoredAny>(bytes) {
+        return Err(not_json(syntax));
+    }
+    let inner = e.inner().to_string();
+    // serde_json appends " at line L column C"; the path says where already.
+    let detail = inner
+        .rsplit_once(" at line ")
+        .map_or(inner.as_str(), |(d, _)| d);
+    let mut field = field_of(e.path());
+    if field.is_empty() {
+        field = named_in(detail).unwrap_or_else(|| "body".into());
+    }
+    Err(ApiError::invalid(field, detail))
+}
+
 impl<S: Send + Sync, T: DeserializeOwned> FromRequest<S> for Json<T> {
     type Rejection = ApiError;
 
     async fn from_request(req: Request, state: &S) -> Result<Self, ApiError> {
-        let axum::Json(value) = axum::Json::<T>::from_request(req, state).await?;
-        Ok(Json(value))
+        if !is_json(req.headers()) {
+            return Err(ApiError::new(
+                StatusCode::UNSUPPORTED_MEDIA_TYPE,
+                "unsupported_media_type",
+                "send the request body as JSON with the header `Content-Type: application/json`",
+            ));
+        }
+        let bytes = axum::body::Bytes::from_request(req, state)
+            .await
+            .map_err(body_error)?;
+        parse(&bytes).map(Json)
     }
 }
 
@@ -52,5 +176,71 @@ impl<S: Send + Sync, T: DeserializeOwned + Send> FromRequestParts<S> for Path<T>
         let axum::extract::Path(value) =
             axum::extract::Path::<T>::from_request_parts(parts, state).await?;
         Ok(Path(value))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[derive(Debug, serde::Deserialize)]
+    #[serde(deny_unknown_fields)]
+    #[allow(dead_code)]
+    struct Run {
+        until: crate::hosting::Until,
+        max_ticks: Option<u64>,
+    }
+
+    #[derive(Debug, serde::Deserialize)]
+    #[serde(deny_unknown_fields)]
+    #[allow(dead_code)]
+    struct Signal {
+        value: f32,
+        robots: Option<Vec<String>>,
+    }
+
+    fn refused<T: DeserializeOwned + std::fmt::Debug>(body: &str) -> ApiError {
+        parse::<T>(body.as_bytes()).expect_err(body)
+    }
+
+    #[test]
+    fn not_json_is_400_and_a_wrong_shape_is_422_naming_the_field() {
+        for body in ["{\"until\": ", "{\"until\": \"division_of_labour\"} x", ""] {
+            let e = refused::<Run>(body);
+            assert_eq!(
+                (e.status, e.code),
+                (StatusCode::BAD_REQUEST, "invalid_json"),
+                "{body}: {e}"
+            );
+        }
+        for (body, field) in [
+            (r#"{"until": {}}"#, "until"),
+            (r#"{"until": null}"#, "until"),
+            (r#"{"until": {"ticks": 5, "rewards": 3}}"#, "until"),
+            (r#"{"until": {"ticks": -1}}"#, "until.ticks"),
+            (r#"{"until": {"ticks": 1.5}}"#, "until.ticks"),
+            (
+                r#"{"until": "division_of_labour", "max_ticks": "x"}"#,
+                "max_ticks",
+            ),
+            (r#"{"until": "division_of_labour", "tics": 3}"#, "tics"),
+            (
+                r#"{"until": "division_of_labour", "until": "division_of_labour"}"#,
+                "until",
+            ),
+            (r#"{"max_ticks": 3}"#, "until"),
+            (r#"[]"#, "body"),
+        ] {
+            let e = refused::<Run>(body);
+            assert_eq!(
+                (e.status, e.code),
+                (StatusCode::UNPROCESSABLE_ENTITY, "invalid_field"),
+                "{body}: {e}"
+            );
+            assert_eq!(e.field.as_deref(), Some(field), "{body}: {e}");
+            assert!(e.message.starts_with(&format!("{field}: ")), "{body}: {e}");
+        }
+        let e = refused::<Signal>(r#"{"value": 1, "robots": ["r1", 2]}"#);
+        assert_eq!(e.field.as_deref(), Some("robots[1]"), "{e}");
     }
 }

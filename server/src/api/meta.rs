@@ -4,7 +4,7 @@ use super::AppState;
 use super::extract::Json;
 use super::types::Health;
 use axum::extract::State;
-use std::sync::OnceLock;
+use std::sync::Arc;
 
 /// Liveness, the version, how many sessions are hosted, and whether the data dir takes writes.
 #[utoipa::path(get, path = "/healthz", tag = "meta", responses((status = 200, body = Health)))]
@@ -28,9 +28,11 @@ pub async fn healthz(State(app): State<AppState>) -> Json<Health> {
     })
 }
 
-/// This server's OpenAPI 3.1 document: every route, its parameters and bodies.
+/// This server's OpenAPI 3.1 document: every route, its parameters and bodies, with this
+/// server's limits as bounds.
 #[utoipa::path(get, path = "/openapi.json", tag = "meta", responses((status = 200, description = "OpenAPI document", body = Object)))]
-pub async fn openapi_json() -> Json<&'static serde_json::Value> {
-    static DOC: OnceLock<serde_json::Value> = OnceLock::new();
-    Json(DOC.get_or_init(|| serde_json::to_value(super::openapi()).unwrap_or_default()))
+pub async fn openapi_json(
+    axum::Extension(doc): axum::Extension<Arc<serde_json::Value>>,
+) -> Json<serde_json::Value> {
+    Json(serde_json::Value::clone(&doc))
 }

@@ -9,8 +9,10 @@ mod auth;
 pub mod error;
 pub mod extract;
 mod inspect;
+mod limits;
 mod meta;
 mod presets;
+mod schema;
 mod sessions;
 mod stream;
 pub mod types;
@@ -19,7 +21,7 @@ mod web;
 pub use error::{ApiError, ErrorBody};
 pub use web::WebSource;
 
-use crate::hosting::Registry;
+use crate::hosting::{Limits, Registry};
 use axum::Router;
 use axum::extract::DefaultBodyLimit;
 use axum::http::{Method, Uri};
@@ -88,24 +90,40 @@ fn routes() -> OpenApiRouter<AppState> {
         .routes(routes!(web::file))
 }
 
-/// The OpenAPI document of every route.
-pub fn openapi() -> utoipa::openapi::OpenApi {
+/// The OpenAPI document of every route, with the bounds of a server of these limits.
+pub fn openapi(limits: &Limits) -> utoipa::openapi::OpenApi {
     let mut doc = routes().into_openapi();
     auth::document(&mut doc);
+    schema::exact(&mut doc, limits);
     doc
 }
 
 /// The API's router over `state`.
 pub fn app(state: AppState) -> Router {
-    let limit = state.registry.limits().max_body_bytes;
+    let limits = state.registry.limits().clone();
+    let doc = openapi(&limits);
+    let queries = Arc::new(limits::QueryParams::of(&doc));
+    let doc = Arc::new(serde_json::to_value(&doc).unwrap_or_default());
     let (router, _) = routes().split_for_parts();
     router
+        .route_layer(axum::middleware::from_fn_with_state(
+            queries,
+            limits::known_query,
+        ))
         .fallback(no_route)
         .method_not_allowed_fallback(wrong_method)
-        .layer(DefaultBodyLimit::max(limit))
+        .layer(axum::Extension(doc))
+        .layer(DefaultBodyLimit::max(limits.max_body_bytes))
         .layer(axum::middleware::from_fn_with_state(
             state.clone(),
             auth::require_token,
+        ))
+        .layer(tower_http::timeout::RequestBodyTimeoutLayer::new(
+            limits.body_timeout,
+        ))
+        .layer(axum::middleware::from_fn_with_state(
+            limits.max_body_bytes,
+            limits::upfront,
         ))
         .layer(tower_http::trace::TraceLayer::new_for_http())
         .with_state(state)
@@ -276,20 +294,38 @@ mod tests {
         });
         let (status, _, body) = get_raw(with_dir.clone(), "/").await;
         assert_eq!((status, body.as_str()), (StatusCode::OK, "<p>edited</p>"));
-        let (status, ty, _) = get_raw(with_dir.clone(), "/web/extra.js").await;
-        assert_eq!(status, StatusCode::OK);
-        assert!(ty.starts_with("text/javascript"), "{ty}");
-        let (status, _, _) = get_raw(with_dir, "/web/app.js").await;
+        // Only the page's own files: another file of the directory is not served.
+        let (status, _, body) = get_raw(with_dir.clone(), "/web/extra.js").await;
+        assert_eq!(status, StatusCode::NOT_FOUND, "{body}");
+        let (status, _, _) = get_raw(with_dir.clone(), "/web/app.js").await;
         assert_eq!(
             status,
             StatusCode::NOT_FOUND,
             "only the directory is served"
         );
+        // No symlink out of the directory, and no path in any message.
+        std::os::unix::fs::symlink("/etc/hostname", dir.path().join("style.css")).expect("link");
+        std::fs::create_dir(dir.path().join("plots.js")).expect("dir");
+        for file in ["style.css", "plots.js"] {
+            let (status, ty, body) = get_raw(with_dir.clone(), &format!("/web/{file}")).await;
+            assert_eq!(status, StatusCode::NOT_FOUND, "{file}: {body}");
+            assert!(ty.starts_with("application/json"), "{file}: {ty}");
+            assert!(!body.contains(&*dir.path().to_string_lossy()), "{body}");
+        }
+        let inside = dir.path().join("real.js");
+        std::fs::write(&inside, "2;").expect("write");
+        std::os::unix::fs::symlink(&inside, dir.path().join("app.js")).expect("link");
+        let (status, _, body) = get_raw(with_dir, "/web/app.js").await;
+        assert_eq!(
+            (status, body.as_str()),
+            (StatusCode::OK, "2;"),
+            "a link inside is fine"
+        );
     }
 
     #[test]
     fn the_document_names_every_route_once() {
-        let doc = openapi();
+        let doc = openapi(&Limits::default());
         assert!(doc.paths.paths.contains_key("/v1/sessions/{id}/stream"));
         assert!(doc.paths.paths.contains_key("/"));
         assert!(doc.paths.paths.contains_key("/web/{file}"));

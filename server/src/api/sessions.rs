@@ -239,6 +239,21 @@ pub async fn post_signal(
     if let Some(t) = req.at_tick {
         horizon("at_tick", t)?;
     }
+    if let Some(robots) = &req.robots {
+        if robots.is_empty() {
+            return Err(ApiError::invalid(
+                "robots",
+                "names no robot; omit `robots` to reach every robot",
+            ));
+        }
+        let mut seen = std::collections::BTreeSet::new();
+        if let Some(twice) = robots.iter().find(|r| !seen.insert(r.as_str())) {
+            return Err(ApiError::invalid(
+                "robots",
+                format!("names {twice:?} twice; name each robot once"),
+            ));
+        }
+    }
     let session = app.registry.get(&id)?;
     let record = session
         .signal(req.value, req.robots.unwrap_or_default(), req.at_tick)

@@ -1,6 +1,9 @@
 //! The web page: `GET /` and its files under `GET /web/{file}`, built into the binary from
 //! `web-ui-static/` (so `swarmstep serve` works from any directory), or read from a directory at
 //! every request with `--web-dir DIR`, so the page can be edited and reloaded without a rebuild.
+//!
+//! *Invariant*: only the page's own files are served, by name; from a `--web-dir`, only a
+//! regular file inside the directory (no symlink out of it), and no error names a path.
 
 use super::AppState;
 use super::error::{ApiError, ErrorBody};
@@ -48,13 +51,8 @@ impl WebSource {
                 EMBEDDED.iter().map(|(n, _)| *n).collect::<Vec<_>>()
             ))
         };
-        // One plain file name: nothing above or beside the page's directory can be named.
-        let plain = !file.is_empty()
-            && !file.starts_with('.')
-            && file
-                .chars()
-                .all(|c| c.is_ascii_alphanumeric() || matches!(c, '.' | '-' | '_'));
-        if !plain {
+        // Only the page's own files, by name: nothing else in (or beside) a --web-dir is served.
+        if !EMBEDDED.iter().any(|(n, _)| *n == file) {
             return Err(missing());
         }
         match self {
@@ -63,16 +61,39 @@ impl WebSource {
                 .find(|(n, _)| *n == file)
                 .map(|(_, body)| body.as_bytes().to_vec())
                 .ok_or_else(missing),
-            WebSource::Dir(dir) => match tokio::fs::read(dir.join(file)).await {
-                Ok(bytes) => Ok(bytes),
-                Err(e) if e.kind() == std::io::ErrorKind::NotFound => Err(missing()),
-                Err(e) => Err(ApiError::internal(format!(
-                    "cannot read {} from the --web-dir: {e}",
-                    dir.join(file).display()
-                ))),
-            },
+            WebSource::Dir(dir) => {
+                let dir = dir.clone();
+                let name = file.to_string();
+                let read = tokio::task::spawn_blocking(move || read_inside(&dir, &name))
+                    .await
+                    .map_err(|e| ApiError::internal(format!("reading the --web-dir: {e}")))?;
+                match read {
+                    Ok(Some(bytes)) => Ok(bytes),
+                    Ok(None) => Err(missing()),
+                    // No path in the message: a client has no business knowing the server's.
+                    Err(e) => Err(ApiError::internal(format!(
+                        "cannot read {file} from the --web-dir: {}",
+                        e.kind()
+                    ))),
+                }
+            }
         }
     }
+}
+
+/// `dir/name` if it is a regular file inside `dir` once every symlink is resolved; `None` if
+/// there is no such file there (missing, a directory, or a link that leads out of `dir`).
+fn read_inside(dir: &std::path::Path, name: &str) -> std::io::Result<Option<Vec<u8>>> {
+    let root = dir.canonicalize()?;
+    let path = match root.join(name).canonicalize() {
+        Ok(p) => p,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => return Err(e),
+    };
+    if !path.starts_with(&root) || !std::fs::metadata(&path)?.is_file() {
+        return Ok(None);
+    }
+    std::fs::read(&path).map(Some)
 }
 
 fn content_type(file: &str) -> &'static str {
@@ -80,9 +101,6 @@ fn content_type(file: &str) -> &'static str {
         Some("html") => "text/html; charset=utf-8",
         Some("js") => "text/javascript; charset=utf-8",
         Some("css") => "text/css; charset=utf-8",
-        Some("svg") => "image/svg+xml",
-        Some("png") => "image/png",
-        Some("json") => "application/json",
         _ => "application/octet-stream",
     }
 }
@@ -127,14 +145,10 @@ pub async fn index(State(app): State<AppState>) -> Result<Response, ApiError> {
                 (String = "text/javascript"),
                 (String = "text/css"),
                 (String = "text/html"),
-                (String = "image/svg+xml"),
-                (String = "image/png"),
-                (Object = "application/json"),
-                (String = "application/octet-stream"),
             )
         ),
         (status = 400, description = "The file name is not valid UTF-8 (`bad_request`)", body = ErrorBody),
-        (status = 404, description = "The page has no such file (`not_found`)", body = ErrorBody),
+        (status = 404, description = "The page has no such file: it serves only its own (`not_found`)", body = ErrorBody),
         (status = 500, description = "`--web-dir` cannot be read (`internal`)", body = ErrorBody),
     )
 )]

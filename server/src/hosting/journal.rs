@@ -4,8 +4,8 @@
 //!
 //! One line is one entry, written with a single `write` on a file opened for appending, before
 //! the request it records is answered: once a request has returned, a crash of the server
-//! process (even `kill -9`) loses none of it. Creation, signals, resets and status changes are
-//! also flushed to the disk (`fsync`), so they survive a power cut too; the ticks of a
+//! process (even `kill -9`) loses none of it. Creation, signals and resets are also flushed to
+//! the disk (`fsync`), so they survive a power cut too; the ticks of a
 //! free-running session are written at every reward and at least every [`ADVANCE_EVERY`] ticks.
 //!
 //! *Invariant*: the file holds whole entries up to [`Journal`]'s known length. A write that
@@ -100,14 +100,7 @@ impl Entry {
     fn synced(&self) -> bool {
         matches!(
             self,
-            Entry::Created(_)
-                | Entry::Signal { .. }
-                | Entry::Reset
-                | Entry::Deleted
-                | Entry::Run { .. }
-                | Entry::Paused { .. }
-                | Entry::Finished { .. }
-                | Entry::Failed { .. }
+            Entry::Created(_) | Entry::Signal { .. } | Entry::Reset | Entry::Deleted
         )
     }
 }
@@ -187,8 +180,8 @@ impl Journal {
         })
     }
 
-    /// Append one entry (one `write`); status changes, creation, signals and resets also reach
-    /// the disk before this returns. A write that fails leaves the file as it was before it.
+    /// Append one entry (one `write`); creation, signals and resets also reach the disk before
+    /// this returns. A write that fails leaves the file as it was before it.
     pub fn append(&mut self, entry: &Entry) -> io::Result<()> {
         if self.dirty {
             self.file.set_len(self.len)?;

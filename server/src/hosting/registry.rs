@@ -45,6 +45,12 @@ pub struct Limits {
     /// Values each recorded series of a session keeps at most (`session::History`): a session
     /// left running for days must not grow the server's memory without bound.
     pub history_limit: usize,
+    /// How long a client may take to send a request's line and headers (and an idle
+    /// keep-alive connection may wait for its next request) before the server drops it.
+    pub header_timeout: Duration,
+    /// How long a request body may pause between two pieces before the server answers 408 and
+    /// drops the connection.
+    pub body_timeout: Duration,
 }
 
 impl Default for Limits {
@@ -60,6 +66,8 @@ impl Default for Limits {
             reply_timeout: Duration::from_secs(10),
             session_nice: super::priority::DEFAULT_SESSION_NICE,
             history_limit: crate::session::DEFAULT_HISTORY_LIMIT,
+            header_timeout: Duration::from_secs(30),
+            body_timeout: Duration::from_secs(30),
         }
     }
 }

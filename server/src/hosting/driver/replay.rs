@@ -391,6 +391,16 @@ impl Driver {
         {
             tracing::warn!(session = %self.id, "cannot rewrite events.jsonl: {e}");
         }
+        // Find out now whether the journal takes writes (a full disk), rather than in the middle
+        // of the first request: if not, the session is listed not durable and refuses changes.
+        if self
+            .durable
+            .as_ref()
+            .is_some_and(|d| d.journal.is_some() && d.damaged.is_none())
+        {
+            let tick = self.exp.tick();
+            let _ = self.note_first(Entry::Advanced { tick });
+        }
         self.changed();
     }
 

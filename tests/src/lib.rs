@@ -116,3 +116,96 @@ pub fn run_paper_sim1_with_signals(
     ]);
     last_json_line(&out)
 }
+
+/// Say on the test's stderr — past the test harness's capture, so it shows in every run — that
+/// `test` did not run and why.
+pub fn skipped(test: &str, why: &str) {
+    use std::io::Write;
+    let _ = writeln!(std::io::stderr(), "SKIPPED: {test}: {why}");
+}
+
+/// A tmpfs of a given size mounted on a fresh temporary directory (a real disk that fills up, or
+/// is made read-only), unmounted when dropped. Mounting needs root (CI runs as root).
+pub struct Tmpfs {
+    dir: tempfile::TempDir,
+}
+
+impl Tmpfs {
+    /// Mount a tmpfs of `size` (`mount -o size=…`, e.g. `256k`); `None`, having said so with
+    /// [`skipped`] for `test`, where this process cannot mount one.
+    pub fn mount(size: &str, test: &str) -> Option<Tmpfs> {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let out = Command::new("mount")
+            .args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"])
+            .arg(dir.path())
+            .output();
+        match out {
+            Ok(o) if o.status.success() => Some(Tmpfs { dir }),
+            Ok(o) => {
+                skipped(
+                    test,
+                    &format!(
+                        "cannot mount a tmpfs (needs root): {}",
+                        String::from_utf8_lossy(&o.stderr).trim()
+                    ),
+                );
+                None
+            }
+            Err(e) => {
+                skipped(test, &format!("cannot run mount: {e}"));
+                None
+            }
+        }
+    }
+
+    pub fn path(&self) -> &std::path::Path {
+        self.dir.path()
+    }
+
+    /// Make the mounted file system read-only (or writable again).
+    pub fn remount(&self, read_only: bool) {
+        let opt = if read_only {
+            "remount,ro"
+        } else {
+            "remount,rw"
+        };
+        let out = Command::new("mount")
+            .args(["-o", opt])
+            .arg(self.dir.path())
+            .output()
+            .expect("run mount");
+        assert!(
+            out.status.success(),
+            "mount -o {opt}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+
+    /// Fill the file system to the last byte with a file of its own; returns the file.
+    pub fn fill(&self) -> PathBuf {
+        use std::io::Write;
+        let path = self.dir.path().join("filler");
+        let mut f = std::fs::File::create(&path).expect("create filler");
+        let block = vec![0u8; 4096];
+        loop {
+            match f.write(&block) {
+                Ok(0) => break,
+                Ok(_) => {}
+                Err(e) if e.raw_os_error() == Some(28) => break,
+                Err(e) => panic!("filling the tmpfs: {e}"),
+            }
+        }
+        // The last bytes, one at a time, so that not even a small write fits.
+        while let Ok(1) = f.write(&[0u8]) {}
+        path
+    }
+}
+
+impl Drop for Tmpfs {
+    fn drop(&mut self) {
+        let _ = Command::new("umount")
+            .arg("-l")
+            .arg(self.dir.path())
+            .output();
+    }
+}

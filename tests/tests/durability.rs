@@ -3,6 +3,7 @@
 //! by deterministic replay with the `state_hash` it had at its last durable tick.
 
 use anyhow::{Context, Result, bail};
+use reqwest::StatusCode;
 use serde_json::{Value, json};
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -36,6 +37,20 @@ fn serve(data_dir: &Path) -> Result<Serve> {
 }
 
 impl Serve {
+    /// Status and JSON body, whatever the status.
+    async fn send(&self, req: reqwest::RequestBuilder) -> Result<(StatusCode, Value)> {
+        let res = req.send().await?;
+        let status = res.status();
+        let text = res.text().await?;
+        Ok((
+            status,
+            serde_json::from_str(&text).unwrap_or(Value::String(text)),
+        ))
+    }
+    async fn try_post(&self, path: &str, body: Value) -> Result<(StatusCode, Value)> {
+        self.send(self.http.post(format!("{}{path}", self.url)).json(&body))
+            .await
+    }
     async fn call(&self, req: reqwest::RequestBuilder) -> Result<Value> {
         let res = req.send().await?;
         let status = res.status();
@@ -109,11 +124,9 @@ fn tick_of(s: &Value) -> u64 {
     s["tick"].as_u64().unwrap_or_default()
 }
 
+/// The replay is over (the reason of a session being restored is exactly this until then).
 fn restored(s: &Value) -> bool {
-    !s["reason"]
-        .as_str()
-        .unwrap_or_default()
-        .starts_with("restoring")
+    s["reason"] != "restoring: replaying its journal"
 }
 
 #[tokio::test]
@@ -151,9 +164,14 @@ async fn kill_9_and_restart_loses_nothing_acknowledged() -> Result<()> {
     let events_b = first.get(&format!("/v1/sessions/{b}/events")).await?;
     let history_b = first.get(&format!("/v1/sessions/{b}/history")).await?;
 
-    // D: deleted.
+    // D: deleted, and its directory with it.
     let d = first.create(14).await?;
+    assert!(dir.path().join("sessions").join(&d).is_dir());
     first.delete(&format!("/v1/sessions/{d}")).await?;
+    assert!(
+        !dir.path().join("sessions").join(&d).exists(),
+        "the directory of deleted {d} is still there"
+    );
 
     // E: ran, then paused.
     let e = first.create(15).await?;
@@ -170,6 +188,23 @@ async fn kill_9_and_restart_loses_nothing_acknowledged() -> Result<()> {
         .post(&format!("/v1/sessions/{e}/pause"), json!({}))
         .await?;
     let hash_e = first.hash(&e).await?;
+
+    // F: finished, then stepped on: a status change, paused again.
+    let f = first.create(16).await?;
+    first
+        .post(
+            &format!("/v1/sessions/{f}/run"),
+            json!({"until": {"rewards": 2}}),
+        )
+        .await?;
+    first
+        .wait(&f, "finished", |s| s["status"] == "finished")
+        .await?;
+    let stepped = first
+        .post(&format!("/v1/sessions/{f}/step"), json!({"ticks": 10}))
+        .await?;
+    assert_eq!(stepped["session"]["status"], "paused", "{stepped}");
+    let hash_f = first.hash(&f).await?;
 
     // C: free-running when the server dies; durable at every reward.
     let c = first.create(13).await?;
@@ -202,7 +237,10 @@ async fn kill_9_and_restart_loses_nothing_acknowledged() -> Result<()> {
         .iter()
         .filter_map(|s| s["id"].as_str())
         .collect();
-    assert_eq!(ids, vec![a.as_str(), b.as_str(), e.as_str(), c.as_str()]);
+    assert_eq!(
+        ids,
+        vec![a.as_str(), b.as_str(), e.as_str(), f.as_str(), c.as_str()]
+    );
     for id in &ids {
         second.wait(id, "restored", restored).await?;
     }
@@ -232,6 +270,12 @@ async fn kill_9_and_restart_loses_nothing_acknowledged() -> Result<()> {
     let se = second.session(&e).await?;
     assert_eq!(tick_of(&se), tick_of(&paused), "{se}");
     assert_eq!(second.hash(&e).await?, hash_e);
+
+    // F: paused where the step left it, not finished.
+    let sf = second.session(&f).await?;
+    assert_eq!(sf["status"], "paused", "{sf}");
+    assert_eq!(tick_of(&sf), tick_of(&stepped["session"]), "{sf}");
+    assert_eq!(second.hash(&f).await?, hash_f);
 
     // C: at its last durable tick — at least past the last chain completion a client saw —
     // with the hash an uninterrupted run has there.
@@ -282,5 +326,509 @@ async fn kill_9_and_restart_loses_nothing_acknowledged() -> Result<()> {
     assert_eq!(tick_of(&third.session(&a).await?), 400);
     assert_eq!(third.hash(&a).await?, hash_a);
     assert!(third.session(&d).await.is_err(), "deleted {d} came back");
+    Ok(())
+}
+
+fn journal_of(data: &Path, id: &str) -> std::path::PathBuf {
+    data.join("sessions").join(id).join("journal.jsonl")
+}
+
+fn reason_of(s: &Value) -> &str {
+    s["reason"].as_str().unwrap_or_default()
+}
+
+/// A damaged line in the middle of a journal cuts nothing: the session comes back `failed`,
+/// naming the file and the line, standing where the whole lines before it end, and the file is
+/// byte for byte as it was. A damaged first line lists the session failed too. Only a torn last
+/// line is cut (and kept aside). A reset sets the damaged journal aside and starts a new one.
+#[tokio::test]
+async fn a_damaged_journal_is_never_cut_and_its_session_comes_back_failed_naming_the_line()
+-> Result<()> {
+    let dir = tempfile::tempdir()?;
+    let data = dir.path();
+    let first = serve(data)?;
+    // M: many lines (steps, a signal): one in the middle gets damaged.
+    let m = first.create(31).await?;
+    for tick in [60, 120, 180, 240, 300, 360, 420, 480, 540, 600, 700] {
+        first.step_to(&m, tick).await?;
+    }
+    first
+        .post(
+            &format!("/v1/sessions/{m}/signals"),
+            json!({"value": -1.0, "at_tick": 800}),
+        )
+        .await?;
+    // H: its first line (the creation) gets damaged.
+    let h = first.create(32).await?;
+    first.step_to(&h, 30).await?;
+    // T: a crash tore its last line.
+    let t = first.create(33).await?;
+    first.step_to(&t, 90).await?;
+    let hash_t = first.hash(&t).await?;
+    drop(first);
+
+    let path_m = journal_of(data, &m);
+    let text = std::fs::read_to_string(&path_m)?;
+    let lines: Vec<&str> = text.lines().collect();
+    assert!(lines.len() > 12, "{} lines", lines.len());
+    // Line 6 (1-based) loses its closing brace: not JSON any more.
+    let mut damaged_lines: Vec<String> = lines.iter().map(|l| l.to_string()).collect();
+    damaged_lines[5] = damaged_lines[5].trim_end_matches('}').to_string();
+    let damaged_m = damaged_lines.join("\n") + "\n";
+    std::fs::write(&path_m, &damaged_m)?;
+    // The whole entries before line 6 end at this tick.
+    let durable_m = lines[..5]
+        .iter()
+        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+        .filter_map(|v| v["tick"].as_u64())
+        .max()
+        .unwrap_or(0);
+
+    let path_h = journal_of(data, &h);
+    let mut damaged_h = std::fs::read(&path_h)?;
+    damaged_h[0] = b'#';
+    std::fs::write(&path_h, &damaged_h)?;
+
+    let path_t = journal_of(data, &t);
+    let whole_t = std::fs::read(&path_t)?;
+    let mut torn = whole_t.clone();
+    torn.extend_from_slice(b"{\"op\":\"advanced\",\"tic");
+    std::fs::write(&path_t, &torn)?;
+
+    let second = serve(data)?;
+    let list = second.get("/v1/sessions").await?;
+    let ids: Vec<&str> = list
+        .as_array()
+        .context("list")?
+        .iter()
+        .filter_map(|s| s["id"].as_str())
+        .collect();
+    assert_eq!(ids, vec![m.as_str(), h.as_str(), t.as_str()], "{list}");
+    for id in &ids {
+        second.wait(id, "restored", restored).await?;
+    }
+
+    let sm = second.session(&m).await?;
+    assert_eq!(sm["status"], "failed", "{sm}");
+    let why = sm["error"].as_str().unwrap_or_default();
+    assert!(
+        why.contains(&format!("sessions/{m}/journal.jsonl line 6")),
+        "{sm}"
+    );
+    assert!(
+        !why.contains(&*data.to_string_lossy()),
+        "no server path: {why}"
+    );
+    assert_eq!(tick_of(&sm), durable_m, "{sm}");
+    assert_eq!(
+        std::fs::read_to_string(&path_m)?,
+        damaged_m,
+        "the damaged journal was changed"
+    );
+    // A failed session refuses to go on until it is reset.
+    let (status, body) = second
+        .try_post(&format!("/v1/sessions/{m}/step"), json!({"ticks": 1}))
+        .await?;
+    assert_eq!(status, StatusCode::CONFLICT, "{body}");
+
+    let sh = second.session(&h).await?;
+    assert_eq!(sh["status"], "failed", "{sh}");
+    assert!(
+        sh["error"]
+            .as_str()
+            .unwrap_or_default()
+            .contains(&format!("sessions/{h}/journal.jsonl line 1")),
+        "{sh}"
+    );
+    assert!(
+        std::fs::read(&path_h)? == damaged_h,
+        "the damaged journal was changed"
+    );
+
+    let st = second.session(&t).await?;
+    assert_eq!(st["status"], "paused", "{st}");
+    assert_eq!(tick_of(&st), 90, "{st}");
+    assert_eq!(second.hash(&t).await?, hash_t);
+    // Only the torn line is cut: the whole ones stay, and whole lines follow.
+    let now_t = String::from_utf8(std::fs::read(&path_t)?)?;
+    let whole_t = String::from_utf8(whole_t)?;
+    assert!(now_t.starts_with(&whole_t), "{now_t}");
+    assert!(
+        now_t[whole_t.len()..]
+            .lines()
+            .all(|l| serde_json::from_str::<Value>(l).is_ok()),
+        "{now_t}"
+    );
+    assert_eq!(
+        std::fs::read(data.join("sessions").join(&t).join("journal.torn"))?,
+        b"{\"op\":\"advanced\",\"tic"
+    );
+
+    // A reset keeps the damaged journal beside a new one; the session is durable again.
+    let reset = second
+        .post(&format!("/v1/sessions/{m}/reset"), json!({}))
+        .await?;
+    assert_eq!(reset["status"], "paused", "{reset}");
+    assert_eq!(
+        std::fs::read_to_string(
+            data.join("sessions")
+                .join(&m)
+                .join("journal.damaged-1.jsonl")
+        )?,
+        damaged_m
+    );
+    second.step_to(&m, 40).await?;
+    let hash_m = second.hash(&m).await?;
+    // The one that cannot be read at all can be deleted, and is gone for good.
+    second.delete(&format!("/v1/sessions/{h}")).await?;
+    assert!(!data.join("sessions").join(&h).exists());
+    drop(second);
+
+    let third = serve(data)?;
+    third.wait(&m, "restored", restored).await?;
+    let sm = third.session(&m).await?;
+    assert_eq!(
+        (sm["status"].as_str(), tick_of(&sm)),
+        (Some("paused"), 40),
+        "{sm}"
+    );
+    assert_eq!(third.hash(&m).await?, hash_m);
+    assert!(third.session(&h).await.is_err(), "deleted {h} came back");
+    let fresh = third.create(1).await?;
+    assert!(
+        fresh.trim_start_matches('s').parse::<u64>()? > t.trim_start_matches('s').parse()?,
+        "{fresh} reuses an id"
+    );
+    Ok(())
+}
+
+/// Post signals far in the future until the session's journal nearly fills its last page, so
+/// that a full disk refuses its next few lines at once (tmpfs keeps writing into a file's last
+/// page after the disk is full).
+async fn nearly_fill_the_journals_page(s: &Serve, data: &Path, id: &str) -> Result<()> {
+    let path = journal_of(data, id);
+    while std::fs::metadata(&path)?.len() % 4096 < 4096 - 200 {
+        s.post(
+            &format!("/v1/sessions/{id}/signals"),
+            json!({"value": 0.0, "at_tick": 900_000}),
+        )
+        .await?;
+    }
+    Ok(())
+}
+
+/// With the data dir on a real 256 KiB tmpfs that fills up while a session runs: the session
+/// fails, every mutating request is then refused with 503 `not_durable` (and none is applied,
+/// as a kill -9 shows), creating a session is refused with the same code, `/healthz` says the
+/// data dir takes no writes, and once there is room again the session takes requests and they
+/// are durable.
+#[tokio::test]
+async fn on_a_full_disk_nothing_is_acknowledged_that_is_not_durable_on_tmpfs() -> Result<()> {
+    let test = "durability::on_a_full_disk_nothing_is_acknowledged_that_is_not_durable_on_tmpfs";
+    let Some(fs) = swarmstep_tests::Tmpfs::mount("256k", test) else {
+        return Ok(());
+    };
+    let data = fs.path();
+    let first = serve(data)?;
+    let id = first.create(41).await?;
+    first.step_to(&id, 100).await?;
+    nearly_fill_the_journals_page(&first, data, &id).await?;
+    let signals = first.session(&id).await?["signals"].clone();
+    first
+        .post(
+            &format!("/v1/sessions/{id}/run"),
+            json!({"until": {"rewards": 1_000_000}}),
+        )
+        .await?;
+    first
+        .wait(&id, "got a reward", |s| s["rewards"].as_u64() >= Some(1))
+        .await?;
+    let filler = fs.fill();
+    let failed = first
+        .wait(&id, "failed", |s| s["status"] == "failed")
+        .await?;
+    let not_durable = failed["not_durable"].as_str().unwrap_or_default();
+    assert!(not_durable.contains("No space left on device"), "{failed}");
+    assert!(
+        failed["error"]
+            .as_str()
+            .unwrap_or_default()
+            .contains("journal"),
+        "{failed}"
+    );
+
+    for (path, body) in [
+        ("reset", json!({})),
+        ("signals", json!({"value": -1.0})),
+        ("step", json!({"ticks": 5})),
+        ("run", json!({"until": {"rewards": 3}})),
+        ("pause", json!({})),
+    ] {
+        let (status, answer) = first
+            .try_post(&format!("/v1/sessions/{id}/{path}"), body)
+            .await?;
+        assert_eq!(status, StatusCode::SERVICE_UNAVAILABLE, "{path}: {answer}");
+        assert_eq!(answer["error"]["code"], "not_durable", "{path}: {answer}");
+        assert!(
+            answer["error"]["message"]
+                .as_str()
+                .unwrap_or_default()
+                .contains("No space left"),
+            "{path}: {answer}"
+        );
+    }
+    let (status, answer) = first
+        .try_post("/v1/sessions", json!({"preset": "paper-sim1"}))
+        .await?;
+    assert_eq!(status, StatusCode::SERVICE_UNAVAILABLE, "{answer}");
+    assert_eq!(answer["error"]["code"], "not_durable", "{answer}");
+    let health = first.get("/healthz").await?;
+    assert_eq!(health["status"], "degraded", "{health}");
+    assert_eq!(health["data_dir"]["writable"], false, "{health}");
+    assert_eq!(health["data_dir"]["not_durable"], json!([id]), "{health}");
+    assert_eq!(
+        first.get("/v1/sessions").await?.as_array().map(Vec::len),
+        Some(1)
+    );
+    drop(first);
+
+    // Started again on the full disk: the session is back at its last durable tick, with none
+    // of the refused requests applied.
+    let second = serve(data)?;
+    second.wait(&id, "restored", restored).await?;
+    let back = second.session(&id).await?;
+    assert_eq!(back["status"], "paused", "{back}");
+    assert!(reason_of(&back).contains("was running until"), "{back}");
+    assert!(tick_of(&back) >= 100, "{back}");
+    assert!(tick_of(&back) <= tick_of(&failed), "{back}");
+    assert_eq!(back["signals"], signals, "{back}");
+    let health = second.get("/healthz").await?;
+    assert_eq!(health["data_dir"]["writable"], false, "{health}");
+
+    // Room again: the session takes requests, and they are durable.
+    std::fs::remove_file(&filler)?;
+    let (status, answer) = second
+        .try_post(
+            &format!("/v1/sessions/{id}/signals"),
+            json!({"value": -1.0}),
+        )
+        .await?;
+    assert_eq!(status, StatusCode::CREATED, "{answer}");
+    let stepped = second
+        .post(&format!("/v1/sessions/{id}/step"), json!({"ticks": 10}))
+        .await?;
+    let hash = second.hash(&id).await?;
+    let health = second.get("/healthz").await?;
+    assert_eq!(health["status"], "ok", "{health}");
+    drop(second);
+    let third = serve(data)?;
+    third.wait(&id, "restored", restored).await?;
+    let again = third.session(&id).await?;
+    assert_eq!(tick_of(&again), tick_of(&stepped["session"]), "{again}");
+    assert_eq!(
+        again["signals"].as_u64(),
+        signals.as_u64().map(|n| n + 1),
+        "{again}"
+    );
+    assert_eq!(third.hash(&id).await?, hash);
+    Ok(())
+}
+
+/// A data dir that is read-only when the server starts (a real read-only tmpfs): every session
+/// is still listed and readable, as it was, marked not durable; `/healthz` says the data dir
+/// takes no writes; changes and new sessions are refused with 503 `not_durable`.
+#[tokio::test]
+async fn a_read_only_data_dir_lists_every_session_and_refuses_changes_on_tmpfs() -> Result<()> {
+    let test = "durability::a_read_only_data_dir_lists_every_session_and_refuses_changes_on_tmpfs";
+    let Some(fs) = swarmstep_tests::Tmpfs::mount("8m", test) else {
+        return Ok(());
+    };
+    let data = fs.path();
+    let first = serve(data)?;
+    let a = first.create(51).await?;
+    first.step_to(&a, 50).await?;
+    let b = first.create(52).await?;
+    first
+        .post(
+            &format!("/v1/sessions/{b}/run"),
+            json!({"until": {"rewards": 2}}),
+        )
+        .await?;
+    first
+        .wait(&b, "finished", |s| s["status"] == "finished")
+        .await?;
+    let (hash_a, hash_b) = (first.hash(&a).await?, first.hash(&b).await?);
+    drop(first);
+    fs.remount(true);
+
+    let second = serve(data)?;
+    let list = second.get("/v1/sessions").await?;
+    assert_eq!(list.as_array().map(Vec::len), Some(2), "{list}");
+    for id in [&a, &b] {
+        second.wait(id, "restored", restored).await?;
+    }
+    let sa = second.session(&a).await?;
+    assert_eq!(
+        (sa["status"].as_str(), tick_of(&sa)),
+        (Some("paused"), 50),
+        "{sa}"
+    );
+    assert!(
+        sa["not_durable"]
+            .as_str()
+            .unwrap_or_default()
+            .contains("Read-only file system"),
+        "{sa}"
+    );
+    assert_eq!(second.hash(&a).await?, hash_a);
+    assert_eq!(second.session(&b).await?["status"], "finished");
+    assert_eq!(second.hash(&b).await?, hash_b);
+    let health = second.get("/healthz").await?;
+    assert_eq!(health["status"], "degraded", "{health}");
+    assert_eq!(health["data_dir"]["writable"], false, "{health}");
+    assert_eq!(health["data_dir"]["not_durable"], json!([a, b]), "{health}");
+    for (path, body) in [
+        (format!("/v1/sessions/{a}/step"), json!({"ticks": 5})),
+        (format!("/v1/sessions/{a}/signals"), json!({"value": 1.0})),
+        (format!("/v1/sessions/{b}/reset"), json!({})),
+        ("/v1/sessions".to_string(), json!({"preset": "paper-sim1"})),
+    ] {
+        let (status, answer) = second.try_post(&path, body).await?;
+        assert_eq!(status, StatusCode::SERVICE_UNAVAILABLE, "{path}: {answer}");
+        assert_eq!(answer["error"]["code"], "not_durable", "{path}: {answer}");
+    }
+    let (status, answer) = second
+        .send(
+            second
+                .http
+                .delete(format!("{}/v1/sessions/{a}", second.url)),
+        )
+        .await?;
+    assert_eq!(status, StatusCode::SERVICE_UNAVAILABLE, "{answer}");
+    assert_eq!(
+        tick_of(&second.session(&a).await?),
+        50,
+        "nothing was applied"
+    );
+    drop(second);
+    fs.remount(false);
+    Ok(())
+}
+
+/// A request that gives up waiting for a busy session (here: one replaying a long journal)
+/// answers 503 `busy` and is never applied — a client that retries it gets it applied once.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_busy_answer_means_not_applied() -> Result<()> {
+    use swarmstep_server::hosting::Limits;
+    use swarmstep_server::{ServeConfig, run};
+    async fn start(
+        config: ServeConfig,
+    ) -> Result<(
+        String,
+        tokio::sync::oneshot::Sender<()>,
+        tokio::task::JoinHandle<std::io::Result<()>>,
+    )> {
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
+        let url = format!("http://{}", listener.local_addr()?);
+        let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+        let task = tokio::spawn(run(listener, config, async {
+            let _ = stopped.await;
+        }));
+        Ok((url, stop, task))
+    }
+    let dir = tempfile::tempdir()?;
+    let config = |reply_ms| ServeConfig {
+        data_dir: Some(dir.path().to_path_buf()),
+        limits: Limits {
+            reply_timeout: Duration::from_millis(reply_ms),
+            ..Limits::default()
+        },
+        ..ServeConfig::default()
+    };
+    let http = reqwest::Client::builder().no_proxy().build()?;
+    let (url, stop, task) = start(config(10_000)).await?;
+    let s: Value = http
+        .post(format!("{url}/v1/sessions"))
+        .json(&json!({"preset": "paper-sim1", "seed": 61}))
+        .send()
+        .await?
+        .json()
+        .await?;
+    let id = s["id"].as_str().context("id")?.to_string();
+    let stepped = http
+        .post(format!("{url}/v1/sessions/{id}/step"))
+        .json(&json!({"ticks": 4000}))
+        .send()
+        .await?;
+    assert!(stepped.status().is_success());
+    let _ = stop.send(());
+    task.await??;
+
+    // Restoring replays 4000 ticks; requests give up after 20 ms meanwhile.
+    let (url, stop, task) = start(config(20)).await?;
+    let mut busy = 0;
+    for (path, body) in [
+        ("signals", json!({"value": -1.0, "at_tick": 5000})),
+        ("reset", json!({})),
+        ("run", json!({"until": {"rewards": 1000}})),
+    ] {
+        let res = http
+            .post(format!("{url}/v1/sessions/{id}/{path}"))
+            .json(&body)
+            .send()
+            .await?;
+        let status = res.status();
+        let answer: Value = res.json().await?;
+        if status == StatusCode::SERVICE_UNAVAILABLE {
+            assert_eq!(answer["error"]["code"], "busy", "{path}: {answer}");
+            assert!(
+                answer["error"]["message"]
+                    .as_str()
+                    .unwrap_or_default()
+                    .contains("not applied"),
+                "{answer}"
+            );
+            busy += 1;
+        } else {
+            panic!("{path} answered {status} while the session restored: {answer}");
+        }
+    }
+    assert_eq!(busy, 3);
+    let deadline = Instant::now() + Duration::from_secs(600);
+    let restored_session = loop {
+        let s: Value = http
+            .get(format!("{url}/v1/sessions/{id}"))
+            .send()
+            .await?
+            .json()
+            .await?;
+        if restored(&s) {
+            break s;
+        }
+        assert!(Instant::now() < deadline, "never restored: {s}");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    };
+    // None of the three was applied: no signal, no reset, no run.
+    assert_eq!(restored_session["tick"], 4000, "{restored_session}");
+    assert_eq!(restored_session["signals"], 0, "{restored_session}");
+    assert_eq!(restored_session["status"], "paused", "{restored_session}");
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    let later: Value = http
+        .get(format!("{url}/v1/sessions/{id}"))
+        .send()
+        .await?
+        .json()
+        .await?;
+    assert_eq!(
+        (
+            later["tick"].as_u64(),
+            later["signals"].as_u64(),
+            later["status"].as_str()
+        ),
+        (Some(4000), Some(0), Some("paused")),
+        "{later}"
+    );
+    let _ = stop.send(());
+    task.await??;
     Ok(())
 }

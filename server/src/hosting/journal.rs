@@ -294,14 +294,17 @@ pub enum ReadError {
     NoCreation(Damage),
 }
 
-/// Why `line` is not an entry, in words; `None` if it is one.
+/// The entry `line` holds, or why it holds none, in words.
 fn damage_of(line: &[u8]) -> Result<Entry, String> {
     serde_json::from_slice::<Entry>(line).map_err(|e| {
+        // serde's position is within the line alone: the caller names the line.
+        let text = e.to_string();
+        let e = text.rsplit_once(" at line ").map_or(text.as_str(), |(m, _)| m);
         let op = serde_json::from_slice::<serde_json::Value>(line)
             .ok()
             .and_then(|v| v.get("op").and_then(|o| o.as_str()).map(str::to_string));
         match op {
-            Some(op) if e.to_string().starts_with("unknown variant") => format!(
+            Some(op) if e.starts_with("unknown variant") => format!(
                 "an entry of an unknown kind, {op:?} (written by a newer swarmstep?); this server cannot replay it"
             ),
             _ => format!("not a journal entry: {e}"),

@@ -18,7 +18,7 @@ use crate::pretrain::PretrainedWeights;
 use rand_chacha::ChaCha8Rng;
 use rand_core::{RngCore, SeedableRng};
 use sha2::{Digest, Sha256};
-use swarmstep_proto::brain::{CsWeights, StdpGate};
+use swarmstep_proto::brain::{CsWeights, Exploration, StdpGate};
 use swarmstep_proto::{
     BrainParams, BrainSnapshot, ConfigError, MotorCommand, NeuronSnapshot, PROTOCOL_VERSION,
     SensorFrame, SynapseSnapshot,
@@ -95,6 +95,9 @@ pub struct SpikingBrain {
     noise: [f64; 2],
     tick: Option<u64>,
     wheels: [f32; 2],
+    /// `exploration: scan`: robot steps since the robot last had a target in view (or was
+    /// avoiding), modulo one scan-and-wander round.
+    scan_phase: u32,
     rejected: u64,
     last_error: Option<BrainError>,
     /// Stable neuron order of snapshots: CL, CR, DL, DR, per colour TLC, TRC, V0, V1, V2, TaN,
@@ -208,6 +211,7 @@ impl SpikingBrain {
             noise: [0.0; 2],
             tick: None,
             wheels: [0.0; 2],
+            scan_phase: 0,
             rejected: 0,
             last_error: None,
             neurons,
@@ -423,6 +427,24 @@ impl SpikingBrain {
             wheel(self.net.spikes_step[o.mln]),
             wheel(self.net.spikes_step[o.mrn]),
         ];
+        if p.exploration == Exploration::Scan {
+            // "In view" is what this brain sees: a vision neuron fired (an inactivated module
+            // is blind). Avoidance keeps its priority over the scan.
+            let spiked = |i: usize| self.net.spikes_step[i] > 0;
+            let seen = (0..self.colours.len())
+                .any(|k| (0..3).any(|j| spiked(network::module_neuron(k, V0 + j))));
+            let avoiding = [CL, CR, DL, DR].into_iter().any(spiked);
+            if seen || avoiding {
+                self.scan_phase = 0;
+            } else {
+                if self.scan_phase < p.scan_steps {
+                    let s = p.scan_speed as f32;
+                    self.wheels = [-s, s];
+                }
+                self.scan_phase =
+                    (self.scan_phase + 1) % p.scan_steps.saturating_add(p.scan_wander_steps);
+            }
+        }
 
         // Signals after the window: a target touched in this frame counts for a reward
         // delivered with it.
@@ -443,6 +465,7 @@ impl SpikingBrain {
             protocol_version: PROTOCOL_VERSION,
             tick: f.tick,
             robot: self.robot.clone(),
+            epoch: f.epoch,
             left: self.wheels[0],
             right: self.wheels[1],
             bias: Some(self.adapt.bias.clone()),
@@ -583,6 +606,7 @@ impl Brain for SpikingBrain {
         h.u64((pos >> 64) as u64);
         self.noise.iter().for_each(|&x| h.f64(x));
         self.wheels.iter().for_each(|&x| h.f32(x));
+        h.u64(u64::from(self.scan_phase));
         h.u64(self.rejected);
     }
 }
@@ -604,6 +628,7 @@ pub fn vision_current(p: &BrainParams, f: f32) -> f64 {
 mod golden_tests {
     use super::*;
     use swarmstep_proto::ColourSense;
+    use swarmstep_proto::brain::{AdaptationRule, Inactivation};
 
     const COLOURS: [&str; 6] = ["blue", "red", "yellow", "violet", "green", "cyan"];
 
@@ -640,6 +665,7 @@ mod golden_tests {
             protocol_version: PROTOCOL_VERSION,
             tick: t,
             robot: robot.into(),
+            epoch: 0,
             contact: if quiet {
                 [false; 2]
             } else {
@@ -686,6 +712,7 @@ mod golden_tests {
             (
                 "naive, STDP always, tau+ != tau-",
                 BrainParams {
+                    stdp_enabled: true,
                     cs_weights: CsWeights::Naive,
                     stdp_gate: StdpGate::Always,
                     stdp_tau_plus_ms: 15.0,
@@ -708,6 +735,7 @@ mod golden_tests {
             (
                 "coarse step, 1 colour",
                 BrainParams {
+                    stdp_enabled: true,
                     dt_ms: 0.5,
                     trace_dt_ms: 2.0,
                     window_ms: 200.0,
@@ -718,12 +746,46 @@ mod golden_tests {
             ),
             ("six colours", d(), 6),
             (
-                "STDP off",
+                "the first version: STDP on",
                 BrainParams {
-                    stdp_enabled: false,
+                    stdp_enabled: true,
                     ..d()
                 },
                 2,
+            ),
+            (
+                "module inactivation",
+                BrainParams {
+                    inactivation: Inactivation::Module,
+                    ..d()
+                },
+                4,
+            ),
+            (
+                "balanced rule, 6 colours",
+                BrainParams {
+                    adaptation_rule: AdaptationRule::Balanced,
+                    ..d()
+                },
+                6,
+            ),
+            (
+                "no adaptation (the control)",
+                BrainParams {
+                    adaptation_rule: AdaptationRule::None,
+                    ..d()
+                },
+                4,
+            ),
+            (
+                "scan exploration",
+                BrainParams {
+                    exploration: Exploration::Scan,
+                    scan_steps: 3,
+                    scan_wander_steps: 2,
+                    ..d()
+                },
+                3,
             ),
         ]
     }
@@ -736,17 +798,23 @@ mod golden_tests {
             .enumerate()
             .map(|(i, (_, p, k))| run_digest(p, *k, 11 + i as u64, 520))
             .collect();
-        for (i, (name, _, _)) in variants().iter().enumerate() {
-            assert_eq!(got[i], pinned[i], "{name}");
-        }
+        let names: Vec<&str> = variants().iter().map(|v| v.0).collect();
+        assert_eq!(got, pinned, "digests of {names:?}");
     }
 
-    const PINNED: [&str; 6] = [
-        "6cf12bd5cc2dadfc61791f5db50150ccbde13dff15fa4f9c9deba047c5c50abf",
-        "b0b7684d107a37cf1bca8c4f90699294bb0d029f2d76be581d80145965abfaa7",
-        "4f39107a5bfc68b70ec452aada793c6280c79ab56a013d5482d1675f51b4ffe9",
-        "676b51f3aa659b9408abb8d28884ec9ee252f2dcbb941076e5b54e51b92301ec",
-        "7e2ed8de7a71892432705a7c5343112f0ba819f9041224c7c4274176ce554034",
-        "634bd884f5d7c2034ec70868b52b2657f581fcb6e1b48095a24040fe35267bb2",
+    /// Changed on purpose with `adaptation_rule`, `inactivation`, `exploration` and the frozen
+    /// STDP default: new parameters enter the digest (the hash covers the parameters' JSON),
+    /// the default variant now runs with STDP frozen, and the last four variants are new.
+    const PINNED: [&str; 10] = [
+        "2f72b25f9216e4ed22646be2180f3f3634576331d0c295f841f2d9a151100d76",
+        "dc55369309ad828e69c8c91d6f3dd94341fe6f6dcf448d47f3ca5120ea26d8b1",
+        "22fcde4690404f338ac1717cf03c3f143a54988be4afceae8f572447e8a8948e",
+        "f28a50c11a0aa2397ff36f11ae56c790e153fe18a496f43031c54e904dfed46c",
+        "1f1676e8ed94f0a97196ea79c1fce5ea415d5362ebd16e9032407e5c0ffc84df",
+        "1b563390075c1c854dd1364b79ac00c69d4e8e946a97dd04eec5469a2fdf284c",
+        "3c5b4b446eec9713005c2c26e2c246161b946c309e4d21b62629545db75a60cc",
+        "17ef0616e3cff9ee5d66cf95db340c4cce5932c560cf000de68d017165b305d7",
+        "887ed1fc4ed232a4ae5a1aa8e0c93681d2909629291f8f5e7f82b75deae9f6cf",
+        "a493cf63c100c67cbcf2598cf336f8a527c5f4705db27568184249425ac35580",
     ];
 }

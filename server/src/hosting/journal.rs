@@ -88,8 +88,17 @@ pub enum Entry {
         tick: u64,
         message: String,
     },
-    /// Back to tick 0, same config and seed, empty signal log.
-    Reset,
+    /// Back to tick 0, same config, empty signal log; under `seed` if given (else the same seed).
+    Reset {
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        seed: Option<u64>,
+    },
+    /// The digests of remote brains, taken when the session stopped at `tick` (the `state_hash`
+    /// of a restored session that stands there uses them).
+    Digests {
+        tick: u64,
+        digests: BTreeMap<String, String>,
+    },
     /// The session was deleted (written by older servers, which kept deleted sessions'
     /// directories; a server reading it removes the directory).
     Deleted,
@@ -100,7 +109,7 @@ impl Entry {
     fn synced(&self) -> bool {
         matches!(
             self,
-            Entry::Created(_) | Entry::Signal { .. } | Entry::Reset | Entry::Deleted
+            Entry::Created(_) | Entry::Signal { .. } | Entry::Reset { .. } | Entry::Deleted
         )
     }
 }
@@ -439,7 +448,7 @@ mod tests {
             std::fs::read(d.join(TORN)).expect("torn kept"),
             b"{\"op\":\"advanced\",\"ti"
         );
-        j.append(&Entry::Reset).expect("append");
+        j.append(&Entry::Reset { seed: None }).expect("append");
         let r = read(&d).expect("read").expect("journal");
         assert!(r.torn.is_none());
         assert_eq!(r.entries.len(), 3);

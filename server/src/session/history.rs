@@ -33,8 +33,13 @@ pub struct Reach {
     pub count: u32,
 }
 
-/// One recorded pose: robot `robot` at the end of tick `tick`, during cycle `cycle`
-/// (cycle 0 is the one before the first reward).
+/// One recorded pose: robot `robot` at the end of tick `tick`, a tick of cycle `cycle`.
+///
+/// Ticks are numbered as events are: tick N is robot step N, counted from 0, and what happens
+/// during its physics (a reach, a reward) carries N. A cycle is counted as `Event::Reward`
+/// counts its `cycle_ticks`: cycle c (from 0) holds the ticks from the one after the c-th
+/// completed chain up to and including the tick that completes the next one. The start pose
+/// (before tick 0) is the config's and is not recorded here.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PosePoint {
     pub tick: u64,
@@ -86,6 +91,19 @@ impl<T> Sampled<T> {
     }
 }
 
+/// Where the robot steps of one completed cycle went (MODEL.md §5). Each tick of a cycle is
+/// charged to the target that was active at its start and classified by the state, in that
+/// tick's frame, of the robot that went on to reach that target: `avoid` when its contact or
+/// distance sensors report an obstacle, else `travel` when the target is in its camera and its
+/// module for that colour is active (bias above I_ina, so its vision responds), else `search`.
+/// The three add up to the cycle's length.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct CyclePhases {
+    pub search: u64,
+    pub travel: u64,
+    pub avoid: u64,
+}
+
 /// Recorded history of one session.
 #[derive(Debug, Clone)]
 pub struct History {
@@ -98,9 +116,16 @@ pub struct History {
     /// `[robot][colour]` reward index of the first fall to I_ina or below.
     inactivated: Vec<Vec<Option<u32>>>,
     cycle_lengths: Sampled<u64>,
+    /// Aligned with `cycle_lengths` (decimated with it).
+    cycle_phases: Sampled<CyclePhases>,
     /// The first five and the last five cycle lengths, whatever the decimation.
     first_cycles: Vec<u64>,
     last_cycles: std::collections::VecDeque<u64>,
+    /// Per robot: its phases since the active target was activated.
+    segment: Vec<CyclePhases>,
+    /// The phases of the cycle running now, from the targets already reached in it.
+    running: CyclePhases,
+    i_ina: f64,
     /// The first points up to half the limit, then the latest ones.
     poses: Vec<PosePoint>,
     limit: usize,
@@ -112,7 +137,7 @@ pub struct History {
 pub const DEFAULT_HISTORY_LIMIT: usize = 250_000;
 
 impl History {
-    pub fn new(_config: &ScenarioConfig, world: &World) -> History {
+    pub fn new(config: &ScenarioConfig, world: &World) -> History {
         let nr = world.robot_ids().len();
         let nc = world.colours().len();
         let mut h = History {
@@ -123,8 +148,12 @@ impl History {
             reached: vec![vec![0; nc]; nr],
             inactivated: vec![vec![None; nc]; nr],
             cycle_lengths: Sampled::new(2),
+            cycle_phases: Sampled::new(2),
             first_cycles: Vec::new(),
             last_cycles: std::collections::VecDeque::new(),
+            segment: vec![CyclePhases::default(); nr],
+            running: CyclePhases::default(),
+            i_ina: config.brain.i_ina,
             poses: Vec::new(),
             limit: 0,
             poses_truncated: false,
@@ -141,6 +170,7 @@ impl History {
         self.rewards.set_limit(limit / cells);
         self.reaches.set_limit(limit);
         self.cycle_lengths.set_limit(limit);
+        self.cycle_phases.set_limit(limit);
     }
 
     /// Values kept per series at most.
@@ -192,6 +222,41 @@ impl History {
             self.last_cycles.iter().copied().collect(),
         )
     }
+    /// Where the steps of every completed cycle went, aligned with `cycle_lengths`.
+    pub fn cycle_phases(&self) -> &[CyclePhases] {
+        &self.cycle_phases.kept
+    }
+
+    /// Classify this tick for every robot from its frame (taken at the tick's start), the
+    /// chain position `active` at that start and the biases the brains held then.
+    pub(crate) fn record_senses(
+        &mut self,
+        frames: &[swarmstep_proto::SensorFrame],
+        active: usize,
+        bias: &[Vec<f64>],
+    ) {
+        for (r, f) in frames.iter().enumerate() {
+            let Some(seg) = self.segment.get_mut(r) else {
+                continue;
+            };
+            let obstacle = f.contact.iter().any(|&c| c) || f.distance.iter().any(|&d| d > 0.0);
+            let in_view = f
+                .colours
+                .get(active)
+                .is_some_and(|c| c.vision.iter().any(|&v| v > 0.0));
+            let able = bias
+                .get(r)
+                .and_then(|b| b.get(active))
+                .is_some_and(|&b| b > self.i_ina);
+            if obstacle {
+                seg.avoid += 1;
+            } else if in_view && able {
+                seg.travel += 1;
+            } else {
+                seg.search += 1;
+            }
+        }
+    }
     pub fn reached(&self, robot: usize, colour: usize) -> u32 {
         self.reached[robot][colour]
     }
@@ -237,6 +302,14 @@ impl History {
                         colour: k,
                         count: self.reached[r][k],
                     });
+                    // The reacher's segment is the target's; every robot starts a new one.
+                    let seg = self.segment[r];
+                    self.running.search += seg.search;
+                    self.running.travel += seg.travel;
+                    self.running.avoid += seg.avoid;
+                    self.segment
+                        .iter_mut()
+                        .for_each(|s| *s = CyclePhases::default());
                 }
             }
             Event::Reward { cycle_ticks, .. } => {
@@ -248,14 +321,16 @@ impl History {
                     self.last_cycles.pop_front();
                 }
                 self.last_cycles.push_back(*cycle_ticks);
+                self.cycle_phases.push(std::mem::take(&mut self.running));
             }
             _ => {}
         }
     }
 
-    /// Record every robot's pose at the end of the current tick; past the limit, the oldest
-    /// half of the points after the first half of the limit make room (whole ticks).
-    pub(crate) fn record_pose(&mut self, world: &World, cycle: u32) {
+    /// Record every robot's pose at the end of tick `tick`, a tick of cycle `cycle`; past the
+    /// limit, the oldest half of the points after the first half of the limit make room (whole
+    /// ticks).
+    pub(crate) fn record_pose(&mut self, world: &World, tick: u64, cycle: u32) {
         let poses = world.poses();
         let n = self.robots.len().max(1);
         if self.poses.len() + n > self.limit {
@@ -266,7 +341,6 @@ impl History {
             let end = (head + drop).min(self.poses.len());
             self.poses.drain(head..end);
         }
-        let tick = world.tick();
         for (i, (x, y, heading)) in poses.enumerate() {
             self.poses.push(PosePoint {
                 tick,

@@ -58,24 +58,24 @@ fn attach_args<'a>(
         connect,
         "--session",
         session,
-        "--robot",
+        "--robots",
         robot,
         "--key",
         key,
     ]
 }
 
-/// No reply of this brain status was refused, for any reason.
+/// No answer of the robot's brain was refused, for any reason, and no other peer's either.
 pub fn assert_no_rejects(brain: &Value) {
     assert_eq!(
-        (&brain["rejects"], &brain["rejected_key"]),
-        (&json!(0), &json!(0)),
+        (&brain["rejects"], &brain["stale"], &brain["foreign"]),
+        (&json!(0), &json!(0), &json!(0)),
         "{brain}"
     );
 }
 
-/// The Python example brain (`client-sdk/examples/python/braitenberg.py`) serving `robot` of
-/// `session` through `connect`, with `key`.
+/// The Python example brain (`client-sdk/examples/python/braitenberg.py`, on the `swarmstep`
+/// package's source tree) serving `robot` of `session` through `connect`, with `key`.
 pub fn python_brain(connect: &str, session: &str, key: &str, robot: &str) -> Result<Kill> {
     python_brain_with(connect, session, key, robot, &[])
 }
@@ -88,16 +88,18 @@ pub fn python_brain_with(
     robot: &str,
     more: &[&str],
 ) -> Result<Kill> {
-    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../client-sdk/examples/python/braitenberg.py");
+    let client_sdk = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../client-sdk");
+    let script = client_sdk.join("examples/python/braitenberg.py");
+    let package = client_sdk.join("python");
     let probe = Command::new("python3")
-        .args(["-c", "import zenoh"])
+        .args(["-c", "import swarmstep"])
+        .env("PYTHONPATH", &package)
         .output();
     match probe {
         Ok(out) if out.status.success() => {}
         Ok(out) => bail!(
-            "the Python example needs the `eclipse-zenoh` package (.ci/run installs it: \
-             python3 -m pip install eclipse-zenoh==1.10.2): {}",
+            "the Python example needs the swarmstep package's dependencies (.ci/run installs \
+             them: python3 -m pip install ./client-sdk/python): {}",
             String::from_utf8_lossy(&out.stderr).trim()
         ),
         Err(e) => bail!("the Python example needs python3 on PATH: {e}"),
@@ -105,6 +107,7 @@ pub fn python_brain_with(
     Ok(Kill(
         Command::new("python3")
             .arg(&script)
+            .env("PYTHONPATH", &package)
             .args(attach_args(connect, session, key, robot))
             .args(more)
             .stdout(Stdio::piped())
@@ -122,6 +125,47 @@ pub fn spawn_brain(connect: &str, session: &str, key: &str, robot: &str) -> Resu
             .spawn()
             .context("spawn swarmstep-brain")?,
     ))
+}
+
+/// [`spawn_brain`] with more arguments (`robot` may be a list, `r1,r2`), its stderr piped.
+pub fn spawn_brain_with(
+    connect: &str,
+    session: &str,
+    key: &str,
+    robot: &str,
+    more: &[&str],
+) -> Result<Kill> {
+    Ok(Kill(
+        Command::new(brain_bin()?)
+            .args(attach_args(connect, session, key, robot))
+            .args(more)
+            .env("RUST_LOG", "error")
+            .stderr(Stdio::piped())
+            .spawn()
+            .context("spawn swarmstep-brain")?,
+    ))
+}
+
+/// Wait (bounded) for a child to exit; its status and its stderr.
+pub async fn exit_of(
+    child: &mut std::process::Child,
+) -> Result<(std::process::ExitStatus, String)> {
+    let start = Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait()? {
+            break s;
+        }
+        if start.elapsed() > Duration::from_secs(30) {
+            let _ = child.kill();
+            bail!("the process did not exit");
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    };
+    let mut err = String::new();
+    if let Some(mut e) = child.stderr.take() {
+        std::io::Read::read_to_string(&mut e, &mut err)?;
+    }
+    Ok((status, err))
 }
 
 pub struct Server {

@@ -90,6 +90,7 @@ impl Driver {
                                 reason: reason.clone(),
                             })
                         {
+                            self.take_digests();
                             self.rest = Rest::Paused(reason);
                             self.changed();
                             Ok(self.info())
@@ -100,14 +101,14 @@ impl Driver {
                 };
                 let _ = reply.send(r);
             }
-            Command::Reset { reply } => {
+            Command::Reset { seed, reply } => {
                 let r = if self.job.is_some() {
                     Err(HostError::WrongState(format!(
                         "session is running ({}); POST /v1/sessions/{{id}}/pause first, then reset",
                         self.reason()
                     )))
                 } else {
-                    self.recover().and_then(|()| self.reset())
+                    self.recover().and_then(|()| self.reset(seed))
                 };
                 let _ = reply.send(r);
             }
@@ -168,21 +169,30 @@ impl Driver {
         Ok(())
     }
 
-    pub(super) fn reset(&mut self) -> Result<SessionInfo, HostError> {
+    /// Back to tick 0 of the same config, under `seed` (else the session's own): a fresh
+    /// experiment, an empty signal log and event log; remote brains get new leases and build
+    /// their brains afresh (docs/PROTOCOL.md, "Reset").
+    pub(super) fn reset(&mut self, seed: Option<u64>) -> Result<SessionInfo, HostError> {
         let config = self.exp.config().clone();
-        let seed = self.exp.seed();
-        match catch_unwind(AssertUnwindSafe(|| {
-            build(&self.id, &self.how, config, seed)
-        })) {
+        let seed = seed.unwrap_or(self.exp.seed());
+        let built = catch_unwind(AssertUnwindSafe(|| {
+            build(
+                self.remote.as_ref(),
+                self.history_limit,
+                config.clone(),
+                seed,
+            )
+        }));
+        match built {
             Ok(Ok(exp)) => {
                 // A damaged journal is set aside for a new one; then the reset is written.
                 self.repair()?;
-                self.note_first(Entry::Reset)?;
+                let reseed = (seed != self.exp.seed()).then_some(seed);
+                self.note_first(Entry::Reset { seed: reseed })?;
                 self.exp = exp;
                 self.unpublish();
                 if let Some(host) = &mut self.remote {
-                    host.pending = None;
-                    host.stall = None;
+                    host.reset(&config, seed);
                 }
                 self.log.clear();
                 self.rest = Rest::Paused("reset".into());
@@ -351,6 +361,7 @@ impl Driver {
             let _ = reply.send(Err(self.lost()));
             return;
         }
+        self.take_digests();
         self.rest = Rest::Paused(reason);
         self.changed();
         let _ = reply.send(Ok(StepOutcome {
@@ -374,6 +385,7 @@ impl Driver {
         {
             return;
         }
+        self.take_digests();
         self.rest = Rest::Finished(by, why);
         self.changed();
     }

@@ -10,7 +10,6 @@
 
 use super::events::{EVENT_LOG_CAP, EventLog, SeqEvent};
 use super::{HostError, SessionInfo, Until};
-use crate::remote::RemoteBrain;
 use crate::session::{Experiment, ExperimentError};
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::{Path, PathBuf};
@@ -28,8 +27,7 @@ mod shared;
 mod status;
 
 pub use commands::StepOutcome;
-use remote_host::RemoteHost;
-pub(crate) use remote_host::RemoteSide;
+pub(crate) use remote_host::{RemoteHost, RemoteSide};
 pub(crate) use replay::{Plan, RESTORING};
 pub(crate) use shared::Shared;
 pub use shared::{PublishedBrain, TickFrame, frame_of};
@@ -62,7 +60,9 @@ pub(crate) enum Command {
     Pause {
         reply: Reply<SessionInfo>,
     },
+    /// Back to tick 0 of the same config, under `seed` if given (else the session's seed).
     Reset {
+        seed: Option<u64>,
         reply: Reply<SessionInfo>,
     },
     Signal {
@@ -143,35 +143,28 @@ enum Rest {
     Failed(String),
 }
 
-/// What a session's thread builds its experiment with (again at every reset).
-pub(crate) struct Build {
-    pub zenoh: Option<zenoh::Session>,
-    /// The session's attach key.
-    pub key: String,
-    /// Values kept per recorded series (`swarmstep serve --history-limit`).
-    pub history_limit: usize,
-}
-
-/// Build the experiment: remote robots get a [`RemoteBrain`] stand-in.
+/// Build the experiment: remote robots get the stand-in of `remote`; the history keeps at most
+/// `history_limit` values per series (`swarmstep serve --history-limit`).
 pub(super) fn build(
-    id: &str,
-    how: &Build,
+    remote: Option<&RemoteHost>,
+    history_limit: usize,
     config: ScenarioConfig,
     seed: u64,
 ) -> Result<Experiment, ExperimentError> {
-    let mut exp = match &how.zenoh {
-        Some(z) => Experiment::with_remote(config, seed, |robot, _| {
-            Box::new(RemoteBrain::new(z, id, robot, &how.key))
-        })?,
+    let mut exp = match remote {
+        Some(host) => {
+            Experiment::with_remote(config, seed, |robot, _| Box::new(host.stand_in(robot)))?
+        }
         None => Experiment::new(config, seed)?,
     };
-    exp.limit_history(how.history_limit);
+    exp.limit_history(history_limit);
     Ok(exp)
 }
 
 struct Driver {
     id: String,
-    how: Build,
+    /// Values kept per recorded series (`swarmstep serve --history-limit`).
+    history_limit: usize,
     remote: Option<RemoteHost>,
     exp: Experiment,
     shared: Arc<Shared>,
@@ -213,12 +206,9 @@ pub(crate) fn spawn(
                     return;
                 }
             };
-            let how = Build {
-                zenoh: side.zenoh.clone(),
-                key: side.key.clone(),
-                history_limit,
-            };
-            let built = catch_unwind(AssertUnwindSafe(|| build(&id, &how, config, seed)));
+            let built = catch_unwind(AssertUnwindSafe(|| {
+                build(remote.as_ref(), history_limit, config, seed)
+            }));
             let exp = match built {
                 Ok(Ok(exp)) => exp,
                 Ok(Err(e)) => {
@@ -258,7 +248,7 @@ pub(crate) fn spawn(
                 ),
                 last_frame: None,
                 id,
-                how,
+                history_limit,
                 remote,
             };
             driver.mirror();

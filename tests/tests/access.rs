@@ -1,6 +1,9 @@
 //! Access and limits of the real `swarmstep serve` binary: the bearer token (`--token` and
-//! `SWARMSTEP_TOKEN`), the warning for a non-loopback address without one, and each size limit
-//! answered with 413 or 429 and a message that names the field and the flag.
+//! `SWARMSTEP_TOKEN`, `access_token` on the live stream only), the warning for a non-loopback
+//! address without one, each size limit answered with 413 or 429 naming the field and the flag,
+//! the edges of the HTTP surface (exact request shapes, unknown query parameters, raw-protocol
+//! errors with a JSON body, stalled clients dropped, `--web-dir` confinement) and the bounded
+//! history of a long session.
 
 use anyhow::{Context, Result};
 use reqwest::StatusCode;
@@ -161,13 +164,22 @@ async fn a_server_without_a_token_ignores_one_presented() -> Result<()> {
         .await?;
     assert_eq!(status, StatusCode::CREATED, "{body}");
     let id = body["id"].as_str().context("id")?.to_string();
-    // Routes whose query parameters are checked strictly do not see `access_token` either.
+    // A bearer token is ignored; `access_token` belongs to the live stream only, so elsewhere
+    // it is an unknown query parameter, as on a server with a token.
     for path in [
-        format!("/v1/sessions/{id}/events?access_token=x&limit=1"),
-        format!("/v1/sessions/{id}/robots/r1/neurons?access_token=x"),
+        format!("/v1/sessions/{id}/events?limit=1"),
+        format!("/v1/sessions/{id}/robots/r1/neurons"),
     ] {
         let (status, body) = s.send(s.get(&path).bearer_auth("x")).await?;
         assert_eq!(status, StatusCode::OK, "{path}: {body}");
+        let (status, body) = s
+            .send(s.get(&format!(
+                "{path}{}access_token=x",
+                if path.contains('?') { '&' } else { '?' }
+            )))
+            .await?;
+        assert_eq!(status, StatusCode::BAD_REQUEST, "{path}: {body}");
+        assert_eq!(field(&body), "access_token", "{body}");
     }
     let res = s
         .get(&format!("/v1/sessions/{id}/stream?access_token=x"))
@@ -340,5 +352,354 @@ async fn ticks_past_the_horizon_and_zero_timeouts_are_refused() -> Result<()> {
     let (_, info) = s.send(s.get(&format!("/v1/sessions/{id}"))).await?;
     assert_eq!(info["status"], "paused", "{info}");
     assert_eq!(info["signals"], 0, "{info}");
+    Ok(())
+}
+
+/// Send `raw` bytes on a fresh connection and read what comes back until the server closes it
+/// or `wait` passes; returns the bytes and whether the server closed the connection.
+async fn raw(url: &str, raw: &[u8], wait: Duration) -> Result<(String, bool)> {
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    let addr = url.trim_start_matches("http://");
+    let mut tcp = tokio::net::TcpStream::connect(addr).await?;
+    // The server may answer and close before it has read everything (a head over its bound).
+    let _ = tcp.write_all(raw).await;
+    let mut got = Vec::new();
+    let mut buf = [0u8; 4096];
+    let deadline = tokio::time::Instant::now() + wait;
+    let closed = loop {
+        match tokio::time::timeout_at(deadline, tcp.read(&mut buf)).await {
+            Err(_) => break false,
+            Ok(Ok(0)) | Ok(Err(_)) => break true,
+            Ok(Ok(n)) => got.extend_from_slice(&buf[..n]),
+        }
+    };
+    Ok((String::from_utf8_lossy(&got).into_owned(), closed))
+}
+
+/// The JSON error body of a raw HTTP answer.
+fn raw_body(answer: &str) -> Value {
+    let body = answer.split_once("\r\n\r\n").map_or("", |(_, b)| b);
+    serde_json::from_str(body).unwrap_or(Value::String(answer.to_string()))
+}
+
+#[tokio::test]
+async fn signals_name_their_robots_exactly_and_session_ids_are_canonical() -> Result<()> {
+    let s = serve(&["--http", "127.0.0.1:0"], &[])?;
+    let (_, body) = s
+        .send(s.post("/v1/sessions", json!({"preset": "paper-sim1"})))
+        .await?;
+    let id = body["id"].as_str().context("id")?.to_string();
+    assert_eq!(id, "s1");
+    // An explicit empty list would punish nobody (not everybody), a repeated robot twice.
+    for robots in [json!([]), json!(["r1", "r1"])] {
+        let (status, body) = s
+            .send(s.post(
+                "/v1/sessions/s1/signals",
+                json!({"value": -1, "robots": robots}),
+            ))
+            .await?;
+        assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{robots}: {body}");
+        assert_eq!(field(&body), "robots", "{body}");
+    }
+    let (_, info) = s.send(s.get("/v1/sessions/s1")).await?;
+    assert_eq!(info["signals"], 0, "{info}");
+    // Only the canonical spelling of an id names a session.
+    for alias in ["s01", "s001", "s+1", "S1"] {
+        let (status, body) = s.send(s.get(&format!("/v1/sessions/{alias}"))).await?;
+        assert_eq!(status, StatusCode::NOT_FOUND, "{alias}: {body}");
+        assert_eq!(code(&body), "not_found");
+    }
+    assert_eq!(s.send(s.get("/v1/sessions/s1")).await?.0, StatusCode::OK);
+    Ok(())
+}
+
+#[tokio::test]
+async fn json_of_the_wrong_shape_is_422_naming_the_field_and_only_non_json_is_400() -> Result<()> {
+    let s = serve(&["--http", "127.0.0.1:0"], &[])?;
+    s.send(s.post("/v1/sessions", json!({"preset": "paper-sim1"})))
+        .await?;
+    for (route, req, name) in [
+        ("run", json!({"until": {}}), "until"),
+        ("run", json!({"until": null}), "until"),
+        ("run", json!({"until": {"ticks": 5, "rewards": 3}}), "until"),
+        ("step", json!({"ticks": "five"}), "ticks"),
+        ("signals", json!({"value": 1e308}), "value"),
+    ] {
+        let (status, body) = s
+            .send(s.post(&format!("/v1/sessions/s1/{route}"), req.clone()))
+            .await?;
+        assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{req}: {body}");
+        assert_eq!(code(&body), "invalid_field", "{req}: {body}");
+        assert!(
+            field(&body) == name || field(&body).starts_with(&format!("{name}.")),
+            "{req}: field {:?}, expected {name}: {body}",
+            field(&body)
+        );
+    }
+    let (status, body) = s
+        .send(
+            s.http
+                .post(format!("{}/v1/sessions/s1/step", s.url))
+                .header("content-type", "application/json")
+                .body("{\"ticks\": 5"),
+        )
+        .await?;
+    assert_eq!(status, StatusCode::BAD_REQUEST, "{body}");
+    assert_eq!(code(&body), "invalid_json", "{body}");
+    // Nothing ran.
+    let (_, info) = s.send(s.get("/v1/sessions/s1")).await?;
+    assert_eq!(info["tick"], 0, "{info}");
+    Ok(())
+}
+
+#[tokio::test]
+async fn unknown_query_parameters_are_refused_everywhere_and_every_error_is_json() -> Result<()> {
+    let s = serve(&["--http", "127.0.0.1:0"], &[])?;
+    s.send(s.post("/v1/sessions", json!({"preset": "paper-sim1"})))
+        .await?;
+    // Routes that take no parameters refuse one too, naming it.
+    for path in [
+        "/healthz?verbose=1",
+        "/v1/presets?x=1",
+        "/v1/sessions/s1?x=1",
+        "/v1/sessions/s1/world?tick=3",
+        "/v1/sessions/s1/events?since=0&x=1",
+    ] {
+        let (status, body) = s.send(s.get(path)).await?;
+        assert_eq!(status, StatusCode::BAD_REQUEST, "{path}: {body}");
+        assert_eq!(code(&body), "bad_request", "{path}: {body}");
+        assert!(message(&body).contains("unknown parameter"), "{body}");
+    }
+    let (status, body) = s
+        .send(
+            s.http
+                .post(format!("{}/v1/sessions/s1/step?fast=1", s.url))
+                .json(&json!({"ticks": 1})),
+        )
+        .await?;
+    assert_eq!(status, StatusCode::BAD_REQUEST, "{body}");
+    let (_, info) = s.send(s.get("/v1/sessions/s1")).await?;
+    assert_eq!(info["tick"], 0, "{info}");
+
+    // 414, 431 and a malformed request line: the API's JSON error body, not an empty answer.
+    let long = format!(
+        "GET /v1/sessions?{} HTTP/1.1\r\nHost: x\r\n\r\n",
+        "a".repeat(9000)
+    );
+    let (answer, _) = raw(&s.url, long.as_bytes(), Duration::from_secs(10)).await?;
+    assert!(answer.starts_with("HTTP/1.1 414"), "{answer}");
+    assert_eq!(code(&raw_body(&answer)), "uri_too_long", "{answer}");
+    let big = format!(
+        "GET /healthz HTTP/1.1\r\nHost: x\r\nX-Big: {}\r\n\r\n",
+        "b".repeat(1024 * 1024)
+    );
+    let (answer, _) = raw(&s.url, big.as_bytes(), Duration::from_secs(10)).await?;
+    assert!(answer.starts_with("HTTP/1.1 431"), "{answer}");
+    assert!(!code(&raw_body(&answer)).is_empty(), "{answer}");
+    let (answer, _) = raw(
+        &s.url,
+        b"GARBAGE\x01 / HTTP/1.1\r\n\r\n",
+        Duration::from_secs(10),
+    )
+    .await?;
+    assert!(answer.starts_with("HTTP/1.1 400"), "{answer}");
+    assert_eq!(code(&raw_body(&answer)), "bad_request", "{answer}");
+    Ok(())
+}
+
+#[tokio::test]
+async fn a_stalled_client_is_dropped_and_a_body_over_the_limit_is_refused_unread() -> Result<()> {
+    let s = serve(
+        &[
+            "--http",
+            "127.0.0.1:0",
+            "--header-timeout-ms",
+            "500",
+            "--body-timeout-ms",
+            "500",
+        ],
+        &[],
+    )?;
+    // Half a request head, then silence: dropped after the header timeout.
+    let started = Instant::now();
+    let (answer, closed) = raw(
+        &s.url,
+        b"GET /healthz HTTP/1.1\r\nHost: x\r\n",
+        Duration::from_secs(20),
+    )
+    .await?;
+    assert!(
+        closed,
+        "a half-sent head is still open after 20 s: {answer:?}"
+    );
+    assert!(
+        started.elapsed() >= Duration::from_millis(400),
+        "dropped before its timeout"
+    );
+    // A head, then half its body: 408 and the connection is closed.
+    let (answer, closed) = raw(
+        &s.url,
+        b"POST /v1/sessions HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nContent-Length: 40\r\n\r\n{\"pre",
+        Duration::from_secs(20),
+    )
+    .await?;
+    assert!(
+        closed,
+        "a half-sent body is still open after 20 s: {answer:?}"
+    );
+    assert!(answer.starts_with("HTTP/1.1 408"), "{answer}");
+    assert_eq!(code(&raw_body(&answer)), "request_timeout", "{answer}");
+    // A declared length over the limit is answered at once, without waiting for the body.
+    let started = Instant::now();
+    let (answer, _) = raw(
+        &s.url,
+        b"POST /v1/sessions HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nContent-Length: 100000000\r\n\r\n",
+        Duration::from_secs(20),
+    )
+    .await?;
+    assert!(answer.starts_with("HTTP/1.1 413"), "{answer}");
+    assert_eq!(code(&raw_body(&answer)), "payload_too_large", "{answer}");
+    assert!(started.elapsed() < Duration::from_secs(20));
+    // None of it created a session, and the server still answers.
+    let (_, list) = s.send(s.get("/v1/sessions")).await?;
+    assert_eq!(list.as_array().map(Vec::len), Some(0), "{list}");
+    Ok(())
+}
+
+#[tokio::test]
+async fn the_access_token_query_parameter_is_taken_on_the_live_stream_only() -> Result<()> {
+    let s = serve(&["--http", "127.0.0.1:0", "--token", "s3cret"], &[])?;
+    let auth = |r: reqwest::RequestBuilder| r.bearer_auth("s3cret");
+    let (status, _) = s
+        .send(auth(
+            s.post("/v1/sessions", json!({"preset": "paper-sim1"})),
+        ))
+        .await?;
+    assert_eq!(status, StatusCode::CREATED);
+    let (status, body) = s.send(s.get("/v1/sessions?access_token=s3cret")).await?;
+    assert!(
+        status == StatusCode::BAD_REQUEST || status == StatusCode::UNAUTHORIZED,
+        "{status}: {body}"
+    );
+    assert_ne!(status, StatusCode::OK);
+    let (status, body) = s
+        .send(s.get("/v1/sessions/s1/summary?access_token=s3cret"))
+        .await?;
+    assert_ne!(status, StatusCode::OK, "{body}");
+    let res = s
+        .get("/v1/sessions/s1/stream?access_token=s3cret")
+        .send()
+        .await?;
+    assert_eq!(res.status(), StatusCode::OK);
+    drop(res);
+    let res = s
+        .get("/v1/sessions/s1/stream?access_token=wrong")
+        .send()
+        .await?;
+    assert_eq!(res.status(), StatusCode::UNAUTHORIZED);
+    Ok(())
+}
+
+#[tokio::test]
+async fn a_web_dir_serves_the_pages_own_files_only_and_names_no_path() -> Result<()> {
+    let dir = tempfile::tempdir()?;
+    let web = dir.path().join("web");
+    std::fs::create_dir(&web)?;
+    std::fs::write(web.join("index.html"), "<html>edited</html>")?;
+    std::fs::write(web.join("notes.txt"), "private")?;
+    std::fs::write(dir.path().join("outside.txt"), "outside")?;
+    std::os::unix::fs::symlink(dir.path().join("outside.txt"), web.join("app.js"))?;
+    std::fs::create_dir(web.join("style.css"))?;
+    let web_dir = web.to_str().context("utf-8 dir")?;
+    let s = serve(
+        &[
+            "--http",
+            "127.0.0.1:0",
+            "--token",
+            "t",
+            "--web-dir",
+            web_dir,
+        ],
+        &[],
+    )?;
+    let res = s.get("/").send().await?;
+    assert_eq!(res.status(), StatusCode::OK);
+    assert_eq!(res.text().await?, "<html>edited</html>");
+    let dir_name = dir.path().to_string_lossy().into_owned();
+    for path in [
+        "/web/notes.txt",
+        "/web/app.js",
+        "/web/style.css",
+        "/web/plots.js",
+    ] {
+        let (status, body) = s.send(s.get(path)).await?;
+        assert_ne!(status, StatusCode::OK, "{path}: {body}");
+        assert!(status.is_client_error(), "{path}: {status} {body}");
+        let text = body.to_string();
+        assert!(!text.contains("outside"), "{path}: {text}");
+        assert!(!text.contains(&dir_name), "{path} names a path: {text}");
+    }
+    Ok(())
+}
+
+#[tokio::test]
+async fn a_long_session_keeps_a_bounded_history() -> Result<()> {
+    let limit = 16usize;
+    let s = serve(
+        &[
+            "--http",
+            "127.0.0.1:0",
+            "--history-limit",
+            &limit.to_string(),
+        ],
+        &[],
+    )?;
+    s.send(s.post("/v1/sessions", json!({"preset": "paper-sim1", "seed": 1})))
+        .await?;
+    let (status, body) = s
+        .send(s.post(
+            "/v1/sessions/s1/run",
+            json!({"until": {"rewards": 40}, "max_ticks": 20000}),
+        ))
+        .await?;
+    assert!(status.is_success(), "{body}");
+    let deadline = Instant::now() + Duration::from_secs(120);
+    let info = loop {
+        let (_, info) = s.send(s.get("/v1/sessions/s1")).await?;
+        if info["status"] != "running" {
+            break info;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "still running after 120 s: {info}"
+        );
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    };
+    let rewards = info["rewards"].as_u64().context("rewards")?;
+    assert!(rewards as usize > limit, "only {rewards} rewards: {info}");
+    let (_, h) = s.send(s.get("/v1/sessions/s1/history")).await?;
+    assert_eq!(h["limit"], limit, "{}", h["limit"]);
+    assert_eq!(h["cycles_completed"], rewards);
+    for series in ["rewards", "reaches", "cycle_lengths"] {
+        let n = h[series].as_array().map_or(usize::MAX, Vec::len);
+        assert!(n <= limit, "{series}: {n} entries, limit {limit}");
+    }
+    assert!(
+        h["kept_every"]["cycle_lengths"].as_u64() > Some(1),
+        "{}",
+        h["kept_every"]
+    );
+    // The totals stay exact whatever the decimation.
+    let (_, summary) = s.send(s.get("/v1/sessions/s1/summary")).await?;
+    assert_eq!(summary["cycles"]["completed"], rewards);
+    assert!(
+        summary["cycles"]["lengths_every"].as_u64() > Some(1),
+        "{}",
+        summary["cycles"]
+    );
+    let (_, manifest) = s
+        .send(s.get("/v1/sessions/s1/export/manifest.json"))
+        .await?;
+    assert_eq!(manifest["trajectories_truncated"], true, "{manifest}");
     Ok(())
 }

@@ -16,7 +16,14 @@ fn sweep(args: &[&str]) -> serde_json::Value {
 /// colour and reward). The larger presets do not reach it yet (docs/STUDY.md, "Open").
 #[test]
 fn two_robots_three_colours_divide_the_labour_with_the_balanced_rule() {
-    let s = sweep(&["--preset", "swarm-2x3", "--seeds", "1..2", "--rewards", "100"]);
+    let s = sweep(&[
+        "--preset",
+        "swarm-2x3",
+        "--seeds",
+        "1..2",
+        "--rewards",
+        "100",
+    ]);
     let dol = &s["cells"][0]["division_of_labour"];
     assert_eq!(dol["n"], 2);
     assert_eq!(

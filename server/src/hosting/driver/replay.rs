@@ -343,9 +343,13 @@ impl Driver {
                         running = None;
                         let config = self.exp.config().clone();
                         let seed = seed.unwrap_or(self.exp.seed());
-                        self.exp =
-                            build(self.remote.as_ref(), self.history_limit, config.clone(), seed)
-                            .map_err(|e| format!("reset: {e}"))?;
+                        self.exp = build(
+                            self.remote.as_ref(),
+                            self.history_limit,
+                            config.clone(),
+                            seed,
+                        )
+                        .map_err(|e| format!("reset: {e}"))?;
                         if let Some(host) = &mut self.remote {
                             host.reset(&config, seed);
                         }

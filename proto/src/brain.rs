@@ -13,6 +13,7 @@ use serde::{Deserialize, Serialize};
 
 /// Which weights the plastic CS synapses (vision → VISLN/VISRN) start from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(rename_all = "snake_case", deny_unknown_fields)]
 pub enum CsWeights {
     /// The output of the SDK's deterministic pre-training routine, checked in as
@@ -30,6 +31,7 @@ pub enum CsWeights {
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(deny_unknown_fields, default)]
 pub struct BrainParams {
     // --- Time -----------------------------------------------------------------------------
@@ -311,6 +313,7 @@ fn is_multiple(x: f64, step: f64) -> bool {
 
 /// How a signal changes the module biases (see `BrainParams::adaptation_rule`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(rename_all = "snake_case")]
 pub enum AdaptationRule {
     /// ΔV_D on each charged module, ΔV_H on every other module, per charged module.
@@ -324,6 +327,7 @@ pub enum AdaptationRule {
 
 /// What an inactivated module still does (see `BrainParams::inactivation`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(rename_all = "snake_case")]
 pub enum Inactivation {
     /// Vision silent only.
@@ -335,6 +339,7 @@ pub enum Inactivation {
 
 /// How a robot explores with no target in view (see `BrainParams::exploration`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(rename_all = "snake_case")]
 pub enum Exploration {
     #[default]
@@ -344,6 +349,7 @@ pub enum Exploration {
 
 /// When STDP is active on a module's CS synapses (see `BrainParams::stdp_gate`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(rename_all = "snake_case")]
 pub enum StdpGate {
     /// In every robot step.

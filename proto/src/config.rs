@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(deny_unknown_fields)]
 pub struct ScenarioConfig {
     /// Preset or scenario name, reported in summaries.
@@ -68,6 +69,7 @@ impl ScenarioConfig {
 
 /// Where a robot's brain runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(rename_all = "snake_case")]
 pub enum BrainHost {
     /// In-process reference brain.
@@ -78,6 +80,7 @@ pub enum BrainHost {
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(deny_unknown_fields, default)]
 pub struct Arena {
     /// Inner width along x (m). Paper: 3.
@@ -102,6 +105,7 @@ impl Default for Arena {
 /// A fixed box obstacle, centred at (x, y), rotated by `angle` (rad). It blocks robots, distance
 /// rays and the camera. The whole box, rotated, must lie inside the arena.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(deny_unknown_fields)]
 pub struct Obstacle {
     /// Centre x (m).
@@ -120,6 +124,7 @@ pub struct Obstacle {
 /// A coloured floor disc. Targets never block anything; only the active one can be seen or
 /// reached. The disc must lie inside the arena and not overlap another target.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(deny_unknown_fields)]
 pub struct Target {
     /// Colour name, `[A-Za-z0-9_-]{1,64}`, unique among targets.
@@ -140,6 +145,7 @@ fn default_target_radius() -> f32 {
 /// A robot and its start pose. The body must fit inside the arena, clear of obstacles and of the
 /// other robots.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(deny_unknown_fields)]
 pub struct RobotStart {
     /// Robot id, `[A-Za-z0-9_-]{1,64}`, unique.
@@ -155,6 +161,7 @@ pub struct RobotStart {
 
 /// The robot's body: a TriBot-sized differential-drive disc. **(assumed)**
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(deny_unknown_fields, default)]
 pub struct RobotBody {
     /// Collision radius (m). Default 0.1.
@@ -177,6 +184,7 @@ impl Default for RobotBody {
 
 /// Sensor geometry and scaling. **(assumed)** — the paper gives none of these.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(deny_unknown_fields, default)]
 pub struct Sensors {
     /// Distance rays leave the body surface at ±`distance_angle` (rad) from the heading, left =
@@ -224,6 +232,7 @@ impl Default for Sensors {
 
 /// Time per robot step. **(assumed)**
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 #[serde(deny_unknown_fields, default)]
 pub struct Timing {
     /// Simulated robot time of one robot step (s): wheel speeds are held this long. Default 1.

@@ -90,10 +90,17 @@ fn routes() -> OpenApiRouter<AppState> {
         .routes(routes!(web::file))
 }
 
-/// The OpenAPI document of every route, with the bounds of a server of these limits.
-pub fn openapi(limits: &Limits) -> utoipa::openapi::OpenApi {
+/// The OpenAPI document of every route as utoipa derives it, with the token's scheme.
+fn derived() -> utoipa::openapi::OpenApi {
     let mut doc = routes().into_openapi();
     auth::document(&mut doc);
+    doc
+}
+
+/// The OpenAPI document of every route, made exact with the bounds of a server of these limits
+/// (`GET /openapi.json`).
+pub fn openapi(limits: &Limits) -> serde_json::Value {
+    let mut doc = serde_json::to_value(derived()).unwrap_or_default();
     schema::exact(&mut doc, limits);
     doc
 }
@@ -101,9 +108,8 @@ pub fn openapi(limits: &Limits) -> utoipa::openapi::OpenApi {
 /// The API's router over `state`.
 pub fn app(state: AppState) -> Router {
     let limits = state.registry.limits().clone();
-    let doc = openapi(&limits);
-    let queries = Arc::new(limits::QueryParams::of(&doc));
-    let doc = Arc::new(serde_json::to_value(&doc).unwrap_or_default());
+    let queries = Arc::new(limits::QueryParams::of(&derived()));
+    let doc = Arc::new(openapi(&limits));
     let (router, _) = routes().split_for_parts();
     router
         .route_layer(axum::middleware::from_fn_with_state(
@@ -150,9 +156,10 @@ async fn wrong_method(method: Method, uri: Uri) -> ApiError {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::hosting::Limits;
+    use crate::hosting::{Limits, MAX_TICK};
     use axum::body::Body;
     use axum::http::{Request, StatusCode};
+    use serde_json::json;
     use tower::ServiceExt;
 
     fn router() -> Router {
@@ -326,9 +333,82 @@ mod tests {
     #[test]
     fn the_document_names_every_route_once() {
         let doc = openapi(&Limits::default());
-        assert!(doc.paths.paths.contains_key("/v1/sessions/{id}/stream"));
-        assert!(doc.paths.paths.contains_key("/"));
-        assert!(doc.paths.paths.contains_key("/web/{file}"));
-        assert!(doc.paths.paths.len() >= 20);
+        let paths = doc["paths"].as_object().expect("paths");
+        assert!(paths.contains_key("/v1/sessions/{id}/stream"));
+        assert!(paths.contains_key("/"));
+        assert!(paths.contains_key("/web/{file}"));
+        assert!(paths.len() >= 20);
+    }
+
+    #[test]
+    fn the_document_is_exact_about_bounds_types_and_the_config() {
+        let limits = Limits {
+            max_step_ticks: 77,
+            ..Limits::default()
+        };
+        let doc = openapi(&limits);
+        let s = &doc["components"]["schemas"];
+        let ticks = &s["StepRequest"]["properties"]["ticks"];
+        assert_eq!(
+            (&ticks["minimum"], &ticks["maximum"]),
+            (&json!(1), &json!(77))
+        );
+        // u64 fields take every u64, not only the int64 range.
+        let seed = &s["CreateSession"]["properties"]["seed"];
+        assert_eq!(seed["maximum"], json!(u64::MAX), "{seed}");
+        assert_eq!(seed["format"], "uint64", "{seed}");
+        let text = doc.to_string();
+        assert!(
+            !text.contains("9223372036854775807"),
+            "an int64 maximum is left"
+        );
+        let timeout = &s["RemoteOptions"]["properties"]["timeout_ms"];
+        assert_eq!(
+            (&timeout["minimum"], &timeout["maximum"]),
+            (&json!(1), &json!(600_000))
+        );
+        for (schema, field) in [("RunRequest", "max_ticks"), ("SignalRequest", "at_tick")] {
+            let f = &s[schema]["properties"][field];
+            let max = f["maximum"].clone();
+            let inner = f["oneOf"]
+                .as_array()
+                .and_then(|v| v.iter().find(|x| x["type"] == "integer"));
+            assert!(
+                max == json!(MAX_TICK) || inner.is_some_and(|x| x["maximum"] == json!(MAX_TICK)),
+                "{schema}.{field}: {f}"
+            );
+        }
+        let until = s["Until"]["oneOf"].as_array().expect("Until.oneOf");
+        assert!(
+            until
+                .iter()
+                .any(|v| v["properties"]["ticks"]["maximum"] == json!(MAX_TICK))
+        );
+        assert!(
+            until
+                .iter()
+                .filter(|v| v["type"] == "object")
+                .all(|v| v["additionalProperties"] == json!(false))
+        );
+        assert_eq!(
+            s["CreateSession"]["anyOf"].as_array().map(Vec::len),
+            Some(2)
+        );
+        assert_eq!(
+            s["CreateSession"]["not"]["required"],
+            json!(["preset", "config"])
+        );
+        let stream = &doc["paths"]["/v1/sessions/{id}/stream"]["get"]["parameters"];
+        let last = stream
+            .as_array()
+            .and_then(|p| p.iter().find(|p| p["name"] == "Last-Event-ID"))
+            .expect("Last-Event-ID");
+        assert_eq!(last["schema"]["type"], "string", "{last}");
+        // The config has a real schema, and its example is a config the server takes.
+        let config = &s["ScenarioConfig"];
+        assert!(config["properties"]["robots"].is_object(), "{config}");
+        let example: swarmstep_proto::ScenarioConfig =
+            serde_json::from_value(config["example"].clone()).expect("the example parses");
+        swarmstep_proto::validate::validate(&example).expect("the example is valid");
     }
 }

@@ -299,7 +299,7 @@ pub async fn get_config(
 }
 
 /// The longest `remote.timeout_ms` (ten minutes): a brain slower than that is not answering.
-const MAX_TIMEOUT_MS: u64 = 600_000;
+pub(super) const MAX_TIMEOUT_MS: u64 = 600_000;
 
 /// Ticks past [`MAX_TICK`] are refused: at 0.3 s a tick that is over nine years of robot time,
 /// so a larger number is a mistake, not an experiment.

@@ -97,7 +97,6 @@ pub struct CreateSession {
     pub preset: Option<String>,
     /// A full scenario config (start from `GET /v1/presets/{name}`).
     #[serde(default)]
-    #[schema(value_type = Option<Object>)]
     pub config: Option<Box<ScenarioConfig>>,
     /// Seed of the run; default: the scenario's own.
     #[serde(default)]

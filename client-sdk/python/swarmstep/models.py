@@ -543,8 +543,46 @@ class BrainStatus:
         return out
 
 
-# `POST /v1/sessions`: exactly one of `preset` and `config`.
-CreateSession: TypeAlias = Any
+@dataclass(frozen=True)
+class CreateSession:
+    """`POST /v1/sessions`: exactly one of `preset` and `config`."""
+
+    # Where robots' brains run, merged over the scenario's own `brains`: `{"r1": "remote"}`
+    # makes r1's brain attach over Zenoh (docs/PROTOCOL.md).
+    brains: dict[str, Any] | None = None
+    config: ScenarioConfig | None = None
+    # A shipped scenario (`GET /v1/presets`).
+    preset: str | None = None
+    remote: RemoteOptions | None = None
+    # Seed of the run; default: the scenario's own.
+    seed: int | None = None
+    raw: dict[str, Any] = dataclasses.field(default_factory=dict, repr=False, compare=False)
+
+    @classmethod
+    def from_json(cls, value: Any, where: str = "CreateSession") -> CreateSession:
+        o = d.obj(value, where)
+        return cls(
+            brains=d.opt(o, "brains", d.as_json_object, where),
+            config=d.opt(o, "config", ScenarioConfig.from_json, where),
+            preset=d.opt(o, "preset", d.as_str, where),
+            remote=d.opt(o, "remote", RemoteOptions.from_json, where),
+            seed=d.opt(o, "seed", d.as_int, where),
+            raw=o,
+        )
+
+    def to_json(self) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        if self.brains is not None:
+            out["brains"] = self.brains
+        if self.config is not None:
+            out["config"] = self.config.to_json()
+        if self.preset is not None:
+            out["preset"] = self.preset
+        if self.remote is not None:
+            out["remote"] = self.remote.to_json()
+        if self.seed is not None:
+            out["seed"] = self.seed
+        return out
 
 
 # Which weights the plastic CS synapses (vision → VISLN/VISRN) start from.

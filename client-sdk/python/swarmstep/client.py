@@ -177,12 +177,15 @@ class Client(Closing):
             remote = RemoteOptions.from_json(dict(remote), "remote")
         body = CreateSession(
             preset=preset,
-            config=dict(config) if config is not None else None,
+            config=None,
             seed=seed,
             brains=dict(brains) if brains is not None else None,
             remote=remote,
-        )
-        return self._get("create_session", SessionInfo.from_json, body=body.to_json())
+        ).to_json()
+        if config is not None:
+            # Sent as given: the server validates it and names the field at fault.
+            body["config"] = dict(config)
+        return self._get("create_session", SessionInfo.from_json, body=body)
 
     def session(self, id: str) -> SessionInfo:
         """``GET /v1/sessions/{id}``: status, tick, rewards, remote brains."""

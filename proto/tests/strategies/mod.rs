@@ -589,9 +589,10 @@ pub fn run_summary() -> impl Strategy<Value = RunSummary> {
         option::of(f64s()),
         vec(any::<u64>(), 0..4),
         vec(any::<u64>(), 0..4),
+        1..=4u64,
     )
         .prop_map(
-            |(completed, first5_mean, last5_mean, lengths, phase)| CycleStats {
+            |(completed, first5_mean, last5_mean, lengths, phase, lengths_every)| CycleStats {
                 completed,
                 first5_mean,
                 last5_mean,
@@ -599,6 +600,7 @@ pub fn run_summary() -> impl Strategy<Value = RunSummary> {
                 travel: phase.iter().rev().copied().collect(),
                 avoid: phase,
                 lengths,
+                lengths_every,
             },
         );
     (

@@ -9,8 +9,10 @@ mod auth;
 pub mod error;
 pub mod extract;
 mod inspect;
+mod limits;
 mod meta;
 mod presets;
+mod schema;
 mod sessions;
 mod stream;
 pub mod types;
@@ -19,7 +21,7 @@ mod web;
 pub use error::{ApiError, ErrorBody};
 pub use web::WebSource;
 
-use crate::hosting::Registry;
+use crate::hosting::{Limits, Registry};
 use axum::Router;
 use axum::extract::DefaultBodyLimit;
 use axum::http::{Method, Uri};
@@ -88,24 +90,46 @@ fn routes() -> OpenApiRouter<AppState> {
         .routes(routes!(web::file))
 }
 
-/// The OpenAPI document of every route.
-pub fn openapi() -> utoipa::openapi::OpenApi {
+/// The OpenAPI document of every route as utoipa derives it, with the token's scheme.
+fn derived() -> utoipa::openapi::OpenApi {
     let mut doc = routes().into_openapi();
     auth::document(&mut doc);
     doc
 }
 
+/// The OpenAPI document of every route, made exact with the bounds of a server of these limits
+/// (`GET /openapi.json`).
+pub fn openapi(limits: &Limits) -> serde_json::Value {
+    let mut doc = serde_json::to_value(derived()).unwrap_or_default();
+    schema::exact(&mut doc, limits);
+    doc
+}
+
 /// The API's router over `state`.
 pub fn app(state: AppState) -> Router {
-    let limit = state.registry.limits().max_body_bytes;
+    let limits = state.registry.limits().clone();
+    let queries = Arc::new(limits::QueryParams::of(&derived()));
+    let doc = Arc::new(openapi(&limits));
     let (router, _) = routes().split_for_parts();
     router
+        .route_layer(axum::middleware::from_fn_with_state(
+            queries,
+            limits::known_query,
+        ))
         .fallback(no_route)
         .method_not_allowed_fallback(wrong_method)
-        .layer(DefaultBodyLimit::max(limit))
+        .layer(axum::Extension(doc))
+        .layer(DefaultBodyLimit::max(limits.max_body_bytes))
         .layer(axum::middleware::from_fn_with_state(
             state.clone(),
             auth::require_token,
+        ))
+        .layer(tower_http::timeout::RequestBodyTimeoutLayer::new(
+            limits.body_timeout,
+        ))
+        .layer(axum::middleware::from_fn_with_state(
+            limits.max_body_bytes,
+            limits::upfront,
         ))
         .layer(tower_http::trace::TraceLayer::new_for_http())
         .with_state(state)
@@ -132,9 +156,10 @@ async fn wrong_method(method: Method, uri: Uri) -> ApiError {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::hosting::Limits;
+    use crate::hosting::{Limits, MAX_TICK};
     use axum::body::Body;
     use axum::http::{Request, StatusCode};
+    use serde_json::json;
     use tower::ServiceExt;
 
     fn router() -> Router {
@@ -276,23 +301,114 @@ mod tests {
         });
         let (status, _, body) = get_raw(with_dir.clone(), "/").await;
         assert_eq!((status, body.as_str()), (StatusCode::OK, "<p>edited</p>"));
-        let (status, ty, _) = get_raw(with_dir.clone(), "/web/extra.js").await;
-        assert_eq!(status, StatusCode::OK);
-        assert!(ty.starts_with("text/javascript"), "{ty}");
-        let (status, _, _) = get_raw(with_dir, "/web/app.js").await;
+        // Only the page's own files: another file of the directory is not served.
+        let (status, _, body) = get_raw(with_dir.clone(), "/web/extra.js").await;
+        assert_eq!(status, StatusCode::NOT_FOUND, "{body}");
+        let (status, _, _) = get_raw(with_dir.clone(), "/web/app.js").await;
         assert_eq!(
             status,
             StatusCode::NOT_FOUND,
             "only the directory is served"
         );
+        // No symlink out of the directory, and no path in any message.
+        std::os::unix::fs::symlink("/etc/hostname", dir.path().join("style.css")).expect("link");
+        std::fs::create_dir(dir.path().join("plots.js")).expect("dir");
+        for file in ["style.css", "plots.js"] {
+            let (status, ty, body) = get_raw(with_dir.clone(), &format!("/web/{file}")).await;
+            assert_eq!(status, StatusCode::NOT_FOUND, "{file}: {body}");
+            assert!(ty.starts_with("application/json"), "{file}: {ty}");
+            assert!(!body.contains(&*dir.path().to_string_lossy()), "{body}");
+        }
+        let inside = dir.path().join("real.js");
+        std::fs::write(&inside, "2;").expect("write");
+        std::os::unix::fs::symlink(&inside, dir.path().join("app.js")).expect("link");
+        let (status, _, body) = get_raw(with_dir, "/web/app.js").await;
+        assert_eq!(
+            (status, body.as_str()),
+            (StatusCode::OK, "2;"),
+            "a link inside is fine"
+        );
     }
 
     #[test]
     fn the_document_names_every_route_once() {
-        let doc = openapi();
-        assert!(doc.paths.paths.contains_key("/v1/sessions/{id}/stream"));
-        assert!(doc.paths.paths.contains_key("/"));
-        assert!(doc.paths.paths.contains_key("/web/{file}"));
-        assert!(doc.paths.paths.len() >= 20);
+        let doc = openapi(&Limits::default());
+        let paths = doc["paths"].as_object().expect("paths");
+        assert!(paths.contains_key("/v1/sessions/{id}/stream"));
+        assert!(paths.contains_key("/"));
+        assert!(paths.contains_key("/web/{file}"));
+        assert!(paths.len() >= 20);
+    }
+
+    #[test]
+    fn the_document_is_exact_about_bounds_types_and_the_config() {
+        let limits = Limits {
+            max_step_ticks: 77,
+            ..Limits::default()
+        };
+        let doc = openapi(&limits);
+        let s = &doc["components"]["schemas"];
+        let ticks = &s["StepRequest"]["properties"]["ticks"];
+        assert_eq!(
+            (&ticks["minimum"], &ticks["maximum"]),
+            (&json!(1), &json!(77))
+        );
+        // u64 fields take every u64, not only the int64 range.
+        let seed = &s["CreateSession"]["properties"]["seed"];
+        assert_eq!(seed["maximum"], json!(u64::MAX), "{seed}");
+        assert_eq!(seed["format"], "uint64", "{seed}");
+        let text = doc.to_string();
+        assert!(
+            !text.contains("9223372036854775807"),
+            "an int64 maximum is left"
+        );
+        let timeout = &s["RemoteOptions"]["properties"]["timeout_ms"];
+        assert_eq!(
+            (&timeout["minimum"], &timeout["maximum"]),
+            (&json!(1), &json!(600_000))
+        );
+        for (schema, field) in [("RunRequest", "max_ticks"), ("SignalRequest", "at_tick")] {
+            let f = &s[schema]["properties"][field];
+            let max = f["maximum"].clone();
+            let inner = f["oneOf"]
+                .as_array()
+                .and_then(|v| v.iter().find(|x| x["type"] == "integer"));
+            assert!(
+                max == json!(MAX_TICK) || inner.is_some_and(|x| x["maximum"] == json!(MAX_TICK)),
+                "{schema}.{field}: {f}"
+            );
+        }
+        let until = s["Until"]["oneOf"].as_array().expect("Until.oneOf");
+        assert!(
+            until
+                .iter()
+                .any(|v| v["properties"]["ticks"]["maximum"] == json!(MAX_TICK))
+        );
+        assert!(
+            until
+                .iter()
+                .filter(|v| v["type"] == "object")
+                .all(|v| v["additionalProperties"] == json!(false))
+        );
+        assert_eq!(
+            s["CreateSession"]["anyOf"].as_array().map(Vec::len),
+            Some(2)
+        );
+        assert_eq!(
+            s["CreateSession"]["not"]["required"],
+            json!(["preset", "config"])
+        );
+        let stream = &doc["paths"]["/v1/sessions/{id}/stream"]["get"]["parameters"];
+        let last = stream
+            .as_array()
+            .and_then(|p| p.iter().find(|p| p["name"] == "Last-Event-ID"))
+            .expect("Last-Event-ID");
+        assert_eq!(last["schema"]["type"], "string", "{last}");
+        // The config has a real schema, and its example is a config the server takes.
+        let config = &s["ScenarioConfig"];
+        assert!(config["properties"]["robots"].is_object(), "{config}");
+        let example: swarmstep_proto::ScenarioConfig =
+            serde_json::from_value(config["example"].clone()).expect("the example parses");
+        swarmstep_proto::validate::validate(&example).expect("the example is valid");
     }
 }

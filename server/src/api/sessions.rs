@@ -244,6 +244,21 @@ pub async fn post_signal(
     if let Some(t) = req.at_tick {
         horizon("at_tick", t)?;
     }
+    if let Some(robots) = &req.robots {
+        if robots.is_empty() {
+            return Err(ApiError::invalid(
+                "robots",
+                "names no robot; omit `robots` to reach every robot",
+            ));
+        }
+        let mut seen = std::collections::BTreeSet::new();
+        if let Some(twice) = robots.iter().find(|r| !seen.insert(r.as_str())) {
+            return Err(ApiError::invalid(
+                "robots",
+                format!("names {twice:?} twice; name each robot once"),
+            ));
+        }
+    }
     let session = app.registry.get(&id)?;
     let record = session
         .signal(req.value, req.robots.unwrap_or_default(), req.at_tick)
@@ -284,7 +299,7 @@ pub async fn get_config(
 }
 
 /// The longest `remote.timeout_ms` (ten minutes): a brain slower than that is not answering.
-const MAX_TIMEOUT_MS: u64 = 600_000;
+pub(super) const MAX_TIMEOUT_MS: u64 = 600_000;
 
 /// Ticks past [`MAX_TICK`] are refused: at 0.3 s a tick that is over nine years of robot time,
 /// so a larger number is a mistake, not an experiment.

@@ -167,6 +167,11 @@ impl Experiment {
     pub fn history(&self) -> &History {
         &self.history
     }
+    /// Keep at most `limit` values per recorded series (see [`History`]); set before the first
+    /// tick. Changes nothing of the state (or `state_hash`).
+    pub fn limit_history(&mut self, limit: usize) {
+        self.history.set_limit(limit);
+    }
     pub fn signals(&self) -> &[SignalRecord] {
         &self.signals
     }
@@ -181,6 +186,14 @@ impl Experiment {
 
     /// Schedule a signal. `tick` must not be in the past; robots must exist; value in [−1, 1].
     pub fn inject(&mut self, signal: SignalRecord) -> Result<(), ExperimentError> {
+        self.check_signal(&signal)?;
+        let pos = self.signals.partition_point(|s| s.tick <= signal.tick);
+        self.signals.insert(pos, signal);
+        Ok(())
+    }
+
+    /// Whether [`Experiment::inject`] would take `signal`, changing nothing.
+    pub fn check_signal(&self, signal: &SignalRecord) -> Result<(), ExperimentError> {
         if !signal.value.is_finite() || !(-1.0..=1.0).contains(&signal.value) {
             return Err(ExperimentError::Signal(format!(
                 "value: must be a number in [-1, 1] (1 = reward, -1 = punishment), got {}",
@@ -202,8 +215,6 @@ impl Experiment {
                 )));
             }
         }
-        let pos = self.signals.partition_point(|s| s.tick <= signal.tick);
-        self.signals.insert(pos, signal);
         Ok(())
     }
 
@@ -540,21 +551,22 @@ impl Experiment {
             state_hash_complete: state_hash_missing.is_empty(),
             state_hash_missing,
             robots,
-            cycles: cycle_stats(self.history.cycle_lengths(), self.history.cycle_phases()),
+            cycles: cycle_stats(&self.history),
         }
     }
 }
 
-fn cycle_stats(lengths: &[u64], phases: &[super::history::CyclePhases]) -> CycleStats {
+fn cycle_stats(h: &History) -> CycleStats {
     let mean = |s: &[u64]| (!s.is_empty()).then(|| s.iter().sum::<u64>() as f64 / s.len() as f64);
-    let n = lengths.len();
+    let (first, last) = h.first_and_last_cycles();
     CycleStats {
-        completed: n as u32,
-        first5_mean: mean(&lengths[..n.min(5)]),
-        last5_mean: mean(&lengths[n.saturating_sub(5)..]),
-        lengths: lengths.to_vec(),
-        search: phases.iter().map(|p| p.search).collect(),
-        travel: phases.iter().map(|p| p.travel).collect(),
-        avoid: phases.iter().map(|p| p.avoid).collect(),
+        completed: u32::try_from(h.cycles_completed()).unwrap_or(u32::MAX),
+        first5_mean: mean(first),
+        last5_mean: mean(&last),
+        lengths: h.cycle_lengths().to_vec(),
+        lengths_every: h.cycle_lengths_every(),
+        search: h.cycle_phases().iter().map(|p| p.search).collect(),
+        travel: h.cycle_phases().iter().map(|p| p.travel).collect(),
+        avoid: h.cycle_phases().iter().map(|p| p.avoid).collect(),
     }
 }

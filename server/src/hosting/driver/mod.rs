@@ -14,6 +14,7 @@ use crate::session::{Experiment, ExperimentError};
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
+use std::sync::atomic::{AtomicU8, Ordering};
 use std::sync::mpsc::{Receiver, TryRecvError};
 use std::time::{Duration, Instant};
 use swarmstep_proto::{ScenarioConfig, SignalRecord};
@@ -80,6 +81,48 @@ pub(crate) enum Command {
     },
 }
 
+/// A command as the channel carries it, with the claim of the request that sent it when that
+/// request may give up waiting.
+pub(crate) struct Envelope {
+    pub claim: Option<Claim>,
+    pub command: Command,
+}
+
+impl From<Command> for Envelope {
+    fn from(command: Command) -> Envelope {
+        Envelope {
+            claim: None,
+            command,
+        }
+    }
+}
+
+/// A request's claim on its command: the session's thread takes it before it acts on the
+/// command, and the request cancels it when it gives up waiting. Whichever comes first wins, so
+/// a request answered `busy` was never applied and never will be.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct Claim(Arc<AtomicU8>);
+
+const PENDING: u8 = 0;
+const TAKEN: u8 = 1;
+const CANCELLED: u8 = 2;
+
+impl Claim {
+    /// The thread's side: `false` if the request gave up (drop the command).
+    pub fn take(&self) -> bool {
+        self.0
+            .compare_exchange(PENDING, TAKEN, Ordering::AcqRel, Ordering::Acquire)
+            .is_ok()
+    }
+
+    /// The request's side: `false` if the thread already acts on it (wait for its answer).
+    pub fn cancel(&self) -> bool {
+        self.0
+            .compare_exchange(PENDING, CANCELLED, Ordering::AcqRel, Ordering::Acquire)
+            .is_ok()
+    }
+}
+
 enum Job {
     Step {
         target: u64,
@@ -100,22 +143,28 @@ enum Rest {
     Failed(String),
 }
 
-/// Build the experiment: remote robots get the stand-in of `remote`.
+/// Build the experiment: remote robots get the stand-in of `remote`; the history keeps at most
+/// `history_limit` values per series (`swarmstep serve --history-limit`).
 pub(super) fn build(
     remote: Option<&RemoteHost>,
+    history_limit: usize,
     config: ScenarioConfig,
     seed: u64,
 ) -> Result<Experiment, ExperimentError> {
-    match remote {
+    let mut exp = match remote {
         Some(host) => {
-            Experiment::with_remote(config, seed, |robot, _| Box::new(host.stand_in(robot)))
+            Experiment::with_remote(config, seed, |robot, _| Box::new(host.stand_in(robot)))?
         }
-        None => Experiment::new(config, seed),
-    }
+        None => Experiment::new(config, seed)?,
+    };
+    exp.limit_history(history_limit);
+    Ok(exp)
 }
 
 struct Driver {
     id: String,
+    /// Values kept per recorded series (`swarmstep serve --history-limit`).
+    history_limit: usize,
     remote: Option<RemoteHost>,
     exp: Experiment,
     shared: Arc<Shared>,
@@ -123,8 +172,9 @@ struct Driver {
     job: Option<Job>,
     rest: Rest,
     last_frame: Option<Instant>,
-    /// With a data dir: the session's journal (`hosting::journal`).
-    journal: Option<super::journal::Journal>,
+    /// With a data dir: the session's journal (`hosting::journal`) and whether it can be
+    /// written.
+    durable: Option<replay::Durable>,
     /// Ticks run since the journal last recorded how far the session is.
     since_advance: u64,
 }
@@ -137,11 +187,12 @@ pub(crate) fn spawn(
     config: ScenarioConfig,
     seed: u64,
     shared: Arc<Shared>,
-    commands: Receiver<Command>,
+    commands: Receiver<Envelope>,
     ready: oneshot::Sender<Result<(), HostError>>,
     side: RemoteSide,
     plan: Plan,
     nice: i32,
+    history_limit: usize,
 ) -> std::io::Result<std::thread::JoinHandle<()>> {
     let id = id.to_string();
     std::thread::Builder::new()
@@ -155,7 +206,9 @@ pub(crate) fn spawn(
                     return;
                 }
             };
-            let built = catch_unwind(AssertUnwindSafe(|| build(remote.as_ref(), config, seed)));
+            let built = catch_unwind(AssertUnwindSafe(|| {
+                build(remote.as_ref(), history_limit, config, seed)
+            }));
             let exp = match built {
                 Ok(Ok(exp)) => exp,
                 Ok(Err(e)) => {
@@ -170,7 +223,7 @@ pub(crate) fn spawn(
                     return;
                 }
             };
-            let (journal, recovered) = match replay::open(plan) {
+            let (durable, recovered) = match replay::open(plan, &id) {
                 Ok(j) => j,
                 Err(e) => {
                     let _ = ready.send(Err(e));
@@ -178,7 +231,7 @@ pub(crate) fn spawn(
                 }
             };
             let mut driver = Driver {
-                journal,
+                durable,
                 since_advance: 0,
                 exp,
                 shared,
@@ -195,6 +248,7 @@ pub(crate) fn spawn(
                 ),
                 last_frame: None,
                 id,
+                history_limit,
                 remote,
             };
             driver.mirror();
@@ -234,7 +288,7 @@ pub(super) fn panic_message(panic: &(dyn std::any::Any + Send)) -> String {
 }
 
 impl Driver {
-    fn serve(mut self, commands: Receiver<Command>) {
+    fn serve(mut self, commands: Receiver<Envelope>) {
         loop {
             // Idle: sleep until asked. Busy: look for a command between every two ticks, so
             // that queries, signals and pauses wait for at most one tick.
@@ -257,6 +311,12 @@ impl Driver {
                     Ok(c) => Some(c),
                     Err(_) => return,
                 }
+            };
+            // A request that gave up waiting (answered `busy`) is dropped here, unapplied.
+            let command = match command {
+                Some(Envelope { claim: Some(c), .. }) if !c.take() => continue,
+                Some(e) => Some(e.command),
+                None => None,
             };
             match command {
                 Some(Command::Stop { reason, write_to }) => {

@@ -228,9 +228,12 @@ impl Default for Sensors {
 pub struct Timing {
     /// Simulated robot time of one robot step (s): wheel speeds are held this long. Default 1.
     pub step_seconds: f32,
-    /// Physics substep (s); `step_seconds` must be a whole multiple of it (at most 100000
-    /// substeps), and a robot at top speed may move at most a quarter of its radius per substep
-    /// so that nothing tunnels. Targets are checked every substep. Default 0.02.
+    /// Physics substep (s) of the robots rapier moves (those that may touch something; the
+    /// others follow the closed form of their drive); `step_seconds` must be a whole multiple of
+    /// it (at most 100000 substeps), and a robot at top speed may move at most a quarter of its
+    /// radius per substep so that nothing tunnels. Contacts are sampled at the end of every
+    /// substep; target reaches are found exactly along each substep's motion. Default 0.05
+    /// (docs/MODEL.md, "The arena's integration rule").
     pub physics_dt: f32,
 }
 
@@ -238,7 +241,7 @@ impl Default for Timing {
     fn default() -> Self {
         Timing {
             step_seconds: 1.0,
-            physics_dt: 0.02,
+            physics_dt: 0.05,
         }
     }
 }

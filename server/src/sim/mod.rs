@@ -1,35 +1,59 @@
-//! The arena on rapier3d: robots, sensors, targets, the chain and the reward. Sans-IO and
-//! deterministic: no clock, no socket, no unseeded randomness.
+//! The arena: robots, sensors, targets, the chain and the reward, with rapier3d resolving
+//! contacts. Sans-IO and deterministic: no clock, no socket, no unseeded randomness.
 //!
 //! One [`World::advance`] is one robot step: the wheel speeds of every robot are held for
-//! `timing.step_seconds`, integrated in physics substeps of `timing.physics_dt`. After every
-//! substep the world records contacts and checks whether a robot reached the active target, so a
-//! fast robot cannot skip a target between two robot steps. [`World::sense`] reads the sensors
-//! from the state the last advance left (or the start poses).
+//! `timing.step_seconds`, a tick of `substeps` physics substeps of `timing.physics_dt`. The
+//! integration rule (docs/MODEL.md, "The arena's integration rule"):
+//! - a robot whose path over the tick cannot come within the contact margin of a wall, an
+//!   obstacle or another robot is moved by the closed form of differential drive (`drive`);
+//! - every other robot (and every robot that could be pushed into it) is moved by rapier, one
+//!   step per substep, with the velocity that keeps it on the same arc until something stops it
+//!   (`physics`);
+//! - a target is reached at the first instant a target sensor's path enters the active disc,
+//!   the path over a substep being the segment between the sensor's positions at the substep's
+//!   ends (`reach`), so no reach falls between two samples.
 //!
-//! Physics: zero gravity, no floor; walls and obstacles are fixed cuboids, robots dynamic
-//! balls (the floor-plane section is the robot's disc) with Y translation and X/Z rotation locked, whose linear and angular velocity are
-//! overwritten every substep from the wheel speeds (so contacts can stop them but never spin them
-//! up). Targets are floor discs tested geometrically: they never block anything.
+//! [`World::sense`] reads the sensors from the poses the last advance left (or the start poses).
+//!
+//! Physics: zero gravity, no floor; walls and obstacles are fixed boxes, robots balls (the
+//! floor-plane section is the robot's disc) with Y translation and X/Z rotation locked, whose
+//! velocity is overwritten every substep from the wheel speeds (so contacts can stop them but
+//! never spin them up). Targets are floor discs tested geometrically: they never block anything.
 
+mod drive;
 mod geometry;
+mod motion;
+mod physics;
+mod reach;
 mod sensors;
+mod space;
 #[cfg(test)]
 mod tests;
 
-use geometry::{forward, left_of, to_2d, to_3d, unit, yaw};
-use rapier3d::geometry::Ball;
-use rapier3d::math::{Pose, Vec2, Vec3};
-use rapier3d::prelude::{
-    ColliderBuilder, LockedAxes, PhysicsWorld, RigidBodyBuilder, RigidBodyHandle,
-};
+use drive::Heading;
+use geometry::{Block, unit};
+use motion::Scratch;
+use physics::Physics;
+use rapier3d::math::Vec2;
+use rayon::prelude::*;
+use space::Grid;
 use swarmstep_proto::snapshot::{RobotPose, TargetState};
-use swarmstep_proto::{ConfigError, Event, MotorCommand, ScenarioConfig, WorldSnapshot};
+use swarmstep_proto::{
+    ConfigError, Event, MotorCommand, ScenarioConfig, SensorFrame, WorldSnapshot,
+};
 use swarmstep_sdk::StateHasher;
 
-/// Half height of walls and obstacles (m): above the robots' radius, so a robot ball meets their
-/// sides, never an edge. Nothing is vertical in this world.
-const WALL_HALF_HEIGHT: f32 = 0.5;
+/// Rounding allowance (m) added to every clearance the closed form relies on.
+const SLACK: f32 = 1e-3;
+
+/// How much farther than its own top speed for a tick a robot that rapier moves may end up
+/// (m): contacts push at most at the pusher's speed, and rapier's penetration correction adds
+/// no more than the few millimetres it removes.
+const PUSH_SLACK: f32 = 0.02;
+
+/// Below this many robots the per-robot work of a tick runs on the calling thread (rayon's
+/// fan-out costs more than it saves); the results are the same either way.
+const PARALLEL_FROM: usize = 64;
 
 /// Why [`World::advance`] refused or flagged its commands.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -65,25 +89,14 @@ struct Disc {
     radius: f32,
 }
 
-#[derive(Debug, Clone)]
-struct Robot {
-    id: String,
-    body: RigidBodyHandle,
-    /// Wheel speeds applied during the last tick (m/s), clamped.
-    wheels: [f32; 2],
-    /// Contact `[left, right]` during the last tick (any substep).
-    contact: [bool; 2],
-    /// Per colour: target sensors `[left, right]` on the target this robot reached during the
-    /// last tick.
-    touch: Vec<[bool; 2]>,
-}
-
 /// Everything derived once from the config that the per-substep and per-tick code reads.
 #[derive(Debug, Clone)]
 struct Params {
     radius: f32,
     wheel_base: f32,
     max_speed: f32,
+    step_seconds: f32,
+    physics_dt: f32,
     substeps: u64,
     /// Distance ray directions `[left, right]` in the body frame (+x = heading).
     distance_dirs: [Vec2; 2],
@@ -92,20 +105,34 @@ struct Params {
     camera_dirs: Vec<Vec2>,
     rays_per_sector: usize,
     camera_range: f32,
-    sensor_forward: f32,
-    sensor_lateral: f32,
-    /// Ball of radius `radius + contact_margin` around the robot: what overlaps it touches.
-    contact_probe: Ball,
+    /// Target sensors `[left, right]` in the body frame.
+    target_sensors: [Vec2; 2],
+    /// What is closer than this to the body surface touches it.
+    contact_margin: f32,
     /// sin of `contact_head_on`: a contact whose lateral share is below it is head-on.
     head_on_sin: f32,
+    /// A robot that rapier moves stays within this of where it started the tick.
+    group_reach: f32,
 }
 
 /// The arena: physics, robots, targets, chain and reward counter.
 pub struct World {
-    physics: PhysicsWorld,
+    physics: Physics,
     params: Params,
-    robots: Vec<Robot>,
-    robot_ids: Vec<String>,
+    /// Walls (left, right, bottom, top) then obstacles in config order.
+    blocks: Vec<Block>,
+    /// Robot centres bucketed by cell, for the poses the world holds now.
+    grid: Grid,
+    ids: Vec<String>,
+    pos: Vec<Vec2>,
+    heading: Vec<Heading>,
+    /// Wheel speeds applied during the last tick (m/s), clamped.
+    wheels: Vec<[f32; 2]>,
+    /// Contact `[left, right]` during the last tick (any substep end).
+    contact: Vec<[bool; 2]>,
+    /// `touch[i * colours + k]`: target sensors `[left, right]` of robot `i` on target `k`,
+    /// which it reached during the last tick.
+    touch: Vec<[bool; 2]>,
     colours: Vec<String>,
     /// Chain order.
     chain: Vec<Disc>,
@@ -115,6 +142,13 @@ pub struct World {
     rewards: u32,
     position: usize,
     cycle_start: u64,
+    scratch: Scratch,
+    /// Times a robot that rapier moved ended a substep farther from its start than
+    /// `group_reach` (the closed form's safety assumption); never expected.
+    escapes: u64,
+    /// Tests: rapier moves every robot, as if each could touch something.
+    #[cfg(test)]
+    all_in_rapier: bool,
 }
 
 impl std::fmt::Debug for World {
@@ -123,7 +157,7 @@ impl std::fmt::Debug for World {
             .field("tick", &self.tick)
             .field("rewards", &self.rewards)
             .field("chain_position", &self.position)
-            .field("robots", &self.robot_ids)
+            .field("robots", &self.ids)
             .finish_non_exhaustive()
     }
 }
@@ -134,78 +168,53 @@ impl World {
         swarmstep_proto::validate(config)?;
         let params = params(config);
 
-        let mut physics = PhysicsWorld {
-            gravity: Vec3::ZERO,
-            ..PhysicsWorld::default()
-        };
-        physics.integration_parameters.dt = config.timing.physics_dt;
-
-        // Insertion order is part of determinism: walls, obstacles, robots in config order.
         let (w, h, t) = (
             config.arena.width,
             config.arena.height,
             config.arena.wall_thickness,
         );
-        let walls = [
-            (
+        let mut blocks = vec![
+            Block::new(
                 Vec2::new(-t / 2.0, h / 2.0),
                 Vec2::new(t / 2.0, h / 2.0 + t),
+                0.0,
             ),
-            (
+            Block::new(
                 Vec2::new(w + t / 2.0, h / 2.0),
                 Vec2::new(t / 2.0, h / 2.0 + t),
+                0.0,
             ),
-            (
+            Block::new(
                 Vec2::new(w / 2.0, -t / 2.0),
                 Vec2::new(w / 2.0 + t, t / 2.0),
+                0.0,
             ),
-            (
+            Block::new(
                 Vec2::new(w / 2.0, h + t / 2.0),
                 Vec2::new(w / 2.0 + t, t / 2.0),
+                0.0,
             ),
         ];
-        for (centre, half) in walls {
-            insert_box(&mut physics, centre, half, 0.0);
-        }
-        for o in &config.obstacles {
-            insert_box(
-                &mut physics,
+        blocks.extend(config.obstacles.iter().map(|o| {
+            Block::new(
                 Vec2::new(o.x, o.y),
                 Vec2::new(o.width, o.height) / 2.0,
                 o.angle,
-            );
-        }
-        let colours = config.chain.clone();
-        let mut robots = Vec::with_capacity(config.robots.len());
-        for r in &config.robots {
-            let body = RigidBodyBuilder::dynamic()
-                .pose(Pose::from_parts(to_3d(Vec2::new(r.x, r.y)), yaw(r.heading)))
-                .locked_axes(
-                    LockedAxes::TRANSLATION_LOCKED_Y
-                        | LockedAxes::ROTATION_LOCKED_X
-                        | LockedAxes::ROTATION_LOCKED_Z,
-                )
-                .can_sleep(false);
-            // A ball, not a cylinder: its section by the floor plane is the same disc, but its
-            // contacts are analytic with normals through the centre, so a wall exerts no torque
-            // and a head-on push no sideways slide (a cylinder's approximated contacts did
-            // both). No friction or bounce: a robot slides along what stops it instead of being
-            // spun or thrown back; its own drive is re-imposed every substep anyway.
-            let collider = ColliderBuilder::ball(params.radius)
-                .friction(0.0)
-                .restitution(0.0);
-            let (body, _) = physics.insert(body, collider);
-            robots.push(Robot {
-                id: r.id.clone(),
-                body,
-                wheels: [0.0; 2],
-                contact: [false; 2],
-                touch: vec![[false; 2]; colours.len()],
-            });
-        }
-        // Fill the broad phase so that sensors work before the first step.
-        physics.detect_collisions(&(), &());
+            )
+        }));
+        let n = config.robots.len();
+        let physics = Physics::new(&blocks, n, params.radius, params.physics_dt);
+        let pos: Vec<Vec2> = config.robots.iter().map(|r| Vec2::new(r.x, r.y)).collect();
+        // A cell holds every robot a grouping query of one robot needs (see `group`).
+        let cell = (params.max_speed * params.step_seconds
+            + params.group_reach
+            + 2.0 * params.radius
+            + params.contact_margin)
+            .max(4.0 * params.radius);
+        let mut grid = Grid::new(Vec2::new(-t, -t), Vec2::new(w + t, h + t), cell);
+        grid.rebuild(&pos);
 
+        let colours = config.chain.clone();
         let chain: Vec<Disc> = config
             .chain
             .iter()
@@ -231,8 +240,18 @@ impl World {
         let mut world = World {
             physics,
             params,
-            robot_ids: robots.iter().map(|r| r.id.clone()).collect(),
-            robots,
+            blocks,
+            grid,
+            ids: config.robots.iter().map(|r| r.id.clone()).collect(),
+            pos,
+            heading: config
+                .robots
+                .iter()
+                .map(|r| Heading::from_angle(r.heading))
+                .collect(),
+            wheels: vec![[0.0; 2]; n],
+            contact: vec![[false; 2]; n],
+            touch: vec![[false; 2]; n * colours.len()],
             colours,
             chain,
             target_order,
@@ -240,9 +259,13 @@ impl World {
             rewards: 0,
             position: 0,
             cycle_start: 0,
+            scratch: Scratch::default(),
+            escapes: 0,
+            #[cfg(test)]
+            all_in_rapier: false,
         };
         // A robot that starts against a wall feels it in its first frame.
-        world.record_contacts();
+        world.contact = (0..n).map(|i| world.contact_now(i)).collect();
         Ok(world)
     }
 
@@ -263,7 +286,7 @@ impl World {
 
     /// Robot ids in config order: the order of frames and commands.
     pub fn robot_ids(&self) -> &[String] {
-        &self.robot_ids
+        &self.ids
     }
 
     /// Tick at which the current cycle (chain round) began.
@@ -276,58 +299,66 @@ impl World {
         self.position
     }
 
+    /// Rapier steps taken so far (one per substep of a tick in which some robot could touch
+    /// something; none in a tick in which no robot can).
+    pub fn physics_steps(&self) -> u64 {
+        self.physics.steps()
+    }
+
     /// The frames of the current tick, one per robot in robot order. `signals` is left empty
     /// for the session to fill.
     pub fn sense(&self) -> Vec<SensorFrame> {
-        (0..self.robots.len()).map(|i| self.frame(i)).collect()
+        let n = self.pos.len();
+        if n >= PARALLEL_FROM {
+            (0..n).into_par_iter().map(|i| self.frame(i)).collect()
+        } else {
+            (0..n).map(|i| self.frame(i)).collect()
+        }
     }
 
     /// Apply one command per robot (in robot order) for one robot step: clamp the wheel speeds
     /// to ±`body.max_speed` (NaN → 0, reported by [`SimError::NanCommand`] after the step),
-    /// integrate the physics substeps, record contacts and target reaches, update the chain and
-    /// push the events of this tick (they carry the tick being advanced). A count or order
-    /// mismatch is refused before anything changes.
+    /// move the robots, record contacts and target reaches, update the chain and push the
+    /// events of this tick (they carry the tick being advanced). A count or order mismatch is
+    /// refused before anything changes.
     pub fn advance(
         &mut self,
         commands: &[MotorCommand],
         events: &mut Vec<Event>,
     ) -> Result<(), SimError> {
-        if commands.len() != self.robots.len() {
+        if commands.len() != self.ids.len() {
             return Err(SimError::CommandCount {
-                expected: self.robots.len(),
+                expected: self.ids.len(),
                 got: commands.len(),
             });
         }
-        if let Some((index, (cmd, robot))) = commands
+        if let Some((index, (cmd, id))) = commands
             .iter()
-            .zip(&self.robots)
+            .zip(&self.ids)
             .enumerate()
-            .find(|(_, (c, r))| c.robot != r.id)
+            .find(|(_, (c, id))| &c.robot != *id)
         {
             return Err(SimError::CommandOrder {
                 index,
-                expected: robot.id.clone(),
+                expected: id.clone(),
                 got: cmd.robot.clone(),
             });
         }
         let max = self.params.max_speed;
         let mut nan = Vec::new();
-        for (cmd, robot) in commands.iter().zip(&mut self.robots) {
+        for (i, cmd) in commands.iter().enumerate() {
             if cmd.left.is_nan() || cmd.right.is_nan() {
-                nan.push(robot.id.clone());
+                nan.push(self.ids[i].clone());
             }
-            robot.wheels = [clamp_wheel(cmd.left, max), clamp_wheel(cmd.right, max)];
-            robot.contact = [false; 2];
-            robot.touch.iter_mut().for_each(|t| *t = [false; 2]);
+            self.wheels[i] = [clamp_wheel(cmd.left, max), clamp_wheel(cmd.right, max)];
         }
+        self.contact.iter_mut().for_each(|c| *c = [false; 2]);
+        self.touch.iter_mut().for_each(|t| *t = [false; 2]);
 
         let tick = self.tick;
-        for _ in 0..self.params.substeps {
-            self.drive();
-            self.physics.step();
-            self.record_contacts();
-            self.check_reach(tick, events);
-        }
+        self.move_robots();
+        self.check_reaches(tick, events);
+        self.grid.rebuild(&self.pos);
         self.tick += 1;
         if nan.is_empty() {
             Ok(())
@@ -336,28 +367,29 @@ impl World {
         }
     }
 
-    /// The arena now: poses, wheel speeds, targets and chain state.
     /// Every robot's `(x, y, heading)` in robot order, without building a snapshot (the session
     /// records poses every tick).
     pub fn poses(&self) -> impl ExactSizeIterator<Item = (f32, f32, f32)> + '_ {
-        self.robots.iter().map(|r| {
-            let (p, fwd) = self.pose2(r.body);
-            (p.x, p.y, geometry::heading_of(fwd))
-        })
+        self.pos
+            .iter()
+            .zip(&self.heading)
+            .map(|(p, h)| (p.x, p.y, h.angle()))
     }
 
+    /// The arena now: poses, wheel speeds, targets and chain state.
     pub fn snapshot(&self) -> WorldSnapshot {
         let robots = self
-            .robots
+            .ids
             .iter()
             .zip(self.poses())
-            .map(|(r, (x, y, heading))| RobotPose {
-                id: r.id.clone(),
+            .zip(&self.wheels)
+            .map(|((id, (x, y, heading)), w)| RobotPose {
+                id: id.clone(),
                 x,
                 y,
                 heading,
-                left: r.wheels[0],
-                right: r.wheels[1],
+                left: w[0],
+                right: w[1],
             })
             .collect();
         let targets = self
@@ -385,143 +417,38 @@ impl World {
         }
     }
 
-    /// Feed every bit of the arena state that the future depends on and that rapier exposes:
-    /// counters, chain, and per robot its pose and velocities, wheel speeds and the contact and
-    /// touch bits its next frame will carry. (Rapier's internal warm-start caches are not
-    /// reachable; they are a function of the same history.)
+    /// Feed every bit of the arena state that the future depends on: counters, chain, and per
+    /// robot its pose, wheel speeds, the contact and touch bits its next frame will carry, and
+    /// whether rapier holds its body. (Rapier's internal warm-start caches are not reachable;
+    /// they are a function of the same history.)
     pub fn hash_state(&self, h: &mut StateHasher) {
         h.str("world");
         h.u64(self.tick);
         h.u64(u64::from(self.rewards));
         h.u64(self.position as u64);
         h.u64(self.cycle_start);
-        for r in &self.robots {
-            h.str(&r.id);
-            if let Some(rb) = self.physics.bodies.get(r.body) {
-                let pos = rb.position();
-                for x in pos.translation.to_array() {
-                    h.f32(x);
-                }
-                for x in pos.rotation.to_array() {
-                    h.f32(x);
-                }
-                for x in rb.linvel().to_array() {
-                    h.f32(x);
-                }
-                for x in rb.angvel().to_array() {
-                    h.f32(x);
-                }
-            }
-            h.f32(r.wheels[0]);
-            h.f32(r.wheels[1]);
-            h.bool(r.contact[0]);
-            h.bool(r.contact[1]);
-            for t in &r.touch {
+        let nc = self.colours.len();
+        for i in 0..self.ids.len() {
+            h.str(&self.ids[i]);
+            h.f32(self.pos[i].x);
+            h.f32(self.pos[i].y);
+            h.f32(self.heading[i].s);
+            h.f32(self.heading[i].c);
+            h.f32(self.wheels[i][0]);
+            h.f32(self.wheels[i][1]);
+            h.bool(self.contact[i][0]);
+            h.bool(self.contact[i][1]);
+            for t in &self.touch[i * nc..(i + 1) * nc] {
                 h.bool(t[0]);
                 h.bool(t[1]);
             }
+            h.bool(self.physics.is_active(i));
         }
-    }
-
-    /// 2-D centre and unit heading of a robot body.
-    fn pose2(&self, body: RigidBodyHandle) -> (Vec2, Vec2) {
-        match self.physics.bodies.get(body) {
-            Some(rb) => (to_2d(rb.translation()), forward(*rb.rotation())),
-            // Bodies are never removed; keep a harmless answer rather than panic.
-            None => (Vec2::ZERO, Vec2::X),
-        }
-    }
-
-    /// Impose the differential drive on every robot for the coming substep.
-    fn drive(&mut self) {
-        let wheel_base = self.params.wheel_base;
-        for r in &self.robots {
-            if let Some(rb) = self.physics.bodies.get_mut(r.body) {
-                let [l, rr] = r.wheels;
-                let fwd = forward(*rb.rotation());
-                rb.set_linvel(to_3d(fwd * (0.5 * (l + rr))), true);
-                rb.set_angvel(Vec3::new(0.0, (rr - l) / wheel_base, 0.0), true);
-            }
-        }
-    }
-
-    /// OR this substep's contacts into every robot's contact bits.
-    fn record_contacts(&mut self) {
-        for i in 0..self.robots.len() {
-            let bits = sensors::contact(&self.physics, &self.params, self.robots[i].body);
-            let c = &mut self.robots[i].contact;
-            c[0] |= bits[0];
-            c[1] |= bits[1];
-        }
-    }
-
-    /// Did a robot reach the active target in this substep? At most one reach per substep: the
-    /// first robot in robot order whose target sensor lies in the disc wins; the next target can
-    /// be reached from the next substep on.
-    fn check_reach(&mut self, tick: u64, events: &mut Vec<Event>) {
-        let disc = &self.chain[self.position];
-        let reach = self.robots.iter().enumerate().find_map(|(i, r)| {
-            let bits = self
-                .target_sensors(r.body)
-                .map(|p| geometry::in_disc(p, disc.centre, disc.radius));
-            (bits[0] || bits[1]).then_some((i, bits))
-        });
-        let Some((winner, bits)) = reach else { return };
-
-        let k = self.position;
-        let touch = &mut self.robots[winner].touch[k];
-        touch[0] |= bits[0];
-        touch[1] |= bits[1];
-        events.push(Event::TargetReached {
-            tick,
-            robot: self.robots[winner].id.clone(),
-            colour: self.chain[k].colour.clone(),
-            chain_index: k,
-        });
-        self.position += 1;
-        if self.position == self.chain.len() {
-            self.rewards += 1;
-            // The cycle began at tick `cycle_start` and ends in tick `tick`, both counted.
-            let cycle_ticks = (tick + 1).saturating_sub(self.cycle_start);
-            events.push(Event::Reward {
-                tick,
-                index: self.rewards,
-                cycle_ticks,
-            });
-            self.cycle_start = tick + 1;
-            self.position = 0;
-        }
-        events.push(Event::TargetActivated {
-            tick,
-            colour: self.chain[self.position].colour.clone(),
-            chain_index: self.position,
-        });
-    }
-
-    /// World positions of a robot's target sensors `[left, right]`.
-    fn target_sensors(&self, body: RigidBodyHandle) -> [Vec2; 2] {
-        let (p, fwd) = self.pose2(body);
-        let left = left_of(fwd);
-        let base = p + fwd * self.params.sensor_forward;
-        [
-            base + left * self.params.sensor_lateral,
-            base - left * self.params.sensor_lateral,
-        ]
     }
 }
-
-use swarmstep_proto::SensorFrame;
 
 fn clamp_wheel(v: f32, max: f32) -> f32 {
     if v.is_nan() { 0.0 } else { v.clamp(-max, max) }
-}
-
-fn insert_box(physics: &mut PhysicsWorld, centre: Vec2, half: Vec2, angle: f32) {
-    let collider = ColliderBuilder::cuboid(half.x, WALL_HALF_HEIGHT, half.y)
-        .position(Pose::from_parts(to_3d(centre), yaw(angle)))
-        .friction(0.0)
-        .restitution(0.0);
-    physics.insert_collider(collider, None);
 }
 
 fn params(c: &ScenarioConfig) -> Params {
@@ -537,19 +464,22 @@ fn params(c: &ScenarioConfig) -> Params {
             camera_dirs.push(unit(hi - (k as f32 + 0.5) * sector / n as f32));
         }
     }
+    let (f, l) = (s.target_sensor_forward, s.target_sensor_lateral);
     Params {
         radius: c.body.radius,
         wheel_base: c.body.wheel_base,
         max_speed: c.body.max_speed,
+        step_seconds: c.timing.step_seconds,
+        physics_dt: c.timing.physics_dt,
         substeps: swarmstep_proto::validate::substeps(c.timing.step_seconds, c.timing.physics_dt),
         distance_dirs: [unit(s.distance_angle), unit(-s.distance_angle)],
         distance_range: s.distance_range,
         camera_dirs,
         rays_per_sector: n,
         camera_range: s.camera_range,
-        sensor_forward: s.target_sensor_forward,
-        sensor_lateral: s.target_sensor_lateral,
-        contact_probe: Ball::new(c.body.radius + s.contact_margin),
+        target_sensors: [Vec2::new(f, l), Vec2::new(f, -l)],
+        contact_margin: s.contact_margin,
         head_on_sin: libm::sinf(s.contact_head_on),
+        group_reach: c.body.max_speed * c.timing.step_seconds + PUSH_SLACK,
     }
 }

@@ -517,3 +517,221 @@ fn a_vision_steered_robot_completes_paper_chains() {
     assert!(cycles.len() >= 3, "chains completed: {cycles:?}");
     assert_eq!(cycles.iter().sum::<u64>(), w.cycle_start_tick());
 }
+
+/// A world whose robots rapier moves whatever their surroundings (the reference the closed form
+/// is checked against).
+fn all_in_rapier(c: &ScenarioConfig) -> World {
+    let mut w = world(c);
+    w.all_in_rapier = true;
+    w
+}
+
+#[test]
+fn a_sensor_crossing_a_disc_between_two_substeps_reaches_it() {
+    // At top speed a sensor moves 1.5 cm per substep (20 per tick). The left sensor (5 cm
+    // left of the heading line) passes 10 µm inside the lower edge of a disc of radius 0.15
+    // (the right one 5 cm below, outside): its chord through the disc is 3.5 mm long and lies
+    // between two substep ends, at 1.497 and 1.512 m. Sampling the sensors at the ends of
+    // substeps never sees it inside; the swept test does.
+    let mut c = config(&[(1.117, 0.8 + 1e-5, 0.0)], (1.5, 1.0), FAR_RED);
+    c.targets[0].radius = 0.15;
+    let mut w = world(&c);
+    let events = run(&mut w, &[(0.3, 0.3)], 3);
+    assert_eq!(
+        events.first(),
+        Some(&Event::TargetReached {
+            tick: 1,
+            robot: "r1".into(),
+            colour: "blue".into(),
+            chain_index: 0
+        }),
+        "{events:?}"
+    );
+    // It entered with its left sensor only.
+    let mut w = world(&c);
+    run(&mut w, &[(0.3, 0.3)], 2);
+    assert_eq!(w.sense()[0].colours[0].touch, [true, false]);
+}
+
+#[test]
+fn a_robot_that_touches_nothing_moves_without_rapier() {
+    // In the middle of the arena, turning: the closed form alone.
+    let mut w = world(&config(&[(1.5, 1.0, 0.0)], FAR_BLUE, FAR_RED));
+    run(&mut w, &[(0.1, 0.3)], 3);
+    assert_eq!(w.physics_steps(), 0);
+    // Driving into a wall: rapier from the substep by which it may touch it, then every
+    // substep while it presses against it.
+    let mut w = world(&config(&[(1.5, 0.5, -FRAC_PI_2)], FAR_BLUE, FAR_RED));
+    run(&mut w, &[(0.3, 0.3)], 1);
+    assert_eq!(w.physics_steps(), 0, "0.4 m from the wall: free for a tick");
+    run(&mut w, &[(0.3, 0.3)], 1);
+    // 0.2 m from the wall's face, 0.094 m of clearance at 0.3 m/s: free until t = 0.31 s, so
+    // for 6 of the 20 substeps.
+    assert_eq!(w.physics_steps(), 20 - 6);
+    assert_eq!(w.sense()[0].contact, [true, true]);
+    run(&mut w, &[(0.3, 0.3)], 1);
+    assert_eq!(w.physics_steps(), 20 - 6 + 20);
+    // Two robots passing each other closely: both to rapier.
+    let mut w = world(&config(
+        &[(1.2, 1.0, 0.0), (1.8, 1.15, std::f32::consts::PI)],
+        FAR_BLUE,
+        FAR_RED,
+    ));
+    run(&mut w, &[(0.3, 0.3), (0.3, 0.3)], 1);
+    assert_eq!(w.physics_steps(), 20);
+}
+
+#[test]
+fn the_closed_form_follows_rapiers_arc() {
+    // Robots in open space under a varied drive: the closed form and rapier (driven with the
+    // chord of the arc over each substep) end at the same poses to within rapier's linearised
+    // rotation.
+    let c = config(&[(0.8, 0.7, 0.4), (2.2, 1.3, -2.0)], FAR_BLUE, FAR_RED);
+    let (mut free, mut reference) = (world(&c), all_in_rapier(&c));
+    let drives = [
+        (0.1, 0.3),
+        (0.3, 0.28),
+        (-0.2, 0.1),
+        (0.25, -0.05),
+        (0.0, 0.0),
+    ];
+    for (t, d) in drives.iter().enumerate() {
+        let wheels = [*d, (d.1, d.0)];
+        run(&mut free, &wheels, 1);
+        run(&mut reference, &wheels, 1);
+        for (a, b) in free
+            .snapshot()
+            .robots
+            .iter()
+            .zip(&reference.snapshot().robots)
+        {
+            let dist = ((a.x - b.x).powi(2) + (a.y - b.y).powi(2)).sqrt();
+            assert!(dist < 2e-4, "tick {t}: {a:?} {b:?}");
+            assert!(
+                (a.heading - b.heading).abs() < 2e-4,
+                "tick {t}: {a:?} {b:?}"
+            );
+        }
+    }
+    assert_eq!(free.physics_steps(), 0);
+    assert_eq!(reference.physics_steps(), 5 * 20);
+}
+
+#[test]
+fn a_crowd_never_leaves_the_bounds_the_closed_form_relies_on() {
+    // Twenty robots and two boxes in the paper's arena, driven hard: robots rapier moves never
+    // end a substep beyond `group_reach` of their start, and nobody ends inside a wall or
+    // another robot by more than rapier's allowed error.
+    let starts: Vec<(f32, f32, f32)> = (0..20)
+        .map(|i| {
+            let (col, row) = (i % 5, i / 5);
+            (
+                0.3 + 0.6 * col as f32,
+                0.25 + 0.5 * row as f32,
+                i as f32 * 1.3,
+            )
+        })
+        .collect();
+    let mut c = config(&starts, FAR_BLUE, FAR_RED);
+    for (x, y) in [(1.2, 1.0), (2.4, 1.0)] {
+        c.obstacles.push(swarmstep_proto::config::Obstacle {
+            x,
+            y,
+            width: 0.08,
+            height: 0.3,
+            angle: 0.6,
+        });
+    }
+    let mut w = world(&c);
+    let mut state: u64 = 7;
+    let mut free_ticks = 0;
+    for tick in 0..300 {
+        let wheels: Vec<(f32, f32)> = (0..20)
+            .map(|_| {
+                state = state
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                let a = ((state >> 40) % 700) as f32 / 1000.0 - 0.3;
+                let b = ((state >> 20) % 700) as f32 / 1000.0 - 0.3;
+                (a, b)
+            })
+            .collect();
+        let before = w.physics_steps();
+        run(&mut w, &wheels, 1);
+        free_ticks += u64::from(w.physics_steps() == before);
+        assert_eq!(w.escapes, 0, "tick {tick}");
+        let s = w.snapshot();
+        for (i, a) in s.robots.iter().enumerate() {
+            assert!(
+                a.x > 0.1 - 0.006 && a.x < 2.9 + 0.006 && a.y > 0.1 - 0.006 && a.y < 1.9 + 0.006,
+                "tick {tick}: {a:?} in a wall"
+            );
+            for b in &s.robots[i + 1..] {
+                let d = ((a.x - b.x).powi(2) + (a.y - b.y).powi(2)).sqrt();
+                assert!(d > 0.2 - 0.012, "tick {tick}: {a:?} and {b:?} overlap");
+            }
+        }
+    }
+    // Not a vacuous check: some robots were in contact all along.
+    assert!(w.physics_steps() > 100 * 20, "{}", w.physics_steps());
+    let _ = free_ticks;
+}
+
+/// The arena's bits, pinned: three robots that meet each other, the walls and a turned box
+/// under a fixed drive. The same bits on every machine is the claim (IEEE arithmetic, `libm`
+/// trig, rapier's enhanced determinism, fixed order); a change of the integration rule changes
+/// this digest on purpose, and says so in its commit.
+#[test]
+fn the_arena_digest_is_pinned() {
+    let mut c = config(
+        &[(0.5, 1.0, 0.0), (1.5, 1.0, 3.0), (2.5, 0.5, 1.0)],
+        (1.0, 1.6),
+        (2.0, 0.4),
+    );
+    c.obstacles.push(swarmstep_proto::config::Obstacle {
+        x: 1.6,
+        y: 1.5,
+        width: 0.1,
+        height: 0.5,
+        angle: 0.4,
+    });
+    let mut w = world(&c);
+    let mut state: u64 = 42;
+    let mut events = Vec::new();
+    for _ in 0..200 {
+        let wheels: Vec<(f32, f32)> = (0..3)
+            .map(|_| {
+                state = state
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                let a = ((state >> 40) % 700) as f32 / 1000.0 - 0.3;
+                let b = ((state >> 20) % 700) as f32 / 1000.0 - 0.3;
+                (a, b)
+            })
+            .collect();
+        let cmds = commands(&w, &wheels);
+        w.advance(&cmds, &mut events).expect("valid commands");
+    }
+    let mut h = StateHasher::new();
+    w.hash_state(&mut h);
+    for f in w.sense() {
+        for x in f
+            .distance
+            .iter()
+            .chain(f.colours.iter().flat_map(|c| c.vision.iter()))
+        {
+            h.f32(*x);
+        }
+    }
+    h.u64(events.len() as u64);
+    h.u64(w.physics_steps());
+    assert!(
+        w.physics_steps() > 0 && w.rewards() > 0,
+        "not a vacuous run"
+    );
+    assert_eq!(
+        h.finish(),
+        "926fa40eeac07ad4f0ec56506274c252ca3d2bb729e02bb9554ec416aa3734bf",
+        "the arena's bits changed"
+    );
+}

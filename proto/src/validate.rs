@@ -12,7 +12,7 @@
 
 use crate::ScenarioConfig;
 use crate::config::Obstacle;
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 use std::f32::consts::{FRAC_PI_2, PI, TAU};
 
 /// A config rule that was broken: `field` is a JSON path such as `targets[2].x`.
@@ -31,8 +31,9 @@ pub const MAX_TITLE_LEN: usize = 256;
 /// coordinate still resolves 0.1 mm, well below what a robot moves in one physics substep;
 /// much farther out, positions lose the precision the physics needs.
 pub const MAX_LENGTH: f32 = 1000.0;
-/// Most robots in one scenario (the largest benchmarked swarm is 2048).
-pub const MAX_ROBOTS: usize = 4096;
+/// Most robots in one scenario (the largest benchmarked swarm is 50,000; a server caps its
+/// sessions lower, `--max-robots`).
+pub const MAX_ROBOTS: usize = 65_536;
 /// Most targets (and so colours, and brain modules per robot) in one scenario.
 pub const MAX_TARGETS: usize = 256;
 /// Most obstacles in one scenario.
@@ -474,10 +475,22 @@ fn check_robots(c: &ScenarioConfig) -> Result<(), ConfigError> {
         return Err(err("robots", "there are no robots: add at least one"));
     }
     let r = c.body.radius;
+    // Ids and start discs seen so far, so that each robot is checked against the earlier ones in
+    // O(log n): the first id of each name, and the robots by cell of side 2r (two discs overlap
+    // only if their centres lie in the same or neighbouring cells).
+    let mut ids: BTreeMap<&str, usize> = BTreeMap::new();
+    let mut cells: BTreeMap<(i64, i64), Vec<usize>> = BTreeMap::new();
+    let cell = |x: f32, y: f32| {
+        let side = f64::from(2.0 * r);
+        (
+            (f64::from(x) / side).floor() as i64,
+            (f64::from(y) / side).floor() as i64,
+        )
+    };
     for (i, robot) in c.robots.iter().enumerate() {
         let f = |k: &str| format!("robots[{i}].{k}");
         name(&f("id"), &robot.id, "robot id")?;
-        if c.robots[..i].iter().any(|o| o.id == robot.id) {
+        if ids.insert(&robot.id, i).is_some() {
             return Err(err(
                 f("id"),
                 format!("robot id {:?} is used twice", robot.id),
@@ -499,18 +512,28 @@ fn check_robots(c: &ScenarioConfig) -> Result<(), ConfigError> {
                 ));
             }
         }
-        for (j, other) in c.robots[..i].iter().enumerate() {
-            let d2 = (robot.x - other.x).powi(2) + (robot.y - other.y).powi(2);
-            if d2 < (2.0 * r).powi(2) {
-                return Err(err(
-                    format!("robots[{i}]"),
-                    format!(
-                        "start pose overlaps robots[{j}] ({}): move them apart",
-                        other.id
-                    ),
-                ));
-            }
+        let (cx, cy) = cell(robot.x, robot.y);
+        let overlapping = (cx - 1..=cx + 1)
+            .flat_map(|x| (cy - 1..=cy + 1).map(move |y| (x, y)))
+            .filter_map(|key| cells.get(&key))
+            .flatten()
+            .copied()
+            .filter(|&j| {
+                let other = &c.robots[j];
+                let d2 = (robot.x - other.x).powi(2) + (robot.y - other.y).powi(2);
+                d2 < (2.0 * r).powi(2)
+            })
+            .min();
+        if let Some(j) = overlapping {
+            return Err(err(
+                format!("robots[{i}]"),
+                format!(
+                    "start pose overlaps robots[{j}] ({}): move them apart",
+                    c.robots[j].id
+                ),
+            ));
         }
+        cells.entry((cx, cy)).or_default().push(i);
         if let Some(k) = c
             .obstacles
             .iter()
@@ -526,8 +549,9 @@ fn check_robots(c: &ScenarioConfig) -> Result<(), ConfigError> {
 }
 
 fn check_brains(c: &ScenarioConfig) -> Result<(), ConfigError> {
+    let ids: BTreeSet<&str> = c.robots.iter().map(|r| r.id.as_str()).collect();
     for key in c.brains.keys() {
-        if !c.robots.iter().any(|r| &r.id == key) {
+        if !ids.contains(key.as_str()) {
             return Err(err(
                 format!("brains.{key}"),
                 format!("names robot {key:?}, which is not in `robots`"),
@@ -819,6 +843,46 @@ mod tests {
             heading: 0.0,
         });
         fails(&c, "robots[2]");
+    }
+
+    #[test]
+    fn an_overlap_names_the_first_earlier_robot_across_cells() {
+        // r3 overlaps r1 (0.19 m apart, their centres in neighbouring cells of side 2r) and r4
+        // (the same point): the error is at the first robot that overlaps an earlier one, and
+        // names the first of those.
+        let mut c = base();
+        for (id, x, y) in [("r3", 0.69, 0.5), ("r4", 0.69, 0.5)] {
+            c.robots.push(RobotStart {
+                id: id.into(),
+                x,
+                y,
+                heading: 0.0,
+            });
+        }
+        let e = validate(&c).expect_err("r3 overlaps r1");
+        assert_eq!(e.field, "robots[2]");
+        assert!(e.message.contains("robots[0] (r1)"), "{}", e.message);
+        // Nearly touching is not overlapping.
+        c.robots.truncate(2);
+        c.robots.push(RobotStart {
+            id: "r3".into(),
+            x: 0.5,
+            y: 0.5 + 2.01 * c.body.radius,
+            heading: 0.0,
+        });
+        assert_eq!(validate(&c), Ok(()));
+        // A swarm at the scale the benchmark runs validates (in O(n log n)).
+        c.arena.width = 400.0;
+        c.arena.height = 300.0;
+        c.robots = (0..50_000)
+            .map(|i| RobotStart {
+                id: format!("r{i}"),
+                x: 1.0 + (i % 250) as f32 * 1.5,
+                y: 1.0 + (i / 250) as f32 * 1.4,
+                heading: 0.0,
+            })
+            .collect();
+        assert_eq!(validate(&c), Ok(()));
     }
 
     #[test]

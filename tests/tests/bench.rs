@@ -62,6 +62,14 @@ fn quick_bench_prints_every_figure() {
         assert!(s["robots"].as_u64().is_some_and(|n| n >= 1), "{s}");
         number(&s["ticks_per_s"], "ticks_per_s");
         number(&s["real_time_factor"], "real_time_factor");
+        let per_robot = number(&s["us_per_robot_tick"], "us_per_robot_tick");
+        let floor = number(&s["brain_floor_us"], "brain_floor_us");
+        let ratio = number(&s["floor_ratio"], "floor_ratio");
+        assert!(floor > 0.0, "{s}");
+        assert!(
+            (ratio - per_robot / floor).abs() <= 1e-9 * ratio.max(1.0),
+            "{s}"
+        );
     }
     percentiles(&r["http_neuron_query_ms"], "http_neuron_query_ms");
     percentiles(&r["remote_tick_overhead_us"], "remote_tick_overhead_us");

@@ -103,7 +103,7 @@ impl BenchPlan {
             thousand_brain_steps: 30,
             robot_step_ticks: 1_000,
             paper_rewards: 40,
-            swarm_sizes: vec![2, 32, 256, 2048],
+            swarm_sizes: vec![2, 32, 256, 2048, 10_000, 50_000],
             swarm_budget: Duration::from_secs(15),
             swarm_max_ticks: 2_000,
             remote: remote_cases(2_000, 300),
@@ -159,6 +159,14 @@ pub struct SwarmFigure {
     pub ticks_per_s: f64,
     /// Simulated robot time (`timing.step_seconds` per tick) over wall time.
     pub real_time_factor: f64,
+    /// Wall time of a tick divided by the robots (µs): what one robot-tick costs, everything
+    /// included (sensing, brains, physics, chain, recording).
+    pub us_per_robot_tick: f64,
+    /// The brains' own floor at this size (µs of wall time per robot step): as many paper
+    /// brains stepped on all cores with the bench's frame, nothing else.
+    pub brain_floor_us: f64,
+    /// `us_per_robot_tick / brain_floor_us`: how close the whole tick is to the brains' limit.
+    pub floor_ratio: f64,
 }
 
 /// Median and 99th percentile (nearest rank).
@@ -292,14 +300,16 @@ pub fn swarm_figures(
     for &n in &plan.swarm_sizes {
         let s = swarm::measure(n, plan.swarm_budget, plan.swarm_max_ticks)?;
         note(format!(
-            "swarm of {:>4}: {:>9.2} ticks/s, real-time factor {:>8.2}, {} ticks, build {:.2} s, \
-             {:.1} µs per robot-tick, RSS {:.0} MB",
+            "swarm of {:>5}: {:>9.2} ticks/s, real-time factor {:>8.2}, {} ticks, build {:.2} s, \
+             {:.1} µs per robot-tick, brain floor {:.1} µs (ratio {:.2}), RSS {:.0} MB",
             n,
             s.figure.ticks_per_s,
             s.figure.real_time_factor,
             s.ticks,
             s.build_s,
-            1e6 / s.figure.ticks_per_s / n as f64,
+            s.figure.us_per_robot_tick,
+            s.figure.brain_floor_us,
+            s.figure.floor_ratio,
             rss_mb("VmRSS:").unwrap_or(f64::NAN),
         ));
         swarm.push(s.figure);
@@ -471,6 +481,12 @@ fn giga(x: f64) -> String {
 /// Like `swarmstep_sdk::bench::bench_neuron_updates`, with the brains of each robot step spread
 /// over rayon's pool (all cores).
 fn neuron_updates_parallel(brains: usize, steps: usize) -> Result<f64, BenchError> {
+    Ok(brains_on_all_cores(brains, steps)?.0)
+}
+
+/// Step `brains` paper brains `steps` robot steps with the bench's frame, spread over rayon's
+/// pool: neuron updates per second, and wall time per robot step of one brain (µs).
+pub fn brains_on_all_cores(brains: usize, steps: usize) -> Result<(f64, f64), BenchError> {
     let mut bs = paper_brains(brains)?;
     let mut frames: Vec<_> = bs.iter().map(|b| sample_frame(b.robot(), 0)).collect();
     let per_step = bs.first().map_or(0, |b| b.neuron_updates_per_step());
@@ -484,7 +500,11 @@ fn neuron_updates_parallel(brains: usize, steps: usize) -> Result<f64, BenchErro
             });
     }
     let secs = start.elapsed().as_secs_f64().max(1e-9);
-    Ok(per_step as f64 * (brains * steps) as f64 / secs)
+    let robot_steps = (brains * steps).max(1) as f64;
+    Ok((
+        per_step as f64 * robot_steps / secs,
+        secs * 1e6 / robot_steps,
+    ))
 }
 
 fn paper_sim1() -> Result<swarmstep_proto::ScenarioConfig, BenchError> {

@@ -1,6 +1,7 @@
 //! The plot of how a tick's cost grows with the number of robots (`swarmstep bench --plot`): wall
 //! time per tick against robots, on log-log axes next to the line of linear growth, and the cost
-//! per robot-tick, which stays flat where the growth is linear.
+//! per robot-tick, which stays flat where the growth is linear, next to the brains' own floor at
+//! each size.
 
 use super::SwarmFigure;
 use plotters::prelude::*;
@@ -21,6 +22,11 @@ fn draw(figures: &[SwarmFigure]) -> PlotResult {
             (f.robots as f64, tick_ms, tick_ms * 1e3 / f.robots as f64)
         })
         .collect();
+    let floor: Vec<(f64, f64)> = figures
+        .iter()
+        .filter(|f| f.robots > 0 && f.brain_floor_us.is_finite() && f.brain_floor_us > 0.0)
+        .map(|f| (f.robots as f64, f.brain_floor_us))
+        .collect();
     let (x0, x1) = (
         pts.iter().map(|p| p.0).fold(f64::INFINITY, f64::min) / 1.5,
         pts.iter().map(|p| p.0).fold(0.0, f64::max) * 1.5,
@@ -29,10 +35,15 @@ fn draw(figures: &[SwarmFigure]) -> PlotResult {
         pts.iter().map(|p| p.1).fold(f64::INFINITY, f64::min) / 2.0,
         pts.iter().map(|p| p.1).fold(0.0, f64::max) * 2.0,
     );
-    let per_max = pts.iter().map(|p| p.2).fold(0.0, f64::max) * 1.25;
+    let per_max = pts
+        .iter()
+        .map(|p| p.2)
+        .chain(floor.iter().map(|f| f.1))
+        .fold(0.0, f64::max)
+        * 1.25;
 
     let mut svg = String::new();
-    panels(&mut svg, &pts, (x0, x1), (t0, t1), per_max)?;
+    panels(&mut svg, &pts, &floor, (x0, x1), (t0, t1), per_max)?;
     Ok(svg)
 }
 
@@ -41,6 +52,7 @@ type Range = (f64, f64);
 fn panels(
     svg: &mut String,
     pts: &[(f64, f64, f64)],
+    floor: &[(f64, f64)],
     (x0, x1): Range,
     (t0, t1): Range,
     per_max: f64,
@@ -99,14 +111,32 @@ fn panels(
         .x_desc("robots")
         .y_desc("µs per robot per tick")
         .draw()?;
-    chart.draw_series(LineSeries::new(
-        pts.iter().map(|p| (p.0, p.2)),
-        BLUE.stroke_width(2),
-    ))?;
+    chart
+        .draw_series(LineSeries::new(
+            pts.iter().map(|p| (p.0, p.2)),
+            BLUE.stroke_width(2),
+        ))?
+        .label("whole tick")
+        .legend(|(x, y)| PathElement::new([(x, y), (x + 15, y)], BLUE.stroke_width(2)));
     chart.draw_series(
         pts.iter()
             .map(|p| Circle::new((p.0, p.2), 4, BLUE.filled())),
     )?;
+    if !floor.is_empty() {
+        chart
+            .draw_series(LineSeries::new(
+                floor.iter().copied(),
+                RED.mix(0.7).stroke_width(1),
+            ))?
+            .label("brains alone (floor)")
+            .legend(|(x, y)| PathElement::new([(x, y), (x + 15, y)], RED.mix(0.7)));
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()?;
+    }
     root.present()?;
     Ok(())
 }
@@ -122,6 +152,9 @@ mod tests {
                 robots,
                 ticks_per_s,
                 real_time_factor: ticks_per_s,
+                us_per_robot_tick: 1e6 / ticks_per_s / robots as f64,
+                brain_floor_us: 10.0,
+                floor_ratio: 1e5 / ticks_per_s / robots as f64,
             })
             .into();
         let svg = swarm_cost_svg(&figures)

@@ -302,14 +302,26 @@ impl Experiment {
             self.reward_due = None;
         }
         // Local brains are independent (own state, own seeded RNG): stepping them in parallel
-        // gives the same commands, bit for bit, whatever rayon's thread count.
-        let mut local: Vec<Option<MotorCommand>> = self
-            .brains
-            .par_iter_mut()
-            .zip(frames.par_iter())
-            .zip(self.remote.par_iter())
-            .map(|((brain, frame), &remote)| (!remote).then(|| brain.step(frame)))
-            .collect();
+        // gives the same commands, bit for bit, whatever rayon's thread count. A single brain
+        // is stepped here: handing it to the pool and waiting for it costs a thread wake-up.
+        let step = |((brain, frame), &remote): ((&mut Box<dyn Brain>, &_), &bool)| {
+            (!remote).then(|| brain.step(frame))
+        };
+        let mut local: Vec<Option<MotorCommand>> = if self.brains.len() > 1 {
+            self.brains
+                .par_iter_mut()
+                .zip(frames.par_iter())
+                .zip(self.remote.par_iter())
+                .map(step)
+                .collect()
+        } else {
+            self.brains
+                .iter_mut()
+                .zip(frames.iter())
+                .zip(self.remote.iter())
+                .map(step)
+                .collect()
+        };
         let mut commands: Vec<MotorCommand> = Vec::with_capacity(frames.len());
         for (i, frame) in frames.iter().enumerate() {
             let cmd = if self.remote[i] {

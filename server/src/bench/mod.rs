@@ -414,7 +414,13 @@ pub fn command(args: &BenchArgs) -> Result<Option<Report>, BenchError> {
         BenchPlan::full()
     };
     let human = !args.json;
+    // Every wall-clock figure carries the load average it was measured under: on a shared
+    // machine that is what makes two runs comparable.
     let mut note = |line: String| {
+        let line = match load_average() {
+            Some(load) => format!("{line}  [load {load}]"),
+            None => line,
+        };
         if human {
             println!("{line}");
         } else {
@@ -541,6 +547,13 @@ fn paper_sim1_to_rewards(rewards: u32) -> Result<(f64, u64), BenchError> {
     Ok((start.elapsed().as_secs_f64(), exp.tick()))
 }
 
+/// The 1-, 5- and 15-minute load averages (/proc/loadavg); `None` off Linux.
+pub fn load_average() -> Option<String> {
+    let text = std::fs::read_to_string("/proc/loadavg").ok()?;
+    let fields: Vec<&str> = text.split_whitespace().take(3).collect();
+    (fields.len() == 3).then(|| fields.join(" "))
+}
+
 /// A `kB` line of /proc/self/status (`VmHWM:` peak, `VmRSS:` now) in MB; `None` off Linux.
 pub fn rss_mb(key: &str) -> Option<f64> {
     let status = std::fs::read_to_string("/proc/self/status").ok()?;
@@ -572,6 +585,9 @@ mod tests {
     fn peak_rss_is_read_on_linux() {
         if cfg!(target_os = "linux") {
             assert!(rss_mb("VmHWM:").is_some_and(|mb| mb > 0.0));
+            let load = load_average().expect("a load average");
+            assert_eq!(load.split(' ').count(), 3, "{load}");
+            assert!(load.split(' ').all(|x| x.parse::<f64>().is_ok()), "{load}");
         }
     }
 }

@@ -308,12 +308,9 @@ impl World {
     /// The frames of the current tick, one per robot in robot order. `signals` is left empty
     /// for the session to fill.
     pub fn sense(&self) -> Vec<SensorFrame> {
-        let n = self.pos.len();
-        if n >= PARALLEL_FROM {
-            (0..n).into_par_iter().map(|i| self.frame(i)).collect()
-        } else {
-            (0..n).map(|i| self.frame(i)).collect()
-        }
+        let mut frames = Vec::new();
+        map_robots(self.pos.len(), |i| self.frame(i), &mut frames);
+        frames
     }
 
     /// Apply one command per robot (in robot order) for one robot step: clamp the wheel speeds
@@ -444,6 +441,17 @@ impl World {
             }
             h.bool(self.physics.is_active(i));
         }
+    }
+}
+
+/// `out = (0..n).map(f)`, spread over rayon's pool from [`PARALLEL_FROM`] robots on: the same
+/// values in the same order either way.
+fn map_robots<T: Send>(n: usize, f: impl Fn(usize) -> T + Sync + Send, out: &mut Vec<T>) {
+    out.clear();
+    if n >= PARALLEL_FROM {
+        (0..n).into_par_iter().map(f).collect_into_vec(out);
+    } else {
+        out.extend((0..n).map(f));
     }
 }
 

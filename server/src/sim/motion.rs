@@ -9,9 +9,8 @@
 
 use super::drive::{Drive, Heading, Sweep};
 use super::geometry::rotate;
-use super::{PARALLEL_FROM, SLACK, World, sensors};
+use super::{SLACK, World, map_robots, sensors};
 use rapier3d::math::Vec2;
-use rayon::prelude::*;
 
 /// Why a robot is (or is not) moved by rapier this tick.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -81,15 +80,7 @@ impl World {
             Sweep::new(self.pos[i], self.heading[i], drive, prm.step_seconds)
         };
         let mut sweeps = std::mem::take(&mut self.scratch.sweeps);
-        sweeps.clear();
-        if n >= PARALLEL_FROM {
-            (0..n)
-                .into_par_iter()
-                .map(sweep)
-                .collect_into_vec(&mut sweeps);
-        } else {
-            sweeps.extend((0..n).map(sweep));
-        }
+        map_robots(n, sweep, &mut sweeps);
         self.scratch.sweeps = sweeps;
         self.group();
         for i in 0..n {
@@ -151,15 +142,7 @@ impl World {
             }
         };
         let mut membership = std::mem::take(&mut self.scratch.membership);
-        membership.clear();
-        if n >= PARALLEL_FROM {
-            (0..n)
-                .into_par_iter()
-                .map(seed)
-                .collect_into_vec(&mut membership);
-        } else {
-            membership.extend((0..n).map(seed));
-        }
+        map_robots(n, seed, &mut membership);
         let mut queue: Vec<usize> = (0..n)
             .filter(|&i| membership[i] != Membership::Free)
             .collect();

@@ -68,6 +68,21 @@ fn pose(w: &World, i: usize) -> RobotPose {
     w.snapshot().robots[i].clone()
 }
 
+/// Wheel speeds for `robots` robots from a fixed integer sequence (an LCG, not randomness in the
+/// sim), uniform over [−0.3, 0.4) m/s.
+fn lcg_wheels(state: &mut u64, robots: usize) -> Vec<(f32, f32)> {
+    (0..robots)
+        .map(|_| {
+            *state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let a = ((*state >> 40) % 700) as f32 / 1000.0 - 0.3;
+            let b = ((*state >> 20) % 700) as f32 / 1000.0 - 0.3;
+            (a, b)
+        })
+        .collect()
+}
+
 const FAR_BLUE: (f32, f32) = (2.7, 1.7);
 const FAR_RED: (f32, f32) = (2.7, 0.3);
 
@@ -449,16 +464,7 @@ fn same_commands_same_bits() {
         let mut state: u64 = 42;
         let mut events = Vec::new();
         for _ in 0..150 {
-            let mut wheels = Vec::new();
-            for _ in 0..3 {
-                // A fixed integer sequence (LCG), not randomness in the sim.
-                state = state
-                    .wrapping_mul(6364136223846793005)
-                    .wrapping_add(1442695040888963407);
-                let a = ((state >> 40) % 700) as f32 / 1000.0 - 0.3;
-                let b = ((state >> 20) % 700) as f32 / 1000.0 - 0.3;
-                wheels.push((a, b));
-            }
+            let wheels = lcg_wheels(&mut state, 3);
             let cmds = commands(w, &wheels);
             w.advance(&cmds, &mut events).expect("valid commands");
         }
@@ -644,21 +650,9 @@ fn a_crowd_never_leaves_the_bounds_the_closed_form_relies_on() {
     }
     let mut w = world(&c);
     let mut state: u64 = 7;
-    let mut free_ticks = 0;
     for tick in 0..300 {
-        let wheels: Vec<(f32, f32)> = (0..20)
-            .map(|_| {
-                state = state
-                    .wrapping_mul(6364136223846793005)
-                    .wrapping_add(1442695040888963407);
-                let a = ((state >> 40) % 700) as f32 / 1000.0 - 0.3;
-                let b = ((state >> 20) % 700) as f32 / 1000.0 - 0.3;
-                (a, b)
-            })
-            .collect();
-        let before = w.physics_steps();
+        let wheels = lcg_wheels(&mut state, 20);
         run(&mut w, &wheels, 1);
-        free_ticks += u64::from(w.physics_steps() == before);
         assert_eq!(w.escapes, 0, "tick {tick}");
         let s = w.snapshot();
         for (i, a) in s.robots.iter().enumerate() {
@@ -674,7 +668,6 @@ fn a_crowd_never_leaves_the_bounds_the_closed_form_relies_on() {
     }
     // Not a vacuous check: some robots were in contact all along.
     assert!(w.physics_steps() > 100 * 20, "{}", w.physics_steps());
-    let _ = free_ticks;
 }
 
 /// The arena's bits, pinned: three robots that meet each other, the walls and a turned box
@@ -699,16 +692,7 @@ fn the_arena_digest_is_pinned() {
     let mut state: u64 = 42;
     let mut events = Vec::new();
     for _ in 0..200 {
-        let wheels: Vec<(f32, f32)> = (0..3)
-            .map(|_| {
-                state = state
-                    .wrapping_mul(6364136223846793005)
-                    .wrapping_add(1442695040888963407);
-                let a = ((state >> 40) % 700) as f32 / 1000.0 - 0.3;
-                let b = ((state >> 20) % 700) as f32 / 1000.0 - 0.3;
-                (a, b)
-            })
-            .collect();
+        let wheels = lcg_wheels(&mut state, 3);
         let cmds = commands(&w, &wheels);
         w.advance(&cmds, &mut events).expect("valid commands");
     }

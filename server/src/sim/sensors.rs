@@ -156,6 +156,7 @@ impl World {
             protocol_version: PROTOCOL_VERSION,
             tick: self.tick,
             robot: self.ids[i].clone(),
+            epoch: 0,
             contact: self.contact[i],
             distance,
             colours,

@@ -1,0 +1,47 @@
+"""swarmstep: the Python client of the swarmstep co-simulation server.
+
+- :class:`Client` — every route of the HTTP API (docs/API.md), typed answers, :class:`ApiError`.
+- :class:`Brain` and :func:`serve` — a remote brain over Zenoh (docs/PROTOCOL.md, version 3).
+- :class:`LocalServer` — a ``swarmstep serve`` process of your own, on free loopback ports.
+- ``swarmstep.gym`` — Gymnasium and PettingZoo environments (``pip install swarmstep[gym]``).
+"""
+
+from .brain import Brain, ServeResult, serve
+from .client import Client, Session
+from .errors import (
+    ApiError,
+    AttachError,
+    ClaimRefused,
+    DecodeError,
+    ServerStartError,
+    SwarmstepError,
+    TransportError,
+)
+from .local import LocalServer
+from .protocol import PROTOCOL_VERSION, ColourSense, Frame, Setup
+from .stream import EventStream, StreamMessage
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "PROTOCOL_VERSION",
+    "ApiError",
+    "AttachError",
+    "Brain",
+    "ClaimRefused",
+    "Client",
+    "ColourSense",
+    "DecodeError",
+    "EventStream",
+    "Frame",
+    "LocalServer",
+    "ServeResult",
+    "ServerStartError",
+    "Session",
+    "Setup",
+    "StreamMessage",
+    "SwarmstepError",
+    "TransportError",
+    "__version__",
+    "serve",
+]

@@ -279,9 +279,9 @@ fn paper_sim2_sweep_divides_labour() {
 }
 
 /// The paper preset as the first version ran it (STDP on during the experiment, inactivation
-/// blinding vision only): with seed 8 the division of labour first holds at reward 28, is
-/// lost, and holds again for good from reward 48 — the case in which "first" and "held from"
-/// differ.
+/// blinding vision only): with seed 20 the division of labour first holds at reward 14, is
+/// lost, and holds again for good from reward 20 — the case in which "first" and "held from"
+/// differ (seed 8 before the arena's integration rule of docs/MODEL.md §6).
 fn drifting_paper_sim1(dir: &std::path::Path) -> std::path::PathBuf {
     let out = run_ok(&["presets", "--show", "paper-sim1"]);
     let mut cfg: serde_json::Value = serde_json::from_slice(&out.stdout).expect("preset JSON");
@@ -337,7 +337,7 @@ fn division_of_labour_reports_when_it_first_held_and_since_when_it_holds() {
         "--config",
         config.to_str().expect("utf8"),
         "--seed",
-        "8",
+        "20",
         "--json",
         "--out",
         out_dir.to_str().expect("utf8"),
@@ -364,7 +364,7 @@ fn division_of_labour_reports_when_it_first_held_and_since_when_it_holds() {
     let (first, held) = (first.expect("reached"), held.expect("held at the end"));
     assert!(
         first < held,
-        "seed 8 first reaches the division at {first} and holds it for good from {held}"
+        "seed 20 first reaches the division at {first} and holds it for good from {held}"
     );
     let text = String::from_utf8_lossy(
         &run_ok(&[
@@ -372,7 +372,7 @@ fn division_of_labour_reports_when_it_first_held_and_since_when_it_holds() {
             "--config",
             config.to_str().expect("utf8"),
             "--seed",
-            "8",
+            "20",
         ])
         .stdout,
     )

@@ -103,7 +103,7 @@ impl BenchPlan {
             thousand_brain_steps: 30,
             robot_step_ticks: 1_000,
             paper_rewards: 40,
-            swarm_sizes: vec![2, 32, 256, 2048],
+            swarm_sizes: vec![2, 32, 256, 2048, 10_000, 50_000],
             swarm_budget: Duration::from_secs(15),
             swarm_max_ticks: 2_000,
             remote: remote_cases(2_000, 300, 100),
@@ -167,6 +167,14 @@ pub struct SwarmFigure {
     pub ticks_per_s: f64,
     /// Simulated robot time (`timing.step_seconds` per tick) over wall time.
     pub real_time_factor: f64,
+    /// Wall time of a tick divided by the robots (µs): what one robot-tick costs, everything
+    /// included (sensing, brains, physics, chain, recording).
+    pub us_per_robot_tick: f64,
+    /// The brains' own floor at this size (µs of wall time per robot step): as many paper
+    /// brains stepped on all cores with the bench's frame, nothing else.
+    pub brain_floor_us: f64,
+    /// `us_per_robot_tick / brain_floor_us`: how close the whole tick is to the brains' limit.
+    pub floor_ratio: f64,
 }
 
 /// Median and 99th percentile (nearest rank).
@@ -300,14 +308,16 @@ pub fn swarm_figures(
     for &n in &plan.swarm_sizes {
         let s = swarm::measure(n, plan.swarm_budget, plan.swarm_max_ticks)?;
         note(format!(
-            "swarm of {:>4}: {:>9.2} ticks/s, real-time factor {:>8.2}, {} ticks, build {:.2} s, \
-             {:.1} µs per robot-tick, RSS {:.0} MB",
+            "swarm of {:>5}: {:>9.2} ticks/s, real-time factor {:>8.2}, {} ticks, build {:.2} s, \
+             {:.1} µs per robot-tick, brain floor {:.1} µs (ratio {:.2}), RSS {:.0} MB",
             n,
             s.figure.ticks_per_s,
             s.figure.real_time_factor,
             s.ticks,
             s.build_s,
-            1e6 / s.figure.ticks_per_s / n as f64,
+            s.figure.us_per_robot_tick,
+            s.figure.brain_floor_us,
+            s.figure.floor_ratio,
             rss_mb("VmRSS:").unwrap_or(f64::NAN),
         ));
         swarm.push(s.figure);
@@ -410,7 +420,13 @@ pub fn command(args: &BenchArgs) -> Result<Option<Report>, BenchError> {
         BenchPlan::full()
     };
     let human = !args.json;
+    // Every wall-clock figure carries the load average it was measured under: on a shared
+    // machine that is what makes two runs comparable.
     let mut note = |line: String| {
+        let line = match load_average() {
+            Some(load) => format!("{line}  [load {load}]"),
+            None => line,
+        };
         if human {
             println!("{line}");
         } else {
@@ -477,6 +493,12 @@ fn giga(x: f64) -> String {
 /// Like `swarmstep_sdk::bench::bench_neuron_updates`, with the brains of each robot step spread
 /// over rayon's pool (all cores).
 fn neuron_updates_parallel(brains: usize, steps: usize) -> Result<f64, BenchError> {
+    Ok(brains_on_all_cores(brains, steps)?.0)
+}
+
+/// Step `brains` paper brains `steps` robot steps with the bench's frame, spread over rayon's
+/// pool: neuron updates per second, and wall time per robot step of one brain (µs).
+pub fn brains_on_all_cores(brains: usize, steps: usize) -> Result<(f64, f64), BenchError> {
     let mut bs = paper_brains(brains)?;
     let mut frames: Vec<_> = bs.iter().map(|b| sample_frame(b.robot(), 0)).collect();
     let per_step = bs.first().map_or(0, |b| b.neuron_updates_per_step());
@@ -490,7 +512,11 @@ fn neuron_updates_parallel(brains: usize, steps: usize) -> Result<f64, BenchErro
             });
     }
     let secs = start.elapsed().as_secs_f64().max(1e-9);
-    Ok(per_step as f64 * (brains * steps) as f64 / secs)
+    let robot_steps = (brains * steps).max(1) as f64;
+    Ok((
+        per_step as f64 * robot_steps / secs,
+        secs * 1e6 / robot_steps,
+    ))
 }
 
 fn paper_sim1() -> Result<swarmstep_proto::ScenarioConfig, BenchError> {
@@ -527,6 +553,13 @@ fn paper_sim1_to_rewards(rewards: u32) -> Result<(f64, u64), BenchError> {
     Ok((start.elapsed().as_secs_f64(), exp.tick()))
 }
 
+/// The 1-, 5- and 15-minute load averages (/proc/loadavg); `None` off Linux.
+pub fn load_average() -> Option<String> {
+    let text = std::fs::read_to_string("/proc/loadavg").ok()?;
+    let fields: Vec<&str> = text.split_whitespace().take(3).collect();
+    (fields.len() == 3).then(|| fields.join(" "))
+}
+
 /// A `kB` line of /proc/self/status (`VmHWM:` peak, `VmRSS:` now) in MB; `None` off Linux.
 pub fn rss_mb(key: &str) -> Option<f64> {
     let status = std::fs::read_to_string("/proc/self/status").ok()?;
@@ -558,6 +591,9 @@ mod tests {
     fn peak_rss_is_read_on_linux() {
         if cfg!(target_os = "linux") {
             assert!(rss_mb("VmHWM:").is_some_and(|mb| mb > 0.0));
+            let load = load_average().expect("a load average");
+            assert_eq!(load.split(' ').count(), 3, "{load}");
+            assert!(load.split(' ').all(|x| x.parse::<f64>().is_ok()), "{load}");
         }
     }
 }

@@ -20,8 +20,11 @@ pub enum Event {
         colour: String,
         chain_index: usize,
     },
-    /// The chain was completed: the global reward (+1) goes to every robot at the next tick.
-    /// `index` counts rewards from 1; `cycle_ticks` is the length of the cycle in robot steps.
+    /// The global reward (+1) was delivered to every robot at `tick`: the chain was completed
+    /// during the tick before, and the brains get the reward in this tick's frames. `index`
+    /// counts rewards from 1 (the session's `rewards` counter is `index` from the next tick on,
+    /// and `index` names the reward's row in the history); `cycle_ticks` is the length of the
+    /// cycle in robot steps.
     Reward {
         tick: u64,
         index: u32,

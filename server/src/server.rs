@@ -43,6 +43,7 @@ pub async fn run(
 ) -> std::io::Result<()> {
     let mut registry = Registry::new(config.limits, config.data_dir);
     let mut zenoh = None;
+    let mut zenoh_view = None;
     if config.zenoh.is_some() || !config.zenoh_connect.is_empty() {
         let listen: Vec<String> = config.zenoh.iter().cloned().collect();
         match crate::remote::open(&listen, &config.zenoh_connect).await {
@@ -53,6 +54,8 @@ pub async fn run(
                 );
                 registry = registry.with_zenoh(z.clone());
                 zenoh = Some(z);
+                zenoh_view =
+                    api::types::ZenohView::new(listen, config.zenoh_connect.clone()).map(Arc::new);
             }
             Err(e) if config.zenoh_required => return Err(std::io::Error::other(e.to_string())),
             Err(e) => tracing::warn!("{e}; remote brains are refused"),
@@ -67,6 +70,7 @@ pub async fn run(
         registry: registry.clone(),
         web: config.web_dir.map(WebSource::dir).unwrap_or_default(),
         token: config.token.map(Arc::from),
+        zenoh: zenoh_view,
     });
     let stopping = registry.clone();
     let signal = async move {

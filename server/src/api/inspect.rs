@@ -9,7 +9,7 @@ use super::types::{
     ReachView, RewardBias, RobotView, SessionErrors, SynapseList,
 };
 use crate::cli::output;
-use crate::hosting::frame_of;
+use crate::hosting::{EventLog, frame_of};
 use crate::session::Experiment;
 use axum::extract::State;
 use axum::http::header;
@@ -311,7 +311,7 @@ pub async fn summary(
     Ok(Json(session.query(|exp, _| exp.summary()).await?))
 }
 
-fn history_of(exp: &Experiment) -> HistoryView {
+fn history_of(exp: &Experiment, log: &EventLog) -> HistoryView {
     let h = exp.history();
     let robots = h.robots();
     let colours = h.colours();
@@ -350,6 +350,8 @@ fn history_of(exp: &Experiment) -> HistoryView {
         })
         .collect();
     HistoryView {
+        tick: exp.tick(),
+        last_seq: log.last_seq(),
         robots: robots.to_vec(),
         colours: colours.to_vec(),
         rewards,
@@ -372,7 +374,7 @@ pub async fn history(
     Path(id): Path<String>,
 ) -> Result<Json<HistoryView>, ApiError> {
     let session = app.registry.get(&id)?;
-    Ok(Json(session.query(|exp, _| history_of(exp)).await?))
+    Ok(Json(session.query(history_of).await?))
 }
 
 /// The session's numbered events since `since` (the live stream's replay, for polling clients).

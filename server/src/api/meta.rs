@@ -1,8 +1,8 @@
-//! `GET /healthz` and `GET /openapi.json`.
+//! `GET /healthz`, `GET /v1/server` and `GET /openapi.json`.
 
 use super::AppState;
 use super::extract::Json;
-use super::types::Health;
+use super::types::{Health, LimitsView, ServerView};
 use axum::extract::State;
 use std::sync::OnceLock;
 
@@ -18,6 +18,28 @@ pub async fn healthz(State(app): State<AppState>) -> Json<Health> {
         status: status.into(),
         version: env!("CARGO_PKG_VERSION").into(),
         sessions: app.registry.len(),
+    })
+}
+
+/// This server: its version, whether sessions are durable, its Zenoh endpoints (what a remote
+/// brain connects to) and its limits.
+#[utoipa::path(get, path = "/v1/server", tag = "meta", responses((status = 200, body = ServerView)))]
+pub async fn server(State(app): State<AppState>) -> Json<ServerView> {
+    let l = app.registry.limits();
+    Json(ServerView {
+        version: env!("CARGO_PKG_VERSION").into(),
+        sessions: app.registry.len(),
+        durable: app.registry.is_durable(),
+        zenoh: app.zenoh.as_deref().cloned(),
+        limits: LimitsView {
+            max_sessions: l.max_sessions,
+            max_robots: l.max_robots,
+            max_neurons_per_brain: l.max_neurons_per_brain,
+            max_remote_brains: l.max_remote_brains,
+            max_subscribers: l.max_subscribers,
+            max_step_ticks: l.max_step_ticks,
+            max_body_bytes: l.max_body_bytes,
+        },
     })
 }
 

@@ -36,6 +36,8 @@ pub struct AppState {
     pub web: WebSource,
     /// With a token, every route but `/healthz` and the page's files asks for it (`api::auth`).
     pub token: Option<Arc<str>>,
+    /// The Zenoh side remote brains attach to, as it was opened (`None`: no Zenoh).
+    pub zenoh: Option<Arc<types::ZenohView>>,
 }
 
 #[derive(utoipa::OpenApi)]
@@ -61,11 +63,16 @@ struct ApiDoc;
 fn routes() -> OpenApiRouter<AppState> {
     OpenApiRouter::with_openapi(ApiDoc::openapi())
         .routes(routes!(meta::healthz))
+        .routes(routes!(meta::server))
         .routes(routes!(meta::openapi_json))
         .routes(routes!(presets::list_presets))
         .routes(routes!(presets::get_preset))
         .routes(routes!(sessions::list_sessions, sessions::create_session))
-        .routes(routes!(sessions::get_session, sessions::delete_session))
+        .routes(routes!(
+            sessions::get_session,
+            sessions::patch_session,
+            sessions::delete_session
+        ))
         .routes(routes!(sessions::step))
         .routes(routes!(sessions::run))
         .routes(routes!(sessions::pause))
@@ -142,6 +149,7 @@ mod tests {
             registry: Arc::new(Registry::new(Limits::default(), None)),
             web: WebSource::default(),
             token: None,
+            zenoh: None,
         })
     }
 
@@ -273,6 +281,7 @@ mod tests {
             registry: Arc::new(Registry::new(Limits::default(), None)),
             web: WebSource::dir(dir.path()),
             token: None,
+            zenoh: None,
         });
         let (status, _, body) = get_raw(with_dir.clone(), "/").await;
         assert_eq!((status, body.as_str()), (StatusCode::OK, "<p>edited</p>"));

@@ -1,11 +1,12 @@
-//! Session lifecycle routes: create, list, get, delete, step, run, pause, reset, signals, config.
+//! Session lifecycle routes: create, list, get, change (pace), delete, step, run, pause, reset,
+//! signals, config.
 
 use super::AppState;
 use super::error::{ApiError, ErrorBody};
 use super::extract::{Json, OptionalJson, Path};
 use super::presets::unknown_preset;
 use super::types::{
-    BodyErrors, CreateSession, LookupErrors, ResetRequest, RunRequest, SessionErrors,
+    BodyErrors, CreateSession, LookupErrors, ResetRequest, RunRequest, SessionErrors, SessionPatch,
     SignalRequest, StepRequest,
 };
 use crate::hosting::{MAX_TICK, SessionInfo, StepOutcome, Until};
@@ -176,9 +177,54 @@ pub async fn run(
     if let Some(t) = req.max_ticks {
         horizon("max_ticks", t)?;
     }
+    let pace = req.pace.map(checked_pace).transpose()?;
     let session = app.registry.get(&id)?;
-    let info = session.run(req.until, req.max_ticks).await?;
+    let info = session.run(req.until, req.max_ticks, pace).await?;
     Ok((StatusCode::ACCEPTED, Json(info)))
+}
+
+/// Change a running session: `{"pace": F}` paces the run in progress at F robot steps per
+/// `timing.step_seconds` of wall time from its next tick on, `{"pace": null}` unpaces it.
+#[utoipa::path(
+    patch,
+    path = "/v1/sessions/{id}",
+    tag = "sessions",
+    params(("id" = String, Path, description = "Session id")),
+    request_body = SessionPatch,
+    responses(
+        (status = 200, description = "Changed; `pace` is the run's pace now", body = SessionInfo),
+        BodyErrors,
+        (status = 409, description = "Not running a run (a step has no pace) (`wrong_state`)", body = ErrorBody),
+    )
+)]
+pub async fn patch_session(
+    State(app): State<AppState>,
+    Path(id): Path<String>,
+    Json(req): Json<SessionPatch>,
+) -> Result<Json<SessionInfo>, ApiError> {
+    let Some(pace) = req.pace else {
+        return Err(ApiError::invalid(
+            "pace",
+            "missing: give a positive number (robot steps per step_seconds of wall time), or null for unpaced",
+        ));
+    };
+    let pace = pace.map(checked_pace).transpose()?;
+    let session = app.registry.get(&id)?;
+    Ok(Json(session.set_pace(pace).await?))
+}
+
+/// A pace must be a positive, finite factor.
+fn checked_pace(pace: f64) -> Result<f64, ApiError> {
+    if pace.is_finite() && pace > 0.0 {
+        Ok(pace)
+    } else {
+        Err(ApiError::invalid(
+            "pace",
+            format!(
+                "must be a positive number of robot steps per step_seconds of wall time (1.0 is real time), or null for unpaced; got {pace}"
+            ),
+        ))
+    }
 }
 
 /// Pause a running session after its tick in flight (a step in progress answers early).

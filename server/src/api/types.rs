@@ -125,13 +125,40 @@ pub struct StepRequest {
 /// `POST /v1/sessions/{id}/run`.
 #[derive(Debug, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
-#[schema(example = json!({"until": {"rewards": 40}, "max_ticks": 5000}))]
+#[schema(example = json!({"until": {"rewards": 40}, "max_ticks": 5000, "pace": 1.0}))]
 pub struct RunRequest {
     /// `{"rewards": N}`, `{"ticks": N}` (total ticks) or `"division_of_labour"`.
     pub until: Until,
     /// Stop anyway at this total tick (a run whose condition never holds must end somewhere).
     #[serde(default)]
     pub max_ticks: Option<u64>,
+    /// Real-time pacing: robot steps per `timing.step_seconds` of wall time — 1.0 is real time,
+    /// 0.25 a quarter of it, 10 ten times it; any positive number. Absent or `null`: unpaced,
+    /// as fast as the machine goes. Wall-clock only: it never changes what a tick computes.
+    #[serde(default)]
+    #[schema(exclusive_minimum = 0.0)]
+    pub pace: Option<f64>,
+}
+
+/// `PATCH /v1/sessions/{id}`: what may change while a session runs.
+#[derive(Debug, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+#[schema(example = json!({"pace": 4.0}))]
+pub struct SessionPatch {
+    /// The pace of the run in progress (as in `POST …/run`); `null`: unpaced from now on.
+    /// Required.
+    #[serde(default, deserialize_with = "present")]
+    #[schema(value_type = Option<f64>, exclusive_minimum = 0.0)]
+    pub pace: Option<Option<f64>>,
+}
+
+/// A field that may be `null`: `Some(None)` when given as `null`, `None` when left out.
+fn present<'de, D, T>(d: D) -> Result<Option<Option<T>>, D::Error>
+where
+    D: serde::Deserializer<'de>,
+    T: Deserialize<'de>,
+{
+    Option::<T>::deserialize(d).map(Some)
 }
 
 /// `POST /v1/sessions/{id}/reset` (the body may be left out).
@@ -238,6 +265,12 @@ pub struct ReachView {
 /// What a session has recorded: the data behind the paper's figures.
 #[derive(Debug, Serialize, ToSchema)]
 pub struct HistoryView {
+    /// The session's tick when this was read: the history holds every tick before it.
+    pub tick: u64,
+    /// Sequence number of the session's newest event when this was read: a client that follows
+    /// the stream appends the events after it (a `reward` adds a row with the biases of the
+    /// stream's frame of the tick after it, a `target_reached` a reach).
+    pub last_seq: u64,
     pub robots: Vec<String>,
     pub colours: Vec<String>,
     /// Bias of every (robot, colour) after every reward (Fig. 5/7).
@@ -294,6 +327,58 @@ pub struct Health {
     pub status: String,
     pub version: String,
     pub sessions: usize,
+}
+
+/// `GET /v1/server`: what a client needs to know of this server.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct ServerView {
+    pub version: String,
+    /// Sessions hosted now.
+    pub sessions: usize,
+    /// Whether sessions are durable (`--data-dir`): kept as they go, restored after a restart.
+    pub durable: bool,
+    /// The embedded Zenoh peer remote brains attach to; `null` when the server has none
+    /// (`--zenoh off`, or its endpoint could not be opened): sessions with remote brains are
+    /// then refused.
+    pub zenoh: Option<ZenohView>,
+    pub limits: LimitsView,
+}
+
+/// The server's Zenoh side, as it was opened.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct ZenohView {
+    /// Endpoints the peer listens on (`--zenoh`), e.g. `tcp/127.0.0.1:7447`.
+    pub listen: Vec<String>,
+    /// Zenoh routers the peer connects to (`--zenoh-connect`).
+    pub connect: Vec<String>,
+    /// The endpoint to give a brain (`swarmstep-brain --connect`): the first it listens on,
+    /// else the first router. An unspecified host (`0.0.0.0`, `[::]`) stands for any address
+    /// of this machine.
+    pub brain_endpoint: String,
+}
+
+impl ZenohView {
+    /// The Zenoh side of a server listening on `listen` and connected to `connect`.
+    pub fn new(listen: Vec<String>, connect: Vec<String>) -> Option<ZenohView> {
+        let brain_endpoint = listen.first().or(connect.first())?.clone();
+        Some(ZenohView {
+            listen,
+            connect,
+            brain_endpoint,
+        })
+    }
+}
+
+/// The limits of `swarmstep serve` a client may run into (docs/API.md, "Limits").
+#[derive(Debug, Serialize, ToSchema)]
+pub struct LimitsView {
+    pub max_sessions: usize,
+    pub max_robots: usize,
+    pub max_neurons_per_brain: usize,
+    pub max_remote_brains: usize,
+    pub max_subscribers: usize,
+    pub max_step_ticks: u64,
+    pub max_body_bytes: usize,
 }
 
 /// One message of the live stream as an SSE client reads it: its `event` type, its `data`, and

@@ -180,6 +180,10 @@ pub struct SessionInfo {
     /// While running: the tick budget of the run, if any.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub max_ticks: Option<u64>,
+    /// While a paced run runs: its pace, robot steps per `timing.step_seconds` of wall time
+    /// (1.0 is real time). Absent: unpaced (as fast as the machine goes), or not running.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub pace: Option<f64>,
     /// When finished: the condition that was reached.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub stopped_by: Option<Until>,

@@ -105,6 +105,11 @@ impl Registry {
         &self.limits
     }
 
+    /// Whether sessions are kept in a data dir (journalled, restored after a restart).
+    pub fn is_durable(&self) -> bool {
+        self.data_dir.is_some()
+    }
+
     /// Resolves to `true` once shutdown has begun (for streams that must end then).
     pub fn shutdown_signal(&self) -> watch::Receiver<bool> {
         self.shutdown.subscribe()
@@ -302,6 +307,7 @@ impl Registry {
             colours: config.chain.clone(),
             until: None,
             max_ticks: None,
+            pace: None,
             stopped_by: None,
             error: None,
             signals: 0,
@@ -523,18 +529,30 @@ impl SessionHandle {
             .await
     }
 
-    /// Start running in the background until `until` (or tick `max_ticks`).
+    /// Start running in the background until `until` (or tick `max_ticks`), paced at `pace`
+    /// robot steps per `step_seconds` of wall time (`None`: as fast as it goes).
     pub async fn run(
         &self,
         until: Until,
         max_ticks: Option<u64>,
+        pace: Option<f64>,
     ) -> Result<SessionInfo, HostError> {
         self.request(
             |reply| Command::Run {
                 until,
                 max_ticks,
+                pace,
                 reply,
             },
+            Some(self.reply_timeout),
+        )
+        .await
+    }
+
+    /// Change the pace of the run in progress (`None`: unpaced from now on).
+    pub async fn set_pace(&self, pace: Option<f64>) -> Result<SessionInfo, HostError> {
+        self.request(
+            |reply| Command::Pace { pace, reply },
             Some(self.reply_timeout),
         )
         .await

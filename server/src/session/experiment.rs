@@ -64,6 +64,9 @@ pub struct Experiment {
     signals: Vec<SignalRecord>,
     /// Tick at which the automatic end-of-chain reward is delivered, with its reward index.
     reward_due: Option<(u64, u32)>,
+    /// The length of the cycle the due reward ends (reported in its event; derived, so not in
+    /// the state hash).
+    due_cycle_ticks: u64,
     /// Rewards the brains have received (the world counts completed chains; the brains get each
     /// reward one tick later).
     rewards_delivered: u32,
@@ -135,6 +138,7 @@ impl Experiment {
             brains,
             signals: Vec::new(),
             reward_due: None,
+            due_cycle_ticks: 0,
             rewards_delivered: 0,
             history,
             remote: vec![false; n],
@@ -303,8 +307,17 @@ impl Experiment {
                 ),
             });
         }
-        if reward_now.is_some() {
+        if let Some(index) = reward_now {
+            // The reward's event is the tick that delivers it, as its reward row in the history
+            // and the `rewards` counter are: one reward, one tick, everywhere.
             self.reward_due = None;
+            let ev = Event::Reward {
+                tick,
+                index,
+                cycle_ticks: self.due_cycle_ticks,
+            };
+            self.history.record_event(&ev);
+            events.push(ev);
         }
         // Local brains are independent (own state, own seeded RNG): stepping them in parallel
         // gives the same commands, bit for bit, whatever rayon's thread count.
@@ -362,20 +375,32 @@ impl Experiment {
                 return Err(e.into());
             }
             // The tick happened (with the offending wheels stopped): record it, then report.
-            self.record_tick(tick, cycle, before, &events);
+            self.record_tick(tick, cycle, before, &mut events);
             return Err(e.into());
         }
-        self.record_tick(tick, cycle, before, &events);
+        self.record_tick(tick, cycle, before, &mut events);
         Ok(events)
     }
 
-    /// Record what tick `tick` (of cycle `cycle`, the chains completed before it began) did.
-    fn record_tick(&mut self, tick: u64, cycle: u32, first_new: usize, events: &[Event]) {
-        for ev in &events[first_new..] {
-            if let Event::Reward { tick, index, .. } = ev {
-                self.reward_due = Some((tick + 1, *index));
+    /// Record what tick `tick` (of cycle `cycle`, the chains completed before it began) did: the
+    /// world's events from `first_new` on. A completed chain is not reported yet: its reward is
+    /// due at the next tick, and its event comes with it.
+    fn record_tick(&mut self, tick: u64, cycle: u32, first_new: usize, events: &mut Vec<Event>) {
+        let mut i = first_new;
+        while i < events.len() {
+            if let Event::Reward {
+                tick,
+                index,
+                cycle_ticks,
+            } = events[i]
+            {
+                self.reward_due = Some((tick + 1, index));
+                self.due_cycle_ticks = cycle_ticks;
+                events.remove(i);
+            } else {
+                self.history.record_event(&events[i]);
+                i += 1;
             }
-            self.history.record_event(ev);
         }
         self.history.record_pose(&self.world, tick, cycle);
     }

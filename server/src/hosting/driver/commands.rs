@@ -1,9 +1,10 @@
-//! The command loop of a session's thread: step, run, pause, reset, signal, stop, and one tick of
-//! the job in hand.
+//! The command loop of a session's thread: step, run, pause, reset, signal, pace, stop, and one
+//! tick of the job in hand.
 //!
 //! *Invariant*: a command is taken only between ticks, and what it changes is journalled before
 //! it is answered.
 
+use super::pace::Pacer;
 use super::status::status_word;
 use super::{Command, Driver, Job, Rest, StopReason, build, panic_message, write_ground_state};
 use crate::hosting::events::SeqEvent;
@@ -13,7 +14,7 @@ use crate::session::ExperimentError;
 use serde::Serialize;
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::Path;
-use swarmstep_proto::SignalRecord;
+use swarmstep_proto::{Event, SignalRecord};
 use utoipa::ToSchema;
 
 /// The answer to `POST /v1/sessions/{id}/step`.
@@ -53,19 +54,45 @@ impl Driver {
             Command::Run {
                 until,
                 max_ticks,
+                pace,
                 reply,
             } => {
                 let r = self
                     .startable("run")
                     .and_then(|()| self.check_run(until, max_ticks))
                     .and_then(|()| {
+                        // The pace is wall-clock only, not ground state: it is not journalled.
                         if !self.note(Entry::Run { until, max_ticks }) {
                             return Err(HostError::SessionFailed(self.reason()));
                         }
-                        self.job = Some(Job::Run { until, max_ticks });
+                        let step = self.exp.config().timing.step_seconds;
+                        self.job = Some(Job::Run {
+                            until,
+                            max_ticks,
+                            pacer: pace.map(|f| Pacer::new(f, step)),
+                        });
                         self.changed();
                         Ok(self.info())
                     });
+                let _ = reply.send(r);
+            }
+            Command::Pace { pace, reply } => {
+                let step = self.exp.config().timing.step_seconds;
+                let r = match &mut self.job {
+                    Some(Job::Run { pacer, .. }) => {
+                        match (pacer.as_mut(), pace) {
+                            (Some(p), Some(f)) => p.set(f, step),
+                            (_, f) => *pacer = f.map(|f| Pacer::new(f, step)),
+                        }
+                        self.changed();
+                        Ok(self.info())
+                    }
+                    _ => Err(HostError::WrongState(format!(
+                        "session is {} ({}), not running a run: only a run has a pace; give \"pace\" with POST /v1/sessions/{{id}}/run",
+                        status_word(self.status()),
+                        self.reason()
+                    ))),
+                };
                 let _ = reply.send(r);
             }
             Command::Pause { reply } => {
@@ -260,7 +287,9 @@ impl Driver {
                 self.finish_step(None);
                 return;
             }
-            Some(Job::Run { until, max_ticks }) => {
+            Some(Job::Run {
+                until, max_ticks, ..
+            }) => {
                 let (until, max_ticks) = (*until, *max_ticks);
                 if self.exp.reached(until.into()) {
                     self.finish_run(
@@ -304,6 +333,7 @@ impl Driver {
                     return;
                 }
                 self.note_progress(&events);
+                let rewarded = events.iter().any(|e| matches!(e, Event::Reward { .. }));
                 for e in events {
                     let e = self.log.push(e);
                     self.note_event(&e);
@@ -314,7 +344,16 @@ impl Driver {
                 }
                 self.publish_watched();
                 self.mirror();
-                self.maybe_frame();
+                // A paced run streams every tick; so does every tick that delivered a reward,
+                // whose frame holds the biases the reward left (the bias figure, live).
+                let paced = match &mut self.job {
+                    Some(Job::Run { pacer: Some(p), .. }) => {
+                        p.ticked(std::time::Instant::now());
+                        true
+                    }
+                    _ => false,
+                };
+                self.maybe_frame(paced || rewarded);
             }
             Ok(Err(e)) => self.fail(format!("tick {}: {e}", self.exp.tick())),
             Err(p) => self.fail(format!(

@@ -1,9 +1,10 @@
 //! The thread that owns one session's `Experiment`: it reads commands between ticks, advances the
 //! experiment (`Experiment::begin_tick`/`finish_tick`, the one code path for stepping and
 //! free-running, local or remote), records numbered events and journals its ground state. By
-//! concern: [`commands`] (the command loop: step, run, pause, reset, signal), [`remote_host`]
-//! (links to remote brains), [`shared`] (what the thread publishes for readers), [`status`] (the
-//! status mirror), [`replay`] (durability).
+//! concern: [`commands`] (the command loop: step, run, pause, reset, signal, pace), [`pace`]
+//! (when a paced run's next tick is due), [`remote_host`] (links to remote brains), [`shared`]
+//! (what the thread publishes for readers), [`status`] (the status mirror), [`replay`]
+//! (durability).
 //!
 //! *Invariant*: the experiment is touched only by this thread; everything readers see is what it
 //! publishes into [`Shared`].
@@ -14,12 +15,13 @@ use crate::session::{Experiment, ExperimentError};
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use std::sync::mpsc::{Receiver, TryRecvError};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, TryRecvError};
 use std::time::{Duration, Instant};
 use swarmstep_proto::{ScenarioConfig, SignalRecord};
 use tokio::sync::oneshot;
 
 mod commands;
+mod pace;
 mod remote_host;
 mod replay;
 mod shared;
@@ -54,6 +56,13 @@ pub(crate) enum Command {
     Run {
         until: Until,
         max_ticks: Option<u64>,
+        /// Real-time pacing: robot steps per `step_seconds` of wall time (`None`: unpaced).
+        pace: Option<f64>,
+        reply: Reply<SessionInfo>,
+    },
+    /// Change the pace of the run in progress (`None`: unpaced from now on).
+    Pace {
+        pace: Option<f64>,
         reply: Reply<SessionInfo>,
     },
     Pause {
@@ -90,6 +99,8 @@ enum Job {
     Run {
         until: Until,
         max_ticks: Option<u64>,
+        /// Wall-clock pacing of the run; never part of its ground state.
+        pacer: Option<pace::Pacer>,
     },
 }
 
@@ -237,14 +248,28 @@ impl Driver {
     fn serve(mut self, commands: Receiver<Command>) {
         loop {
             // Idle: sleep until asked. Busy: look for a command between every two ticks, so
-            // that queries, signals and pauses wait for at most one tick.
+            // that queries, signals and pauses wait for at most one tick. A paced run waits for
+            // its next tick on the channel, so a command is answered at once, not after the wait.
             self.liveliness();
+            let paced_wait = self.paced_wait();
             let command = if self.remote.is_some() && (self.job.is_none() || self.stalled()) {
                 // Remote brains attach while idle, and a stalled tick is retried: poll.
                 match commands.recv_timeout(POLL) {
                     Ok(c) => Some(c),
-                    Err(std::sync::mpsc::RecvTimeoutError::Timeout) => None,
-                    Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => return,
+                    Err(RecvTimeoutError::Timeout) => None,
+                    Err(RecvTimeoutError::Disconnected) => return,
+                }
+            } else if let Some(wait) = paced_wait {
+                // Remote brains' liveliness is looked at every POLL meanwhile.
+                let wait = if self.remote.is_some() {
+                    wait.min(POLL)
+                } else {
+                    wait
+                };
+                match commands.recv_timeout(wait) {
+                    Ok(c) => Some(c),
+                    Err(RecvTimeoutError::Timeout) => None,
+                    Err(RecvTimeoutError::Disconnected) => return,
                 }
             } else if self.job.is_some() {
                 match commands.try_recv() {
@@ -264,8 +289,17 @@ impl Driver {
                     return;
                 }
                 Some(c) => self.handle(c),
-                None => self.advance(),
+                None if self.paced_wait().is_none() => self.advance(),
+                None => {}
             }
+        }
+    }
+
+    /// How long a paced run waits for its next tick (`None`: due now, or not paced).
+    fn paced_wait(&self) -> Option<Duration> {
+        match &self.job {
+            Some(Job::Run { pacer: Some(p), .. }) => p.wait(Instant::now()),
+            _ => None,
         }
     }
 }

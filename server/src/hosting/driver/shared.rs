@@ -16,8 +16,10 @@ use swarmstep_proto::WorldSnapshot;
 use tokio::sync::broadcast;
 use utoipa::ToSchema;
 
-/// The live stream carries at most one tick frame per this interval (about 20 Hz): enough for a
-/// page to animate, and a free-running session does not spend its time serialising worlds.
+/// An unpaced run's live stream carries at most one tick frame per this interval (about 20 Hz)
+/// besides the frames of ticks that delivered a reward: enough for a page to animate, and a
+/// free-running session does not spend its time serialising worlds. A paced run streams every
+/// tick.
 const FRAME_INTERVAL: Duration = Duration::from_millis(50);
 
 /// What the session's thread shares with the API: never the world itself, only a status mirror,
@@ -170,11 +172,14 @@ impl Driver {
         }
     }
 
-    pub(super) fn maybe_frame(&mut self) {
+    /// After a tick: a frame for the stream if anyone listens and `always` (a paced run, a
+    /// tick that delivered a reward) or [`FRAME_INTERVAL`] has gone by since the last one.
+    pub(super) fn maybe_frame(&mut self, always: bool) {
         if self.shared.stream.receiver_count() > 0
-            && self
-                .last_frame
-                .is_none_or(|t| t.elapsed() >= FRAME_INTERVAL)
+            && (always
+                || self
+                    .last_frame
+                    .is_none_or(|t| t.elapsed() >= FRAME_INTERVAL))
         {
             self.publish_frame();
         }

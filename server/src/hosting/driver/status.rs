@@ -29,6 +29,7 @@ impl Driver {
                 Some(Job::Run {
                     until,
                     max_ticks: Some(m),
+                    ..
                 }),
                 _,
             ) => format!("running until {until} or tick {m}"),
@@ -36,6 +37,7 @@ impl Driver {
                 Some(Job::Run {
                     until,
                     max_ticks: None,
+                    ..
                 }),
                 _,
             ) => format!("running until {until}"),
@@ -63,8 +65,14 @@ impl Driver {
         info.division_of_labour = self.exp.division_of_labour();
         (info.until, info.max_ticks) = match &self.job {
             Some(Job::Step { target, .. }) => (Some(Until::Ticks(*target)), None),
-            Some(Job::Run { until, max_ticks }) => (Some(*until), *max_ticks),
+            Some(Job::Run {
+                until, max_ticks, ..
+            }) => (Some(*until), *max_ticks),
             None => (None, None),
+        };
+        info.pace = match &self.job {
+            Some(Job::Run { pacer: Some(p), .. }) => Some(p.factor()),
+            _ => None,
         };
         info.stopped_by = match &self.rest {
             Rest::Finished(by, _) if self.job.is_none() => Some(*by),

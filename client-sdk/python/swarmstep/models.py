@@ -174,9 +174,17 @@ class CycleStats:
     completed: int
     # Robot steps of every completed cycle, in order.
     lengths: list[int]
+    avoid: list[int] | None = None
     # Mean robot steps per cycle over the first five and the last five completed cycles.
     first5_mean: float | None = None
     last5_mean: float | None = None
+    # Where the steps of each completed cycle went, aligned with `lengths` (they add up to it):
+    # each tick is charged to the target active at its start and classified by the state of the
+    # robot that went on to reach it — `avoid` (its contact or distance sensors report an
+    # obstacle), else `travel` (the target is in its camera and its module for the colour is
+    # active), else `search`.
+    search: list[int] | None = None
+    travel: list[int] | None = None
     raw: dict[str, Any] = dataclasses.field(default_factory=dict, repr=False, compare=False)
 
     @classmethod
@@ -185,8 +193,11 @@ class CycleStats:
         return cls(
             completed=d.req(o, "completed", d.as_int, where),
             lengths=d.req(o, "lengths", d.as_list(d.as_int), where),
+            avoid=d.opt(o, "avoid", d.as_list(d.as_int), where),
             first5_mean=d.opt(o, "first5_mean", d.as_float, where),
             last5_mean=d.opt(o, "last5_mean", d.as_float, where),
+            search=d.opt(o, "search", d.as_list(d.as_int), where),
+            travel=d.opt(o, "travel", d.as_list(d.as_int), where),
             raw=o,
         )
 
@@ -194,10 +205,16 @@ class CycleStats:
         out: dict[str, Any] = {}
         out["completed"] = self.completed
         out["lengths"] = self.lengths
+        if self.avoid is not None:
+            out["avoid"] = self.avoid
         if self.first5_mean is not None:
             out["first5_mean"] = self.first5_mean
         if self.last5_mean is not None:
             out["last5_mean"] = self.last5_mean
+        if self.search is not None:
+            out["search"] = self.search
+        if self.travel is not None:
+            out["travel"] = self.travel
         return out
 
 
@@ -339,6 +356,12 @@ class Health:
 class HistoryView:
     """What a session has recorded: the data behind the paper's figures."""
 
+    # The session's tick when this was read: the history holds every tick before it.
+    tick: int
+    # Sequence number of the session's newest event when this was read: a client that follows
+    # the stream appends the events after it (a `reward` adds a row with the biases of the
+    # stream's frame of the tick after it, a `target_reached` a reach).
+    last_seq: int
     robots: list[str]
     colours: list[str]
     # Bias of every (robot, colour) after every reward (Fig. 5/7).
@@ -355,6 +378,8 @@ class HistoryView:
     def from_json(cls, value: Any, where: str = "HistoryView") -> HistoryView:
         o = d.obj(value, where)
         return cls(
+            tick=d.req(o, "tick", d.as_int, where),
+            last_seq=d.req(o, "last_seq", d.as_int, where),
             robots=d.req(o, "robots", d.as_list(d.as_str), where),
             colours=d.req(o, "colours", d.as_list(d.as_str), where),
             rewards=d.req(o, "rewards", d.as_list(RewardBias.from_json), where),
@@ -366,12 +391,53 @@ class HistoryView:
 
     def to_json(self) -> dict[str, Any]:
         out: dict[str, Any] = {}
+        out["tick"] = self.tick
+        out["last_seq"] = self.last_seq
         out["robots"] = self.robots
         out["colours"] = self.colours
         out["rewards"] = [x.to_json() for x in self.rewards]
         out["targets_reached"] = self.targets_reached
         out["reaches"] = [x.to_json() for x in self.reaches]
         out["cycle_lengths"] = self.cycle_lengths
+        return out
+
+
+@dataclass(frozen=True)
+class LimitsView:
+    """The limits of `swarmstep serve` a client may run into (docs/API.md, "Limits")."""
+
+    max_sessions: int
+    max_robots: int
+    max_neurons_per_brain: int
+    max_remote_brains: int
+    max_subscribers: int
+    max_step_ticks: int
+    max_body_bytes: int
+    raw: dict[str, Any] = dataclasses.field(default_factory=dict, repr=False, compare=False)
+
+    @classmethod
+    def from_json(cls, value: Any, where: str = "LimitsView") -> LimitsView:
+        o = d.obj(value, where)
+        return cls(
+            max_sessions=d.req(o, "max_sessions", d.as_int, where),
+            max_robots=d.req(o, "max_robots", d.as_int, where),
+            max_neurons_per_brain=d.req(o, "max_neurons_per_brain", d.as_int, where),
+            max_remote_brains=d.req(o, "max_remote_brains", d.as_int, where),
+            max_subscribers=d.req(o, "max_subscribers", d.as_int, where),
+            max_step_ticks=d.req(o, "max_step_ticks", d.as_int, where),
+            max_body_bytes=d.req(o, "max_body_bytes", d.as_int, where),
+            raw=o,
+        )
+
+    def to_json(self) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        out["max_sessions"] = self.max_sessions
+        out["max_robots"] = self.max_robots
+        out["max_neurons_per_brain"] = self.max_neurons_per_brain
+        out["max_remote_brains"] = self.max_remote_brains
+        out["max_subscribers"] = self.max_subscribers
+        out["max_step_ticks"] = self.max_step_ticks
+        out["max_body_bytes"] = self.max_body_bytes
         return out
 
 
@@ -741,6 +807,10 @@ class RunRequest:
     until: Until
     # Stop anyway at this total tick (a run whose condition never holds must end somewhere).
     max_ticks: int | None = None
+    # Real-time pacing: robot steps per `timing.step_seconds` of wall time — 1.0 is real time,
+    # 0.25 a quarter of it, 10 ten times it; any positive number. Absent or `null`: unpaced, as
+    # fast as the machine goes. Wall-clock only: it never changes what a tick computes.
+    pace: float | None = None
     raw: dict[str, Any] = dataclasses.field(default_factory=dict, repr=False, compare=False)
 
     @classmethod
@@ -749,6 +819,7 @@ class RunRequest:
         return cls(
             until=d.req(o, "until", d.as_any, where),
             max_ticks=d.opt(o, "max_ticks", d.as_int, where),
+            pace=d.opt(o, "pace", d.as_float, where),
             raw=o,
         )
 
@@ -757,6 +828,8 @@ class RunRequest:
         out["until"] = self.until
         if self.max_ticks is not None:
             out["max_ticks"] = self.max_ticks
+        if self.pace is not None:
+            out["pace"] = self.pace
         return out
 
 
@@ -776,8 +849,12 @@ class RunSummary:
     robots: list[RobotSummary]
     # Team performance: robot steps per completed cycle.
     cycles: CycleStats
-    # Reward index after which the division of labour first held (if it ever did).
-    division_of_labour_at: int | None = None
+    # Rewards delivered when the division of labour first held (`null` if it never did). It may
+    # have been lost again since: see `division_of_labour_held_from`.
+    division_of_labour_first_at: int | None = None
+    # Rewards delivered when the division of labour began to hold without a break up to the end
+    # of the run; `null` when it does not hold at the end.
+    division_of_labour_held_from: int | None = None
     # Whether `state_hash` covers every brain. A remote brain's digest is taken when the session
     # stops; where it could not be had, `state_hash` covers the world and the other brains only,
     # and `state_hash_missing` names the robots left out.
@@ -797,7 +874,8 @@ class RunSummary:
             state_hash=d.req(o, "state_hash", d.as_str, where),
             robots=d.req(o, "robots", d.as_list(RobotSummary.from_json), where),
             cycles=d.req(o, "cycles", CycleStats.from_json, where),
-            division_of_labour_at=d.opt(o, "division_of_labour_at", d.as_int, where),
+            division_of_labour_first_at=d.opt(o, "division_of_labour_first_at", d.as_int, where),
+            division_of_labour_held_from=d.opt(o, "division_of_labour_held_from", d.as_int, where),
             state_hash_complete=d.opt(o, "state_hash_complete", d.as_bool, where),
             state_hash_missing=d.opt(o, "state_hash_missing", d.as_list(d.as_str), where),
             raw=o,
@@ -813,8 +891,10 @@ class RunSummary:
         out["state_hash"] = self.state_hash
         out["robots"] = [x.to_json() for x in self.robots]
         out["cycles"] = self.cycles.to_json()
-        if self.division_of_labour_at is not None:
-            out["division_of_labour_at"] = self.division_of_labour_at
+        if self.division_of_labour_first_at is not None:
+            out["division_of_labour_first_at"] = self.division_of_labour_first_at
+        if self.division_of_labour_held_from is not None:
+            out["division_of_labour_held_from"] = self.division_of_labour_held_from
         if self.state_hash_complete is not None:
             out["state_hash_complete"] = self.state_hash_complete
         if self.state_hash_missing is not None:
@@ -899,8 +979,11 @@ class TargetActivatedEvent:
 
 @dataclass(frozen=True)
 class RewardEvent:
-    """The chain was completed: the global reward (+1) goes to every robot at the next tick.
-    `index` counts rewards from 1; `cycle_ticks` is the length of the cycle in robot steps.
+    """The global reward (+1) was delivered to every robot at `tick`: the chain was completed
+    during the tick before, and the brains get the reward in this tick's frames. `index` counts
+    rewards from 1 (the session's `rewards` counter is `index` from the next tick on, and
+    `index` names the reward's row in the history); `cycle_ticks` is the length of the cycle in
+    robot steps.
     """
 
     TYPE: ClassVar[str] = "reward"
@@ -1183,6 +1266,42 @@ def decode_seq_event(value: Any, where: str = "SeqEvent") -> SeqEvent:
 
 
 @dataclass(frozen=True)
+class ServerView:
+    """`GET /v1/server`: what a client needs to know of this server."""
+
+    version: str
+    # Sessions hosted now.
+    sessions: int
+    # Whether sessions are durable (`--data-dir`): kept as they go, restored after a restart.
+    durable: bool
+    limits: LimitsView
+    zenoh: ZenohView | None = None
+    raw: dict[str, Any] = dataclasses.field(default_factory=dict, repr=False, compare=False)
+
+    @classmethod
+    def from_json(cls, value: Any, where: str = "ServerView") -> ServerView:
+        o = d.obj(value, where)
+        return cls(
+            version=d.req(o, "version", d.as_str, where),
+            sessions=d.req(o, "sessions", d.as_int, where),
+            durable=d.req(o, "durable", d.as_bool, where),
+            limits=d.req(o, "limits", LimitsView.from_json, where),
+            zenoh=d.opt(o, "zenoh", ZenohView.from_json, where),
+            raw=o,
+        )
+
+    def to_json(self) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        out["version"] = self.version
+        out["sessions"] = self.sessions
+        out["durable"] = self.durable
+        out["limits"] = self.limits.to_json()
+        if self.zenoh is not None:
+            out["zenoh"] = self.zenoh.to_json()
+        return out
+
+
+@dataclass(frozen=True)
 class SessionInfo:
     """A session as `GET /v1/sessions/{id}` shows it: readable at any time without asking the
     session's thread.
@@ -1215,6 +1334,9 @@ class SessionInfo:
     error: str | None = None
     # While running: the tick budget of the run, if any.
     max_ticks: int | None = None
+    # While a paced run runs: its pace, robot steps per `timing.step_seconds` of wall time (1.0
+    # is real time). Absent: unpaced (as fast as the machine goes), or not running.
+    pace: float | None = None
     remote: RemoteOptions | None = None
     stopped_by: Until | None = None
     until: Until | None = None
@@ -1239,6 +1361,7 @@ class SessionInfo:
             brains=d.opt(o, "brains", d.as_map(BrainStatus.from_json), where),
             error=d.opt(o, "error", d.as_str, where),
             max_ticks=d.opt(o, "max_ticks", d.as_int, where),
+            pace=d.opt(o, "pace", d.as_float, where),
             remote=d.opt(o, "remote", RemoteOptions.from_json, where),
             stopped_by=d.opt(o, "stopped_by", d.as_any, where),
             until=d.opt(o, "until", d.as_any, where),
@@ -1265,6 +1388,8 @@ class SessionInfo:
             out["error"] = self.error
         if self.max_ticks is not None:
             out["max_ticks"] = self.max_ticks
+        if self.pace is not None:
+            out["pace"] = self.pace
         if self.remote is not None:
             out["remote"] = self.remote.to_json()
         if self.stopped_by is not None:
@@ -1275,8 +1400,35 @@ class SessionInfo:
 
 
 @dataclass(frozen=True)
+class SessionPatch:
+    """`PATCH /v1/sessions/{id}`: what may change while a session runs."""
+
+    # The pace of the run in progress (as in `POST …/run`); `null`: unpaced from now on.
+    # Required.
+    pace: float | None = None
+    raw: dict[str, Any] = dataclasses.field(default_factory=dict, repr=False, compare=False)
+
+    @classmethod
+    def from_json(cls, value: Any, where: str = "SessionPatch") -> SessionPatch:
+        o = d.obj(value, where)
+        return cls(
+            pace=d.opt(o, "pace", d.as_float, where),
+            raw=o,
+        )
+
+    def to_json(self) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        if self.pace is not None:
+            out["pace"] = self.pace
+        return out
+
+
+@dataclass(frozen=True)
 class SignalRecord:
-    """One injected signal in a session's signal log: part of the session's ground state."""
+    """One injected signal in a session's signal log: part of the session's ground state. Unknown
+    fields are refused: a typo such as `"robot"` for `robots` would otherwise deliver the signal
+    to every robot.
+    """
 
     # Tick whose frame carries the signal.
     tick: int
@@ -1573,6 +1725,38 @@ class WorldSnapshot:
         return out
 
 
+@dataclass(frozen=True)
+class ZenohView:
+    """The server's Zenoh side, as it was opened."""
+
+    # Endpoints the peer listens on (`--zenoh`), e.g. `tcp/127.0.0.1:7447`.
+    listen: list[str]
+    # Zenoh routers the peer connects to (`--zenoh-connect`).
+    connect: list[str]
+    # The endpoint to give a brain (`swarmstep-brain --connect`): the first it listens on, else
+    # the first router. An unspecified host (`0.0.0.0`, `[::]`) stands for any address of this
+    # machine.
+    brain_endpoint: str
+    raw: dict[str, Any] = dataclasses.field(default_factory=dict, repr=False, compare=False)
+
+    @classmethod
+    def from_json(cls, value: Any, where: str = "ZenohView") -> ZenohView:
+        o = d.obj(value, where)
+        return cls(
+            listen=d.req(o, "listen", d.as_list(d.as_str), where),
+            connect=d.req(o, "connect", d.as_list(d.as_str), where),
+            brain_endpoint=d.req(o, "brain_endpoint", d.as_str, where),
+            raw=o,
+        )
+
+    def to_json(self) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        out["listen"] = self.listen
+        out["connect"] = self.connect
+        out["brain_endpoint"] = self.brain_endpoint
+        return out
+
+
 # SSE event name of the live stream -> the decoder of its `data`.
 STREAM_DATA: dict[str, Callable[[Any, str], Any]] = {
     "status": SessionInfo.from_json,
@@ -1598,10 +1782,12 @@ ROUTES: dict[str, Route] = {
     "openapi_json": Route("GET", "/openapi.json", 200, "dict[str, Any]"),
     "list_presets": Route("GET", "/v1/presets", 200, "list[PresetInfo]"),
     "get_preset": Route("GET", "/v1/presets/{name}", 200, "dict[str, Any]"),
+    "server": Route("GET", "/v1/server", 200, "ServerView"),
     "list_sessions": Route("GET", "/v1/sessions", 200, "list[SessionInfo]"),
     "create_session": Route("POST", "/v1/sessions", 201, "SessionInfo"),
     "delete_session": Route("DELETE", "/v1/sessions/{id}", 204, None),
     "get_session": Route("GET", "/v1/sessions/{id}", 200, "SessionInfo"),
+    "patch_session": Route("PATCH", "/v1/sessions/{id}", 200, "SessionInfo"),
     "get_config": Route("GET", "/v1/sessions/{id}/config", 200, "dict[str, Any]"),
     "events": Route("GET", "/v1/sessions/{id}/events", 200, "EventsPage"),
     "export_list": Route("GET", "/v1/sessions/{id}/export", 200, "list[ExportFile]"),

@@ -49,6 +49,9 @@ const hook = {
   eligible: {},
   signals: [],
   errors: [],
+  frameTicks: [], // ticks of the latest stream frames, in order of arrival
+  remote: null,
+  configError: null,
   get session() { return S.info; },
   get frame() { return S.frame; },
   get stream() { return S.stream; },
@@ -68,10 +71,11 @@ function isDirty(what) {
 // HTTP
 
 class ApiError extends Error {
-  constructor(status, code, message) {
+  constructor(status, code, message, field) {
     super(message);
     this.status = status;
     this.code = code;
+    this.field = field || null;
   }
 }
 
@@ -115,14 +119,16 @@ async function api(method, path, body, retried) {
   if (!res.ok) {
     let code = "http_" + res.status;
     let message = text || res.statusText;
+    let field = null;
     try {
       const e = JSON.parse(text).error;
       code = e.code;
       message = e.message;
+      field = e.field || null;
     } catch (_) {
       /* not the API's error shape */
     }
-    throw new ApiError(res.status, code, message);
+    throw new ApiError(res.status, code, message, field);
   }
   if (!text) return null;
   const type = res.headers.get("content-type") || "";
@@ -215,7 +221,15 @@ async function createSession(ev) {
     const seedText = $("seed").value.trim();
     const remote = [...document.querySelectorAll("#remote-list input:checked")].map((i) => i.dataset.robot);
     let body;
-    if (remote.length) {
+    const edited = configEditorValue();
+    if (edited === undefined) return; // the editor shows what is wrong
+    if (edited) {
+      body = { config: edited };
+      if (remote.length) {
+        edited.brains = Object.assign({}, edited.brains || {});
+        for (const r of remote) edited.brains[r] = "remote";
+      }
+    } else if (remote.length) {
       // A preset with some brains remote is a config: start from the preset's, as the API says.
       const config = await api("GET", `v1/presets/${encodeURIComponent(preset)}`);
       config.brains = Object.assign({}, config.brains || {});
@@ -225,7 +239,14 @@ async function createSession(ev) {
       body = { preset };
     }
     if (seedText !== "") body.seed = Number(seedText);
-    const info = await api("POST", "v1/sessions", body);
+    let info;
+    try {
+      info = await api("POST", "v1/sessions", body);
+    } catch (e) {
+      if (edited && e instanceof ApiError && e.status === 422) configEditorError(e);
+      throw e;
+    }
+    configEditorError(null);
     await refreshSessions();
     select(info.id);
   });
@@ -242,6 +263,12 @@ async function refreshSessions() {
       deselect();
     }
     if (!S.sel && !S.gone && S.sessions.length) select(S.sessions[S.sessions.length - 1].id);
+    // Remote brains' counters change without a change of status: take them from the list.
+    const mine = S.sel && S.info && S.sessions.find((s) => s.id === S.sel);
+    if (mine && mine.brains) {
+      S.info.brains = mine.brains;
+      mark("remote", "robots");
+    }
   } catch (e) {
     S.serverUp = false;
   }
@@ -295,7 +322,7 @@ function openStream() {
     const was = S.info && S.info.status;
     S.info = info;
     if (info.status !== "running" && was === "running") settled();
-    mark("robots");
+    mark("robots", "remote");
     mark("controls", "sessions");
   });
   es.addEventListener("tick", (m) => S.es === es && onFrame(JSON.parse(m.data)));
@@ -304,6 +331,10 @@ function openStream() {
   es.onopen = () => {
     if (S.es !== es) return;
     S.stream = "open";
+    // The server's event log is the truth: after a restore it may end before what this page
+    // saw, so the events are taken again from it (those the new stream sends meanwhile are kept).
+    S.events = [];
+    S.lastSeq = 0;
     mark("conn");
     // Opened or reopened (the browser reconnects by itself after the stream ends): the server
     // may have restarted or the session been reset, so fetch everything again.
@@ -351,11 +382,14 @@ async function resync() {
   fetchHistory();
   fetchTrail();
   fetchInspector();
+  fetchExports();
 }
 
 function onFrame(f) {
   const prev = S.frame;
   S.frame = f;
+  hook.frameTicks.push(f.tick);
+  if (hook.frameTicks.length > 400) hook.frameTicks.splice(0, 200);
   if (prev && f.tick < prev.tick) {
     // Reset (or a different session under the same id): start over.
     S.trail = {};
@@ -489,7 +523,7 @@ async function step(ticks) {
     const out = await api("POST", sessionPath("/step"), { ticks });
     S.info = out.session;
     settled();
-    mark("controls");
+    mark("controls", "remote", "robots");
   });
 }
 
@@ -498,6 +532,8 @@ async function run(until) {
     const body = { until };
     // A condition that may never hold still needs an end.
     if (until === "division_of_labour") body.max_ticks = (S.frame ? S.frame.tick : 0) + 200000;
+    const pace = chosenPace();
+    if (pace != null) body.pace = pace;
     S.info = await api("POST", sessionPath("/run"), body);
     mark("controls");
   });
@@ -557,6 +593,8 @@ function loop() {
     if (all || S.dirty.has("cycles")) drawCycles();
     if (all || S.dirty.has("robots")) drawRobots();
     if (all || S.dirty.has("insp")) drawInspector();
+    if (all || S.dirty.has("remote")) drawRemote();
+    if (all || S.dirty.has("downloads")) drawDownloads();
   } catch (e) {
     console.error(e);
   }
@@ -586,24 +624,35 @@ function drawConn() {
 }
 
 function drawSessions() {
+  // Rows are kept and updated in place, so a focused row keeps its focus while the session runs.
   const ul = $("sessions");
-  ul.innerHTML = "";
-  for (const s0 of S.sessions) {
+  const rows = new Map([...ul.children].map((li) => [li.dataset.id, li]));
+  for (const [id, li] of rows) if (!S.sessions.some((s) => s.id === id)) li.remove();
+  S.sessions.forEach((s0, i) => {
     const s = s0.id === S.sel && S.info ? S.info : s0;
-    const li = document.createElement("li");
-    li.dataset.id = s.id;
-    if (s.id === S.sel) li.className = "selected";
-    li.innerHTML =
-      `<span class="sid">${s.id} <span class="badge ${s.status}">${s.status}</span></span>` +
-      `<button class="del" title="Delete ${s.id}">✕</button>` +
-      `<span class="meta">${esc(s.preset)} · seed ${s.seed} · tick ${s.tick} · rewards ${s.rewards}</span>`;
-    li.addEventListener("click", () => select(s.id));
-    li.querySelector(".del").addEventListener("click", (e) => {
-      e.stopPropagation();
-      deleteSession(s.id);
-    });
-    ul.appendChild(li);
-  }
+    let li = rows.get(s.id);
+    if (!li) {
+      li = document.createElement("li");
+      li.dataset.id = s.id;
+      li.innerHTML = `<button class="sid" type="button"><span class="sid-name"></span> <span class="badge"></span></button>` +
+        `<button class="del" type="button" aria-label="Delete session ${esc(s.id)}" title="Delete ${esc(s.id)}">✕</button>` +
+        `<span class="meta"></span>`;
+      li.addEventListener("click", () => select(s.id));
+      li.querySelector(".del").addEventListener("click", (e) => {
+        e.stopPropagation();
+        deleteSession(s.id);
+      });
+    }
+    if (ul.children[i] !== li) ul.insertBefore(li, ul.children[i] || null);
+    const selected = s.id === S.sel;
+    li.className = selected ? "selected" : "";
+    li.querySelector(".sid").setAttribute("aria-pressed", String(selected));
+    li.querySelector(".sid-name").textContent = s.id;
+    const badge = li.querySelector(".badge");
+    badge.textContent = s.status;
+    badge.className = "badge " + s.status;
+    li.querySelector(".meta").textContent = `${s.preset} · seed ${s.seed} · tick ${s.tick} · rewards ${s.rewards}`;
+  });
   $("no-sessions").style.display = S.sessions.length ? "none" : "";
   $("no-sessions").textContent = S.gone || "No session yet: create one above.";
   if (S.gone) $("no-sessions").style.display = "";
@@ -622,11 +671,17 @@ function drawControls() {
   badge.className = "badge " + (status || "");
   badge.style.display = status ? "" : "none";
   $("session-reason").textContent = info ? info.reason + (info.error ? ": " + info.error : "") : "";
-  const idle = status === "paused" || status === "finished";
-  for (const id of ["step-1", "step-10", "step-100", "run-rewards-btn", "run-dol-btn"]) $(id).disabled = !idle;
-  const busy = status === "running" || status === "waiting_for_brains";
-  $("pause").disabled = !busy;
-  $("reset").disabled = !info || busy;
+  // A control is enabled only when the server would act on it (no 409 on a click).
+  const job = !!info && (status === "running" || (status === "waiting_for_brains" && info.until != null));
+  const idle = !!info && !job && status !== "failed";
+  for (const id of ["step-1", "step-10", "step-100", "run-dol-btn"]) $(id).disabled = !idle;
+  const want = Math.floor(Number($("run-rewards").value) || 0);
+  $("run-rewards-btn").disabled = !idle || want <= (info ? info.rewards : 0);
+  $("run-rewards-btn").title = idle && want <= (info ? info.rewards : 0) ? `already at ${info.rewards} rewards: ask for more` : "Run until this total of rewards";
+  $("run-dol-btn").disabled = !idle || !!(info && info.division_of_labour);
+  $("pause").disabled = !job;
+  $("reset").disabled = !info || job;
+  drawPace(info);
   $("signal-send").disabled = !info || status === "failed";
   const f = S.frame;
   $("tick").textContent = f ? f.tick : info ? info.tick : "–";
@@ -639,8 +694,22 @@ function drawControls() {
   document.body.dataset.status = status || "none";
 }
 
+// A colour's name on its colour, in dark or white ink, whichever reads better (>= 4.5:1).
 function chip(colour) {
-  return `<span class="chip" style="background:${Plots.colour(colour)}">${esc(colour)}</span>`;
+  const bg = Plots.colour(colour);
+  return `<span class="chip" style="background:${bg};color:${inkOn(bg)}">${esc(colour)}</span>`;
+}
+
+function inkOn(hex) {
+  const m = /^#([0-9a-f]{6})$/i.exec(hex);
+  if (!m) return "#fff";
+  const lin = (i) => {
+    const c = parseInt(m[1].slice(i, i + 2), 16) / 255;
+    return c <= 0.03928 ? c / 12.92 : ((c + 0.055) / 1.055) ** 2.4;
+  };
+  const l = 0.2126 * lin(0) + 0.7152 * lin(2) + 0.0722 * lin(4);
+  // Contrast with white (1.05 / (l + 0.05)) against contrast with #1d2330 (l ≈ 0.016).
+  return 1.05 / (l + 0.05) >= (l + 0.05) / 0.066 ? "#fff" : "#1d2330";
 }
 
 function describe(e) {
@@ -1094,7 +1163,7 @@ function drawRobots() {
         colours
           .map((c) => {
             const v = bias[c];
-            return `<td class="bias${v != null && v <= iina ? " off" : ""}" style="color:${v != null && v > iina ? Plots.colour(c) : ""}">${v != null ? v.toFixed(1) : "–"}</td>`;
+            return `<td class="bias${v != null && v <= iina ? " off" : ""}" style="border-left-color:${Plots.colour(c)}">${v != null ? v.toFixed(1) : "–"}</td>`;
           })
           .join("") +
         `<td>${active.map(chip).join("") || "none"}</td>` +
@@ -1125,6 +1194,12 @@ const fetchInspector = throttled(async () => {
   if (!S.sel || !S.insp.robot) return;
   const id = S.sel;
   const robot = S.insp.robot;
+  if (brainHost(robot) === "remote") {
+    // A remote brain's neurons live in its own process: nothing to ask the server.
+    S.insp.list = S.insp.one = S.insp.synapses = null;
+    mark("insp");
+    return;
+  }
   const base = sessionPath(`/robots/${encodeURIComponent(robot)}`);
   const [list, synapses] = await Promise.all([api("GET", base + "/neurons"), api("GET", base + "/synapses")]);
   if (S.sel !== id || S.insp.robot !== robot) return;
@@ -1156,8 +1231,11 @@ function drawInspector() {
   const one = S.insp.one;
   const list = S.insp.list;
   const window_ms = S.config ? S.config.brain.window_ms : 300;
+  const remoteBrain = !!S.insp.robot && brainHost(S.insp.robot) === "remote";
   // facts
-  $("insp-facts").innerHTML = one
+  $("insp-facts").innerHTML = remoteBrain
+    ? `<span>${esc(S.insp.robot)}'s brain is remote: its neurons are in the brain's own process</span>`
+    : one
     ? `<span>tick <b>${list && list.tick != null ? list.tick : "–"}</b></span><span>v <b>${one.v.toFixed(1)} mV</b></span><span>u <b>${one.u.toFixed(2)}</b></span>` +
       `<span>bias <b>${one.bias.toFixed(2)}</b></span><span>input <b>${one.input.toFixed(2)}</b></span>` +
       `<span>spikes <b>${one.spikes_last_step}</b> last step, <b>${one.spikes_total}</b> total</span>` +
@@ -1168,7 +1246,7 @@ function drawInspector() {
     const { ctx, w, h } = Plots.setup($("plot-trace"));
     hook.draws.trace++;
     if (!one || !one.trace || !one.trace.length) {
-      Plots.message(ctx, w, h, S.sel ? "no trace yet: step the session" : "no session");
+      Plots.message(ctx, w, h, remoteBrain ? "remote brain: no trace here" : S.sel ? "no trace yet: step the session" : "no session");
     } else {
       const dt = one.trace_dt_ms || 1;
       const lo = Math.min(-90, ...one.trace);
@@ -1187,7 +1265,7 @@ function drawInspector() {
     const { ctx, w, h } = Plots.setup(canvas);
     hook.draws.raster++;
     if (!list) {
-      Plots.message(ctx, w, h, S.sel ? "loading…" : "no session");
+      Plots.message(ctx, w, h, remoteBrain ? "remote brain: no raster here" : S.sel ? "loading…" : "no session");
     } else {
       const m = Plots.frame(ctx, w, h, { x: [0, window_ms], y: [rows, 0], xLabel: "ms", pad: { l: 74 }, noYTicks: true });
       ctx.font = "9px system-ui, sans-serif";
@@ -1224,6 +1302,7 @@ function drawInspector() {
 
 async function main() {
   wireControls();
+  wirePanels();
   requestAnimationFrame(loop);
   for (;;) {
     try {
@@ -1235,6 +1314,7 @@ async function main() {
       await new Promise((r) => setTimeout(r, 1500));
     }
   }
+  await loadServer();
   await refreshSessions();
   setInterval(refreshSessions, SESSIONS_POLL_MS);
   hook.ready = true;

@@ -12,6 +12,7 @@ use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use swarmstep_server::{ServeConfig, run};
+use swarmstep_tests::Kill;
 use tokio::runtime::Runtime;
 use tokio::sync::oneshot;
 use tokio::task::JoinHandle;
@@ -31,13 +32,30 @@ struct Server {
 }
 
 fn start(rt: &Runtime, addr: &str) -> Server {
+    start_with(rt, addr, ServeConfig::default())
+}
+
+/// `SWARMSTEP_TEST_WEB_DIR=web-ui-static` serves the page from that directory (`--web-dir`), so
+/// that a page being edited is tested without rebuilding the server; by default the test runs
+/// the copy built into the binary, as users get it.
+fn start_with(rt: &Runtime, addr: &str, mut config: ServeConfig) -> Server {
+    if let Some(dir) = std::env::var_os("SWARMSTEP_TEST_WEB_DIR") {
+        let dir = PathBuf::from(dir);
+        config.web_dir = Some(if dir.is_absolute() {
+            dir
+        } else {
+            PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+                .join("..")
+                .join(dir)
+        });
+    }
     rt.block_on(async {
         let listener = tokio::net::TcpListener::bind(addr)
             .await
             .unwrap_or_else(|e| panic!("bind {addr}: {e}"));
         let addr = listener.local_addr().expect("local addr");
         let (stop, stopped) = oneshot::channel::<()>();
-        let task = tokio::spawn(run(listener, ServeConfig::default(), async {
+        let task = tokio::spawn(run(listener, config, async {
             let _ = stopped.await;
         }));
         Server {
@@ -340,6 +358,302 @@ fn the_page_shows_steers_and_inspects_a_session_and_reconnects() {
         "the page logged errors: {:?}",
         ui.page.console
     );
+    drop(ui);
+    server.shutdown(&rt);
+}
+
+/// axe-core, pinned, as the test command installs it (`npm install --prefix target/axe
+/// axe-core@4.14.1`; `.ci/run` does): injected by the test, never loaded by the page itself.
+fn axe_source() -> String {
+    let path = std::env::var_os("SWARMSTEP_AXE").map_or_else(
+        || artifacts().join("../axe/node_modules/axe-core/axe.min.js"),
+        PathBuf::from,
+    );
+    std::fs::read_to_string(&path).unwrap_or_else(|e| {
+        panic!(
+            "axe-core is not installed at {} ({e}): npm install --prefix target/axe axe-core@4.14.1",
+            path.display()
+        )
+    })
+}
+
+/// The serious and critical violations axe-core finds on the page as it is now.
+fn axe_violations(ui: &mut Ui, axe: &str) -> Value {
+    if ui.js("typeof window.axe") != json!("object") {
+        ui.js(&format!("{axe}; typeof window.axe"));
+    }
+    let found = ui.js(
+        "axe.run(document, {resultTypes: ['violations']}).then(r => JSON.stringify(r.violations \
+         .filter(v => v.impact === 'serious' || v.impact === 'critical') \
+         .map(v => ({id: v.id, impact: v.impact, help: v.help, \
+                     nodes: v.nodes.slice(0, 4).map(n => n.target.join(' ') + ': ' + n.failureSummary)}))))",
+    );
+    serde_json::from_str(found.as_str().unwrap_or("null")).unwrap_or(Value::Null)
+}
+
+/// The page's horizontal overflow at its current size: the document's width beyond the window's.
+fn overflow(ui: &mut Ui) -> f64 {
+    ui.num("document.documentElement.scrollWidth - document.documentElement.clientWidth")
+}
+
+#[test]
+fn the_page_paces_a_run_attaches_a_remote_brain_edits_a_config_and_offers_the_data() {
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .expect("runtime");
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .expect("a free port")
+        .port();
+    let zenoh = format!("tcp/127.0.0.1:{port}");
+    let mut server = start_with(
+        &rt,
+        "127.0.0.1:0",
+        ServeConfig {
+            zenoh: Some(zenoh.clone()),
+            zenoh_required: true,
+            ..ServeConfig::default()
+        },
+    );
+    let url = format!("http://{}/", server.addr);
+    let mut ui = Ui {
+        page: Page::launch(1440, 900),
+    };
+    ui.page.navigate(&url);
+    ui.wait_for(
+        "!!window.__swarmstep && __swarmstep.ready \
+         && [...document.querySelectorAll('#preset option')].some(o => o.value === 'paper-sim1')",
+        "the page loaded and listed the presets",
+    );
+    // The server has a Zenoh side: remote brains are offered.
+    ui.wait_for(
+        "!document.getElementById('remote-brains').hidden \
+         && document.getElementById('no-zenoh').hidden",
+        "remote brains offered on a server with Zenoh",
+    );
+
+    // A local session; step it so that every export has rows.
+    ui.set("#preset", "paper-sim1");
+    ui.set("#seed", "5");
+    ui.click("#create");
+    ui.wait_for(
+        "!!__swarmstep.session && __swarmstep.stream === 'open' && !!__swarmstep.frame",
+        "the new session, live",
+    );
+    ui.step(10);
+    assert!(
+        overflow(&mut ui) <= 0.0,
+        "the page scrolls sideways at 1440x900"
+    );
+
+    // Every download link answers 200 with its file's type.
+    ui.wait_for(
+        "document.querySelectorAll('#downloads a').length >= 4",
+        "the download links",
+    );
+    let got = ui.js(
+        "Promise.all([...document.querySelectorAll('#downloads a')].map(a => fetch(a.href) \
+         .then(r => [a.getAttribute('href'), r.status, r.headers.get('content-type') || '']))) \
+         .then(x => JSON.stringify(x))",
+    );
+    let got: Vec<(String, u16, String)> =
+        serde_json::from_str(got.as_str().unwrap_or("[]")).expect("download answers");
+    let files = ui.js("fetch(`v1/sessions/${__swarmstep.session.id}/export`).then(r => r.json())");
+    let exports = files.as_array().map_or(0, Vec::len);
+    assert!(exports > 0, "{files}");
+    assert_eq!(
+        got.len(),
+        exports + 2,
+        "config, signals and every export: {got:?}"
+    );
+    for (href, status, ty) in &got {
+        let want = match href.rsplit('.').next() {
+            Some("csv") => "text/csv",
+            Some("svg") => "image/svg+xml",
+            _ => "application/json",
+        };
+        assert_eq!(*status, 200, "{href}");
+        assert!(ty.starts_with(want), "{href}: {ty}, not {want}");
+    }
+    assert!(got.iter().any(|(h, ..)| h.ends_with("/config")));
+    assert!(got.iter().any(|(h, ..)| h.ends_with("/signals")));
+
+    // A run paced at 1x advances about one tick per step_seconds of wall time: never faster
+    // (a bound a slow machine cannot break), and it does advance. The stream carries every tick.
+    let step_seconds = ui.num(
+        "fetch(`v1/sessions/${__swarmstep.session.id}/config`).then(r => r.json()) \
+         .then(c => c.timing.step_seconds)",
+    );
+    ui.set("#pace", "1");
+    ui.set("#run-rewards", "40");
+    let from = ui.num("__swarmstep.frame.tick");
+    let started = Instant::now();
+    ui.click("#run-rewards-btn");
+    ui.wait_for(
+        "__swarmstep.session.status === 'running' && __swarmstep.session.pace === 1 \
+         && /1× real time/.test(document.getElementById('pace-now').textContent)",
+        "the run at 1x real time",
+    );
+    ui.js("__swarmstep.frameTicks.length = 0");
+    let watch = Duration::from_secs_f64((4.0 * step_seconds).clamp(2.0, 8.0));
+    std::thread::sleep(watch);
+    let ticks: Vec<u64> =
+        serde_json::from_value(ui.js("__swarmstep.frameTicks")).unwrap_or_default();
+    let now = ui.num("__swarmstep.frame.tick");
+    let elapsed = started.elapsed().as_secs_f64();
+    let most = (elapsed / step_seconds).ceil() + 2.0;
+    assert!(
+        now > from && now - from <= most,
+        "paced at 1x, {} ticks in {elapsed:.1} s of wall time (step_seconds {step_seconds}): at most {most}",
+        now - from
+    );
+    assert!(
+        ticks.windows(2).all(|w| w[1] == w[0] + 1),
+        "the stream of a paced run skipped ticks: {ticks:?}"
+    );
+    // The speed changes the run in progress: unpaced, it runs far ahead.
+    ui.set("#pace", "");
+    ui.wait_for(
+        "__swarmstep.session.status !== 'running' || (__swarmstep.session.pace === undefined \
+         && /unpaced/.test(document.getElementById('pace-now').textContent))",
+        "the run unpaced from the page",
+    );
+    let unpaced_from = ui.num("__swarmstep.frame.tick");
+    ui.wait_for(
+        &format!("__swarmstep.frame.tick > {unpaced_from} + 50 || __swarmstep.session.status === 'finished'"),
+        "the unpaced run running ahead",
+    );
+    if ui.js("__swarmstep.session.status") == json!("running") {
+        ui.click("#pause");
+        ui.wait_for("__swarmstep.session.status === 'paused'", "the run paused");
+    }
+
+    // The config editor: the preset's config, an error shown at its field, then a good one.
+    let sessions = ui.num("__swarmstep.sessions.length");
+    ui.click("#config-editor summary");
+    ui.wait_for(
+        "document.getElementById('config-editor').open",
+        "the config editor open",
+    );
+    ui.click("#config-load");
+    ui.wait_for(
+        "document.getElementById('config-text').value.includes('step_seconds')",
+        "the preset's config in the editor",
+    );
+    ui.js(
+        "(() => { const t = document.getElementById('config-text'); const c = JSON.parse(t.value); \
+         c.timing.step_seconds = -1; t.value = JSON.stringify(c, null, 2); })()",
+    );
+    ui.click("#create");
+    ui.wait_for(
+        "!!__swarmstep.configError && /step_seconds/.test(__swarmstep.configError.field) \
+         && __swarmstep.configError.selected === '\"step_seconds\"' \
+         && /step_seconds/.test(document.getElementById('config-error').textContent)",
+        "the config's error at its field",
+    );
+    assert_eq!(
+        ui.num("__swarmstep.sessions.length"),
+        sessions,
+        "a refused config made no session"
+    );
+    ui.click("#config-clear");
+
+    // A session with r1's brain remote: the panel gives the key and the exact command.
+    ui.js("document.querySelector('#remote-list input[data-robot=\"r1\"]').click()");
+    ui.click("#create");
+    ui.wait_for(
+        &format!(
+            "__swarmstep.sessions.length === {} && !!__swarmstep.remote \
+         && !document.getElementById('remote-panel').hidden \
+         && document.querySelectorAll('#remote-body tr').length === 1",
+            sessions + 1.0
+        ),
+        "the remote-brain panel of the new session",
+    );
+    let command = ui.js("document.getElementById('brain-cmd').textContent");
+    let command = command.as_str().unwrap_or_default().to_string();
+    let key = ui.js("__swarmstep.session.attach_key");
+    let id = ui.js("__swarmstep.session.id");
+    assert_eq!(
+        command,
+        format!(
+            "swarmstep-brain --connect {zenoh} --session {} --robots r1 --key {}",
+            id.as_str().unwrap_or_default(),
+            key.as_str().unwrap_or_default()
+        )
+    );
+    assert!(
+        ui.js("document.getElementById('python-cmd').textContent")
+            .as_str()
+            .is_some_and(|c| c.ends_with(&command["swarmstep-brain".len()..])),
+        "the Python command has the same arguments"
+    );
+    // Nothing to pause yet: the button that would get a 409 is disabled.
+    assert_eq!(
+        ui.js("document.getElementById('pause').disabled"),
+        json!(true)
+    );
+    // Run the shown command, as a user would paste it.
+    let mut args = command.split_whitespace();
+    assert_eq!(args.next(), Some("swarmstep-brain"));
+    let brain = swarmstep_tests::swarmstep_bin()
+        .with_file_name(format!("swarmstep-brain{}", std::env::consts::EXE_SUFFIX));
+    let brain = Kill(
+        std::process::Command::new(&brain)
+            .args(args)
+            .env("RUST_LOG", "error")
+            .spawn()
+            .unwrap_or_else(|e| panic!("spawn {}: {e}", brain.display())),
+    );
+    ui.wait_for(
+        "document.querySelector('#remote-body tr[data-robot=\"r1\"]').dataset.attached === 'true' \
+         && /attached/.test(document.querySelector('#remote-body tr[data-robot=\"r1\"]').textContent)",
+        "the brain started from the shown command attached",
+    );
+    ui.step(10);
+    ui.wait_for(
+        "__swarmstep.remote.brains.r1.replies >= 10 && __swarmstep.remote.brains.r1.epoch >= 1",
+        "the attached brain's replies counted",
+    );
+    // The inspector does not ask the server for a remote brain's neurons.
+    ui.set("#insp-robot", "r1");
+    ui.wait_for(
+        "/remote/.test(document.getElementById('insp-facts').textContent)",
+        "the inspector saying r1's brain is remote",
+    );
+    let shot = artifacts().join("web-remote.png");
+    ui.page.screenshot(&shot);
+    let axe = axe_source();
+    let found = axe_violations(&mut ui, &axe);
+    assert_eq!(found, json!([]), "axe-core at 1440x900: {found:#}");
+
+    // A phone: no sideways scroll, every control reachable.
+    ui.page.resize(390, 844);
+    ui.wait_for("window.innerWidth === 390", "the phone-sized window");
+    std::thread::sleep(Duration::from_millis(300));
+    assert!(
+        overflow(&mut ui) <= 0.0,
+        "the page scrolls sideways at 390x844: {}",
+        overflow(&mut ui)
+    );
+    let cut = ui.js(
+        "[...document.querySelectorAll('button, select, input, textarea')].filter(e => \
+         e.offsetParent !== null && e.getBoundingClientRect().right > window.innerWidth + 0.5) \
+         .map(e => e.id || e.textContent)",
+    );
+    assert_eq!(cut, json!([]), "controls cut off on a phone");
+    let shot = artifacts().join("web-phone.png");
+    ui.page.screenshot(&shot);
+    let found = axe_violations(&mut ui, &axe);
+    assert_eq!(found, json!([]), "axe-core at 390x844: {found:#}");
+    assert!(
+        ui.page.console.is_empty(),
+        "the page logged errors: {:?}",
+        ui.page.console
+    );
+    drop(brain);
     drop(ui);
     server.shutdown(&rt);
 }

@@ -20,6 +20,10 @@ const EMBEDDED: &[(&str, &str)] = &[
     ("app.js", include_str!("../../../web-ui-static/app.js")),
     ("plots.js", include_str!("../../../web-ui-static/plots.js")),
     (
+        "panels.js",
+        include_str!("../../../web-ui-static/panels.js"),
+    ),
+    (
         "style.css",
         include_str!("../../../web-ui-static/style.css"),
     ),

@@ -279,6 +279,7 @@ function deselect() {
   if (S.es) S.es.close();
   Object.assign(S, { sel: null, info: null, config: null, frame: null, history: null, es: null });
   Object.assign(S, { events: [], lastSeq: 0, trail: {}, prevTrail: {}, stream: "none", signalNote: "" });
+  Object.assign(S, { firstTrail: null, firstCycleDone: false });
   mark("all");
 }
 
@@ -407,6 +408,17 @@ function onFrame(f) {
     S.info.tick = f.tick;
     S.info.rewards = f.rewards;
   }
+  // A reward's row has the biases the reward left: those of the frame after its tick.
+  if (S.history) {
+    const rows = S.history.rewards;
+    let added = false;
+    while (S.history.pending.length && S.history.pending[0].tick < f.tick) {
+      const e = S.history.pending.shift();
+      if (!rows.length || rows[rows.length - 1].index < e.index) rows.push({ index: e.index, tick: e.tick, bias: f.bias });
+      added = true;
+    }
+    if (added) mark("bias");
+  }
   mark("arena", "bias", "robots", "controls", "sessions");
   if ($("insp-live").checked) fetchInspector();
 }
@@ -420,9 +432,10 @@ function onEvent(e) {
     // A new cycle starts: its trail starts where the robots are.
     S.prevTrail = S.trail;
     S.trail = {};
+    mark("cycletrails");
     if (S.frame) for (const r of S.frame.world.robots) S.trail[r.id] = [[r.x, r.y]];
   }
-  if (e.type === "reward" || e.type === "target_reached") fetchHistory();
+  if (S.history) appendToHistory(S.history, e);
   if (e.type === "signal") {
     S.signalNote = `signal ${fmtSigned(e.value)} delivered at tick ${e.tick} to ${e.robots.length ? e.robots.join(", ") : "all robots"}`;
     if (S.info) S.info.signals = Math.max(S.info.signals, hook.signals.length);
@@ -436,14 +449,37 @@ function settled() {
   fetchTrail();
 }
 
+// The history is fetched when a session is (re)joined and when a run or step ends; in between,
+// the stream's events are appended to it (`appendToHistory`), so a running session costs no
+// fetch of a history that grows with every reward.
 const fetchHistory = throttled(async () => {
   if (!S.sel) return;
   const id = S.sel;
   const h = await api("GET", sessionPath("/history"));
   if (S.sel !== id) return;
+  h.pending = [];
+  // Events the page got after the server read its history.
+  for (const e of S.events) if (e.seq > h.last_seq) appendToHistory(h, e);
   S.history = h;
   mark("bias", "targets", "cycles", "robots");
 }, HISTORY_MIN_MS);
+
+// Add a stream event to the history as the server records it: a reach to the reaches and the
+// totals, a reward to the cycle lengths and (once its frame comes) to the bias rows.
+function appendToHistory(h, e) {
+  if (e.seq <= h.last_seq) return;
+  h.last_seq = e.seq;
+  if (e.type === "target_reached") {
+    h.reaches.push({ tick: e.tick, robot: e.robot, colour: e.colour });
+    const t = (h.targets_reached[e.robot] = h.targets_reached[e.robot] || {});
+    t[e.colour] = (t[e.colour] || 0) + 1;
+    mark("targets", "robots");
+  } else if (e.type === "reward") {
+    h.cycle_lengths.push(e.cycle_ticks);
+    h.pending.push(e);
+    mark("cycles");
+  }
+}
 
 // The exact trail of the current cycle (the stream's frames come at most 20 a second).
 const fetchTrail = throttled(async () => {
@@ -458,6 +494,7 @@ const fetchTrail = throttled(async () => {
   let cycle = -1;
   let trail = {};
   let prev = {};
+  let first = null;
   for (const line of rows) {
     const c = line.split(",");
     const n = Number(c[ci]);
@@ -465,12 +502,15 @@ const fetchTrail = throttled(async () => {
       cycle = n;
       prev = trail;
       trail = {};
+      if (n === 0) first = trail;
     }
     (trail[c[ri]] = trail[c[ri]] || []).push([Number(c[xi]), Number(c[yi])]);
   }
   S.trail = trail;
   S.prevTrail = prev;
-  mark("arena");
+  S.firstTrail = first;
+  S.firstCycleDone = cycle > 0;
+  mark("arena", "cycletrails");
 }, 500);
 
 // ---------------------------------------------------------------------------------------------
@@ -572,6 +612,8 @@ function wireControls() {
     fetchInspector();
   });
   window.addEventListener("resize", () => mark("all"));
+  $("bias-window").addEventListener("change", () => mark("bias"));
+  $("bias-zoom").addEventListener("change", () => mark("bias"));
   signalChanged();
 }
 
@@ -594,6 +636,7 @@ function loop() {
     if (all || S.dirty.has("robots")) drawRobots();
     if (all || S.dirty.has("insp")) drawInspector();
     if (all || S.dirty.has("remote")) drawRemote();
+    if (all || S.dirty.has("cycletrails")) drawCycleTrails();
     if (all || S.dirty.has("downloads")) drawDownloads();
   } catch (e) {
     console.error(e);
@@ -933,6 +976,70 @@ function drawArena() {
   canvas.dataset.robots = JSON.stringify(hook.robotsPx);
 }
 
+// Fig. 9a/9b: the paths of the first completed cycle and of the last one, side by side.
+function drawCycleTrails() {
+  const cfg = S.config;
+  const done = S.history ? S.history.cycle_lengths.length : 0;
+  const views = [
+    ["trail-first", S.firstCycleDone ? S.firstTrail : null, "first cycle"],
+    ["trail-last", done >= 2 ? S.prevTrail : null, `last completed cycle (${done})`],
+  ];
+  hook.cycleTrails = {};
+  for (const [id, trail, name] of views) {
+    const canvas = $(id);
+    const { ctx, w, h } = Plots.setup(canvas);
+    const pts = trail ? Object.values(trail).reduce((n, t) => n + t.length, 0) : 0;
+    hook.cycleTrails[id] = pts;
+    if (!cfg || !trail || !pts) {
+      Plots.message(ctx, w, h, !cfg ? "no session" : S.frame && S.frame.tick > EXACT_TRAIL_MAX_TICKS ? "long session: see trajectories.svg" : `no ${name} yet`);
+      continue;
+    }
+    const W = cfg.arena.width;
+    const H = cfg.arena.height;
+    const sc = Math.min((w - 16) / W, (h - 24) / H);
+    const ox = (w - W * sc) / 2;
+    const oy = 18;
+    const P = (x, y) => [ox + x * sc, oy + (H - y) * sc];
+    ctx.fillStyle = "#fbfbfc";
+    ctx.strokeStyle = "#4a5263";
+    ctx.lineWidth = 2;
+    ctx.fillRect(ox, oy, W * sc, H * sc);
+    ctx.strokeRect(ox, oy, W * sc, H * sc);
+    for (const t of cfg.targets) {
+      const [cx, cy] = P(t.x, t.y);
+      ctx.beginPath();
+      ctx.arc(cx, cy, t.radius * sc, 0, Math.PI * 2);
+      ctx.fillStyle = Plots.colour(t.colour);
+      ctx.globalAlpha = 0.35;
+      ctx.fill();
+      ctx.globalAlpha = 1;
+    }
+    Object.entries(trail).forEach(([rid, line]) => {
+      const ri = Math.max(0, cfg.robots.findIndex((r) => r.id === rid));
+      ctx.strokeStyle = ROBOT_COLOURS[ri % ROBOT_COLOURS.length];
+      ctx.setLineDash(Plots.dash(ri));
+      ctx.lineWidth = 1.6;
+      ctx.beginPath();
+      line.forEach(([x, y], i) => {
+        const [px, py] = P(x, y);
+        if (i) ctx.lineTo(px, py);
+        else ctx.moveTo(px, py);
+      });
+      ctx.stroke();
+      ctx.setLineDash([]);
+    });
+    ctx.fillStyle = "#1d2330";
+    ctx.font = "600 11px system-ui, sans-serif";
+    ctx.textAlign = "left";
+    ctx.textBaseline = "top";
+    ctx.fillText(name, ox, 3);
+  }
+  const lengths = S.history ? S.history.cycle_lengths : [];
+  $("cycletrails-summary").textContent = done >= 2
+    ? `Paths of the first cycle (${lengths[0]} robot steps) and of the last completed one (${lengths[done - 1]} robot steps).`
+    : "Fewer than two cycles completed.";
+}
+
 function brainHost(robot) {
   return (S.config && S.config.brains && S.config.brains[robot]) || "local";
 }
@@ -944,84 +1051,129 @@ function robotsAndColours() {
   return [S.config.robots.map((r) => r.id), S.config.chain.slice()];
 }
 
+// The rewards of the bias figure's window: all of them, or the last N (`#bias-window`).
+function biasWindow(rows) {
+  const n = Number($("bias-window").value);
+  return n > 0 && rows.length > n ? rows.slice(rows.length - n) : rows;
+}
+
+// Fig. 5a/5b: one panel per robot, one line per colour, with I_ina and the whole bias range
+// (bias_min .. bias_max, with a margin so that lines on the bounds stay visible), or zoomed to the
+// window's data.
 function drawBias() {
   const canvas = $("plot-bias");
+  const cfg = S.config;
+  const [robots, colours] = robotsAndColours();
+  const panelH = robots.length > 2 ? 150 : 170;
+  canvas.style.height = Math.max(250, robots.length * panelH) + "px";
   const { ctx, w, h } = Plots.setup(canvas);
   hook.draws.bias++;
-  const cfg = S.config;
   if (!cfg) {
     Plots.message(ctx, w, h, "no session");
+    $("bias-summary").textContent = "No session.";
     return;
   }
-  const [robots, colours] = robotsAndColours();
   const b = cfg.brain;
-  const rows = S.history ? S.history.rewards : [];
-  const lastIndex = rows.length ? rows[rows.length - 1].index : 0;
-  const xMax = Math.max(10, lastIndex + 1);
-  const m = Plots.frame(ctx, w, h, {
-    x: [0, xMax],
-    y: [b.bias_min, b.bias_max],
-    xLabel: "reward",
-    yLabel: "bias",
-    xInteger: true,
-  });
-  // the inactivation current
-  ctx.save();
-  ctx.strokeStyle = "#1d2330";
-  ctx.setLineDash([6, 4]);
-  ctx.lineWidth = 1.2;
-  ctx.beginPath();
-  ctx.moveTo(m.X(0), m.Y(b.i_ina));
-  ctx.lineTo(m.X(xMax), m.Y(b.i_ina));
-  ctx.stroke();
-  ctx.setLineDash([]);
-  ctx.fillStyle = "#1d2330";
-  ctx.font = "11px system-ui, sans-serif";
-  ctx.textAlign = "left";
-  ctx.textBaseline = "top";
-  ctx.fillText(`I_ina = ${b.i_ina}`, m.X(0) + 4, m.Y(b.i_ina) + 3);
-  ctx.restore();
+  const all = S.history ? S.history.rewards : [];
+  const rows = biasWindow(all);
+  const lastIndex = all.length ? all[all.length - 1].index : 0;
+  const firstIndex = rows.length < all.length ? rows[0].index : 0;
+  const xMax = Math.max(firstIndex + 10, lastIndex + 1);
+  let lo = b.bias_min;
+  let hi = b.bias_max;
+  if ($("bias-zoom").checked && rows.length) {
+    lo = Infinity;
+    hi = -Infinity;
+    for (const row of rows) for (const r of robots) for (const c of colours) {
+      const v = row.bias[r][c];
+      lo = Math.min(lo, v);
+      hi = Math.max(hi, v);
+    }
+    lo = Math.min(lo, b.i_ina);
+    hi = Math.max(hi, b.i_ina);
+  }
+  const margin = Math.max(0.5, (hi - lo) * 0.06);
+  const y = [lo - margin, hi + margin];
+  const ph = h / robots.length;
 
   const series = {};
   const now = {};
   let points = 0;
   const nowX = lastIndex + 0.4;
+  const summary = [];
   robots.forEach((r, ri) => {
+    ctx.save();
+    ctx.translate(0, ri * ph);
+    const m = Plots.frame(ctx, w, ph, {
+      x: [firstIndex, xMax],
+      y,
+      xLabel: ri === robots.length - 1 ? "reward" : "",
+      yLabel: `${r} bias`,
+      xInteger: true,
+      pad: { t: 16 },
+    });
+    ctx.fillStyle = "#1d2330";
+    ctx.font = "600 11px system-ui, sans-serif";
+    ctx.textAlign = "left";
+    ctx.textBaseline = "top";
+    ctx.fillText(r, m.pad.l + 4, 2);
+    // the inactivation current
+    ctx.strokeStyle = "#1d2330";
+    ctx.setLineDash([6, 4]);
+    ctx.lineWidth = 1.2;
+    ctx.beginPath();
+    ctx.moveTo(m.X(firstIndex), m.Y(b.i_ina));
+    ctx.lineTo(m.X(xMax), m.Y(b.i_ina));
+    ctx.stroke();
+    ctx.setLineDash([]);
+    ctx.font = "11px system-ui, sans-serif";
+    ctx.fillText(`I_ina = ${b.i_ina}`, m.X(firstIndex) + 4, m.Y(b.i_ina) + 3);
     series[r] = {};
     now[r] = {};
+    const above = [];
     for (const c of colours) {
-      const pts = [[0, b.bias_init]].concat(rows.map((row) => [row.index, row.bias[r][c]]));
-      series[r][c] = pts.slice(1).map((p) => p[1]);
-      points += pts.length - 1;
-      Plots.line(ctx, m, pts, { colour: Plots.colour(c), dash: Plots.dash(ri), width: 1.7, dots: rows.length < 60 ? 2.2 : 0 });
+      const start = rows.length < all.length ? [] : [[0, b.bias_init]];
+      const pts = start.concat(rows.map((row) => [row.index, row.bias[r][c]]));
+      series[r][c] = rows.map((row) => row.bias[r][c]);
+      points += rows.length;
+      Plots.line(ctx, m, pts, { colour: Plots.colour(c), width: 1.7, dots: rows.length < 60 ? 2.2 : 0 });
       // The live value: where the next reward starts from, moved by signals in between.
       const live = S.frame && S.frame.bias[r] ? S.frame.bias[r][c] : null;
       if (live != null) {
         now[r][c] = live;
+        if (live > b.i_ina) above.push(`${c} ${live.toFixed(1)}`);
         const last = pts[pts.length - 1];
-        ctx.save();
-        ctx.strokeStyle = Plots.colour(c);
-        ctx.globalAlpha = 0.7;
-        ctx.setLineDash([2, 2]);
-        ctx.beginPath();
-        ctx.moveTo(m.X(last[0]), m.Y(last[1]));
-        ctx.lineTo(m.X(nowX), m.Y(live));
-        ctx.stroke();
-        ctx.setLineDash([]);
-        ctx.globalAlpha = 1;
+        if (last) {
+          ctx.strokeStyle = Plots.colour(c);
+          ctx.globalAlpha = 0.7;
+          ctx.setLineDash([2, 2]);
+          ctx.beginPath();
+          ctx.moveTo(m.X(last[0]), m.Y(last[1]));
+          ctx.lineTo(m.X(nowX), m.Y(live));
+          ctx.stroke();
+          ctx.setLineDash([]);
+          ctx.globalAlpha = 1;
+        }
         ctx.lineWidth = 1.6;
+        ctx.strokeStyle = Plots.colour(c);
         ctx.beginPath();
         ctx.arc(m.X(nowX), m.Y(live), 3.2, 0, Math.PI * 2);
         ctx.fillStyle = "#fff";
         ctx.fill();
         ctx.stroke();
-        ctx.restore();
       }
     }
+    summary.push(`${r}: ${above.length ? "above I_ina: " + above.join(", ") : "no module above I_ina"}.`);
+    ctx.restore();
   });
-  hook.bias = { rewards: rows.map((r) => r.index), points, series, now };
+  hook.bias = { rewards: rows.map((r) => r.index), points, series, now, range: y };
   canvas.dataset.rewards = String(rows.length);
   canvas.dataset.points = String(points);
+  $("bias-summary").textContent =
+    `Bias of each robot's modules after ${all.length} rewards` +
+    (rows.length < all.length ? ` (showing rewards ${firstIndex} to ${lastIndex})` : "") +
+    `; I_ina is ${b.i_ina}, biases range from ${b.bias_min} to ${b.bias_max}. ` +
+    summary.join(" ");
 
   // legend: colours by hue, robots by dash
   const lg = $("legend-bias");
@@ -1030,12 +1182,6 @@ function drawBias() {
     lg.dataset.key = key;
     lg.innerHTML =
       colours.map((c) => `<span><span class="sw" style="border-color:${Plots.colour(c)}"></span>${esc(c)}</span>`).join("") +
-      robots
-        .map((r, i) => {
-          const d = Plots.dash(i).join(" ");
-          return `<span><svg width="26" height="8"><line x1="0" y1="4" x2="26" y2="4" stroke="#3a4255" stroke-width="2" stroke-dasharray="${d}"/></svg> ${esc(r)}</span>`;
-        })
-        .join("") +
       `<span>○ now (with signals since the last reward)</span>`;
   }
 }
@@ -1100,6 +1246,10 @@ function drawTargets() {
     ctx.restore();
   });
   hook.targets = counts;
+  $("targets-summary").textContent = Object.keys(counts).length
+    ? "Targets reached so far: " +
+      Object.entries(counts).map(([r, cs]) => `${r}: ` + Object.entries(cs).map(([c, n]) => `${c} ${n}`).join(", ")).join("; ") + "."
+    : "No target reached yet.";
 }
 
 function drawCycles() {
@@ -1110,6 +1260,7 @@ function drawCycles() {
   hook.cycles = lengths.slice();
   if (!lengths.length) {
     $("cycle-note").textContent = "";
+    $("cycles-summary").textContent = "No cycle completed yet.";
     Plots.message(ctx, w, h, S.config ? "no cycle completed yet" : "no session");
     return;
   }
@@ -1133,6 +1284,9 @@ function drawCycles() {
   const q = Math.max(1, Math.min(10, Math.floor(n / 2)));
   $("cycle-note").textContent =
     n >= 2 ? `· line: mean of 5 · first ${q}: ${avg(lengths.slice(0, q))} · last ${q}: ${avg(lengths.slice(-q))}` : "";
+  $("cycles-summary").textContent =
+    `${n} cycles completed, from ${Math.min(...lengths)} to ${Math.max(...lengths)} robot steps` +
+    (n >= 2 ? `; the first ${q} take ${avg(lengths.slice(0, q))} on average, the last ${q} ${avg(lengths.slice(-q))}.` : ".");
 }
 
 function drawRobots() {

@@ -316,9 +316,47 @@ fn the_page_shows_steers_and_inspects_a_session_and_reconnects() {
          && __swarmstep.cycles.length >= 14",
         "the plots after a run to 15 rewards",
     );
+    // The bias figure: a panel per robot, the whole bias range with a margin (nothing clipped
+    // on bias_min or bias_max), a text summary, and a window of the last rewards.
+    let cfg = ui.js("fetch(`v1/sessions/${__swarmstep.session.id}/config`).then(r => r.json()).then(c => c.brain)");
+    let (lo, hi) = (
+        cfg["bias_min"].as_f64().expect("bias_min"),
+        cfg["bias_max"].as_f64().expect("bias_max"),
+    );
+    let range = ui.js("__swarmstep.bias.range");
+    assert!(
+        range[0].as_f64() < Some(lo) && range[1].as_f64() > Some(hi),
+        "the bias axis {range} clips the range {lo}..{hi}"
+    );
+    let summary = ui.js("document.getElementById('bias-summary').textContent");
+    assert!(
+        summary
+            .as_str()
+            .is_some_and(|t| t.contains("after 15 rewards")
+                && t.contains("I_ina")
+                && t.contains("r1:")),
+        "{summary}"
+    );
+    ui.set("#bias-window", "10");
+    ui.wait_for(
+        "__swarmstep.bias.rewards.join() === '6,7,8,9,10,11,12,13,14,15'",
+        "the bias figure's window of the last 10 rewards",
+    );
+    ui.set("#bias-window", "0");
+    ui.wait_for(
+        "__swarmstep.bias.rewards.length === 15",
+        "all rewards again",
+    );
     // A few steps into the next cycle, so that the screenshot shows a trail.
     ui.step(10);
     ui.step(10);
+    // Fig. 9a/9b: the paths of the first and of the last completed cycle, side by side.
+    ui.wait_for(
+        "!!__swarmstep.cycleTrails && __swarmstep.cycleTrails['trail-first'] > 10 \
+         && __swarmstep.cycleTrails['trail-last'] > 10 \
+         && /first cycle/.test(document.getElementById('cycletrails-summary').textContent)",
+        "the trails of the first and the last cycle",
+    );
     ui.set("#insp-neuron", "MLN");
     ui.wait_for(
         "__swarmstep.draws.trace > 0 && document.querySelectorAll('#weights tr').length > 1 \
@@ -327,6 +365,7 @@ fn the_page_shows_steers_and_inspects_a_session_and_reconnects() {
     );
     let shot = artifacts().join("web.png");
     ui.page.screenshot(&shot);
+    doc_screenshot(&mut ui, "web-main.jpg");
     assert!(
         std::fs::metadata(&shot).is_ok_and(|m| m.len() > 10_000),
         "screenshot saved"
@@ -360,6 +399,19 @@ fn the_page_shows_steers_and_inspects_a_session_and_reconnects() {
     );
     drop(ui);
     server.shutdown(&rt);
+}
+
+/// With `SWARMSTEP_DOC_SCREENSHOTS=docs/img`, the test also saves the small screenshots that
+/// docs/WEB.md shows there (run it so to refresh them after a change of the page).
+fn doc_screenshot(ui: &mut Ui, name: &str) {
+    if let Some(dir) = std::env::var_os("SWARMSTEP_DOC_SCREENSHOTS") {
+        let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("..")
+            .join(dir);
+        let width = ui.num("document.documentElement.clientWidth");
+        ui.page
+            .screenshot_small(&dir.join(name), if width > 800.0 { 0.6 } else { 1.0 });
+    }
 }
 
 /// axe-core, pinned, as the test command installs it (`npm install --prefix target/axe
@@ -625,6 +677,7 @@ fn the_page_paces_a_run_attaches_a_remote_brain_edits_a_config_and_offers_the_da
     );
     let shot = artifacts().join("web-remote.png");
     ui.page.screenshot(&shot);
+    doc_screenshot(&mut ui, "web-remote.jpg");
     let axe = axe_source();
     let found = axe_violations(&mut ui, &axe);
     assert_eq!(found, json!([]), "axe-core at 1440x900: {found:#}");
@@ -646,6 +699,7 @@ fn the_page_paces_a_run_attaches_a_remote_brain_edits_a_config_and_offers_the_da
     assert_eq!(cut, json!([]), "controls cut off on a phone");
     let shot = artifacts().join("web-phone.png");
     ui.page.screenshot(&shot);
+    doc_screenshot(&mut ui, "web-phone.jpg");
     let found = axe_violations(&mut ui, &axe);
     assert_eq!(found, json!([]), "axe-core at 390x844: {found:#}");
     assert!(

@@ -265,6 +265,15 @@ impl Page {
 
     /// Save a PNG of the whole page (the viewport grown to the page's height) to `path`.
     pub fn screenshot(&mut self, path: &Path) {
+        self.capture(path, json!({"format": "png"}), 1.0);
+    }
+
+    /// Save a small JPEG of the whole page, scaled by `scale` (for the docs).
+    pub fn screenshot_small(&mut self, path: &Path, scale: f64) {
+        self.capture(path, json!({"format": "jpeg", "quality": 72}), scale);
+    }
+
+    fn capture(&mut self, path: &Path, mut params: Value, scale: f64) {
         let size = self
             .eval("[document.documentElement.scrollWidth, document.documentElement.scrollHeight]");
         let (w, h) = (
@@ -274,7 +283,9 @@ impl Page {
         self.resize(w, h);
         // Let the page redraw at its new size.
         std::thread::sleep(Duration::from_millis(300));
-        let shot = self.call("Page.captureScreenshot", json!({"format": "png"}));
+        params["clip"] = json!({"x": 0, "y": 0, "width": w, "height": h, "scale": scale});
+        params["captureBeyondViewport"] = json!(false);
+        let shot = self.call("Page.captureScreenshot", params);
         let data = shot["data"].as_str().expect("screenshot data");
         if let Some(dir) = path.parent() {
             std::fs::create_dir_all(dir).expect("artifact dir");

@@ -2,11 +2,13 @@
 // speed of a run (`"pace"`), the remote-brain panel (attach key, the exact brain commands with
 // the server's Zenoh endpoint, per-robot attach state and counters), the downloads and the
 // config editor. Shares the page's state `S` and helpers with app.js (loaded before it).
-"use strict";
+
+import { $, esc, hook, mark, S } from "./state.js";
+import { act, api, sessionPath, withToken } from "./http.js";
 
 // --- the server ---
 
-async function loadServer() {
+export async function loadServer() {
   try {
     S.server = await api("GET", "v1/server");
   } catch (e) {
@@ -21,7 +23,7 @@ async function loadServer() {
 
 // The endpoint a brain on this machine connects to: an unspecified listen address stands for
 // any address of the server's machine, which is the page's host.
-function brainEndpoint() {
+export function brainEndpoint() {
   const z = S.server && S.server.zenoh;
   if (!z) return null;
   return z.brain_endpoint.replace(/\/(0\.0\.0\.0|\[::\]):/, () => `/${location.hostname}:`);
@@ -30,12 +32,12 @@ function brainEndpoint() {
 // --- pace ---
 
 // The pace chosen in the speed menu (null: unpaced).
-function chosenPace() {
+export function chosenPace() {
   const v = $("pace").value;
   return v === "" ? null : Number(v);
 }
 
-function drawPace(info) {
+export function drawPace(info) {
   const el = $("pace-now");
   if (!info || info.status !== "running" || !/^running/.test(info.reason)) {
     el.textContent = "";
@@ -45,7 +47,7 @@ function drawPace(info) {
 }
 
 // A new speed applies to the run in progress at once (a step has no pace).
-async function paceChanged() {
+export async function paceChanged() {
   const info = S.info;
   if (!info || info.status !== "running" || !/^running/.test(info.reason)) return;
   await act(async () => {
@@ -56,13 +58,13 @@ async function paceChanged() {
 
 // --- remote brains ---
 
-function remoteRobots() {
+export function remoteRobots() {
   const cfg = S.config;
   if (!cfg || !cfg.brains) return [];
   return cfg.robots.map((r) => r.id).filter((r) => cfg.brains[r] === "remote");
 }
 
-function drawRemote() {
+export function drawRemote() {
   const panel = $("remote-panel");
   const robots = remoteRobots();
   const info = S.info;
@@ -98,7 +100,7 @@ function drawRemote() {
   hook.remote = { endpoint: ep, command: $("brain-cmd").textContent, brains };
 }
 
-async function copyText(id) {
+export async function copyText(id) {
   try {
     await navigator.clipboard.writeText($(id).textContent);
     S.signalNote = "copied";
@@ -114,9 +116,9 @@ async function copyText(id) {
 
 // --- downloads ---
 
-const TYPES = { csv: "CSV", svg: "SVG", json: "JSON" };
+export const TYPES = { csv: "CSV", svg: "SVG", json: "JSON" };
 
-async function fetchExports() {
+export async function fetchExports() {
   const id = S.sel;
   if (!id) return;
   try {
@@ -129,7 +131,7 @@ async function fetchExports() {
   mark("downloads");
 }
 
-function drawDownloads() {
+export function drawDownloads() {
   const ul = $("downloads");
   if (!S.sel) {
     ul.innerHTML = "";
@@ -153,7 +155,7 @@ function drawDownloads() {
 
 // --- the config editor ---
 
-async function loadPresetConfig() {
+export async function loadPresetConfig() {
   await act(async () => {
     const config = await api("GET", `v1/presets/${encodeURIComponent($("preset").value)}`);
     $("config-text").value = JSON.stringify(config, null, 2);
@@ -164,7 +166,7 @@ async function loadPresetConfig() {
 
 // The edited config (an object), null when the editor is empty, undefined when it is not JSON
 // (the editor then says where).
-function configEditorValue() {
+export function configEditorValue() {
   const text = $("config-text").value.trim();
   if (!text) return null;
   try {
@@ -177,7 +179,7 @@ function configEditorValue() {
 
 // Show an error under the editor and select its field in the text (`e.field` is a path such as
 // `config.robots[0].x`: its last name is looked up).
-function configEditorError(e) {
+export function configEditorError(e) {
   const out = $("config-error");
   const ta = $("config-text");
   if (!e) {
@@ -199,7 +201,7 @@ function configEditorError(e) {
   }
 }
 
-function wirePanels() {
+export function wirePanels() {
   $("pace").addEventListener("change", paceChanged);
   $("copy-key").addEventListener("click", () => copyText("attach-key"));
   $("copy-brain").addEventListener("click", () => copyText("brain-cmd"));
@@ -211,3 +213,4 @@ function wirePanels() {
   });
   $("run-rewards").addEventListener("input", () => mark("controls"));
 }
+

@@ -1,5 +1,4 @@
 // Small hand-drawn canvas plots: axes with nice ticks, lines, bars. No dependencies.
-"use strict";
 
 const Plots = (() => {
   // Target colours of the presets, in a shade that reads on white; unknown names pass through
@@ -151,3 +150,5 @@ const Plots = (() => {
 
   return { colour, dash, setup, frame, line, ticks, message, fmt };
 })();
+
+export { Plots };

@@ -254,11 +254,20 @@ mod tests {
         assert_eq!(status, StatusCode::OK);
         assert!(ty.starts_with("text/html"), "{ty}");
         assert!(body.contains("web/app.js"), "{body}");
-        for (file, want) in [
-            ("app.js", "text/javascript"),
-            ("plots.js", "text/javascript"),
-            ("style.css", "text/css"),
-        ] {
+        // Every file of web-ui-static/ is built in (the page's ES modules import each other).
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../web-ui-static");
+        let mut files: Vec<(String, &str)> = std::fs::read_dir(&dir)
+            .expect("web-ui-static")
+            .filter_map(|e| e.ok()?.file_name().into_string().ok())
+            .filter(|f| f != "index.html")
+            .map(|f| {
+                let want = if f.ends_with(".css") { "text/css" } else { "text/javascript" };
+                (f, want)
+            })
+            .collect();
+        files.sort();
+        assert!(files.len() >= 3, "{files:?}");
+        for (file, want) in files {
             let (status, ty, body) = get_raw(router(), &format!("/web/{file}")).await;
             assert_eq!(status, StatusCode::OK, "{file}");
             assert!(ty.starts_with(want), "{file}: {ty}");

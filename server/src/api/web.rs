@@ -17,11 +17,45 @@ const EMBEDDED: &[(&str, &str)] = &[
         "index.html",
         include_str!("../../../web-ui-static/index.html"),
     ),
-    ("app.js", include_str!("../../../web-ui-static/app.js")),
-    ("plots.js", include_str!("../../../web-ui-static/plots.js")),
+    (
+        "app.js",
+        include_str!("../../../web-ui-static/app.js"),
+    ),
+    (
+        "state.js",
+        include_str!("../../../web-ui-static/state.js"),
+    ),
+    (
+        "http.js",
+        include_str!("../../../web-ui-static/http.js"),
+    ),
+    (
+        "stream.js",
+        include_str!("../../../web-ui-static/stream.js"),
+    ),
+    (
+        "controls.js",
+        include_str!("../../../web-ui-static/controls.js"),
+    ),
+    (
+        "arena.js",
+        include_str!("../../../web-ui-static/arena.js"),
+    ),
+    (
+        "figures.js",
+        include_str!("../../../web-ui-static/figures.js"),
+    ),
+    (
+        "inspector.js",
+        include_str!("../../../web-ui-static/inspector.js"),
+    ),
     (
         "panels.js",
         include_str!("../../../web-ui-static/panels.js"),
+    ),
+    (
+        "plots.js",
+        include_str!("../../../web-ui-static/plots.js"),
     ),
     (
         "style.css",

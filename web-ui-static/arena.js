@@ -1,0 +1,246 @@
+// The arena, top-down and to scale, and the first and last cycle's paths (Fig. 9a/9b).
+
+import { $, EXACT_TRAIL_MAX_TICKS, hook, ROBOT_COLOURS, S } from "./state.js";
+import { Plots } from "./plots.js";
+
+export function drawArena() {
+  const canvas = $("arena");
+  const { ctx, w, h } = Plots.setup(canvas);
+  hook.draws.arena++;
+  const cfg = S.config;
+  if (!cfg) {
+    Plots.message(ctx, w, h, S.sel ? "loading…" : "create or select a session");
+    hook.robotsPx = [];
+    return;
+  }
+  const W = cfg.arena.width;
+  const H = cfg.arena.height;
+  const wall = cfg.arena.wall_thickness;
+  const margin = 14;
+  const s = Math.min((w - 2 * margin) / (W + 2 * wall), (h - 2 * margin - 14) / (H + 2 * wall));
+  const ox = (w - W * s) / 2;
+  const oy = margin + wall * s;
+  const P = (x, y) => [ox + x * s, oy + (H - y) * s];
+
+  // walls, then the floor with a 0.5 m grid
+  ctx.fillStyle = "#4a5263";
+  ctx.fillRect(ox - wall * s, oy - wall * s, (W + 2 * wall) * s, (H + 2 * wall) * s);
+  ctx.fillStyle = "#fbfbfc";
+  ctx.fillRect(ox, oy, W * s, H * s);
+  ctx.strokeStyle = "#eceef2";
+  ctx.lineWidth = 1;
+  for (let x = 0.5; x < W; x += 0.5) {
+    ctx.beginPath();
+    ctx.moveTo(P(x, 0)[0], P(x, 0)[1]);
+    ctx.lineTo(P(x, H)[0], P(x, H)[1]);
+    ctx.stroke();
+  }
+  for (let y = 0.5; y < H; y += 0.5) {
+    ctx.beginPath();
+    ctx.moveTo(P(0, y)[0], P(0, y)[1]);
+    ctx.lineTo(P(W, y)[0], P(W, y)[1]);
+    ctx.stroke();
+  }
+
+  // obstacles
+  ctx.fillStyle = "#7b8394";
+  for (const o of cfg.obstacles || []) {
+    const [cx, cy] = P(o.x, o.y);
+    ctx.save();
+    ctx.translate(cx, cy);
+    ctx.rotate(-(o.angle || 0));
+    ctx.fillRect((-o.width / 2) * s, (-o.height / 2) * s, o.width * s, o.height * s);
+    ctx.restore();
+  }
+
+  // targets: colour, chain order, the active one highlighted
+  const f = S.frame;
+  const targets = f
+    ? f.world.targets
+    : cfg.targets.map((t) => ({ ...t, active: false, chain_index: cfg.chain.indexOf(t.colour) }));
+  for (const t of targets) {
+    const [cx, cy] = P(t.x, t.y);
+    const r = t.radius * s;
+    const col = Plots.colour(t.colour);
+    ctx.save();
+    if (t.active) {
+      ctx.beginPath();
+      ctx.arc(cx, cy, r + 7, 0, Math.PI * 2);
+      ctx.fillStyle = col;
+      ctx.globalAlpha = 0.18;
+      ctx.fill();
+      ctx.globalAlpha = 1;
+    }
+    ctx.beginPath();
+    ctx.arc(cx, cy, r, 0, Math.PI * 2);
+    ctx.fillStyle = col;
+    ctx.globalAlpha = t.active ? 0.95 : 0.35;
+    ctx.fill();
+    ctx.globalAlpha = 1;
+    ctx.lineWidth = t.active ? 3 : 1.5;
+    ctx.strokeStyle = col;
+    ctx.stroke();
+    ctx.fillStyle = t.active ? "#fff" : "#1d2330";
+    ctx.font = `bold ${Math.max(11, Math.round(r * 0.8))}px system-ui, sans-serif`;
+    ctx.textAlign = "center";
+    ctx.textBaseline = "middle";
+    ctx.fillText(String(t.chain_index + 1), cx, cy + 1);
+    ctx.font = "11px system-ui, sans-serif";
+    ctx.fillStyle = "#3a4255";
+    ctx.fillText(t.colour + (t.active ? " (active)" : ""), cx, cy + r + 11);
+    ctx.restore();
+  }
+
+  const robotIndex = (id) => Math.max(0, cfg.robots.findIndex((r) => r.id === id));
+  // trails of the current cycle (Fig. 9), and faintly the cycle before
+  const trails = Object.entries(S.prevTrail).map(([id, pts]) => [id, pts, true]);
+  for (const [id, pts] of Object.entries(S.trail)) trails.push([id, pts, false]);
+  for (const [id, pts, old] of trails) {
+    if (pts.length < 2) continue;
+    ctx.save();
+    ctx.strokeStyle = ROBOT_COLOURS[robotIndex(id) % ROBOT_COLOURS.length];
+    ctx.globalAlpha = old ? 0.16 : 0.6;
+    ctx.lineWidth = old ? 1.5 : 2.2;
+    ctx.lineJoin = "round";
+    ctx.setLineDash(Plots.dash(robotIndex(id)));
+    ctx.beginPath();
+    pts.forEach(([x, y], i) => {
+      const [px, py] = P(x, y);
+      if (i) ctx.lineTo(px, py);
+      else ctx.moveTo(px, py);
+    });
+    ctx.stroke();
+    ctx.restore();
+  }
+
+  // robots: body to scale, heading, id; remote brains ringed
+  const poses = f ? f.world.robots : cfg.robots.map((r) => ({ id: r.id, x: r.x, y: r.y, heading: r.heading }));
+  const rad = cfg.body.radius * s;
+  hook.robotsPx = [];
+  for (const p of poses) {
+    const [cx, cy] = P(p.x, p.y);
+    const col = ROBOT_COLOURS[robotIndex(p.id) % ROBOT_COLOURS.length];
+    const remote = brainHost(p.id) === "remote";
+    ctx.save();
+    if (remote) {
+      ctx.beginPath();
+      ctx.setLineDash([4, 3]);
+      ctx.arc(cx, cy, rad + 5, 0, Math.PI * 2);
+      ctx.strokeStyle = "#c53030";
+      ctx.lineWidth = 1.5;
+      ctx.stroke();
+      ctx.setLineDash([]);
+    }
+    ctx.beginPath();
+    ctx.arc(cx, cy, rad, 0, Math.PI * 2);
+    ctx.fillStyle = "#ffffff";
+    ctx.globalAlpha = 0.92;
+    ctx.fill();
+    ctx.globalAlpha = 1;
+    ctx.lineWidth = 2.5;
+    ctx.strokeStyle = col;
+    ctx.stroke();
+    const hx = cx + Math.cos(p.heading) * rad;
+    const hy = cy - Math.sin(p.heading) * rad;
+    ctx.beginPath();
+    ctx.moveTo(cx, cy);
+    ctx.lineTo(hx, hy);
+    ctx.lineWidth = 3;
+    ctx.stroke();
+    ctx.fillStyle = col;
+    ctx.font = "bold 12px system-ui, sans-serif";
+    ctx.textAlign = "center";
+    // Above the robot, or below it when that would cover the wall.
+    const above = cy - rad - 16 > oy;
+    ctx.textBaseline = above ? "bottom" : "top";
+    ctx.fillText(p.id + (remote ? " · remote" : ""), cx, above ? cy - rad - 3 : cy + rad + 3);
+    ctx.restore();
+    hook.robotsPx.push({ id: p.id, x: Math.round(cx * 10) / 10, y: Math.round(cy * 10) / 10, heading: p.heading });
+  }
+
+  // scale bar and tick
+  ctx.save();
+  const [bx, by] = [ox, oy + H * s + wall * s + 14];
+  ctx.strokeStyle = "#3a4255";
+  ctx.lineWidth = 2;
+  ctx.beginPath();
+  ctx.moveTo(bx, by);
+  ctx.lineTo(bx + s, by);
+  ctx.stroke();
+  ctx.fillStyle = "#3a4255";
+  ctx.font = "11px system-ui, sans-serif";
+  ctx.textBaseline = "middle";
+  ctx.fillText(`1 m   ·   arena ${W} m × ${H} m`, bx + s + 8, by);
+  ctx.textAlign = "right";
+  if (f) ctx.fillText(`tick ${f.tick} · rewards ${f.rewards}`, ox + W * s, by);
+  ctx.restore();
+  canvas.dataset.robots = JSON.stringify(hook.robotsPx);
+}
+
+// Fig. 9a/9b: the paths of the first completed cycle and of the last one, side by side.
+export function drawCycleTrails() {
+  const cfg = S.config;
+  const done = S.history ? S.history.cycle_lengths.length : 0;
+  const views = [
+    ["trail-first", S.firstCycleDone ? S.firstTrail : null, "first cycle"],
+    ["trail-last", done >= 2 ? S.prevTrail : null, `last completed cycle (${done})`],
+  ];
+  hook.cycleTrails = {};
+  for (const [id, trail, name] of views) {
+    const canvas = $(id);
+    const { ctx, w, h } = Plots.setup(canvas);
+    const pts = trail ? Object.values(trail).reduce((n, t) => n + t.length, 0) : 0;
+    hook.cycleTrails[id] = pts;
+    if (!cfg || !trail || !pts) {
+      Plots.message(ctx, w, h, !cfg ? "no session" : S.frame && S.frame.tick > EXACT_TRAIL_MAX_TICKS ? "long session: see trajectories.svg" : `no ${name} yet`);
+      continue;
+    }
+    const W = cfg.arena.width;
+    const H = cfg.arena.height;
+    const sc = Math.min((w - 16) / W, (h - 24) / H);
+    const ox = (w - W * sc) / 2;
+    const oy = 18;
+    const P = (x, y) => [ox + x * sc, oy + (H - y) * sc];
+    ctx.fillStyle = "#fbfbfc";
+    ctx.strokeStyle = "#4a5263";
+    ctx.lineWidth = 2;
+    ctx.fillRect(ox, oy, W * sc, H * sc);
+    ctx.strokeRect(ox, oy, W * sc, H * sc);
+    for (const t of cfg.targets) {
+      const [cx, cy] = P(t.x, t.y);
+      ctx.beginPath();
+      ctx.arc(cx, cy, t.radius * sc, 0, Math.PI * 2);
+      ctx.fillStyle = Plots.colour(t.colour);
+      ctx.globalAlpha = 0.35;
+      ctx.fill();
+      ctx.globalAlpha = 1;
+    }
+    Object.entries(trail).forEach(([rid, line]) => {
+      const ri = Math.max(0, cfg.robots.findIndex((r) => r.id === rid));
+      ctx.strokeStyle = ROBOT_COLOURS[ri % ROBOT_COLOURS.length];
+      ctx.setLineDash(Plots.dash(ri));
+      ctx.lineWidth = 1.6;
+      ctx.beginPath();
+      line.forEach(([x, y], i) => {
+        const [px, py] = P(x, y);
+        if (i) ctx.lineTo(px, py);
+        else ctx.moveTo(px, py);
+      });
+      ctx.stroke();
+      ctx.setLineDash([]);
+    });
+    ctx.fillStyle = "#1d2330";
+    ctx.font = "600 11px system-ui, sans-serif";
+    ctx.textAlign = "left";
+    ctx.textBaseline = "top";
+    ctx.fillText(name, ox, 3);
+  }
+  const lengths = S.history ? S.history.cycle_lengths : [];
+  $("cycletrails-summary").textContent = done >= 2
+    ? `Paths of the first cycle (${lengths[0]} robot steps) and of the last completed one (${lengths[done - 1]} robot steps).`
+    : "Fewer than two cycles completed.";
+}
+
+export function brainHost(robot) {
+  return (S.config && S.config.brains && S.config.brains[robot]) || "local";
+}

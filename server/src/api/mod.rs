@@ -261,7 +261,11 @@ mod tests {
             .filter_map(|e| e.ok()?.file_name().into_string().ok())
             .filter(|f| f != "index.html")
             .map(|f| {
-                let want = if f.ends_with(".css") { "text/css" } else { "text/javascript" };
+                let want = if f.ends_with(".css") {
+                    "text/css"
+                } else {
+                    "text/javascript"
+                };
                 (f, want)
             })
             .collect();

@@ -17,18 +17,9 @@ const EMBEDDED: &[(&str, &str)] = &[
         "index.html",
         include_str!("../../../web-ui-static/index.html"),
     ),
-    (
-        "app.js",
-        include_str!("../../../web-ui-static/app.js"),
-    ),
-    (
-        "state.js",
-        include_str!("../../../web-ui-static/state.js"),
-    ),
-    (
-        "http.js",
-        include_str!("../../../web-ui-static/http.js"),
-    ),
+    ("app.js", include_str!("../../../web-ui-static/app.js")),
+    ("state.js", include_str!("../../../web-ui-static/state.js")),
+    ("http.js", include_str!("../../../web-ui-static/http.js")),
     (
         "stream.js",
         include_str!("../../../web-ui-static/stream.js"),
@@ -37,10 +28,7 @@ const EMBEDDED: &[(&str, &str)] = &[
         "controls.js",
         include_str!("../../../web-ui-static/controls.js"),
     ),
-    (
-        "arena.js",
-        include_str!("../../../web-ui-static/arena.js"),
-    ),
+    ("arena.js", include_str!("../../../web-ui-static/arena.js")),
     (
         "figures.js",
         include_str!("../../../web-ui-static/figures.js"),
@@ -53,10 +41,7 @@ const EMBEDDED: &[(&str, &str)] = &[
         "panels.js",
         include_str!("../../../web-ui-static/panels.js"),
     ),
-    (
-        "plots.js",
-        include_str!("../../../web-ui-static/plots.js"),
-    ),
+    ("plots.js", include_str!("../../../web-ui-static/plots.js")),
     (
         "style.css",
         include_str!("../../../web-ui-static/style.css"),

@@ -1161,6 +1161,7 @@ async fn the_openapi_document_lists_every_route() {
     let paths = doc.body["paths"].as_object().expect("paths");
     let expected = [
         ("get", "/healthz"),
+        ("get", "/v1/server"),
         ("get", "/openapi.json"),
         ("get", "/v1/presets"),
         ("get", "/v1/presets/{name}"),
@@ -1168,6 +1169,7 @@ async fn the_openapi_document_lists_every_route() {
         ("post", "/v1/sessions"),
         ("get", "/v1/sessions/{id}"),
         ("delete", "/v1/sessions/{id}"),
+        ("patch", "/v1/sessions/{id}"),
         ("post", "/v1/sessions/{id}/step"),
         ("post", "/v1/sessions/{id}/run"),
         ("post", "/v1/sessions/{id}/pause"),

@@ -81,14 +81,15 @@ mod tests {
     fn a_slow_tick_keeps_the_schedule_and_a_long_stall_does_not_burst() {
         let t0 = Instant::now();
         let ms = Duration::from_millis;
-        let mut p = Pacer::new(1.0, 0.1); // 100 ms a tick
+        // 125 ms a tick (0.125 is exact in binary, so the durations compare exactly).
+        let mut p = Pacer::new(1.0, 0.125);
         p.ticked(t0);
-        // Ran 30 ms late: the next is still due on the schedule (t0 + 200 ms).
-        p.ticked(t0 + ms(130));
-        assert_eq!(p.wait(t0 + ms(130)), Some(ms(70)));
+        // Ran 30 ms late: the next is still due on the schedule (t0 + 250 ms).
+        p.ticked(t0 + ms(155));
+        assert_eq!(p.wait(t0 + ms(155)), Some(ms(95)));
         // A stall of a second: start again from there, one interval on.
         p.ticked(t0 + ms(1200));
-        assert_eq!(p.wait(t0 + ms(1200)), Some(ms(100)));
+        assert_eq!(p.wait(t0 + ms(1200)), Some(ms(125)));
     }
 
     #[test]

@@ -38,6 +38,8 @@ pub struct AppState {
     pub web: WebSource,
     /// With a token, every route but `/healthz` and the page's files asks for it (`api::auth`).
     pub token: Option<Arc<str>>,
+    /// The Zenoh side remote brains attach to, as it was opened (`None`: no Zenoh).
+    pub zenoh: Option<Arc<types::ZenohView>>,
 }
 
 #[derive(utoipa::OpenApi)]
@@ -63,11 +65,16 @@ struct ApiDoc;
 fn routes() -> OpenApiRouter<AppState> {
     OpenApiRouter::with_openapi(ApiDoc::openapi())
         .routes(routes!(meta::healthz))
+        .routes(routes!(meta::server))
         .routes(routes!(meta::openapi_json))
         .routes(routes!(presets::list_presets))
         .routes(routes!(presets::get_preset))
         .routes(routes!(sessions::list_sessions, sessions::create_session))
-        .routes(routes!(sessions::get_session, sessions::delete_session))
+        .routes(routes!(
+            sessions::get_session,
+            sessions::patch_session,
+            sessions::delete_session
+        ))
         .routes(routes!(sessions::step))
         .routes(routes!(sessions::run))
         .routes(routes!(sessions::pause))
@@ -167,6 +174,7 @@ mod tests {
             registry: Arc::new(Registry::new(Limits::default(), None)),
             web: WebSource::default(),
             token: None,
+            zenoh: None,
         })
     }
 
@@ -271,11 +279,24 @@ mod tests {
         assert_eq!(status, StatusCode::OK);
         assert!(ty.starts_with("text/html"), "{ty}");
         assert!(body.contains("web/app.js"), "{body}");
-        for (file, want) in [
-            ("app.js", "text/javascript"),
-            ("plots.js", "text/javascript"),
-            ("style.css", "text/css"),
-        ] {
+        // Every file of web-ui-static/ is built in (the page's ES modules import each other).
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../web-ui-static");
+        let mut files: Vec<(String, &str)> = std::fs::read_dir(&dir)
+            .expect("web-ui-static")
+            .filter_map(|e| e.ok()?.file_name().into_string().ok())
+            .filter(|f| f != "index.html")
+            .map(|f| {
+                let want = if f.ends_with(".css") {
+                    "text/css"
+                } else {
+                    "text/javascript"
+                };
+                (f, want)
+            })
+            .collect();
+        files.sort();
+        assert!(files.len() >= 3, "{files:?}");
+        for (file, want) in files {
             let (status, ty, body) = get_raw(router(), &format!("/web/{file}")).await;
             assert_eq!(status, StatusCode::OK, "{file}");
             assert!(ty.starts_with(want), "{file}: {ty}");
@@ -298,6 +319,7 @@ mod tests {
             registry: Arc::new(Registry::new(Limits::default(), None)),
             web: WebSource::dir(dir.path()),
             token: None,
+            zenoh: None,
         });
         let (status, _, body) = get_raw(with_dir.clone(), "/").await;
         assert_eq!((status, body.as_str()), (StatusCode::OK, "<p>edited</p>"));

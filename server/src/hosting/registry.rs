@@ -650,6 +650,7 @@ impl SessionHandle {
             division_of_labour: false,
             brains: BTreeMap::new(),
             remote: None,
+            pace: None,
         };
         SessionHandle {
             id: id.to_string(),

@@ -172,6 +172,39 @@ fn an_invalid_config_is_refused_naming_the_field() {
 }
 
 #[test]
+fn run_and_sweep_refuse_remote_brains_naming_the_robot() {
+    // `run` and `sweep` have no Zenoh peer: a config with a remote brain must not quietly run
+    // that brain in-process.
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = run_ok(&["presets", "--show", "paper-sim1"]);
+    let mut cfg: serde_json::Value = serde_json::from_slice(&out.stdout).expect("preset JSON");
+    cfg["brains"] = serde_json::json!({"r2": "remote"});
+    let path = dir.path().join("remote.json");
+    std::fs::write(&path, cfg.to_string()).expect("write config");
+    let path = path.to_str().expect("utf8");
+    for args in [
+        vec!["run", "--config", path, "--rewards", "1"],
+        vec![
+            "sweep",
+            "--config",
+            path,
+            "--seeds",
+            "1..2",
+            "--rewards",
+            "1",
+        ],
+    ] {
+        let out = swarmstep().args(&args).output().expect("spawn");
+        assert!(!out.status.success(), "{args:?} ran a remote brain locally");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            err.contains("brains.r2") && err.contains("swarmstep serve"),
+            "{args:?}: the error does not name the robot or the way out: {err}"
+        );
+    }
+}
+
+#[test]
 fn unknown_preset_lists_the_known_ones() {
     let out = swarmstep()
         .args(["run", "--preset", "nope"])

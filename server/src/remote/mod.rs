@@ -147,18 +147,39 @@ fn poll_budget(queries: usize) -> Duration {
     }
 }
 
-/// The next reply of a query, `None` once zenoh has ended it. Polls (yielding the core to any
-/// other runnable thread) for up to `poll`, then blocks.
-fn next_reply(replies: &Replies, poll: Duration) -> Option<Reply> {
+/// What the next look at a query's replies found.
+enum Next {
+    Reply(Reply),
+    /// Zenoh ended the query: no more replies will come.
+    Ended,
+    /// Nothing yet, and the wait's limit is reached.
+    NotYet,
+}
+
+/// The next reply of a query. Polls (yielding the core to any other runnable thread) for up to
+/// `poll`, then blocks until a reply, the query's end, or `until`.
+fn next_reply(replies: &Replies, poll: Duration, until: Option<Instant>) -> Next {
     let since = Instant::now();
     loop {
         match replies.try_recv() {
-            Ok(r) => return Some(r),
-            Err(mpsc::TryRecvError::Disconnected) => return None,
+            Ok(r) => return Next::Reply(r),
+            Err(mpsc::TryRecvError::Disconnected) => return Next::Ended,
             Err(mpsc::TryRecvError::Empty) if since.elapsed() < poll => {
                 std::thread::yield_now();
             }
-            Err(mpsc::TryRecvError::Empty) => return replies.recv().ok(),
+            Err(mpsc::TryRecvError::Empty) => {
+                let got = match until {
+                    None => replies
+                        .recv()
+                        .map_err(|_| mpsc::RecvTimeoutError::Disconnected),
+                    Some(t) => replies.recv_timeout(t.saturating_duration_since(Instant::now())),
+                };
+                return match got {
+                    Ok(r) => Next::Reply(r),
+                    Err(mpsc::RecvTimeoutError::Disconnected) => Next::Ended,
+                    Err(mpsc::RecvTimeoutError::Timeout) => Next::NotYet,
+                };
+            }
         }
     }
 }
@@ -223,6 +244,69 @@ pub struct BatchAnswer {
     pub rtt: Duration,
     /// Replies that were not the owner's: unsigned, signed with another key, or `reply_err`.
     pub foreign: u64,
+}
+
+/// A tick's batches sent to their brains, and the answers collected so far: the session's
+/// thread waits for them in slices ([`InFlight::wait`]), taking requests in between, so a brain
+/// that takes its time (up to the session's `timeout_ms`) never holds up a reader or a signal.
+pub struct InFlight {
+    tick: u64,
+    deadline: Duration,
+    poll: Duration,
+    queries: Vec<InFlightQuery>,
+}
+
+struct InFlightQuery {
+    brain: String,
+    frames: Vec<SensorFrame>,
+    start: Instant,
+    /// `None` once the query is settled.
+    replies: Option<Replies>,
+    foreign: u64,
+    outcome: Option<BatchOutcome>,
+    rtt: Duration,
+}
+
+impl InFlight {
+    /// The tick the batches are for.
+    pub fn tick(&self) -> u64 {
+        self.tick
+    }
+
+    /// Collect answers for up to `budget` (`None`: until every query is settled); `true` once
+    /// every query is settled (answered, refused, timed out or ended).
+    pub fn wait(&mut self, link: &Link, budget: Option<Duration>) -> bool {
+        let until = budget.map(|b| Instant::now() + b);
+        let (tick, deadline, poll) = (self.tick, self.deadline, self.poll);
+        self.queries
+            .iter_mut()
+            .all(|q| link.collect(tick, q, deadline, poll, until))
+    }
+
+    /// Each brain's answer with the frames it was sent (call once [`InFlight::wait`] is `true`;
+    /// a query still open counts as timed out).
+    pub fn answers(self) -> Vec<(BatchAnswer, Vec<SensorFrame>)> {
+        self.queries
+            .into_iter()
+            .map(|q| {
+                let outcome = q.outcome.unwrap_or(BatchOutcome::Timeout);
+                let rtt = if q.rtt.is_zero() {
+                    q.start.elapsed()
+                } else {
+                    q.rtt
+                };
+                (
+                    BatchAnswer {
+                        brain: q.brain,
+                        outcome,
+                        rtt,
+                        foreign: q.foreign,
+                    },
+                    q.frames,
+                )
+            })
+            .collect()
+    }
 }
 
 /// The frames of one tick for one brain.
@@ -684,16 +768,12 @@ impl Link {
         }
     }
 
-    /// Send every brain its batch at once (signed), then collect the answers (each within
-    /// `deadline`): the first signed reply for the right session, brain and tick is the brain's.
-    pub fn exchange(
-        &self,
-        tick: u64,
-        batches: &[Batch<'_>],
-        deadline: Duration,
-    ) -> Vec<BatchAnswer> {
+    /// Send every brain its batch at once (signed); [`InFlight::wait`] collects the answers
+    /// (each within `deadline`): the first signed reply for the right session, brain and tick
+    /// is the brain's.
+    pub fn send(&self, tick: u64, batches: &[Batch<'_>], deadline: Duration) -> InFlight {
         let poll = poll_budget(batches.len());
-        let sent: Vec<_> = batches
+        let queries = batches
             .iter()
             .map(|b| {
                 let start = Instant::now();
@@ -723,40 +803,55 @@ impl Link {
                         .map_err(zerr)
                         .map(|()| replies)
                 });
-                (b.brain, start, handler)
-            })
-            .collect();
-        sent.into_iter()
-            .map(|(brain, start, handler)| {
-                let mut foreign = 0;
-                let outcome = match handler {
-                    Err(e) => BatchOutcome::Rejected(e.to_string()),
-                    Ok(h) => self.collect(brain, tick, &h, start, deadline, poll, &mut foreign),
+                let (replies, outcome) = match handler {
+                    Ok(r) => (Some(r), None),
+                    Err(e) => (None, Some(BatchOutcome::Rejected(e.to_string()))),
                 };
-                BatchAnswer {
-                    brain: brain.to_string(),
+                InFlightQuery {
+                    brain: b.brain.to_string(),
+                    frames: b.frames.iter().map(|f| (*f).clone()).collect(),
+                    start,
+                    replies,
+                    foreign: 0,
                     outcome,
-                    rtt: start.elapsed(),
-                    foreign,
+                    rtt: Duration::ZERO,
                 }
             })
-            .collect()
+            .collect();
+        InFlight {
+            tick,
+            deadline,
+            poll,
+            queries,
+        }
     }
 
-    /// The brain's answer to its batch of `tick` among the query's replies.
-    #[allow(clippy::too_many_arguments)]
+    /// Read the replies of `q` until the brain's answer, the query's end, or `until`; `true`
+    /// once the query is settled.
     fn collect(
         &self,
-        brain: &str,
         tick: u64,
-        replies: &Replies,
-        start: Instant,
+        q: &mut InFlightQuery,
         deadline: Duration,
         poll: Duration,
-        foreign: &mut u64,
-    ) -> BatchOutcome {
+        until: Option<Instant>,
+    ) -> bool {
+        if q.outcome.is_some() {
+            return true;
+        }
+        let Some(replies) = &q.replies else {
+            return true;
+        };
+        let start = q.start;
         let late = || start.elapsed() + Duration::from_millis(1) >= deadline;
-        while let Some(reply) = next_reply(replies, poll) {
+        let brain = q.brain.as_str();
+        let outcome = loop {
+            let reply = match next_reply(replies, poll, until) {
+                Next::Reply(r) => r,
+                Next::NotYet => return false,
+                Next::Ended if late() => break BatchOutcome::Timeout,
+                Next::Ended => break BatchOutcome::NoBrain,
+            };
             match reply.result() {
                 Ok(sample) => {
                     let bytes = sample.payload().to_bytes();
@@ -771,10 +866,10 @@ impl Link {
                     )
                     .is_err()
                     {
-                        *foreign += 1;
+                        q.foreign += 1;
                         continue;
                     }
-                    return match swarmstep_proto::decode::json::<CommandBatch>(&bytes) {
+                    break match swarmstep_proto::decode::json::<CommandBatch>(&bytes) {
                         Ok(b) if b.protocol_version != PROTOCOL_VERSION => {
                             BatchOutcome::Rejected(format!(
                                 "the reply speaks protocol version {}, the server {PROTOCOL_VERSION}",
@@ -794,14 +889,13 @@ impl Link {
                 // A brain that does not reply in time (its queryable holds the query) ends in
                 // an error reply from zenoh at the deadline.
                 Err(_) if late() => {}
-                Err(_) => *foreign += 1,
+                Err(_) => q.foreign += 1,
             }
-        }
-        if late() {
-            BatchOutcome::Timeout
-        } else {
-            BatchOutcome::NoBrain
-        }
+        };
+        q.rtt = start.elapsed();
+        q.outcome = Some(outcome);
+        q.replies = None;
+        true
     }
 
     /// Ask every brain of `brains` for its digests at once; the first signed, well-formed answer

@@ -97,6 +97,11 @@ impl Driver {
                 let _ = reply.send(r);
             }
             Command::Pause { reply } => {
+                // A tick whose frames are out is finished first: its brains may have stepped,
+                // and the pause lands between ticks, where their digests are the session's.
+                while self.job.is_some() && self.answers_out() {
+                    self.advance();
+                }
                 let r = match self.recover().map(|()| self.job.take()) {
                     Err(e) => Err(e),
                     Ok(None) => Err(HostError::WrongState(format!(
@@ -319,6 +324,7 @@ impl Driver {
             }
             Some(Job::Step { .. }) => {}
         }
+        self.publish_before_waiting();
         let stalled = self.stalled();
         let stepped = catch_unwind(AssertUnwindSafe(|| match &mut self.remote {
             None => Some(self.exp.step()),

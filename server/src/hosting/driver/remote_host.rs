@@ -12,8 +12,8 @@ use super::{Driver, Job};
 use crate::hosting::journal::Entry;
 use crate::hosting::{BrainStatus, Deadline, HostError, RemoteOptions, SessionInfo, StreamItem};
 use crate::remote::{
-    Batch, BatchOutcome, ClaimRead, Holder, LeaseCheck, LeaseState, Link, LinkEvent, RemoteBrain,
-    RobotCell, Verdict, check_digest, expected_digest_tick, judge,
+    Batch, BatchOutcome, ClaimRead, Holder, InFlight, LeaseCheck, LeaseState, Link, LinkEvent,
+    RemoteBrain, RobotCell, Verdict, check_digest, expected_digest_tick, judge,
 };
 use crate::session::{Experiment, ExperimentError, PendingTick, robot_seed};
 use std::collections::{BTreeMap, BTreeSet, VecDeque};
@@ -26,6 +26,10 @@ use swarmstep_proto::{Event, MotorCommand, PROTOCOL_VERSION, ScenarioConfig};
 
 /// Pause before a failed lease query of a brain whose liveliness token is there is sent again.
 const CHECK_RETRY: Duration = Duration::from_millis(200);
+
+/// The longest the session's thread waits for a tick's answers before it looks at its requests
+/// again (a reader, a signal or a pause waits at most this for a tick whose brain takes long).
+const IN_FLIGHT_SLICE: Duration = Duration::from_millis(20);
 
 /// What a session needs to host remote brains.
 pub(crate) struct RemoteSide {
@@ -91,6 +95,8 @@ pub(crate) struct RemoteHost {
     setups: BTreeMap<String, BrainSetup>,
     /// The tick in flight: its frames and the commands in so far.
     pub(super) pending: Option<(PendingTick, BTreeMap<String, MotorCommand>)>,
+    /// The tick's batches sent and not all answered yet.
+    in_flight: Option<InFlight>,
     /// The commands the last tick applied (for the journal).
     pub(super) applied: Option<(u64, BTreeMap<String, MotorCommand>)>,
     /// Why the tick in flight waits, if it does.
@@ -142,6 +148,7 @@ impl RemoteHost {
             brains: BTreeMap::new(),
             setups: BTreeMap::new(),
             pending: None,
+            in_flight: None,
             applied: None,
             stall: None,
             last_exchange: None,
@@ -270,6 +277,7 @@ impl RemoteHost {
             .collect();
         self.configure(config, seed, &remote);
         self.pending = None;
+        self.in_flight = None;
         self.stall = None;
         self.applied = None;
         for l in self.robots.values_mut() {
@@ -660,35 +668,51 @@ impl RemoteHost {
                 f.epoch = l.epoch;
             }
         }
-        let mut by_brain: BTreeMap<String, Vec<&swarmstep_proto::SensorFrame>> = BTreeMap::new();
-        for f in &pending.frames {
-            if got.contains_key(&f.robot) || !served.contains(&f.robot) {
-                continue;
+        if self.in_flight.is_none() {
+            let mut by_brain: BTreeMap<String, Vec<&swarmstep_proto::SensorFrame>> =
+                BTreeMap::new();
+            for f in &pending.frames {
+                if got.contains_key(&f.robot) || !served.contains(&f.robot) {
+                    continue;
+                }
+                if let Some(b) = self.robots.get(&f.robot).and_then(|l| l.holder.clone()) {
+                    by_brain.entry(b).or_default().push(f);
+                }
             }
-            if let Some(b) = self.robots.get(&f.robot).and_then(|l| l.holder.clone()) {
-                by_brain.entry(b).or_default().push(f);
+            let batches: Vec<Batch<'_>> = by_brain
+                .iter()
+                .map(|(brain, frames)| Batch {
+                    brain,
+                    frames: frames.clone(),
+                })
+                .collect();
+            if !batches.is_empty() {
+                let deadline = Duration::from_millis(options.timeout_ms.max(1));
+                self.in_flight = Some(self.link.send(tick, &batches, deadline));
             }
         }
-        let batches: Vec<Batch<'_>> = by_brain
-            .iter()
-            .map(|(brain, frames)| Batch {
-                brain,
-                frames: frames.clone(),
-            })
-            .collect();
-        let answers = if batches.is_empty() {
-            Vec::new()
-        } else {
-            let sent = Instant::now();
-            let answers = self.link.exchange(
-                tick,
-                &batches,
-                Duration::from_millis(options.timeout_ms.max(1)),
-            );
-            self.last_exchange = Some(sent.elapsed());
-            answers
+        let answers = match self.in_flight.as_mut() {
+            None => Vec::new(),
+            Some(f) => {
+                // Wait a slice at a time: the session takes requests between slices.
+                if !f.wait(&self.link, Some(IN_FLIGHT_SLICE)) {
+                    self.stall = None;
+                    return None;
+                }
+                let answers = self
+                    .in_flight
+                    .take()
+                    .map(InFlight::answers)
+                    .unwrap_or_default();
+                self.last_exchange = answers.iter().map(|(x, _)| x.rtt).max();
+                answers
+            }
         };
-        for (x, batch) in answers.into_iter().zip(&batches) {
+        for (x, frames) in answers {
+            let batch = Batch {
+                brain: &x.brain,
+                frames: frames.iter().collect(),
+            };
             let ms = x.rtt.as_secs_f64() * 1e3;
             let verdicts: Vec<(String, Verdict)> = match &x.outcome {
                 BatchOutcome::Commands(c) => judge(&batch.frames, c),
@@ -716,7 +740,11 @@ impl RemoteHost {
                         l.status.timeouts += 1;
                         // The brain's own word on this tick (a refusal) says more: keep it.
                         let own = format!("tick {tick}: ");
-                        if l.status.last_error.as_ref().is_some_and(|e| e.starts_with(&own)) {
+                        if l.status
+                            .last_error
+                            .as_ref()
+                            .is_some_and(|e| e.starts_with(&own))
+                        {
                             continue;
                         }
                         l.status.last_error = Some(format!(
@@ -784,6 +812,7 @@ impl RemoteHost {
                 }
                 Deadline::Fail => {
                     self.pending = None;
+                    self.in_flight = None;
                     return Some(Err(ExperimentError::Brain {
                         robot: robot.clone(),
                         message: format!("missed its deadline at tick {tick} (policy fail): {why}"),
@@ -888,6 +917,12 @@ impl Driver {
     /// Whether a tick's frames are out to remote brains.
     pub(super) fn in_flight(&self) -> bool {
         self.remote.as_ref().is_some_and(|h| h.pending.is_some())
+    }
+
+    /// Whether a tick's frames are out and not every answer is in (the brains may have
+    /// stepped already: the tick is finished before a pause lands).
+    pub(super) fn answers_out(&self) -> bool {
+        self.remote.as_ref().is_some_and(|h| h.in_flight.is_some())
     }
 
     /// Whether the job waits for a remote brain.

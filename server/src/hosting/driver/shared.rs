@@ -198,7 +198,9 @@ impl Driver {
         let world = {
             let mut at = lock(&self.shared.world_watched);
             *at = at.filter(|t| now.duration_since(*t) < WATCH_FOR);
-            at.is_some()
+            // A session with remote brains may wait inside a tick for as long as its
+            // `timeout_ms`: its world is always published, so a reader never waits on the tick.
+            at.is_some() || self.remote.is_some()
         };
         let robots: Vec<String> = {
             let mut watched = lock(&self.shared.watched);
@@ -224,6 +226,21 @@ impl Driver {
             brains,
             world,
         };
+    }
+
+    /// A session with remote brains publishes its state before a tick that may wait for them
+    /// (for up to its `timeout_ms`), so that readers are answered meanwhile.
+    pub(super) fn publish_before_waiting(&mut self) {
+        if self.remote.is_none() {
+            return;
+        }
+        let stale = {
+            let p = lock(&self.shared.published);
+            p.tick != self.exp.tick() || p.world.is_none()
+        };
+        if stale {
+            self.publish_watched();
+        }
     }
 
     /// The state changed outside a tick (reset, a failed tick): nothing published stands.

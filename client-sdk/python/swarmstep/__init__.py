@@ -4,6 +4,7 @@
 - :class:`Brain` and :func:`serve` — a remote brain over Zenoh (docs/PROTOCOL.md, version 3).
 - :class:`LocalServer` — a ``swarmstep serve`` process of your own, on free loopback ports.
 - ``swarmstep.gym`` — Gymnasium and PettingZoo environments (``pip install swarmstep[gym]``).
+- :func:`sweep` — a ``swarmstep sweep`` as Ray tasks, merged (``pip install swarmstep[ray]``).
 """
 
 from .brain import Brain, ServeResult, serve
@@ -15,11 +16,13 @@ from .errors import (
     DecodeError,
     ServerStartError,
     SwarmstepError,
+    SweepError,
     TransportError,
 )
 from .local import LocalServer
 from .protocol import PROTOCOL_VERSION, ColourSense, Frame, Setup
 from .stream import EventStream, StreamMessage
+from .sweep import PartProgress, sweep
 
 __version__ = "0.1.0"
 
@@ -35,13 +38,16 @@ __all__ = [
     "EventStream",
     "Frame",
     "LocalServer",
+    "PartProgress",
     "ServeResult",
     "ServerStartError",
     "Session",
     "Setup",
     "StreamMessage",
     "SwarmstepError",
+    "SweepError",
     "TransportError",
     "__version__",
     "serve",
+    "sweep",
 ]

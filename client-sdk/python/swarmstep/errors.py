@@ -86,3 +86,12 @@ class ClaimRefused(AttachError):
 
 class ServerStartError(SwarmstepError):
     """A ``swarmstep serve`` process could not be started (binary missing, or it exited)."""
+
+
+class SweepError(SwarmstepError):
+    """A sweep (:func:`swarmstep.sweep`) failed: a part failed on every attempt (``failed`` maps
+    each such part, ``"K/N"``, to its last error), or the merge refused the parts."""
+
+    def __init__(self, message: str, failed: dict[str, str] | None = None) -> None:
+        self.failed = dict(failed or {})
+        super().__init__(message)

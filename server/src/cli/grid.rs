@@ -25,7 +25,7 @@ pub enum GridError {
 }
 
 /// One axis of the grid: a config path and the values it takes.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Axis {
     pub path: String,
     pub values: Vec<Value>,

@@ -1,8 +1,9 @@
-//! The command-line front end: `presets`, `run`, `sweep`. Each command is a plain function over
-//! parsed arguments; `main.rs` only parses and dispatches.
+//! The command-line front end: `presets`, `run`, `sweep` (whole, one `--shard`, or `sweep merge`).
+//! Each command is a plain function over parsed arguments; `main.rs` only parses and dispatches.
 
 pub mod grid;
 pub mod run;
+pub mod shard;
 pub mod stats;
 pub mod sweep;
 mod sweep_out;

@@ -8,11 +8,11 @@ use super::run::{DEFAULT_MAX_TICKS, DEFAULT_REWARDS, load_scenario, run_experime
 use super::stats::{Mean, Proportion};
 use anyhow::{Context, bail};
 use rayon::prelude::*;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use sha2::{Digest, Sha256};
 use std::collections::BTreeMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 use swarmstep_proto::{RunSummary, ScenarioConfig};
 
@@ -20,7 +20,11 @@ use swarmstep_proto::{RunSummary, ScenarioConfig};
 pub const FORMAT: u32 = 1;
 
 #[derive(Debug, Clone, clap::Args)]
+#[command(args_conflicts_with_subcommands = true)]
 pub struct SweepArgs {
+    /// `merge`: combine the parts of a sharded sweep (see --shard).
+    #[command(subcommand)]
+    pub action: Option<SweepAction>,
     /// Shipped scenario to sweep (see `swarmstep presets`).
     #[arg(long, default_value = "paper-sim1")]
     pub preset: String,
@@ -52,17 +56,33 @@ pub struct SweepArgs {
     #[arg(long)]
     pub json: bool,
     /// Write the table as `cells.csv`, one SVG plot per metric and `sweep.json` to this folder.
+    /// With --shard: the file the part's JSON lines go to (instead of stdout).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Run only part K of N (K counts from 1: 1/3, 2/3, 3/3) and write its runs as JSON lines
+    /// (a header with the sweep's identity, one line per run, a closing `done` line) to stdout
+    /// or --out FILE. Run i of the whole sweep (cells x seeds, in the unsharded order, from 0)
+    /// belongs to part (i mod N) + 1. `swarmstep sweep merge` combines the N parts into exactly
+    /// the unsharded sweep's output.
+    #[arg(long, value_name = "K/N")]
+    pub shard: Option<String>,
+}
+
+#[derive(Debug, Clone, clap::Subcommand)]
+pub enum SweepAction {
+    /// Combine the parts of a sharded sweep (`swarmstep sweep --shard K/N`) into the output of
+    /// the unsharded sweep: the same table, the same JSON apart from `timing`. Refuses parts of
+    /// different sweeps, a missing, repeated or unfinished part.
+    Merge(super::shard::MergeArgs),
 }
 
 /// What a sweep is: enough to tell whether two sweeps (or two shards of one) measured the same
 /// thing. Deterministic: no time, no host, no thread count.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SweepIdentity {
     pub format: u32,
     /// Version of swarmstep that ran it.
-    pub version: &'static str,
+    pub version: String,
     /// Name of the base scenario.
     pub preset: String,
     /// SHA-256 of the base scenario's JSON (every field, defaults included).
@@ -116,12 +136,25 @@ pub struct SweepRun {
 }
 
 /// What the sweep cost: the only part of the output that differs between two runs of it.
+/// For a merged sweep, `threads` is the sum over its parts, `wall_seconds` the longest part's and
+/// `parts` has each part's own.
 #[derive(Debug, Clone, Serialize)]
 pub struct Timing {
     pub threads: usize,
     pub wall_seconds: f64,
     /// Per run, in the order of `runs`.
     pub runs: Vec<RunTiming>,
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub parts: Vec<PartTiming>,
+}
+
+/// What one part of a sharded sweep cost.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PartTiming {
+    /// `K/N`.
+    pub shard: String,
+    pub threads: usize,
+    pub wall_seconds: f64,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -202,13 +235,7 @@ fn last_mean(l: &[u64], n: u32) -> Option<f64> {
     (n > 0 && l.len() >= n).then(|| mean(&l[l.len() - n..]))
 }
 
-fn cell_stats(
-    cell: usize,
-    set: BTreeMap<String, Value>,
-    cfg: &ScenarioConfig,
-    runs: &[&RunSummary],
-    id: &SweepIdentity,
-) -> CellStats {
+fn cell_stats(cell: &CellPlan, runs: &[&RunSummary], id: &SweepIdentity) -> CellStats {
     let n = runs.len() as u64;
     let held: Vec<f64> = runs
         .iter()
@@ -223,9 +250,9 @@ fn cell_stats(
         .map(|r| r.ticks as f64)
         .collect();
     CellStats {
-        cell,
-        set,
-        config_hash: config_hash(cfg),
+        cell: cell.cell,
+        set: cell.set.clone(),
+        config_hash: cell.config_hash.clone(),
         division_of_labour: Proportion::new(
             runs.iter().filter(|r| r.division_of_labour).count() as u64,
             n,
@@ -241,8 +268,33 @@ fn cell_stats(
     }
 }
 
-/// Run the sweep: every (cell, seed) on rayon's pool, results in (cell, seed) order.
-pub fn run_sweep(args: &SweepArgs) -> anyhow::Result<SweepReport> {
+/// One cell of the grid as planned: its settings and the hash of its scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CellPlan {
+    pub cell: usize,
+    pub set: BTreeMap<String, Value>,
+    pub config_hash: String,
+}
+
+/// A sweep before it runs: what it is, its cells, and (to run them) every cell's scenario.
+#[derive(Debug, Clone)]
+pub struct SweepPlan {
+    pub id: SweepIdentity,
+    pub cells: Vec<CellPlan>,
+    pub configs: Vec<ScenarioConfig>,
+}
+
+/// Every run of a sweep as (cell, seed), in the sweep's order: cell by cell, each over every
+/// seed. Run `i` of this list is the run with index `i` (`--shard` deals these out).
+pub fn jobs(id: &SweepIdentity, cells: usize) -> Vec<(usize, u64)> {
+    (0..cells)
+        .flat_map(|c| id.seeds.iter().map(move |&s| (c, s)))
+        .collect()
+}
+
+/// Parse and check the arguments into a plan; a bad argument is refused naming it before
+/// anything runs.
+pub fn plan(args: &SweepArgs) -> anyhow::Result<SweepPlan> {
     let base = load_scenario(&args.preset, args.config.as_deref())?;
     let seeds: Vec<u64> = parse_seed_range(&args.seeds)?.collect();
     let early_cycles = parse_cycles(&args.early)?;
@@ -251,52 +303,62 @@ pub fn run_sweep(args: &SweepArgs) -> anyhow::Result<SweepReport> {
     }
     let axes = grid::parse_axes(&args.set)?;
     grid::check(&base, &axes)?;
-    let cells: Vec<(BTreeMap<String, Value>, ScenarioConfig)> = grid::cells(&axes)
-        .into_iter()
-        .map(|idx| {
-            let set: Vec<(&str, &Value)> = axes
-                .iter()
-                .zip(&idx)
-                .map(|(a, &i)| (a.path.as_str(), &a.values[i]))
-                .collect();
-            let cfg = grid::apply(&base, &set)?;
-            let named = set
+    let mut cells = Vec::new();
+    let mut configs = Vec::new();
+    for (c, idx) in grid::cells(&axes).into_iter().enumerate() {
+        let set: Vec<(&str, &Value)> = axes
+            .iter()
+            .zip(&idx)
+            .map(|(a, &i)| (a.path.as_str(), &a.values[i]))
+            .collect();
+        let cfg = grid::apply(&base, &set)?;
+        cells.push(CellPlan {
+            cell: c,
+            set: set
                 .iter()
                 .map(|(p, v)| (p.to_string(), (*v).clone()))
-                .collect();
-            Ok((named, cfg))
-        })
-        .collect::<Result<_, grid::GridError>>()?;
+                .collect(),
+            config_hash: config_hash(&cfg),
+        });
+        configs.push(cfg);
+    }
     let id = SweepIdentity {
         format: FORMAT,
-        version: env!("CARGO_PKG_VERSION"),
+        version: env!("CARGO_PKG_VERSION").to_string(),
         preset: base.name.clone(),
         config_hash: config_hash(&base),
         grid: axes,
-        seeds: seeds.clone(),
+        seeds,
         rewards: args.rewards,
         max_ticks: args.max_ticks,
         early_cycles,
         late_cycles: args.late,
     };
-    let jobs: Vec<(usize, u64)> = (0..cells.len())
-        .flat_map(|c| seeds.iter().map(move |&s| (c, s)))
-        .collect();
-    let started = Instant::now();
-    let done: Vec<(SweepRun, RunTiming)> = jobs
+    Ok(SweepPlan { id, cells, configs })
+}
+
+/// Run the runs with these indices (into `jobs`) on rayon's pool; results in the order given.
+pub fn run_jobs(
+    plan: &SweepPlan,
+    indices: &[usize],
+) -> anyhow::Result<Vec<(usize, SweepRun, RunTiming)>> {
+    let jobs = jobs(&plan.id, plan.cells.len());
+    indices
         .par_iter()
-        .map(|&(cell, seed)| {
+        .map(|&i| {
+            let (cell, seed) = jobs[i];
             let t = Instant::now();
             let exp = run_experiment(
-                cells[cell].1.clone(),
+                plan.configs[cell].clone(),
                 seed,
-                args.rewards,
-                args.max_ticks,
+                plan.id.rewards,
+                plan.id.max_ticks,
                 &[],
                 |_| {},
             )
             .with_context(|| format!("cell {cell}, seed {seed}"))?;
             Ok((
+                i,
                 SweepRun {
                     cell,
                     summary: exp.summary(),
@@ -308,47 +370,86 @@ pub fn run_sweep(args: &SweepArgs) -> anyhow::Result<SweepReport> {
                 },
             ))
         })
-        .collect::<anyhow::Result<_>>()?;
-    let wall_seconds = started.elapsed().as_secs_f64();
-    let (runs, timings): (Vec<SweepRun>, Vec<RunTiming>) = done.into_iter().unzip();
+        .collect()
+}
+
+/// The sweep's report from its identity, its cells and every run in the sweep's order: the one
+/// place the statistics are made, for a sweep run whole and for one merged from its parts.
+pub fn report(
+    id: SweepIdentity,
+    cells: &[CellPlan],
+    runs: Vec<SweepRun>,
+    timing: Timing,
+) -> SweepReport {
     let stats = cells
         .iter()
-        .enumerate()
-        .map(|(c, (set, cfg))| {
+        .map(|cell| {
             let mine: Vec<&RunSummary> = runs
                 .iter()
-                .filter(|r| r.cell == c)
+                .filter(|r| r.cell == cell.cell)
                 .map(|r| &r.summary)
                 .collect();
-            cell_stats(c, set.clone(), cfg, &mine, &id)
+            cell_stats(cell, &mine, &id)
         })
         .collect();
-    Ok(SweepReport {
+    SweepReport {
         sweep: id,
         cells: stats,
         runs,
-        timing: Timing {
+        timing,
+    }
+}
+
+/// Run the whole sweep: every (cell, seed) on rayon's pool, results in (cell, seed) order.
+pub fn run_sweep(args: &SweepArgs) -> anyhow::Result<SweepReport> {
+    let plan = plan(args)?;
+    let all: Vec<usize> = (0..plan.cells.len() * plan.id.seeds.len()).collect();
+    let started = Instant::now();
+    let done = run_jobs(&plan, &all)?;
+    let wall_seconds = started.elapsed().as_secs_f64();
+    let (runs, timings): (Vec<SweepRun>, Vec<RunTiming>) =
+        done.into_iter().map(|(_, r, t)| (r, t)).unzip();
+    let SweepPlan { id, cells, .. } = plan;
+    Ok(report(
+        id,
+        &cells,
+        runs,
+        Timing {
             threads: rayon::current_num_threads(),
             wall_seconds,
             runs: timings,
+            parts: Vec::new(),
         },
-    })
+    ))
 }
 
-/// `swarmstep sweep`: run it, then print the table (or the JSON) and write `--out`.
-pub fn sweep_command(args: &SweepArgs) -> anyhow::Result<SweepReport> {
-    let report = run_sweep(args)?;
-    if let Some(dir) = &args.out {
-        super::sweep_out::write_all(&report, dir)
+/// Print a sweep's report as the table (or `--json`'s one line) and write `--out DIR`: the
+/// same for a sweep run whole and for one merged from its parts.
+pub fn emit(report: &SweepReport, json: bool, out: Option<&Path>) -> anyhow::Result<()> {
+    if let Some(dir) = out {
+        super::sweep_out::write_all(report, dir)
             .with_context(|| format!("writing the sweep to {}", dir.display()))?;
     }
-    if args.json {
-        println!("{}", serde_json::to_string(&report)?);
+    if json {
+        println!("{}", serde_json::to_string(report)?);
     } else {
-        print!("{}", super::sweep_out::table(&report));
-        if let Some(dir) = &args.out {
+        print!("{}", super::sweep_out::table(report));
+        if let Some(dir) = out {
             println!("table, plots and sweep.json written to {}", dir.display());
         }
     }
-    Ok(report)
+    Ok(())
+}
+
+/// `swarmstep sweep`: run it (or one part of it, or merge parts), then print the table (or the
+/// JSON) and write `--out`.
+pub fn sweep_command(args: &SweepArgs) -> anyhow::Result<()> {
+    if let Some(SweepAction::Merge(m)) = &args.action {
+        return super::shard::merge_command(m);
+    }
+    if let Some(shard) = &args.shard {
+        return super::shard::shard_command(args, shard);
+    }
+    let report = run_sweep(args)?;
+    emit(&report, args.json, args.out.as_deref())
 }

@@ -6,7 +6,8 @@
 //! `cargo run -p swarmstep-server --example record_frames -- --preset paper-sim1 --seed 1 --ticks 200 [--state] > run.json`
 //!
 //! With `--state` each robot step also carries every neuron's `v` and `u` at its end (exact
-//! f64, for a bit-for-bit comparison); with `--snapshot NEURON` the output ends with every
+//! f64, for a bit-for-bit comparison) and the output each brain's state digest at the end
+//! (`digests`, robot order); with `--snapshot NEURON` the output ends with every
 //! robot's `BrainSnapshot` after the last tick, with the membrane trace of NEURON. Output: one
 //! JSON object on stdout.
 
@@ -107,6 +108,19 @@ fn main() -> anyhow::Result<()> {
         "preset": a.preset, "seed": a.seed, "ticks": a.ticks,
         "setups": setups, "neurons": neurons, "steps": steps,
     });
+    if a.state {
+        // Each brain's state digest at the end (what a session's `state_hash` takes of it).
+        let digests = robots
+            .iter()
+            .map(|r| {
+                exp.brain(r)
+                    .context("no brain")?
+                    .state_digest()
+                    .map_err(anyhow::Error::msg)
+            })
+            .collect::<anyhow::Result<Vec<_>>>()?;
+        out["digests"] = serde_json::to_value(digests)?;
+    }
     // The reference brain's own time per robot step on these frames (robot 0, a fresh brain,
     // stepping only: no physics), for docs/REPLICATION.md's wall-time row.
     let frames0: Vec<SensorFrame> = steps

@@ -1,6 +1,7 @@
 """The paper's robot brain integrated by Brian2 (2.9, runtime mode, Cython), as a remote brain.
 
-    python -m swarmstep.brains.brian2 --connect tcp/127.0.0.1:7447 --session s1 --robots r1,r2 --key KEY
+    python -m swarmstep.brains.brian2 --connect tcp/127.0.0.1:7447 --session s1 \
+        --robots r1,r2 --key KEY
 
 How the network is written in Brian2 — the same arithmetic as the Rust reference brain, in the
 same order, so that the two agree bit for bit (docs/REPLICATION.md measures it):
@@ -27,6 +28,7 @@ stored start (`Network.store`/`restore`) with monitors switched on, as the Rust 
 
 from __future__ import annotations
 
+import dataclasses
 import gc
 import os
 from typing import Any
@@ -60,11 +62,14 @@ nspk += 1
 # Depression at the presynaptic spike, after its weight was delivered; potentiation at the
 # postsynaptic spike. `g` is 1 for a plastic synapse whose presynaptic neuron learns in this
 # window, else 0: `g*new + (1-g)*w` is then exactly `new` or exactly `w`.
-ON_PRE = """
+ON_PRE = (
+    """
 Ie_post += we
 Ii_post += wi
-we = (plastic * learn_pre) * clip(we - a_minus * xpost_post, 0, inf) + (1 - plastic * learn_pre) * we
 """
+    "we = (plastic * learn_pre) * clip(we - a_minus * xpost_post, 0, inf)"
+    " + (1 - plastic * learn_pre) * we\n"
+)
 ON_POST = """
 we = (plastic * learn_pre) * clip(we + a_plus * xpre_pre, 0, w_max) + (1 - plastic * learn_pre) * we
 """
@@ -130,9 +135,7 @@ def neuron_group(p: Params, n: int, ns: dict[str, float], prefix: str) -> Any:
     return g
 
 
-def reference_counts(
-    p: Params, cases: list[tuple[float, float]], ms: float = 300.0
-) -> list[int]:
+def reference_counts(p: Params, cases: list[tuple[float, float]], ms: float = 300.0) -> list[int]:
     """Spikes in `ms` of isolated neurons of this brain's integration, each from its bias's
     resting point with constant input: MODEL.md §2's protocol."""
     configure()
@@ -158,11 +161,7 @@ class Brian2Brain(SimulatorBrain):
         ns = namespace(p)
         # Names fixed per robot: Brian2's compiled code (cached on disk) names its arrays after
         # the objects, so the same robot's brain rebuilt (a reset, a new process) reuses it.
-        prefix = (
-            "r_"
-            + "".join(ch if ch.isalnum() else f"_{ord(ch):x}_" for ch in self.robot)
-            + "_"
-        )
+        prefix = "r_" + "".join(ch if ch.isalnum() else f"_{ord(ch):x}_" for ch in self.robot) + "_"
         g = neuron_group(p, lay.n, ns, prefix)
         rest = [resting_state(p, x) for x in lay.bias]
         g.v = np.array([r[0] for r in rest])
@@ -192,9 +191,7 @@ class Brian2Brain(SimulatorBrain):
         objs.append(s)
         self._spikes = b2.SpikeMonitor(g, name=f"{prefix}spikes")
         self._spikes.active = False
-        self._trace = b2.StateMonitor(
-            g, "v", record=True, when="end", name=f"{prefix}trace"
-        )
+        self._trace = b2.StateMonitor(g, "v", record=True, when="end", name=f"{prefix}trace")
         self._trace.active = False
         objs += [self._spikes, self._trace]
         self.g, self.syn = g, s
@@ -231,13 +228,8 @@ class Brian2Brain(SimulatorBrain):
 
     def set_stdp(self, enabled: bool) -> None:
         """Switch STDP on or off from the next window on (as `SpikingBrain::set_stdp`)."""
-        self.p = Params(
-            {**self.p.values},
-            self.p.cs_to_visln,
-            self.p.cs_to_visrn,
-            enabled,
-            self.p.stdp_gate,
-            {**self.p.raw, "stdp_enabled": enabled},
+        self.p = dataclasses.replace(
+            self.p, stdp_enabled=enabled, raw={**self.p.raw, "stdp_enabled": enabled}
         )
 
     def _state_arrays(self) -> dict[str, np.ndarray]:
@@ -248,6 +240,19 @@ class Brian2Brain(SimulatorBrain):
         }
         out["w"] = np.asarray(self._weights(), dtype=np.float64)
         return out
+
+    def _reference_columns(self) -> list[np.ndarray]:
+        g = self.g
+        return [
+            np.asarray(getattr(g, k)[:], dtype=np.float64)
+            for k in ("v", "u", "bias", "ext", "Ie", "Ii", "inp", "xpre", "xpost")
+        ]
+
+    def digest(self) -> str:
+        """The Rust brain's digest of this state (`SimulatorBrain.reference_digest`): this
+        brain is the Rust brain bit for bit, so a session it drives has the same `state_hash`
+        as the all-local run."""
+        return self.reference_digest()
 
     def _neuron_state(self) -> dict[str, list[float]]:
         g = self.g
@@ -261,14 +266,9 @@ class Brian2Brain(SimulatorBrain):
     def _weights(self) -> list[float]:
         lay = self.layout
         we, wi = self.syn.we[:], self.syn.wi[:]
-        return [
-            float(we[e] if s.weight >= 0.0 else wi[e])
-            for e, s in enumerate(lay.synapses)
-        ]
+        return [float(we[e] if s.weight >= 0.0 else wi[e]) for e, s in enumerate(lay.synapses)]
 
-    def _last_window_detail(
-        self, trace_of: int | None
-    ) -> tuple[list[list[int]], list[float]]:
+    def _last_window_detail(self, trace_of: int | None) -> tuple[list[list[int]], list[float]]:
         """Run the last window again from its stored start with the monitors on, then put the
         network back as it was after the window."""
         n, p = self.layout.n, self.p
@@ -280,7 +280,7 @@ class Brian2Brain(SimulatorBrain):
             self.net.run(self._window)
             t0 = self.net.t_ - float(self._window)
             steps: list[list[int]] = [[] for _ in range(n)]
-            for i, t in zip(self._spikes.i[:], self._spikes.t_[:]):
+            for i, t in zip(self._spikes.i[:], self._spikes.t_[:], strict=True):
                 steps[int(i)].append(round((t - t0) / (p.dt_ms * 1e-3)))
             trace: list[float] = []
             if trace_of is not None:

@@ -5,10 +5,14 @@ remote-brain protocol, one brain per robot, through `swarmstep.serve`."""
 from __future__ import annotations
 
 import argparse
+import logging
 import os
 import sys
 from collections.abc import Callable
-from typing import Any
+
+from ..brain import Brain, serve
+from ..errors import AttachError, ClaimRefused
+from ..protocol import Setup
 
 
 def parser(simulator: str) -> argparse.ArgumentParser:
@@ -16,13 +20,9 @@ def parser(simulator: str) -> argparse.ArgumentParser:
         prog=f"python -m swarmstep.brains.{simulator}",
         description=f"Serve robots of a swarmstep session with the paper's brain in {simulator}.",
     )
-    ap.add_argument(
-        "--connect", required=True, help="Zenoh endpoint, e.g. tcp/127.0.0.1:7447"
-    )
+    ap.add_argument("--connect", required=True, help="Zenoh endpoint, e.g. tcp/127.0.0.1:7447")
     ap.add_argument("--session", required=True, help="session id, e.g. s1")
-    ap.add_argument(
-        "--robots", required=True, help="comma-separated robot ids, e.g. r1,r2"
-    )
+    ap.add_argument("--robots", required=True, help="comma-separated robot ids, e.g. r1,r2")
     ap.add_argument(
         "--key",
         default=os.environ.get("SWARMSTEP_ATTACH_KEY"),
@@ -36,29 +36,30 @@ def parser(simulator: str) -> argparse.ArgumentParser:
     return ap
 
 
-def serve_main(
-    factory: Callable[[dict[str, Any]], Any], argv: list[str] | None = None
-) -> None:
+def serve_main(factory: Callable[[Setup], Brain], argv: list[str] | None = None) -> None:
+    """Parse the command line and serve the robots until the session ends; print how it
+    ended (`swarmstep.ServeResult`)."""
     simulator = getattr(factory, "simulator", "brain")
     args = parser(simulator).parse_args(argv)
     robots = [r for r in args.robots.split(",") if r]
     if not robots:
         sys.exit("--robots: name at least one robot")
     if not args.key:
-        sys.exit(
-            "--key (or SWARMSTEP_ATTACH_KEY): the session's attach key is required"
-        )
-    # The package's protocol layer; imported here so the brains work without it (tests, replay).
+        sys.exit("--key (or SWARMSTEP_ATTACH_KEY): the session's attach key is required")
+    logging.basicConfig(level=logging.INFO, format=f"{simulator}: %(message)s")
     try:
-        from swarmstep import serve  # type: ignore[attr-defined]
-    except ImportError as e:
-        sys.exit(f"swarmstep.serve (the remote-brain protocol) is not available here: {e}")
-
-    serve(
-        factory,
-        connect=args.connect,
-        session=args.session,
-        robots=robots,
-        key=args.key,
-        take_over=args.take_over,
+        result = serve(
+            factory,
+            connect=args.connect,
+            session=args.session,
+            robots=robots,
+            key=args.key,
+            take_over=args.take_over,
+        )
+    except (ClaimRefused, AttachError) as e:
+        sys.exit(f"{simulator}: {e}")
+    print(
+        f"{simulator}: {result.reason} after {result.ticks} ticks "
+        f"({result.frames} frames, robots {', '.join(result.robots) or 'none'})",
+        flush=True,
     )

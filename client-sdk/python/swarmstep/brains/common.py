@@ -25,12 +25,16 @@ from typing import Any
 
 import numpy as np
 
+from ..brain import Brain
+from ..protocol import Frame, Setup
+
 # ---------------------------------------------------------------------------------------------
 # Parameters
 # ---------------------------------------------------------------------------------------------
 
-#: Every numeric field of the current `BrainParams` (proto/src/brain.rs), in its order.
-NUMERIC_FIELDS: tuple[str, ...] = (
+#: Every field of the current `BrainParams` (proto/src/brain.rs), in its order: the order in
+#: which serde writes them, which the Rust brain's state digest hashes (`reference_json`).
+FIELDS: tuple[str, ...] = (
     "window_ms",
     "dt_ms",
     "trace_dt_ms",
@@ -50,6 +54,8 @@ NUMERIC_FIELDS: tuple[str, ...] = (
     "tan_charge",
     "tan_threshold",
     "tan_decay",
+    "adaptation_rule",
+    "inactivation",
     "sensor_bias",
     "contact_current",
     "distance_gain",
@@ -59,6 +65,10 @@ NUMERIC_FIELDS: tuple[str, ...] = (
     "interneuron_bias",
     "motor_tonic",
     "motor_noise",
+    "exploration",
+    "scan_steps",
+    "scan_wander_steps",
+    "scan_speed",
     "tau_syn_ms",
     "tau_syn_inh_ms",
     "w_contact_exc",
@@ -69,8 +79,11 @@ NUMERIC_FIELDS: tuple[str, ...] = (
     "w_avoid_vis",
     "w_target_vis",
     "w_vis_motor",
+    "cs_weights",
     "cs_w_naive",
     "cs_w_max",
+    "stdp_enabled",
+    "stdp_gate",
     "stdp_a_plus",
     "stdp_a_minus",
     "stdp_tau_plus_ms",
@@ -79,9 +92,24 @@ NUMERIC_FIELDS: tuple[str, ...] = (
     "wheel_gain",
     "wheel_max_speed",
 )
-#: The non-numeric fields and the values these brains implement.
-OTHER_FIELDS: tuple[str, ...] = ("cs_weights", "stdp_enabled", "stdp_gate")
-STDP_GATES = ("always", "target_sensor")
+#: The fields that are whole numbers (`u32` in Rust).
+INTEGER_FIELDS: tuple[str, ...] = ("scan_steps", "scan_wander_steps")
+#: The fields that name a choice, and the choices these brains implement (all of Rust's).
+CHOICE_FIELDS: dict[str, tuple[str, ...]] = {
+    "adaptation_rule": ("paper", "balanced", "none"),
+    "inactivation": ("vision", "module"),
+    "exploration": ("wander", "scan"),
+    "stdp_gate": ("always", "target_sensor"),
+}
+#: The other fields: `cs_weights` and `stdp_enabled`.
+OTHER_FIELDS: tuple[str, ...] = ("cs_weights", "stdp_enabled")
+#: Every numeric (f64) field, in `FIELDS` order.
+NUMERIC_FIELDS: tuple[str, ...] = tuple(
+    k
+    for k in FIELDS
+    if k not in INTEGER_FIELDS and k not in CHOICE_FIELDS and k not in OTHER_FIELDS
+)
+STDP_GATES = CHOICE_FIELDS["stdp_gate"]
 
 
 class BrainConfigError(ValueError):
@@ -106,6 +134,14 @@ class Params:
     stdp_gate: str
     #: The BrainParams JSON exactly as given (hashed by `digest`).
     raw: dict[str, Any] = field(repr=False)
+    #: `paper`, `balanced` or `none` (MODEL.md §4).
+    adaptation_rule: str = "paper"
+    #: `vision` or `module` (MODEL.md §4).
+    inactivation: str = "vision"
+    #: `wander` or `scan` (MODEL.md §3).
+    exploration: str = "wander"
+    scan_steps: int = 6
+    scan_wander_steps: int = 6
 
     def __getattr__(self, name: str) -> float:
         try:
@@ -162,36 +198,36 @@ def parse_params(brain: Any) -> Params:
     the Rust brain since), a missing one, a value of another kind."""
     if not isinstance(brain, dict):
         raise BrainConfigError("setup.brain: expected the BrainParams object")
-    known = set(NUMERIC_FIELDS) | set(OTHER_FIELDS)
+    known = set(FIELDS)
     for k in brain:
         if k not in known:
             raise _err(
                 k,
                 "this brain does not implement this parameter (it knows the "
-                "BrainParams of docs/MODEL.md as of protocol 2; refusing rather "
+                "BrainParams of docs/MODEL.md as of protocol 3; refusing rather "
                 "than ignoring it)",
             )
-    for k in sorted(known - set(brain)):
-        raise _err(k, "missing (the setup carries every BrainParams field)")
+    for k in FIELDS:
+        if k not in brain:
+            raise _err(k, "missing (the setup carries every BrainParams field)")
     values: dict[str, float] = {}
     for k in NUMERIC_FIELDS:
         x = brain[k]
-        if (
-            isinstance(x, bool)
-            or not isinstance(x, (int, float))
-            or not math.isfinite(x)
-        ):
+        if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
             raise _err(k, f"must be a finite number, got {x!r}")
         values[k] = float(x)
+    ints: dict[str, int] = {}
+    for k in INTEGER_FIELDS:
+        x = brain[k]
+        if isinstance(x, bool) or not isinstance(x, int) or not 0 <= x < 1 << 32:
+            raise _err(k, f"must be a whole number in [0, 2^32), got {x!r}")
+        ints[k] = x
     if not isinstance(brain["stdp_enabled"], bool):
-        raise _err(
-            "stdp_enabled", f"must be true or false, got {brain['stdp_enabled']!r}"
-        )
+        raise _err("stdp_enabled", f"must be true or false, got {brain['stdp_enabled']!r}")
+    for k, choices in CHOICE_FIELDS.items():
+        if brain[k] not in choices:
+            raise _err(k, f"{brain[k]!r} is not one of {choices}")
     gate = brain["stdp_gate"]
-    if gate not in STDP_GATES:
-        raise _err(
-            "stdp_gate", f"{gate!r} is not implemented here (one of {STDP_GATES})"
-        )
     v = values
     for k in (
         "dt_ms",
@@ -216,6 +252,10 @@ def parse_params(brain: Any) -> Params:
         raise _err("tan_decay", f"must lie in [0, 1], got {v['tan_decay']}")
     if v["bias_min"] > v["bias_max"]:
         raise _err("bias_min", "bounds inverted")
+    if ints["scan_steps"] == 0:
+        raise _err("scan_steps", "must be at least 1 (a scan of no steps is wander)")
+    if not 0.0 < v["scan_speed"] <= v["wheel_max_speed"]:
+        raise _err("scan_speed", f"must lie in (0, wheel_max_speed], got {v['scan_speed']}")
     cs = brain["cs_weights"]
     if cs == "pretrained":
         path = pretrained_weights_path()
@@ -223,11 +263,7 @@ def parse_params(brain: Any) -> Params:
         to_l, to_r = _bits(data["to_visln_bits"]), _bits(data["to_visrn_bits"])
     elif cs == "naive":
         to_l = to_r = (v["cs_w_naive"], v["cs_w_naive"], v["cs_w_naive"])
-    elif (
-        isinstance(cs, dict)
-        and set(cs) == {"explicit"}
-        and isinstance(cs["explicit"], dict)
-    ):
+    elif isinstance(cs, dict) and set(cs) == {"explicit"} and isinstance(cs["explicit"], dict):
         ex = cs["explicit"]
         if set(ex) != {"to_visln", "to_visrn"}:
             raise _err("cs_weights.explicit", "needs exactly to_visln and to_visrn")
@@ -235,9 +271,7 @@ def parse_params(brain: Any) -> Params:
         for name in ("to_visln", "to_visrn"):
             w = ex[name]
             if not isinstance(w, list) or len(w) != 3:
-                raise _err(
-                    f"cs_weights.explicit.{name}", "needs three weights [V0, V1, V2]"
-                )
+                raise _err(f"cs_weights.explicit.{name}", "needs three weights [V0, V1, V2]")
             for j, x in enumerate(w):
                 if (
                     isinstance(x, bool)
@@ -253,10 +287,21 @@ def parse_params(brain: Any) -> Params:
     else:
         raise _err(
             "cs_weights",
-            f"{cs!r} is not implemented here ('pretrained', 'naive' or "
-            "{'explicit': ...})",
+            f"{cs!r} is not implemented here ('pretrained', 'naive' or {{'explicit': ...}})",
         )
-    return Params(values, to_l, to_r, brain["stdp_enabled"], gate, dict(brain))
+    return Params(
+        values,
+        to_l,
+        to_r,
+        brain["stdp_enabled"],
+        gate,
+        dict(brain),
+        adaptation_rule=brain["adaptation_rule"],
+        inactivation=brain["inactivation"],
+        exploration=brain["exploration"],
+        scan_steps=ints["scan_steps"],
+        scan_wander_steps=ints["scan_wander_steps"],
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -336,9 +381,7 @@ class Layout:
                 edges.append(Synapse(pre, o.visrn, p.cs_to_visrn[j], True))
         edges.append(Synapse(o.visln, o.mln, p.w_vis_motor, False))
         edges.append(Synapse(o.visrn, o.mrn, p.w_vis_motor, False))
-        self.synapses = sorted(
-            edges, key=lambda e: e.pre
-        )  # stable, as Rust's sort_by_key
+        self.synapses = sorted(edges, key=lambda e: e.pre)  # stable, as Rust's sort_by_key
 
         names = [""] * self.n
         snap: list[SnapshotNeuron] = []
@@ -443,7 +486,7 @@ class ChaCha8:
             _quarter(s, 1, 6, 11, 12)
             _quarter(s, 2, 7, 8, 13)
             _quarter(s, 3, 4, 9, 14)
-        self._words = [(x + y) & _MASK for x, y in zip(s, init)]
+        self._words = [(x + y) & _MASK for x, y in zip(s, init, strict=True)]
         self.block += 1
 
     def next_u32(self) -> int:
@@ -494,7 +537,7 @@ def vision_current(p: Params, fill: float) -> float:
 
 class Adaptation:
     """Module biases `B_k` and T_aN eligibility traces (`adaptation.rs`), operation for
-    operation."""
+    operation, under each `adaptation_rule` and `inactivation`."""
 
     def __init__(self, p: Params, colours: int):
         self.p = p
@@ -502,16 +545,27 @@ class Adaptation:
         self.eligibility = [0.0] * colours
 
     def on_target_spike(self, k: int) -> None:
-        self.eligibility[k] += self.p.tan_charge
+        """A spike of module k's TLC or TRC: charges T_aN_k (under `inactivation: module`
+        only while the module is not inactivated, `B_k > i_ina`)."""
+        if self.p.inactivation != "module" or self.bias[k] > self.p.i_ina:
+            self.eligibility[k] += self.p.tan_charge
 
     def charged(self, k: int) -> bool:
         return self.eligibility[k] > self.p.tan_threshold
 
     def apply_signal(self, r: float) -> bool:
-        """One signal r: each charged module adds `r·ΔV_D` to its own bias and `r·ΔV_H` to
-        every other one (summed in colour order), scaled by g_A, clamped; traces cleared.
+        """One signal r: each charged module adds `r·ΔV_D` to its own bias and `r·other` to
+        every other one (`other` = ΔV_H under `paper`, −ΔV_D/(n − 1) under `balanced`; `none`
+        changes nothing), summed in colour order, scaled by g_A, clamped; traces cleared.
         Returns whether a bias changed."""
         p, n = self.p, len(self.bias)
+        if p.adaptation_rule == "none":
+            self.eligibility = [0.0] * n
+            return False
+        if p.adaptation_rule == "balanced":
+            other = -p.delta_vd / float(n - 1) if n > 1 else 0.0
+        else:
+            other = p.delta_vh
         delta = [0.0] * n
         anyc = False
         for j in range(n):
@@ -519,7 +573,7 @@ class Adaptation:
                 continue
             anyc = True
             for k in range(n):
-                delta[k] += r * p.delta_vd if k == j else r * p.delta_vh
+                delta[k] += r * p.delta_vd if k == j else r * other
         changed = False
         if anyc:
             for k in range(n):
@@ -540,6 +594,60 @@ def wheel_speed(p: Params, n: int) -> float:
     return f32(min(max(s, -p.wheel_max_speed), p.wheel_max_speed))
 
 
+def rust_f64(x: float) -> str:
+    """`x` as serde_json writes an f64 (ryu's shortest form: `20.0`, `0.00001`, `1e-9`,
+    `1.5e16`)."""
+    if x == 0.0:
+        return "-0.0" if math.copysign(1.0, x) < 0 else "0.0"
+    sign = "-" if x < 0 else ""
+    mant, _, e = repr(abs(x)).partition("e")
+    whole, _, frac = mant.partition(".")
+    digits = (whole + frac).lstrip("0")
+    point = len(whole) + int(e or 0) - (len(whole + frac) - len((whole + frac).lstrip("0")))
+    digits = digits.rstrip("0") or "0"
+    n = len(digits)
+    if point - n >= 0 and point <= 16:
+        return f"{sign}{digits}{'0' * (point - n)}.0"
+    if 0 < point <= 16:
+        return f"{sign}{digits[:point]}.{digits[point:]}"
+    if -5 < point <= 0:
+        return f"{sign}0.{'0' * -point}{digits}"
+    tail = f".{digits[1:]}" if n > 1 else ""
+    return f"{sign}{digits[0]}{tail}e{point - 1}"
+
+
+def _rust_json(x: Any) -> str:
+    if isinstance(x, bool):
+        return "true" if x else "false"
+    if isinstance(x, int):
+        return str(x)
+    if isinstance(x, float):
+        return rust_f64(x)
+    if isinstance(x, str):
+        return json.dumps(x)
+    if isinstance(x, list):
+        return "[" + ",".join(_rust_json(y) for y in x) + "]"
+    if isinstance(x, dict):
+        return "{" + ",".join(f"{json.dumps(k)}:{_rust_json(v)}" for k, v in x.items()) + "}"
+    raise TypeError(f"not JSON: {x!r}")
+
+
+def reference_json(brain: dict[str, Any]) -> str:
+    """The BrainParams JSON text exactly as the Rust brain's serde writes it (compact, fields
+    in `FIELDS` order, floats in ryu's form): what its state digest hashes. The JSON numbers of
+    f64 fields are written as floats (`20` given is `20.0`), of the u32 ones as integers."""
+    out = []
+    for k in FIELDS:
+        x = brain[k]
+        if k in NUMERIC_FIELDS:
+            x = float(x)
+        elif k == "cs_weights" and isinstance(x, dict):
+            ex = x["explicit"]
+            x = {"explicit": {n: [float(w) for w in ex[n]] for n in ("to_visln", "to_visrn")}}
+        out.append(f"{json.dumps(k)}:{_rust_json(x)}")
+    return "{" + ",".join(out) + "}"
+
+
 # ---------------------------------------------------------------------------------------------
 # The brain shell
 # ---------------------------------------------------------------------------------------------
@@ -553,23 +661,40 @@ class Window:
     counts: list[int]
 
 
-class SimulatorBrain(ABC):
+class SimulatorBrain(Brain, ABC):
     """One robot's brain: the protocol-facing part and everything simulator-independent. A
-    subclass integrates the window (`_run_window`) and exposes its state.
+    subclass integrates the window (`_run_window`) and exposes its state. It is a
+    `swarmstep.Brain`: `swarmstep.serve(Brian2Brain, …)` serves robots with it, the class
+    being its own factory (it takes a `swarmstep.Setup` or the setup's JSON object, and a
+    `swarmstep.Frame` or the frame's JSON object).
 
     Per frame (`step`), as `SpikingBrain::try_step`: check the frame; set every sensor
     neuron's current (contact, distance, target sensors, vision with the module's encoding);
     draw the two motor noise currents (left first); open the STDP gate of each module whose
     target sensors are touched (gate `target_sensor`) or of all (`always`); integrate the
     window; charge each T_aN once per spike of its TLC/TRC; turn the MLN/MRN spike counts into
-    wheel speeds; then apply the frame's signals in order and, if a bias changed, set it on the
-    module's vision neurons; finally the optional trace decay.
+    wheel speeds (under `exploration: scan`, a turn in place while nothing is seen or avoided);
+    then apply the frame's signals in order and, if a bias changed, set it on the module's
+    vision neurons; finally the optional trace decay.
     """
 
     #: Name of the simulator, for errors, digests and reports.
     simulator = "?"
 
-    def __init__(self, setup: dict[str, Any]):
+    def __init__(self, setup: dict[str, Any] | Setup):
+        if isinstance(setup, Setup):
+            setup = (
+                dict(setup.raw)
+                if setup.raw
+                else {
+                    "robot": setup.robot,
+                    "index": setup.index,
+                    "seed": setup.seed,
+                    "colours": list(setup.colours),
+                    "brain": dict(setup.brain),
+                    "tick": setup.tick,
+                }
+            )
         if not isinstance(setup, dict):
             raise BrainConfigError("setup: expected the BrainSetup object")
         for k in ("robot", "seed", "colours", "brain"):
@@ -578,14 +703,8 @@ class SimulatorBrain(ABC):
         robot, seed, colours = setup["robot"], setup["seed"], setup["colours"]
         if not isinstance(robot, str) or not robot:
             raise BrainConfigError("setup.robot: must be a non-empty string")
-        if (
-            isinstance(seed, bool)
-            or not isinstance(seed, int)
-            or not 0 <= seed < 1 << 64
-        ):
-            raise BrainConfigError(
-                f"setup.seed: must be an integer in [0, 2^64), got {seed!r}"
-            )
+        if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 1 << 64:
+            raise BrainConfigError(f"setup.seed: must be an integer in [0, 2^64), got {seed!r}")
         if not isinstance(colours, list) or not colours:
             raise BrainConfigError("setup.colours: must be a non-empty list of names")
         for i, c in enumerate(colours):
@@ -602,6 +721,7 @@ class SimulatorBrain(ABC):
         self.noise = [0.0, 0.0]
         self.tick: int | None = None
         self.wheels = [0.0, 0.0]
+        self.scan_phase = 0
         self.rejected = 0
         self.counts = [0] * self.layout.n
         self.totals = [0] * self.layout.n
@@ -638,9 +758,7 @@ class SimulatorBrain(ABC):
         """Current weight of every synapse of `self.layout.synapses`, in that order."""
 
     @abstractmethod
-    def _last_window_detail(
-        self, trace_of: int | None
-    ) -> tuple[list[list[int]], list[float]]:
+    def _last_window_detail(self, trace_of: int | None) -> tuple[list[list[int]], list[float]]:
         """Spike steps (0-based Euler step within the last window) of every internal neuron,
         and, if `trace_of` is given, that neuron's membrane trace over the last window (one
         sample per `trace_dt_ms`: `v` at the end of the interval, or `v_peak` if it spiked
@@ -676,18 +794,13 @@ class SimulatorBrain(ABC):
                 not isinstance(value, list)
                 or len(value) != 2
                 or not all(
-                    isinstance(x, kind) and (kind is bool or not isinstance(x, bool))
-                    for x in value
+                    isinstance(x, kind) and (kind is bool or not isinstance(x, bool)) for x in value
                 )
             ):
                 raise FrameRejected(f"frame field {name} must be two {kind.__name__}s")
 
         def unit(name: str, x: Any) -> None:
-            if (
-                isinstance(x, bool)
-                or not isinstance(x, (int, float))
-                or not 0.0 <= x <= 1.0
-            ):
+            if isinstance(x, bool) or not isinstance(x, (int, float)) or not 0.0 <= x <= 1.0:
                 raise FrameRejected(f"frame field {name} = {x!r} is outside [0, 1]")
 
         pair("contact", bool, f.get("contact"))
@@ -699,9 +812,7 @@ class SimulatorBrain(ABC):
         for k, c in enumerate(cols or []):
             vis = c.get("vision")
             if not isinstance(vis, list) or len(vis) != 3:
-                raise FrameRejected(
-                    f"frame field colours[{k}].vision must be three numbers"
-                )
+                raise FrameRejected(f"frame field colours[{k}].vision must be three numbers")
             for j, x in enumerate(vis):
                 unit(f"colours[{k}].vision[{j}]", x)
             pair(f"colours[{k}].touch", bool, c.get("touch"))
@@ -709,19 +820,16 @@ class SimulatorBrain(ABC):
         if not isinstance(sig, list):
             raise FrameRejected("frame field signals must be a list")
         for i, r in enumerate(sig):
-            if (
-                isinstance(r, bool)
-                or not isinstance(r, (int, float))
-                or not -1.0 <= r <= 1.0
-            ):
-                raise FrameRejected(
-                    f"frame field signals[{i}] = {r!r} is outside [-1, 1]"
-                )
+            if isinstance(r, bool) or not isinstance(r, (int, float)) or not -1.0 <= r <= 1.0:
+                raise FrameRejected(f"frame field signals[{i}] = {r!r} is outside [-1, 1]")
 
-    def step(self, frame: dict[str, Any]) -> tuple[float, float]:
-        """Process one SensorFrame (a dict) and return the wheel speeds (m/s). The same frame
-        again (a resend) gets the same answer without stepping. Raises `FrameRejected` (state
-        untouched, counted in `rejected`) for a frame that does not fit."""
+    def step(self, frame: dict[str, Any] | Frame) -> tuple[float, float]:
+        """Process one SensorFrame (a `swarmstep.Frame` or its JSON object) and return the
+        wheel speeds (m/s). The same frame again (a resend) gets the same answer without
+        stepping. Raises `FrameRejected` (state untouched, counted in `rejected`) for a frame
+        that does not fit."""
+        if isinstance(frame, Frame):
+            frame = frame.raw
         model = (
             {k: v for k, v in frame.items() if k not in ("protocol_version", "epoch")}
             if isinstance(frame, dict)
@@ -764,13 +872,24 @@ class SimulatorBrain(ABC):
 
         counts = self._run_window(ext, learn)
         self.counts = list(counts)
-        self.totals = [t + c for t, c in zip(self.totals, counts)]
+        self.totals = [t + c for t, c in zip(self.totals, counts, strict=True)]
         for k in range(len(self.colours)):
-            for _ in range(
-                counts[module_neuron(k, TLC)] + counts[module_neuron(k, TRC)]
-            ):
+            for _ in range(counts[module_neuron(k, TLC)] + counts[module_neuron(k, TRC)]):
                 self.adapt.on_target_spike(k)
         self.wheels = [wheel_speed(p, counts[lay.mln]), wheel_speed(p, counts[lay.mrn])]
+        if p.exploration == "scan":
+            # "In view" is what this brain sees: a vision neuron fired. Avoidance keeps its
+            # priority over the scan (as `SpikingBrain::try_step`).
+            seen = any(counts[i] > 0 for row in lay.vision for i in row)
+            avoiding = any(counts[i] > 0 for i in (CL, CR, DL, DR))
+            if seen or avoiding:
+                self.scan_phase = 0
+            else:
+                if self.scan_phase < p.scan_steps:
+                    speed = f32(p.scan_speed)
+                    self.wheels = [-speed, speed]
+                period = min(p.scan_steps + p.scan_wander_steps, (1 << 32) - 1)
+                self.scan_phase = (self.scan_phase + 1) % period
         changed = False
         for r in f.get("signals", []):
             changed |= self.adapt.apply_signal(f32(r))
@@ -817,8 +936,59 @@ class SimulatorBrain(ABC):
         put(struct.pack("<Q", self.rng.word_pos))
         put(np.asarray(self.noise, dtype="<f8").tobytes())
         put(np.asarray(self.wheels, dtype="<f4").tobytes())
-        put(struct.pack("<Q", self.rejected))
+        put(struct.pack("<QQ", self.scan_phase, self.rejected))
         return h.hexdigest()
+
+    def reference_digest(self) -> str:
+        """The Rust brain's digest (`SpikingBrain::hash_state`) of this brain's state: the
+        same fields in the same order and encoding — the BrainParams as serde writes them,
+        the nine per-neuron columns (`v`, `u`, bias, external, excitatory and inhibitory
+        synaptic current, input, pre- and postsynaptic trace), the weights, spike counts,
+        biases and T_aN traces, the noise stream's seed, stream and position, the noise and
+        wheels, the scan phase and the rejected frames. A brain whose state is the Rust
+        brain's bit for bit has its digest, so a session it drives has the `state_hash` of the
+        same run with the Rust brain in the server. Needs `_reference_columns`."""
+        cols = self._reference_columns()
+        h = hashlib.sha256()
+
+        def put(b: bytes) -> None:
+            h.update(struct.pack("<Q", len(b)))
+            h.update(b)
+
+        def f64s(xs: Any) -> bytes:
+            return np.ascontiguousarray(xs, dtype="<f8").tobytes()
+
+        put(b"swarmstep-sdk/SpikingBrain/v1")
+        put(reference_json(self.p.raw).encode())
+        put(self.robot.encode())
+        h.update(struct.pack("<Q", len(self.colours)))
+        for c in self.colours:
+            put(c.encode())
+        h.update(struct.pack("<?Q", self.tick is not None, self.tick or 0))
+        for xs in cols:
+            h.update(struct.pack("<Q", len(xs)))
+            h.update(f64s(xs))
+        w = self._weights()
+        h.update(struct.pack("<Q", len(w)))
+        h.update(f64s(w))
+        h.update(np.asarray(self.counts, dtype="<u8").tobytes())
+        h.update(np.asarray(self.totals, dtype="<u8").tobytes())
+        h.update(f64s(self.adapt.bias))
+        h.update(f64s(self.adapt.eligibility))
+        put(self.rng.seed)
+        pos = self.rng.word_pos
+        h.update(struct.pack("<QQQ", 0, pos & (1 << 64) - 1, pos >> 64))
+        h.update(f64s(self.noise))
+        h.update(np.asarray(self.wheels, dtype="<f4").tobytes())
+        h.update(struct.pack("<QQ", self.scan_phase, self.rejected))
+        return h.hexdigest()
+
+    def _reference_columns(self) -> list[np.ndarray]:
+        """The Rust network's nine state columns in its order (see `reference_digest`), for a
+        simulator whose state has them."""
+        raise NotImplementedError(
+            f"{self.simulator}: its state is not the Rust brain's, no reference digest"
+        )
 
     def snapshot(self, trace: str | None = None) -> dict[str, Any]:
         """The protocol's BrainSnapshot: every neuron (the T_aN as its trace in `v`) and every
@@ -831,9 +1001,7 @@ class SimulatorBrain(ABC):
             if n.name == trace and n.net is not None:
                 want = n.net
         ran = self.tick is not None
-        steps, tr = (
-            self._last_window_detail(want) if ran else ([[] for _ in range(lay.n)], [])
-        )
+        steps, tr = self._last_window_detail(want) if ran else ([[] for _ in range(lay.n)], [])
         neurons: list[dict[str, Any]] = []
         for n in lay.snapshot_neurons:
             if n.net is None:
@@ -890,7 +1058,4 @@ class SimulatorBrain(ABC):
     def spike_counts(self) -> list[int]:
         """Spikes of the last window per neuron in snapshot order (T_aN: 0), as the replay
         compares them."""
-        return [
-            0 if n.net is None else self.counts[n.net]
-            for n in self.layout.snapshot_neurons
-        ]
+        return [0 if n.net is None else self.counts[n.net] for n in self.layout.snapshot_neurons]

@@ -1,7 +1,8 @@
 """The paper's robot brain integrated by NEST (3.10, its built-in `izhikevich` model), as a
 remote brain.
 
-    python -m swarmstep.brains.nest --connect tcp/127.0.0.1:7447 --session s1 --robots r1,r2 --key KEY
+    python -m swarmstep.brains.nest --connect tcp/127.0.0.1:7447 --session s1 \
+        --robots r1,r2 --key KEY
 
 # How MODEL.md's network is mapped onto NEST's own models (measured in docs/REPLICATION.md)
 
@@ -44,7 +45,9 @@ weights and re-sets the affected bundles; every other window is one `nest.Simula
 and the synaptic currents the inspector shows are computed from NEST's recorded spike times.
 
 **One NEST kernel per brain.** NEST has one kernel per process and `Simulate` advances every
-node in it, so each robot's network lives in a worker process of its own (`python -m swarmstep.brains.nest --worker`, spoken to over pipes); the brain shell (`common.SimulatorBrain`) stays in the caller's process.
+node in it, so each robot's network lives in a worker process of its own
+(`python -m swarmstep.brains.nest --worker`, spoken to over pipes); the brain shell
+(`common.SimulatorBrain`) stays in the caller's process.
 """
 
 from __future__ import annotations
@@ -107,9 +110,7 @@ def _reset(nest: Any, dt_ms: float) -> None:
     nest.set(resolution=dt_ms, local_num_threads=1, print_time=False)
 
 
-def reference_counts(
-    p: Params, cases: list[tuple[float, float]], ms: float = 300.0
-) -> list[int]:
+def reference_counts(p: Params, cases: list[tuple[float, float]], ms: float = 300.0) -> list[int]:
     """Spikes in `ms` of isolated NEST `izhikevich` neurons, as this brain configures them,
     each from its bias's resting point with constant input: MODEL.md §2's protocol. Resets the
     NEST kernel of this process."""
@@ -126,9 +127,7 @@ def reference_counts(
     nest.Connect(pop, sr)
     nest.Simulate(ms)
     senders = np.asarray(sr.get("events")["senders"], dtype=np.int64)
-    return [
-        int(x) for x in np.bincount(senders - pop[0].global_id, minlength=len(cases))
-    ]
+    return [int(x) for x in np.bincount(senders - pop[0].global_id, minlength=len(cases))]
 
 
 class NestNetwork:
@@ -145,9 +144,7 @@ class NestNetwork:
         n = lay.n
         self.pop = nest.Create("izhikevich", n, params=neuron_params(p))
         rest = [resting_state(p, x) for x in lay.bias]
-        self.pop.set(
-            V_m=[r[0] for r in rest], U_m=[r[1] for r in rest], I_e=list(lay.bias)
-        )
+        self.pop.set(V_m=[r[0] for r in rest], U_m=[r[1] for r in rest], I_e=list(lay.bias))
         self.ids = np.array(self.pop.tolist())
         self.bias = list(lay.bias)
         self.ext = [0.0] * n
@@ -157,13 +154,11 @@ class NestNetwork:
         self.fm = decay_factor(h, p.stdp_tau_minus_ms)
         self.w = [s.weight for s in lay.synapses]
         self.bundles: dict[int, Any] = {}
-        kernel = getattr(nest, "nestkernel_api", None) or sys.modules.get(
-            "nest.nestkernel_api"
-        )
+        kernel = getattr(nest, "nestkernel_api", None) or sys.modules.get("nest.nestkernel_api")
         self._set_status = getattr(kernel, "llapi_set_connection_status", None)
         self._profiles: dict[float, np.ndarray] = {}
         pre, post, wts, dls = [], [], [], []
-        for e, s in enumerate(lay.synapses):
+        for s in lay.synapses:
             if s.weight == 0.0 and not s.plastic:
                 continue
             prof = self._profile(s.weight)
@@ -185,16 +180,11 @@ class NestNetwork:
         for e, s in enumerate(lay.synapses):
             if s.plastic:
                 conns = nest.GetConnections(self.pop[s.pre], self.pop[s.post])
-                order = (
-                    np.rint(np.asarray(conns.get("delay"), dtype=float) / h).astype(int)
-                    - 1
-                )
+                order = np.rint(np.asarray(conns.get("delay"), dtype=float) / h).astype(int) - 1
                 self.bundles[e] = (conns, order)
         self.sr = nest.Create("spike_recorder")
         nest.Connect(self.pop, self.sr)
-        self.mm = nest.Create(
-            "multimeter", params={"record_from": ["V_m"], "interval": h}
-        )
+        self.mm = nest.Create("multimeter", params={"record_from": ["V_m"], "interval": h})
         nest.Connect(self.mm, self.pop)
         self.plastic_out: list[list[int]] = [[] for _ in range(n)]
         self.plastic_in: list[list[int]] = [[] for _ in range(n)]
@@ -241,28 +231,24 @@ class NestNetwork:
     def _read_spikes(self, since: int = 0) -> tuple[np.ndarray, np.ndarray]:
         ev = self.sr.get("events")
         senders = np.asarray(ev["senders"], dtype=np.int64)[since:] - int(self.ids[0])
-        steps = np.rint(
-            (np.asarray(ev["times"], dtype=float)[since:] - self.t0) / self.h
-        )
+        steps = np.rint((np.asarray(ev["times"], dtype=float)[since:] - self.t0) / self.h)
         return senders, steps.astype(np.int64) - 1
 
     def run_window(self, ext: list[float], learn: list[bool]) -> list[int]:
         nest, p, lay, n = self.nest, self.p, self.lay, self.lay.n
         self.ext = list(ext)
-        self.pop.set(I_e=[b + x for b, x in zip(self.bias, ext)])
+        self.pop.set(I_e=[b + x for b, x in zip(self.bias, ext, strict=True)])
         self.sr.n_events = 0
         self.mm.n_events = 0
         self.t0 = float(nest.biological_time)
-        learning = p.stdp_enabled and any(
-            learn[s.pre] for s in lay.synapses if s.plastic
-        )
+        learning = p.stdp_enabled and any(learn[s.pre] for s in lay.synapses if s.plastic)
         counts = [0] * n
         steps: list[list[int]] = [[] for _ in range(n)]
         if not learning:
             nest.Simulate(self.steps * self.h)
             senders, at = self._read_spikes()
             for i, s in sorted(
-                zip(senders.tolist(), at.tolist()), key=lambda x: (x[1], x[0])
+                zip(senders.tolist(), at.tolist(), strict=True), key=lambda x: (x[1], x[0])
             ):
                 steps[i].append(s)
             self._account(steps)
@@ -316,15 +302,11 @@ class NestNetwork:
             self._deliver(i, self._step_ie, self._step_ii)
             if learn[i]:
                 for e in self.plastic_out[i]:
-                    self.w[e] = max(
-                        self.w[e] - p.stdp_a_minus * self.x_post[syn[e].post], 0.0
-                    )
+                    self.w[e] = max(self.w[e] - p.stdp_a_minus * self.x_post[syn[e].post], 0.0)
                     changed.add(e)
             for e in self.plastic_in[i]:
                 if learn[syn[e].pre]:
-                    self.w[e] = min(
-                        self.w[e] + p.stdp_a_plus * self.x_pre[syn[e].pre], p.cs_w_max
-                    )
+                    self.w[e] = min(self.w[e] + p.stdp_a_plus * self.x_pre[syn[e].pre], p.cs_w_max)
                     changed.add(e)
         for i in fired:
             self.x_pre[i] += 1.0
@@ -360,9 +342,7 @@ class NestNetwork:
                 bumps.append((i, s, 1.0))
                 for e, syn in enumerate(self.lay.synapses):
                     if syn.pre == i:
-                        (exc if self.w[e] >= 0.0 else inh).append(
-                            (syn.post, s, self.w[e])
-                        )
+                        (exc if self.w[e] >= 0.0 else inh).append((syn.post, s, self.w[e]))
         self.ie, ie_last = run(self.ie, self.fe, exc)
         self.ii, ii_last = run(self.ii, self.fi, inh)
         self.x_pre, _ = run(self.x_pre, self.fp, bumps)
@@ -408,7 +388,7 @@ class NestNetwork:
             sel = senders == self.ids[trace_of]
             by_step = {
                 round((t - self.t0) / self.h) - 1: v
-                for t, v in zip(times[sel], vm[sel])
+                for t, v in zip(times[sel], vm[sel], strict=True)
             }
             # The multimeter hands over a step's sample one communication interval (here one
             # step) later: the window's last one is the neuron's V_m now.
@@ -460,7 +440,7 @@ def _worker() -> None:
                 assert net is not None
                 result = getattr(net, name)(*args)
             _send(out, ("ok", result))
-        except Exception as e:  # noqa: BLE001 - sent back and raised in the caller
+        except Exception as e:
             _send(out, ("err", f"{type(e).__name__}: {e}"))
 
 
@@ -473,9 +453,7 @@ class NestBrain(SimulatorBrain):
     def _build(self) -> None:
         root = str(Path(__file__).resolve().parents[2])
         env = dict(os.environ)
-        env["PYTHONPATH"] = os.pathsep.join(
-            [root, *filter(None, [env.get("PYTHONPATH")])]
-        )
+        env["PYTHONPATH"] = os.pathsep.join([root, *filter(None, [env.get("PYTHONPATH")])])
         self._proc: subprocess.Popen[bytes] | None = subprocess.Popen(
             [sys.executable, "-m", "swarmstep.brains.nest", "--worker"],
             stdin=subprocess.PIPE,
@@ -492,9 +470,7 @@ class NestBrain(SimulatorBrain):
             _send(proc.stdin, (name, args))
             status, result = _recv(proc.stdout)
         except (OSError, EOFError) as e:
-            raise RuntimeError(
-                f"NEST worker of {self.robot} died (exit {proc.poll()}): {e}"
-            ) from e
+            raise RuntimeError(f"NEST worker of {self.robot} died (exit {proc.poll()}): {e}") from e
         if status != "ok":
             raise RuntimeError(f"NEST worker of {self.robot}: {result}")
         return result
@@ -522,9 +498,7 @@ class NestBrain(SimulatorBrain):
         self._call("set_bias", neuron, bias)
 
     def _state_arrays(self) -> dict[str, np.ndarray]:
-        return {
-            k: np.asarray(v, dtype=np.float64) for k, v in self._call("arrays").items()
-        }
+        return {k: np.asarray(v, dtype=np.float64) for k, v in self._call("arrays").items()}
 
     def _neuron_state(self) -> dict[str, list[float]]:
         return dict(self._call("state"))
@@ -532,9 +506,7 @@ class NestBrain(SimulatorBrain):
     def _weights(self) -> list[float]:
         return list(self._call("weights"))
 
-    def _last_window_detail(
-        self, trace_of: int | None
-    ) -> tuple[list[list[int]], list[float]]:
+    def _last_window_detail(self, trace_of: int | None) -> tuple[list[list[int]], list[float]]:
         steps, trace = self._call("detail", trace_of)
         return steps, trace
 

@@ -1,7 +1,8 @@
 """Replay a recorded run of the Rust reference brain into a simulator brain and measure how
 closely their spikes agree, robot step by robot step.
 
-    cargo run -p swarmstep-server --example record_frames -- --preset paper-sim1 --seed 1 --ticks 300 --state > run.json
+    cargo run -p swarmstep-server --example record_frames -- --preset paper-sim1 --seed 1 \
+        --ticks 300 --state > run.json
     python -m swarmstep.brains.replay run.json --simulator brian2 [--robot r1] [--json]
 
 Each robot's brain is built from the recorded setup and given the recorded frames — the frames
@@ -31,9 +32,7 @@ SIMULATORS = {
 
 def brain_class(simulator: str) -> type[SimulatorBrain]:
     if simulator not in SIMULATORS:
-        raise ValueError(
-            f"unknown simulator {simulator!r} (one of {sorted(SIMULATORS)})"
-        )
+        raise ValueError(f"unknown simulator {simulator!r} (one of {sorted(SIMULATORS)})")
     module, name = SIMULATORS[simulator]
     cls: type[SimulatorBrain] = getattr(importlib.import_module(module), name)
     return cls
@@ -67,7 +66,7 @@ def replay(
                 got = brain.spike_counts()
                 n_steps += 1
                 same_steps += got == want["spikes"]
-                for i, (a, b) in enumerate(zip(got, want["spikes"])):
+                for i, (a, b) in enumerate(zip(got, want["spikes"], strict=False)):
                     pairs += 1
                     same_pairs += a == b
                     per_neuron[i] += abs(a - b)
@@ -80,16 +79,14 @@ def replay(
                     same = all(
                         n.net is None
                         or (st_now["v"][n.net] == vu[0] and st_now["u"][n.net] == vu[1])
-                        for n, vu in zip(brain.layout.snapshot_neurons, want["state"])
+                        for n, vu in zip(brain.layout.snapshot_neurons, want["state"], strict=False)
                     )
                     same_state += same
         finally:
             close = getattr(brain, "close", None)
             if close is not None:
                 close()
-        worst = sorted(
-            ((d, names[i]) for i, d in enumerate(per_neuron) if d), reverse=True
-        )
+        worst = sorted(((d, names[i]) for i, d in enumerate(per_neuron) if d), reverse=True)
         out.append(
             {
                 "robot": setup["robot"],
@@ -102,9 +99,7 @@ def replay(
                 "spikes": ours,
                 "reference_spikes": theirs,
                 "state_bits_equal": same_state if has_state else None,
-                "most_different": [
-                    {"neuron": nm, "abs_diff": d} for d, nm in worst[:4]
-                ],
+                "most_different": [{"neuron": nm, "abs_diff": d} for d, nm in worst[:4]],
                 "wall_s_per_step": wall / max(n_steps, 1),
             }
         )
@@ -123,17 +118,11 @@ def markdown(rows: list[dict[str, Any]]) -> str:
 
     lines = [head]
     for r in rows:
-        bits = (
-            "—"
-            if r["state_bits_equal"] is None
-            else pct(r["state_bits_equal"], r["steps"])
-        )
-        worst = (
-            ", ".join(f"{w['neuron']} {w['abs_diff']}" for w in r["most_different"])
-            or "none"
-        )
+        bits = "—" if r["state_bits_equal"] is None else pct(r["state_bits_equal"], r["steps"])
+        worst = ", ".join(f"{w['neuron']} {w['abs_diff']}" for w in r["most_different"]) or "none"
         lines.append(
-            f"| {r['simulator']} | {r['robot']} | {r['steps']} | {pct(r['steps_all_equal'], r['steps'])} "
+            f"| {r['simulator']} | {r['robot']} | {r['steps']} "
+            f"| {pct(r['steps_all_equal'], r['steps'])} "
             f"| {pct(r['pairs_equal'], r['pairs'])} | {pct(r['wheels_equal'], r['steps'])} "
             f"| {r['spikes']} ({r['reference_spikes']}) | {bits} | {worst} |"
         )
@@ -147,9 +136,7 @@ def wall_table(rows: list[dict[str, Any]], rust_s: float | None) -> str:
     if rust_s is not None:
         lines.append(f"| rust (recording) | first robot | {rust_s * 1e3:.3f} ms |")
     for r in rows:
-        lines.append(
-            f"| {r['simulator']} | {r['robot']} | {r['wall_s_per_step'] * 1e3:.1f} ms |"
-        )
+        lines.append(f"| {r['simulator']} | {r['robot']} | {r['wall_s_per_step'] * 1e3:.1f} ms |")
     return "\n".join(lines)
 
 

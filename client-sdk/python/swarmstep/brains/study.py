@@ -33,9 +33,7 @@ from typing import Any
 SIMULATORS = ("brian2", "nest")
 
 
-def _call(
-    url: str, method: str = "GET", body: Any = None, token: str | None = None
-) -> Any:
+def _call(url: str, method: str = "GET", body: Any = None, token: str | None = None) -> Any:
     data = None if body is None else json.dumps(body).encode()
     req = urllib.request.Request(url, data=data, method=method)
     req.add_header("Content-Type", "application/json")
@@ -141,14 +139,11 @@ def table(rows: list[dict[str, Any]], preset: str) -> str:
         last = [r["last5_mean"] for r in rs if r["last5_mean"] is not None]
         at = f"{statistics.median(held):g} ({min(held)}–{max(held)})" if held else "—"
         cyc = (
-            f"{statistics.mean(first):.1f} → {statistics.mean(last):.1f}"
-            if first and last
-            else "—"
+            f"{statistics.mean(first):.1f} → {statistics.mean(last):.1f}" if first and last else "—"
         )
         wall = statistics.median(r["wall_s_per_robot_step"] for r in rs)
         out.append(
-            f"| {brain} | {len(rs)} | {len(held)}/{len(rs)} | {at} | {cyc} | "
-            f"{wall * 1e3:.1f} ms |"
+            f"| {brain} | {len(rs)} | {len(held)}/{len(rs)} | {at} | {cyc} | {wall * 1e3:.1f} ms |"
         )
     return "\n".join(out)
 
@@ -159,18 +154,14 @@ def main(argv: list[str] | None = None) -> None:
     )
     ap.add_argument("--url", default="http://127.0.0.1:8080")
     ap.add_argument("--token", help="the server's --token, if it has one")
-    ap.add_argument(
-        "--connect", default="tcp/127.0.0.1:7447", help="the server's Zenoh"
-    )
+    ap.add_argument("--connect", default="tcp/127.0.0.1:7447", help="the server's Zenoh")
     ap.add_argument("--preset", default="paper-sim1")
     ap.add_argument("--seeds", default="1..10", help="inclusive range A..B")
     ap.add_argument("--rewards", type=int, default=60)
     ap.add_argument("--max-ticks", type=int, default=20000)
     ap.add_argument("--timeout-ms", type=int, default=30000)
     ap.add_argument("--attach-timeout-s", type=float, default=300.0)
-    ap.add_argument(
-        "--brain", action="append", choices=("rust", *SIMULATORS), help="repeatable"
-    )
+    ap.add_argument("--brain", action="append", choices=("rust", *SIMULATORS), help="repeatable")
     ap.add_argument("--out", help="write every run's figures here (JSON)")
     ap.add_argument(
         "--jobs",
@@ -181,9 +172,7 @@ def main(argv: list[str] | None = None) -> None:
     args = ap.parse_args(argv)
     a, _, b = args.seeds.partition("..")
     seeds = range(int(a), int(b or a) + 1)
-    plan = [
-        (brain, seed) for brain in args.brain or ["rust", *SIMULATORS] for seed in seeds
-    ]
+    plan = [(brain, seed) for brain in args.brain or ["rust", *SIMULATORS] for seed in seeds]
     rows: list[dict[str, Any]] = []
     with ThreadPoolExecutor(max_workers=max(1, args.jobs)) as pool:
         for row in pool.map(lambda bs: run_one(args, *bs), plan):

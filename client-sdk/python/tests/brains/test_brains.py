@@ -69,25 +69,19 @@ def test_brian2_replays_the_reference_run_bit_for_bit(
     assert row["wheels_equal"] == ticks, row
 
 
-def test_nest_replays_the_reference_run_closely(
-    recording: dict[str, Any], ticks: int
-) -> None:
+def test_nest_replays_the_reference_run_closely(recording: dict[str, Any], ticks: int) -> None:
     """NEST integrates v in two half steps (see swarmstep.brains.nest): its neurons fire a
     little earlier, so counts differ now and then, mostly in the fast motor neurons."""
     (row,) = replay(recording, "nest", robot="r1")
     assert row["steps"] == ticks
     assert row["pairs_equal"] >= 0.95 * row["pairs"], row
-    assert (
-        abs(row["spikes"] - row["reference_spikes"]) <= 0.03 * row["reference_spikes"]
-    ), row
+    assert abs(row["spikes"] - row["reference_spikes"]) <= 0.03 * row["reference_spikes"], row
     assert row["steps_all_equal"] >= 0.25 * ticks, row
     assert row["state_bits_equal"] == 0  # another integration scheme: not the same bits
 
 
 @pytest.fixture(params=SIMULATORS)
-def brain_r1(
-    request: pytest.FixtureRequest, setup_r1: dict[str, Any]
-) -> Iterator[SimulatorBrain]:
+def brain_r1(request: pytest.FixtureRequest, setup_r1: dict[str, Any]) -> Iterator[SimulatorBrain]:
     b = brain_class(request.param)(copy.deepcopy(setup_r1))
     yield b
     close = getattr(b, "close", None)
@@ -109,7 +103,7 @@ def test_snapshot_has_the_reference_form(
     assert set(got) == set(want) and got["tick"] == want["tick"] == ticks - 1
     assert got["colours"] == want["colours"]
     assert [n["name"] for n in got["neurons"]] == [n["name"] for n in want["neurons"]]
-    for g, w in zip(got["neurons"], want["neurons"]):
+    for g, w in zip(got["neurons"], want["neurons"], strict=True):
         assert set(g) == set(w), g["name"]
         assert (g["role"], g["module"]) == (w["role"], w["module"])
         assert len(g["spike_times_ms"]) == g["spikes_last_step"]
@@ -119,19 +113,19 @@ def test_snapshot_has_the_reference_form(
     # is the neuron's potential at the end of the step, or v_peak if it spiked then).
     json.dumps(got, allow_nan=False)
     last_spiked = any(t > 299.0 for t in entry["spike_times_ms"])
-    assert entry["trace"][-1] == (
-        30.0 if last_spiked else float(np.float32(entry["v"]))
-    )
+    assert entry["trace"][-1] == (30.0 if last_spiked else float(np.float32(entry["v"])))
     assert [(s["pre"], s["post"], s["plastic"]) for s in got["synapses"]] == [
         (s["pre"], s["post"], s["plastic"]) for s in want["synapses"]
     ]
     assert brain_r1.snapshot(None)["neurons"][0].get("trace") is None
     if brain_r1.simulator == "brian2":
         assert got == want  # every value, the trace and the spike times included
+        # Its digest is the Rust brain's: the same state, hashed the same way.
+        assert brain_r1.digest() == recording["digests"][0]
     else:
         # The plastic weights went through the same STDP windows (r1 reached a target at
         # tick 9 and 20): same weights up to the spikes NEST's integration moved.
-        for g, w in zip(got["synapses"], want["synapses"]):
+        for g, w in zip(got["synapses"], want["synapses"], strict=True):
             assert abs(g["weight"] - w["weight"]) <= 0.1 * max(1.0, abs(w["weight"])), (
                 g,
                 w,

@@ -4,6 +4,7 @@ adaptation — against the Rust brain's own unit figures."""
 from __future__ import annotations
 
 import copy
+import json
 from typing import Any
 
 import pytest
@@ -15,6 +16,8 @@ from swarmstep.brains.common import (
     Layout,
     noise_rng,
     parse_params,
+    reference_json,
+    rust_f64,
     uniform_pm1,
 )
 
@@ -93,15 +96,17 @@ def brain(setup_r1: dict[str, Any]) -> dict[str, Any]:
 @pytest.mark.parametrize(
     "change, field",
     [
-        ({"adaptation_rule": "paper"}, "brain.adaptation_rule"),
+        ({"adaptation_rule": "fair"}, "brain.adaptation_rule"),
+        ({"inactivation": "all"}, "brain.inactivation"),
+        ({"exploration": "fly"}, "brain.exploration"),
+        ({"scan_steps": 0}, "brain.scan_steps"),
+        ({"scan_steps": 1.5}, "brain.scan_steps"),
+        ({"scan_speed": 9.0}, "brain.scan_speed"),
+        ({"tau_plus": 1.0}, "brain.tau_plus"),
         ({"stdp_gate": "scan"}, "brain.stdp_gate"),
         ({"cs_weights": "random"}, "brain.cs_weights"),
         (
-            {
-                "cs_weights": {
-                    "explicit": {"to_visln": [1, 2, 99], "to_visrn": [0, 0, 0]}
-                }
-            },
+            {"cs_weights": {"explicit": {"to_visln": [1, 2, 99], "to_visrn": [0, 0, 0]}}},
             "brain.cs_weights.explicit.to_visln[2]",
         ),
         ({"dt_ms": float("nan")}, "brain.dt_ms"),
@@ -113,14 +118,68 @@ def test_refuses_what_it_does_not_implement_naming_the_field(
     brain: dict[str, Any], change: dict[str, Any], field: str
 ) -> None:
     b = {**brain, **change}
-    with pytest.raises(
-        BrainConfigError, match=field.replace("[", r"\[").replace("]", r"\]")
-    ):
+    with pytest.raises(BrainConfigError, match=field.replace("[", r"\[").replace("]", r"\]")):
         parse_params(b)
 
 
 def test_refuses_a_missing_field(brain: dict[str, Any]) -> None:
     b = dict(brain)
     del b["motor_noise"]
-    with pytest.raises(BrainConfigError, match="brain.motor_noise: missing"):
+    with pytest.raises(BrainConfigError, match=r"brain\.motor_noise: missing"):
         parse_params(b)
+
+
+def _with(brain: dict[str, Any], rule: str, inactivation: str) -> Any:
+    return parse_params({**brain, "adaptation_rule": rule, "inactivation": inactivation})
+
+
+def _visit(a: Adaptation, k: int) -> None:
+    for _ in range(3):
+        a.on_target_spike(k)
+
+
+def test_balanced_none_and_module_rules_as_the_rust_unit_tests(brain: dict[str, Any]) -> None:
+    a = Adaptation(_with(brain, "balanced", "module"), 4)
+    _visit(a, 0)
+    assert a.apply_signal(1.0)
+    assert a.bias[0] == 21.8 and a.bias[1:] == [20.0 + 1.0 * (0.0 + -1.8 / 3.0)] * 3
+    a = Adaptation(_with(brain, "none", "module"), 4)
+    _visit(a, 1)
+    assert not a.apply_signal(1.0) and not a.apply_signal(-1.0)
+    assert a.bias == [20.0] * 4 and a.eligibility == [0.0] * 4
+    for inactivation, charged in (("module", False), ("vision", True)):
+        a = Adaptation(_with(brain, "paper", inactivation), 4)
+        a.bias[2] = 14.0
+        _visit(a, 2)
+        assert a.charged(2) == charged, inactivation
+        a.bias[2] = 14.000001
+        _visit(a, 2)
+        assert a.charged(2)
+
+
+@pytest.mark.parametrize(
+    "x, text",
+    [
+        (20.0, "20.0"),
+        (-0.6, "-0.6"),
+        (0.0, "0.0"),
+        (-0.0, "-0.0"),
+        (30.527125563381123, "30.527125563381123"),
+        (1e-5, "0.00001"),
+        (1.5e-6, "1.5e-6"),
+        (1e-9, "1e-9"),
+        (1e15, "1000000000000000.0"),
+        (1.5e16, "1.5e16"),
+        (123.0e20, "1.23e22"),
+    ],
+)
+def test_floats_are_written_as_serde_writes_them(x: float, text: str) -> None:
+    assert rust_f64(x) == text
+
+
+def test_reference_json_is_in_the_rust_field_order(brain: dict[str, Any]) -> None:
+    shuffled = dict(reversed(list(brain.items())))
+    text = reference_json(shuffled)
+    assert text == reference_json(brain)
+    assert text.startswith('{"window_ms":300.0,"dt_ms":0.25,')
+    assert json.loads(text) == brain

@@ -1,0 +1,1 @@
+"""Tests of the simulator brains (Brian2, NEST): run by naming this folder."""

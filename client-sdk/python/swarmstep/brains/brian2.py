@@ -264,9 +264,12 @@ class Brian2Brain(SimulatorBrain):
         }
 
     def _weights(self) -> list[float]:
+        # A static synapse's weight is its layout's: `we` of one that is −0.0 (as Rust keeps
+        # it) is rewritten +0.0 by the gated STDP update of ON_PRE (0·x + 1·(−0.0) = +0.0),
+        # the same value with another sign bit.
         lay = self.layout
-        we, wi = self.syn.we[:], self.syn.wi[:]
-        return [float(we[e] if s.weight >= 0.0 else wi[e]) for e, s in enumerate(lay.synapses)]
+        we = self.syn.we[:]
+        return [float(we[e]) if s.plastic else s.weight for e, s in enumerate(lay.synapses)]
 
     def _last_window_detail(self, trace_of: int | None) -> tuple[list[list[int]], list[float]]:
         """Run the last window again from its stored start with the monitors on, then put the

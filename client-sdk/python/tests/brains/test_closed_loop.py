@@ -80,6 +80,9 @@ def test_the_simulator_brain_drives_paper_sim1_as_both_remote_brains(
         assert done.status == "finished", (done.status, done.reason)
         summary = client.summary(s.id).raw
         assert summary["rewards"] >= REWARDS, summary
+        # The run's figures (docs/REPLICATION.md's closed-loop table; `pytest -rP` shows them).
+        print(simulator, summary["ticks"], summary["cycles"]["lengths"],
+              {r["id"]: r["bias"] for r in summary["robots"]})  # fmt: skip
         brains = client.session(s.id).raw["brains"]
         for r in ROBOTS:
             c = brains[r]

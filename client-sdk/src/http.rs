@@ -2,6 +2,8 @@
 //!
 //! Every method maps to one route and returns the route's JSON as a typed value; a refusal by the
 //! server comes back as [`Error::Api`] with the status and the server's `{"error": {…}}` body.
+//! Bodies and answers are `swarmstep_proto::api`'s types — the ones the server writes and the
+//! OpenAPI document describes; this module defines no HTTP shape of its own.
 //!
 //! ```no_run
 //! # async fn demo() -> Result<(), swarmstep_sdk::http::Error> {
@@ -15,13 +17,16 @@
 //! # Ok(()) }
 //! ```
 
+use serde::Serialize;
 use serde::de::DeserializeOwned;
-use serde::{Deserialize, Serialize};
-use std::collections::BTreeMap;
 use std::time::Duration;
-use swarmstep_proto::config::BrainHost;
-use swarmstep_proto::{
-    Event, NeuronSnapshot, RunSummary, ScenarioConfig, SignalRecord, SynapseSnapshot, WorldSnapshot,
+use swarmstep_proto::api::{ErrorBody, EventsQuery, RunRequest, SignalRequest, StepRequest};
+use swarmstep_proto::{NeuronSnapshot, RunSummary, ScenarioConfig, SignalRecord, WorldSnapshot};
+
+// The shapes a caller of this client names.
+pub use swarmstep_proto::api::{
+    CreateSession, ErrorDetail, EventsPage, Health, NeuronList, PresetInfo, SeqEvent,
+    SessionHead as Session, Status, StepOutcome, SynapseList, Until,
 };
 
 /// What a request can fail with.
@@ -32,7 +37,7 @@ pub enum Error {
     Transport(#[from] reqwest::Error),
     /// The server answered with an error status and its error body.
     #[error("{status} {}: {}", .error.code, .error.message)]
-    Api { status: u16, error: ApiError },
+    Api { status: u16, error: ErrorDetail },
     /// The server answered with a success status but a body this client does not understand.
     #[error("cannot decode the answer ({status}): {message}; body: {body}")]
     Decode {
@@ -44,7 +49,7 @@ pub enum Error {
 
 impl Error {
     /// The server's error, if the server refused the request.
-    pub fn api(&self) -> Option<&ApiError> {
+    pub fn api(&self) -> Option<&ErrorDetail> {
         match self {
             Error::Api { error, .. } => Some(error),
             _ => None,
@@ -60,204 +65,21 @@ impl Error {
     }
 }
 
-/// The `error` object of an error answer.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-pub struct ApiError {
-    /// Stable code: `bad_request`, `invalid_field`, `not_found`, `wrong_state`, …
-    pub code: String,
-    /// What went wrong, naming the field at fault.
-    pub message: String,
-    /// The field at fault, when one is.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub field: Option<String>,
-}
-
-#[derive(Deserialize)]
-struct ErrorBody {
-    error: ApiError,
-}
-
-/// `GET /healthz`.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-pub struct Health {
-    /// `ok`, or `shutting_down`.
-    pub status: String,
-    pub version: String,
-    pub sessions: usize,
-}
-
-/// A shipped scenario, in brief (`GET /v1/presets`).
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-pub struct PresetInfo {
-    pub name: String,
-    pub description: String,
-    pub robots: Vec<String>,
-    /// The chain, in activation order.
-    pub chain: Vec<String>,
-    pub seed: u64,
-}
-
-/// `POST /v1/sessions`: exactly one of `preset` and `config` (see [`CreateSession::preset`] and
-/// [`CreateSession::config`]).
-#[derive(Debug, Clone, Default, Serialize)]
-pub struct CreateSession {
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub preset: Option<String>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub config: Option<Box<ScenarioConfig>>,
-    /// Seed of the run; default: the scenario's own.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub seed: Option<u64>,
-    /// Where robots' brains run, merged over the scenario's own `brains`.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub brains: Option<BTreeMap<String, BrainHost>>,
-}
-
-impl CreateSession {
-    /// A session of a shipped preset.
-    pub fn preset(name: impl Into<String>) -> CreateSession {
-        CreateSession {
-            preset: Some(name.into()),
-            ..CreateSession::default()
-        }
-    }
-
-    /// A session of a full scenario config.
-    pub fn config(config: ScenarioConfig) -> CreateSession {
-        CreateSession {
-            config: Some(Box::new(config)),
-            ..CreateSession::default()
-        }
-    }
-
-    /// With this seed instead of the scenario's own.
-    pub fn seed(mut self, seed: u64) -> CreateSession {
-        self.seed = Some(seed);
-        self
-    }
-
-    /// With `robot`'s brain hosted at `host`.
-    pub fn brain(mut self, robot: impl Into<String>, host: BrainHost) -> CreateSession {
-        self.brains
-            .get_or_insert_with(BTreeMap::new)
-            .insert(robot.into(), host);
-        self
-    }
-}
-
-/// Lifecycle of a session.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Status {
-    Paused,
-    Running,
-    Finished,
-    Failed,
-    WaitingForBrains,
-    /// A status this client does not know (a newer server).
-    #[serde(other)]
-    Unknown,
-}
-
-/// A session as the server shows it. The stable fields are typed; every other field of the
-/// answer (`robots`, `colours`, `stopped_by`, `brains`, …) is kept in `extra`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Session {
-    pub id: String,
-    pub status: Status,
-    /// Why the session is in its status, in words.
-    #[serde(default)]
-    pub reason: String,
-    /// Ticks done so far (the next tick to run).
-    pub tick: u64,
-    /// Rewards delivered so far.
-    pub rewards: u32,
-    /// Preset name, or the `name` of the config.
-    pub preset: String,
-    pub seed: u64,
-    /// The key a remote brain presents to drive a robot of this session
-    /// (`swarmstep_sdk::remote::AttachConfig::key`, docs/PROTOCOL.md).
-    #[serde(default)]
-    pub attach_key: String,
-    #[serde(flatten)]
-    pub extra: serde_json::Map<String, serde_json::Value>,
-}
-
-/// An event with its sequence number in the session.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct SeqEvent {
-    pub seq: u64,
-    #[serde(flatten)]
-    pub event: Event,
-}
-
-/// What `POST /v1/sessions/{id}/step` answers.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct StepResult {
-    /// The session's tick after the step.
-    pub tick: u64,
-    /// Ticks this request advanced (fewer than asked only if interrupted).
-    pub ticks: u64,
-    pub rewards: u32,
-    /// Events of those ticks, in order.
-    pub events: Vec<SeqEvent>,
-    /// Why the step ended early (`paused`, `deleted`, `shutdown`), if it did.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub interrupted: Option<String>,
-    pub session: Session,
-}
-
-/// When a run stops: serialised as `{"rewards": N}`, `{"ticks": N}` (total ticks since the start)
-/// or `"division_of_labour"`, as the API expects.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Until {
-    Rewards(u32),
-    Ticks(u64),
-    DivisionOfLabour,
-}
-
-#[derive(Serialize)]
+/// What [`Client::run_with_budget`] sends: a [`RunRequest`] without a pace.
 struct RunBody {
     until: Until,
-    #[serde(skip_serializing_if = "Option::is_none")]
     max_ticks: Option<u64>,
 }
 
-#[derive(Serialize)]
-struct SignalBody<'a> {
-    value: f32,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    robots: Option<&'a [String]>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    at_tick: Option<u64>,
-}
-
-/// A robot's neurons (`GET …/robots/{robot}/neurons`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct NeuronList {
-    pub robot: String,
-    /// Tick of the last step the brain processed (`None` before the first).
-    pub tick: Option<u64>,
-    /// Module bias per colour.
-    pub bias: BTreeMap<String, f64>,
-    pub neurons: Vec<NeuronSnapshot>,
-}
-
-/// A robot's synapses (`GET …/robots/{robot}/synapses`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct SynapseList {
-    pub robot: String,
-    pub tick: Option<u64>,
-    pub synapses: Vec<SynapseSnapshot>,
-}
-
-/// A page of the event log (`GET …/events`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct EventsPage {
-    pub events: Vec<SeqEvent>,
-    /// Sequence number of the newest event: ask `since` this next time.
-    pub last_seq: u64,
+impl Serialize for RunBody {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        let body = RunRequest {
+            until: self.until,
+            max_ticks: self.max_ticks,
+            pace: None,
+        };
+        body.serialize(s)
+    }
 }
 
 /// A client of one server.
@@ -316,7 +138,7 @@ impl Client {
         }
         let error = match serde_json::from_str::<ErrorBody>(&text) {
             Ok(body) => body.error,
-            Err(_) => ApiError {
+            Err(_) => ErrorDetail {
                 code: "unknown".to_string(),
                 message: text,
                 field: None,
@@ -377,8 +199,8 @@ impl Client {
     }
 
     /// `POST /v1/sessions/{id}/step`: advance `ticks` ticks (1 to 100000); answers when done.
-    pub async fn step(&self, id: &str, ticks: u64) -> Result<StepResult, Error> {
-        let body = serde_json::json!({ "ticks": ticks });
+    pub async fn step(&self, id: &str, ticks: u64) -> Result<StepOutcome, Error> {
+        let body = StepRequest { ticks };
         Client::send(self.http.post(self.session_url(id, "/step")).json(&body)).await
     }
 
@@ -417,9 +239,9 @@ impl Client {
         robots: Option<&[String]>,
         at_tick: Option<u64>,
     ) -> Result<SignalRecord, Error> {
-        let body = SignalBody {
+        let body = SignalRequest {
             value,
-            robots,
+            robots: robots.map(<[String]>::to_vec),
             at_tick,
         };
         Client::send(self.http.post(self.session_url(id, "/signals")).json(&body)).await
@@ -465,19 +287,8 @@ impl Client {
         since: Option<u64>,
         limit: Option<usize>,
     ) -> Result<EventsPage, Error> {
-        let mut query = Vec::new();
-        if let Some(s) = since {
-            query.push(format!("since={s}"));
-        }
-        if let Some(l) = limit {
-            query.push(format!("limit={l}"));
-        }
-        let rest = if query.is_empty() {
-            "/events".to_string()
-        } else {
-            format!("/events?{}", query.join("&"))
-        };
-        self.get(self.session_url(id, &rest)).await
+        let query = EventsQuery { since, limit };
+        Client::send(self.http.get(self.session_url(id, "/events")).query(&query)).await
     }
 
     /// `GET /v1/sessions/{id}/summary`: what `swarmstep run --json` prints.

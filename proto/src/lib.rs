@@ -1,8 +1,10 @@
 //! Wire types of swarmstep: everything that crosses a process boundary, as plain serde types.
 //!
-//! This crate does no IO and knows nothing of physics, tokio or HTTP. The server, the SDK and any
-//! brain written in another language agree on these shapes; `PROTOCOL_VERSION` names them.
+//! This crate does no IO and knows nothing of physics, tokio or HTTP libraries; [`api`] holds the
+//! HTTP API's bodies as plain shapes. The server, the SDK and any brain written in another
+//! language agree on these shapes; `PROTOCOL_VERSION` names them.
 
+pub mod api;
 pub mod attach;
 pub mod brain;
 pub mod config;

@@ -55,7 +55,8 @@ pub async fn run(
                 registry = registry.with_zenoh(z.clone());
                 zenoh = Some(z);
                 zenoh_view =
-                    api::types::ZenohView::new(listen, config.zenoh_connect.clone()).map(Arc::new);
+                    swarmstep_proto::api::ZenohView::new(listen, config.zenoh_connect.clone())
+                        .map(Arc::new);
             }
             Err(e) if config.zenoh_required => return Err(std::io::Error::other(e.to_string())),
             Err(e) => tracing::warn!("{e}; remote brains are refused"),

@@ -161,7 +161,7 @@ pub fn document(doc: &mut utoipa::openapi::OpenApi) {
             "The same token as a query parameter, taken only by the live stream (for EventSource, which cannot set a header)",
         ))),
     );
-    let unauthorized = super::types::error_response(
+    let unauthorized = super::responses::error_response(
         "The server has a token and the request presents none, or a wrong one (`unauthorized`)",
     );
     for (path, item) in doc.paths.paths.iter_mut() {

@@ -5,8 +5,7 @@ use crate::hosting::HostError;
 use axum::extract::rejection::{PathRejection, QueryRejection};
 use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
-use serde::Serialize;
-use utoipa::ToSchema;
+use swarmstep_proto::api::{ErrorBody, ErrorDetail};
 
 /// An API error: a status, a stable machine-readable code, and a message that says what to fix.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -16,26 +15,6 @@ pub struct ApiError {
     pub code: &'static str,
     pub message: String,
     /// The request field at fault, when there is one.
-    pub field: Option<String>,
-}
-
-/// The body of every error response.
-#[derive(Debug, Serialize, ToSchema)]
-pub struct ErrorBody {
-    pub error: ErrorDetail,
-}
-
-#[derive(Debug, Serialize, ToSchema)]
-pub struct ErrorDetail {
-    /// Stable code: `bad_request`, `invalid_json`, `unsupported_media_type`, `payload_too_large`,
-    /// `invalid_field`, `not_found`, `method_not_allowed`, `unauthorized`, `wrong_state`,
-    /// `too_many_sessions`, `too_many_subscribers`, `too_large`, `limit`, `busy`, `not_durable`,
-    /// `shutting_down`, `session_failed`,
-    /// `internal`.
-    pub code: String,
-    /// What went wrong and what to do about it; names the field at fault.
-    pub message: String,
-    #[serde(skip_serializing_if = "Option::is_none")]
     pub field: Option<String>,
 }
 

@@ -2,12 +2,9 @@
 //! and exports. Each is answered on the session's own thread, between two ticks.
 
 use super::AppState;
-use super::error::{ApiError, ErrorBody};
+use super::error::ApiError;
 use super::extract::{Json, Path, Query};
-use super::types::{
-    EventsPage, EventsQuery, ExportFile, HistoryView, KeptEvery, LookupErrors, NeuronFilter,
-    NeuronList, ReachView, RewardBias, RobotView, SessionErrors, SynapseList,
-};
+use super::responses::{LookupErrors, SessionErrors};
 use crate::export;
 use crate::hosting::{EventLog, frame_of};
 use crate::session::Experiment;
@@ -15,6 +12,10 @@ use axum::extract::State;
 use axum::http::header;
 use axum::response::{IntoResponse, Response};
 use std::collections::{BTreeMap, BTreeSet};
+use swarmstep_proto::api::{
+    ErrorBody, EventsPage, EventsQuery, ExportFile, HistoryView, KeptEvery, NeuronFilter,
+    NeuronList, ReachView, RewardBias, RobotView, SynapseList,
+};
 use swarmstep_proto::{NeuronSnapshot, RunSummary, WorldSnapshot};
 use swarmstep_sdk::Brain;
 

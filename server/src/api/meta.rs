@@ -2,9 +2,9 @@
 
 use super::AppState;
 use super::extract::Json;
-use super::types::{Health, LimitsView, ServerView};
 use axum::extract::State;
 use std::sync::Arc;
+use swarmstep_proto::api::{Health, LimitsView, ServerView};
 
 /// Liveness, the version, how many sessions are hosted, and whether the data dir takes writes.
 #[utoipa::path(get, path = "/healthz", tag = "meta", responses((status = 200, body = Health)))]

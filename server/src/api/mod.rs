@@ -12,13 +12,14 @@ mod inspect;
 mod limits;
 mod meta;
 mod presets;
+pub mod responses;
 mod schema;
 mod sessions;
 mod stream;
-pub mod types;
 mod web;
 
-pub use error::{ApiError, ErrorBody};
+pub use error::ApiError;
+pub use swarmstep_proto::api::ErrorBody;
 pub use web::WebSource;
 
 use crate::hosting::{Limits, Registry};
@@ -39,7 +40,7 @@ pub struct AppState {
     /// With a token, every route but `/healthz` and the page's files asks for it (`api::auth`).
     pub token: Option<Arc<str>>,
     /// The Zenoh side remote brains attach to, as it was opened (`None`: no Zenoh).
-    pub zenoh: Option<Arc<types::ZenohView>>,
+    pub zenoh: Option<Arc<swarmstep_proto::api::ZenohView>>,
 }
 
 #[derive(utoipa::OpenApi)]

@@ -1,10 +1,10 @@
 //! `GET /v1/presets` and `GET /v1/presets/{name}`: the shipped scenarios.
 
-use super::error::{ApiError, ErrorBody};
+use super::error::ApiError;
 use super::extract::{Json, Path};
-use super::types::PresetInfo;
 use crate::presets;
 use swarmstep_proto::ScenarioConfig;
+use swarmstep_proto::api::{ErrorBody, PresetInfo};
 
 /// The shipped scenarios, in brief.
 #[utoipa::path(get, path = "/v1/presets", tag = "presets", responses((status = 200, body = [PresetInfo])))]

@@ -2,18 +2,18 @@
 //! signals, config.
 
 use super::AppState;
-use super::error::{ApiError, ErrorBody};
+use super::error::ApiError;
 use super::extract::{Json, OptionalJson, Path};
 use super::presets::unknown_preset;
-use super::types::{
-    BodyErrors, CreateSession, LookupErrors, ResetRequest, RunRequest, SessionErrors, SessionPatch,
-    SignalRequest, StepRequest,
-};
+use super::responses::{BodyErrors, LookupErrors, SessionErrors};
 use crate::hosting::{MAX_TICK, SessionInfo, StepOutcome, Until};
 use crate::presets;
 use axum::extract::State;
 use axum::http::{StatusCode, header};
 use axum::response::{IntoResponse, Response};
+use swarmstep_proto::api::{
+    CreateSession, ErrorBody, ResetRequest, RunRequest, SessionPatch, SignalRequest, StepRequest,
+};
 use swarmstep_proto::{ScenarioConfig, SignalRecord};
 
 /// Every session, oldest first.

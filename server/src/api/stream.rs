@@ -3,15 +3,16 @@
 //! down (an open stream would otherwise hold graceful shutdown forever) or the session goes.
 
 use super::AppState;
-use super::error::{ApiError, ErrorBody};
+use super::error::ApiError;
 use super::extract::{Path, Query};
-use super::types::{StreamMessage, StreamQuery};
+use super::responses::StreamMessage;
 use crate::hosting::{SeqEvent, StreamItem, frame_of};
 use axum::extract::State;
 use axum::http::HeaderMap;
 use axum::response::sse::{Event as SseEvent, KeepAlive, Sse};
 use futures_util::stream::{self, Stream, StreamExt};
 use std::convert::Infallible;
+use swarmstep_proto::api::{ErrorBody, StreamQuery};
 use tokio::sync::{broadcast, watch};
 
 /// Events replayed at most when a client resumes with `since` / `Last-Event-ID`.

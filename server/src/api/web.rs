@@ -6,13 +6,14 @@
 //! regular file inside the directory (no symlink out of it), and no error names a path.
 
 use super::AppState;
-use super::error::{ApiError, ErrorBody};
+use super::error::ApiError;
 use super::extract::Path;
 use axum::extract::State;
 use axum::http::header;
 use axum::response::{IntoResponse, Response};
 use std::path::PathBuf;
 use std::sync::Arc;
+use swarmstep_proto::api::ErrorBody;
 
 /// The page's files, as built into the binary: (name, contents).
 const EMBEDDED: &[(&str, &str)] = &[

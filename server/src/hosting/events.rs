@@ -1,20 +1,9 @@
 //! A session's numbered event log: what `GET …/events?since=` and the live stream replay from.
 
-use serde::Serialize;
 use std::collections::VecDeque;
 use std::sync::Arc;
 use swarmstep_proto::Event;
-use utoipa::ToSchema;
-
-/// An event with its sequence number in the session (1, 2, 3, … never reused, also not across a
-/// reset), so that a client can ask for what it missed.
-#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
-pub struct SeqEvent {
-    pub seq: u64,
-    /// The event itself, its fields inlined next to `seq` (`type`, `tick`, …).
-    #[serde(flatten)]
-    pub event: Event,
-}
+use swarmstep_proto::api::SeqEvent;
 
 /// The most recent events of a session, numbered.
 #[derive(Debug)]

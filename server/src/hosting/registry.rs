@@ -1,12 +1,12 @@
 //! The registry of live sessions: creation (with its limits), lookup, deletion, and shutdown of
 //! every session's thread.
 
-use super::driver::{
-    self, Claim, Command, Envelope, QueryFn, Reply, Shared, StepOutcome, StopReason,
-};
+use super::driver::{self, Claim, Command, Envelope, QueryFn, Reply, Shared, StopReason};
 use super::events::EventLog;
 use super::journal::{self, Created};
-use super::{DataDirState, HostError, RemoteOptions, SessionInfo, Status, StreamItem, Until};
+use super::{
+    DataDirState, HostError, RemoteOptions, SessionInfo, Status, StepOutcome, StreamItem, Until,
+};
 use crate::session::Experiment;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};

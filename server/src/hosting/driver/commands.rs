@@ -7,31 +7,12 @@
 use super::pace::Pacer;
 use super::status::status_word;
 use super::{Command, Driver, Job, Rest, StopReason, build, panic_message, write_ground_state};
-use crate::hosting::events::SeqEvent;
 use crate::hosting::journal::Entry;
-use crate::hosting::{HostError, SessionInfo, StreamItem, Until};
+use crate::hosting::{HostError, SessionInfo, StepOutcome, StreamItem, Until};
 use crate::session::ExperimentError;
-use serde::Serialize;
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::Path;
 use swarmstep_proto::{Event, SignalRecord};
-use utoipa::ToSchema;
-
-/// The answer to `POST /v1/sessions/{id}/step`.
-#[derive(Debug, Clone, Serialize, ToSchema)]
-pub struct StepOutcome {
-    /// The session's tick after the step.
-    pub tick: u64,
-    /// Ticks this request advanced (fewer than asked only if it was interrupted).
-    pub ticks: u64,
-    pub rewards: u32,
-    /// Events of those ticks, in order.
-    pub events: Vec<SeqEvent>,
-    /// Why the step ended early (`paused`, `deleted`, `shutdown`), if it did.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub interrupted: Option<String>,
-    pub session: SessionInfo,
-}
 
 impl Driver {
     pub(super) fn handle(&mut self, command: Command) {

@@ -9,8 +9,8 @@
 //! *Invariant*: the experiment is touched only by this thread; everything readers see is what it
 //! publishes into [`Shared`].
 
-use super::events::{EVENT_LOG_CAP, EventLog, SeqEvent};
-use super::{HostError, SessionInfo, Until};
+use super::events::{EVENT_LOG_CAP, EventLog};
+use super::{HostError, SeqEvent, SessionInfo, StepOutcome, Until};
 use crate::session::{Experiment, ExperimentError};
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::{Path, PathBuf};
@@ -28,11 +28,10 @@ mod replay;
 mod shared;
 mod status;
 
-pub use commands::StepOutcome;
 pub(crate) use remote_host::{RemoteHost, RemoteSide};
 pub(crate) use replay::{Plan, RESTORING};
 pub(crate) use shared::Shared;
-pub use shared::{PublishedBrain, TickFrame, frame_of};
+pub use shared::{PublishedBrain, frame_of};
 
 /// How often a session with remote brains looks for attaches while idle, and retries a tick
 /// that waits for a brain.

@@ -5,16 +5,14 @@
 //! if that is the tick the mirror shows (nothing else changed since).
 
 use super::Driver;
-use crate::hosting::{SessionInfo, StreamItem};
+use crate::hosting::{SessionInfo, StreamItem, TickFrame};
 use crate::session::Experiment;
-use serde::Serialize;
 use std::collections::BTreeMap;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use swarmstep_proto::BrainSnapshot;
 use swarmstep_proto::WorldSnapshot;
 use tokio::sync::broadcast;
-use utoipa::ToSchema;
 
 /// An unpaced run's live stream carries at most one tick frame per this interval (about 20 Hz)
 /// besides the frames of ticks that delivered a reward: enough for a page to animate, and a
@@ -120,18 +118,6 @@ impl Shared {
 
 fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
     m.lock().unwrap_or_else(|e| e.into_inner())
-}
-
-/// One frame of the live stream: the world after a tick and every robot's module biases.
-#[derive(Debug, Clone, Serialize, ToSchema)]
-pub struct TickFrame {
-    pub tick: u64,
-    pub rewards: u32,
-    pub world: WorldSnapshot,
-    /// `bias[robot][colour]`.
-    pub bias: BTreeMap<String, BTreeMap<String, f64>>,
-    /// Colours above I_ina, per robot.
-    pub active_colours: BTreeMap<String, Vec<String>>,
 }
 
 /// The frame of `exp` as it stands.

@@ -9,6 +9,10 @@
 //! kept in [`SpikingBrain::last_error`] and counted in [`SpikingBrain::rejected_frames`]
 //! (which is part of the state hash, so a run that had rejections never hashes equal to one
 //! that had none). Callers that can handle an error use [`SpikingBrain::try_step`] instead.
+//!
+//! *Why one file* (past 700 lines): one type's robot step (check, encode, window, transduce, hash)
+//! read top to bottom; its last quarter is the golden tests that pin its digests, kept beside the
+//! code they pin.
 
 use crate::Brain;
 use crate::adaptation::Adaptation;

@@ -4,6 +4,10 @@
 //! each tick's batch of frames in one exchange (the robots stepped in parallel), and digest and
 //! snapshot queries, every message signed with the session's attach key; ride out a dropped
 //! connection or a restarted server, and detach cleanly.
+//!
+//! *Why one file* (past 700 lines): the brain's half of docs/PROTOCOL.md as one walk — connect,
+//! claim, the queryables' answers over one shared `Server` state, the loop that rides out a
+//! reconnect — each step relying on what the one before set up.
 
 use crate::{Brain, BrainError, SpikingBrain};
 use rayon::prelude::*;

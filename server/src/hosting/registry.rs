@@ -1,5 +1,9 @@
 //! The registry of live sessions: creation (with its limits), lookup, deletion, and shutdown of
 //! every session's thread.
+//!
+//! *Why one file* (past 700 lines): the registry and [`SessionHandle`] are the two ends of
+//! reaching a session from the API — the table that creates, restores, finds and removes sessions,
+//! and the handle a request goes through (claims, timeouts, the shutdown signal both read).
 
 use super::driver::{self, Claim, Command, Envelope, QueryFn, Reply, Shared, StopReason};
 use super::events::EventLog;

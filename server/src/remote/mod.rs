@@ -7,6 +7,10 @@
 //! Everything here is called from a session's own thread with zenoh's blocking API (`wait`),
 //! never from a tokio worker; zenoh callbacks only push into channels. What a brain answers is
 //! judged here (signature, envelope, epoch, rules), never applied here.
+//!
+//! *Why one file* (past 700 lines): it is the server's half of one protocol — every message the
+//! server sends or reads, with the signature check and the judgement each gets — and a message's
+//! handling reads against the others'; who holds what lives apart, in `hosting::driver::remote_host`.
 
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicU64, Ordering};

@@ -1,4 +1,7 @@
 //! Behaviour of the arena: drive, walls, sensors, chain, reward and determinism.
+//!
+//! *Why one file* (past 700 lines): the arena's behaviour tests share one set of builders (a
+//! two-target config, commands, runs, poses, snapshot bits); split, each file would repeat them.
 
 use super::*;
 use std::f32::consts::{FRAC_PI_2, FRAC_PI_4};

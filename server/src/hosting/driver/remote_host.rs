@@ -7,6 +7,10 @@
 //! brain that holds the robot under its current epoch (or by the deadline policy); anything
 //! else is counted and never applied. A robot has one owner at a time: a second brain gets it
 //! only by taking it over, which fences the first.
+//!
+//! *Why one file* (past 700 lines): the lease table is one state machine — a claim, a lease
+//! answer, a liveliness change, a reset and a tick each move the same `RemoteHost` fields under the
+//! invariant above, so each transition is read beside the others.
 
 use super::{Driver, Job};
 use crate::hosting::journal::Entry;
@@ -716,7 +720,11 @@ impl RemoteHost {
                         l.status.timeouts += 1;
                         // The brain's own word on this tick (a refusal) says more: keep it.
                         let own = format!("tick {tick}: ");
-                        if l.status.last_error.as_ref().is_some_and(|e| e.starts_with(&own)) {
+                        if l.status
+                            .last_error
+                            .as_ref()
+                            .is_some_and(|e| e.starts_with(&own))
+                        {
                             continue;
                         }
                         l.status.last_error = Some(format!(

@@ -7,6 +7,10 @@
 //! brain that holds the robot under its current epoch (or by the deadline policy); anything
 //! else is counted and never applied. A robot has one owner at a time: a second brain gets it
 //! only by taking it over, which fences the first.
+//!
+//! *Why one file* (past 700 lines): the lease table is one state machine — a claim, a lease
+//! answer, a liveliness change, a reset and a tick each move the same `RemoteHost` fields under the
+//! invariant above, so each transition is read beside the others.
 
 use super::{Driver, Job};
 use crate::hosting::journal::Entry;

@@ -1292,7 +1292,11 @@ async fn a_session_stepped_over_http_matches_the_cli_and_a_free_run() {
     // The same signals, free-running to the same tick.
     let free = s.create("paper-sim1", SEED).await;
     for sig in log.as_array().into_iter().flatten() {
-        let body = json!({"value": sig["value"], "robots": sig["robots"], "at_tick": sig["tick"]});
+        // In the log `[]` is every robot; the request says so by leaving `robots` out.
+        let mut body = json!({"value": sig["value"], "at_tick": sig["tick"]});
+        if sig["robots"].as_array().is_some_and(|r| !r.is_empty()) {
+            body["robots"] = sig["robots"].clone();
+        }
         assert_eq!(
             s.post(&format!("/v1/sessions/{free}/signals"), body)
                 .await

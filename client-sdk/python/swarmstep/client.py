@@ -34,6 +34,7 @@ from .models import (
     RobotView,
     RunRequest,
     RunSummary,
+    ServerView,
     SessionInfo,
     SignalRecord,
     SignalRequest,
@@ -143,6 +144,11 @@ class Client(Closing):
         """``GET /openapi.json``: the OpenAPI document of every route."""
         return self._get("openapi_json", d.as_json_object)
 
+    def server(self) -> ServerView:
+        """``GET /v1/server``: the server's version, durability, limits and Zenoh endpoints (the
+        ``brain_endpoint`` a remote brain connects to)."""
+        return self._get("server", ServerView.from_json)
+
     def presets(self) -> list[PresetInfo]:
         """``GET /v1/presets``: the shipped scenarios."""
         return self._get("list_presets", d.as_list(PresetInfo.from_json))
@@ -208,14 +214,28 @@ class Client(Closing):
         )
 
     def run(
-        self, id: str, until: Mapping[str, int] | str, *, max_ticks: int | None = None
+        self,
+        id: str,
+        until: Mapping[str, int] | str,
+        *,
+        max_ticks: int | None = None,
+        pace: float | None = None,
     ) -> SessionInfo:
         """``POST /v1/sessions/{id}/run``: run in the background until ``until`` holds:
         ``{"rewards": N}``, ``{"ticks": N}`` (total ticks) or ``"division_of_labour"``;
-        ``max_ticks`` stops it anyway at that tick. Follow it with :meth:`wait`."""
+        ``max_ticks`` stops it anyway at that tick; ``pace`` paces it in wall-clock time (1.0:
+        one robot step per ``timing.step_seconds``; ``None``: as fast as it goes). Follow it
+        with :meth:`wait`."""
         until_json: Any = until if isinstance(until, str) else dict(until)
-        body = RunRequest(until=until_json, max_ticks=max_ticks).to_json()
+        body = RunRequest(until=until_json, max_ticks=max_ticks, pace=pace).to_json()
         return self._get("run", SessionInfo.from_json, params={"id": id}, body=body)
+
+    def set_pace(self, id: str, pace: float | None) -> SessionInfo:
+        """``PATCH /v1/sessions/{id}``: change the pace of the run in progress (``None``:
+        unpaced from now on)."""
+        return self._get(
+            "patch_session", SessionInfo.from_json, params={"id": id}, body={"pace": pace}
+        )
 
     def pause(self, id: str) -> SessionInfo:
         """``POST /v1/sessions/{id}/pause``: stop a running session after its tick in flight."""

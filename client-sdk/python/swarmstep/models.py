@@ -16,6 +16,24 @@ from typing import Any, ClassVar, Literal, NamedTuple, TypeAlias, cast
 
 from . import _decode as d
 
+# How a signal changes the module biases (see `BrainParams::adaptation_rule`).
+AdaptationRule: TypeAlias = Literal["paper", "balanced", "none"]
+ADAPTATION_RULE_VALUES: tuple[str, ...] = ("paper", "balanced", "none")
+
+
+def _literal_AdaptationRule(value: Any, where: str) -> AdaptationRule:
+    return cast(AdaptationRule, d.as_str(value, where))
+
+
+# Where a robot's brain runs.
+BrainHost: TypeAlias = Literal["local", "remote"]
+BRAIN_HOST_VALUES: tuple[str, ...] = ("local", "remote")
+
+
+def _literal_BrainHost(value: Any, where: str) -> BrainHost:
+    return cast(BrainHost, d.as_str(value, where))
+
+
 # What a session does when a remote brain misses its deadline (or is detached).
 Deadline: TypeAlias = Literal["wait", "hold", "fail"]
 DEADLINE_VALUES: tuple[str, ...] = ("wait", "hold", "fail")
@@ -25,6 +43,24 @@ def _literal_Deadline(value: Any, where: str) -> Deadline:
     return cast(Deadline, d.as_str(value, where))
 
 
+# How a robot explores with no target in view (see `BrainParams::exploration`).
+Exploration: TypeAlias = Literal["wander", "scan"]
+EXPLORATION_VALUES: tuple[str, ...] = ("wander", "scan")
+
+
+def _literal_Exploration(value: Any, where: str) -> Exploration:
+    return cast(Exploration, d.as_str(value, where))
+
+
+# What an inactivated module still does (see `BrainParams::inactivation`).
+Inactivation: TypeAlias = Literal["vision", "module"]
+INACTIVATION_VALUES: tuple[str, ...] = ("vision", "module")
+
+
+def _literal_Inactivation(value: Any, where: str) -> Inactivation:
+    return cast(Inactivation, d.as_str(value, where))
+
+
 # Lifecycle of a session.
 Status: TypeAlias = Literal["paused", "running", "finished", "failed", "waiting_for_brains"]
 STATUS_VALUES: tuple[str, ...] = ("paused", "running", "finished", "failed", "waiting_for_brains")
@@ -32,6 +68,389 @@ STATUS_VALUES: tuple[str, ...] = ("paused", "running", "finished", "failed", "wa
 
 def _literal_Status(value: Any, where: str) -> Status:
     return cast(Status, d.as_str(value, where))
+
+
+# When STDP is active on a module's CS synapses (see `BrainParams::stdp_gate`).
+StdpGate: TypeAlias = Literal["always", "target_sensor"]
+STDP_GATE_VALUES: tuple[str, ...] = ("always", "target_sensor")
+
+
+def _literal_StdpGate(value: Any, where: str) -> StdpGate:
+    return cast(StdpGate, d.as_str(value, where))
+
+
+@dataclass(frozen=True)
+class Arena:
+    """Arena."""
+
+    # Inner height along y (m). Paper: 2.
+    height: float | None = None
+    # Wall thickness (m), outside the inner area. **(assumed)** Only needs to be thick enough
+    # that nothing tunnels through it.
+    wall_thickness: float | None = None
+    # Inner width along x (m). Paper: 3.
+    width: float | None = None
+    raw: dict[str, Any] = dataclasses.field(default_factory=dict, repr=False, compare=False)
+
+    @classmethod
+    def from_json(cls, value: Any, where: str = "Arena") -> Arena:
+        o = d.obj(value, where)
+        return cls(
+            height=d.opt(o, "height", d.as_float, where),
+            wall_thickness=d.opt(o, "wall_thickness", d.as_float, where),
+            width=d.opt(o, "width", d.as_float, where),
+            raw=o,
+        )
+
+    def to_json(self) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        if self.height is not None:
+            out["height"] = self.height
+        if self.wall_thickness is not None:
+            out["wall_thickness"] = self.wall_thickness
+        if self.width is not None:
+            out["width"] = self.width
+        return out
+
+
+@dataclass(frozen=True)
+class BrainParams:
+    """BrainParams."""
+
+    adaptation_rule: AdaptationRule | None = None
+    # Share of the cross inhibition that the RIGHT contact and distance sensors keep (`1 −
+    # avoid_asymmetry`). **Assumed**, tuned: 1.0 (the right sensors only excite the right
+    # wheel). With symmetric wiring a head-on contact (both sides at once, as in a corner)
+    # inhibits both wheels equally and the robot backs straight, then drives straight back in,
+    # trapped; the asymmetry makes it pivot right instead. A right contact alone still turns the
+    # robot left, by speeding up its right wheel.
+    avoid_asymmetry: float | None = None
+    # Start value of every module bias `B_k` (current). **Paper**: 20.
+    bias_init: float | None = None
+    # Upper saturation of `B_k`; must stay below the rheobase (22.5625) so a vision neuron never
+    # fires without a stimulus. **Paper**: 22.
+    bias_max: float | None = None
+    # Lower saturation of `B_k`. **Paper**: 0.
+    bias_min: float | None = None
+    # Input current of a contact neuron while its contact sensor is on. **Assumed**: 20 (total
+    # 40: a fast, ~22 spikes per 300 ms train).
+    contact_current: float | None = None
+    # Upper bound of a CS weight under STDP. **Assumed**, tuned.
+    cs_w_max: float | None = None
+    # Naive CS weight: too small to fire an interneuron. **Assumed**: 2.
+    cs_w_naive: float | None = None
+    cs_weights: CsWeights | None = None
+    # ΔV_D: depolarisation of each charged (visited) module on reward r = +1. **Paper**: 1.8.
+    delta_vd: float | None = None
+    # ΔV_H: hyperpolarisation of every other module per charged module on reward r = +1.
+    # **Paper**: −0.6.
+    delta_vh: float | None = None
+    # Input current of a distance neuron per unit proximity (`gain · p`, p in [0, 1]).
+    # **Assumed**: 20 (fires for p above ~0.13).
+    distance_gain: float | None = None
+    # Forward-Euler step (ms). **Paper** (Izhikevich's own step): 0.25.
+    dt_ms: float | None = None
+    exploration: Exploration | None = None
+    # Activation conductance: the module bias current is `g_a · V_thresh`. **Paper**: 1. Bounds
+    # and start values below are bias *currents*; the deltas are in V_thresh units.
+    g_a: float | None = None
+    # Inactivation current: a module with `B_k ≤ i_ina` is inactivated (its vision neurons
+    # cannot fire even at full input). In [bias_min, bias_init). **Paper**: 14.
+    i_ina: float | None = None
+    inactivation: Inactivation | None = None
+    # Bias of the interneurons VISLN/VISRN. **Assumed**, tuned: 10 (a strong synaptic kick fires
+    # them, the naive CS weight does not).
+    interneuron_bias: float | None = None
+    # Recovery time scale. **Paper**: 0.02.
+    izh_a: float | None = None
+    # Recovery sensitivity. **Paper**: −0.1 (class I).
+    izh_b: float | None = None
+    # Reset potential (mV). **Paper**: −55.
+    izh_c: float | None = None
+    # Recovery increment after a spike. **Paper**: 6.
+    izh_d: float | None = None
+    # Half-width of the uniform noise current added to each motor neuron, drawn once per robot
+    # step from the robot's seeded RNG: the random heading drift of exploration. **Assumed**,
+    # tuned: 1.5.
+    motor_noise: float | None = None
+    # Tonic drive of the motor neurons MLN/MRN (their bias): with nothing sensed the robot
+    # wanders forward. **Assumed**, tuned: 34 (about 14 spikes per 300 ms).
+    motor_tonic: float | None = None
+    # Scan: wheel speed of the turn in place (m/s; left backwards, right forwards). **Assumed**:
+    # 0.1.
+    scan_speed: float | None = None
+    # Scan: robot steps of one turn in place. **Assumed**: 6 (at 0.1 m/s per wheel and the
+    # default 0.18 m wheel base, 1.1 rad per step: a full turn, no gap wider than the camera's
+    # 1.6 rad between two frames).
+    scan_steps: int | None = None
+    # Scan: robot steps of wandering between two scans. **Assumed**: 6.
+    scan_wander_steps: int | None = None
+    # Bias of the contact, distance and target-sensor neurons: just below the rheobase so they
+    # are silent without a stimulus and respond to a small one. **Assumed**: 20.
+    sensor_bias: float | None = None
+    # A₋: depression amplitude, slightly above A₊ (MODEL.md §3). **Assumed**.
+    stdp_a_minus: float | None = None
+    # A₊: potentiation amplitude (current units per pair). **Assumed**.
+    stdp_a_plus: float | None = None
+    # Whether STDP acts on the CS synapses during the experiment. Default off: the paper's
+    # network "was already trained, using the STDP rule, only to outline the effect of
+    # specialization", so the pre-trained weights stay fixed; on, they drift and the division of
+    # labour with them (MODEL.md §3).
+    stdp_enabled: bool | None = None
+    stdp_gate: StdpGate | None = None
+    # τ₋ (ms). **Assumed** (MODEL.md): 20.
+    stdp_tau_minus_ms: float | None = None
+    # τ₊ (ms). **Assumed** (MODEL.md): 20.
+    stdp_tau_plus_ms: float | None = None
+    # Charge added to the eligibility trace of T_aN_k per spike of TLC_k or TRC_k. **Assumed**:
+    # 1.
+    tan_charge: float | None = None
+    # Factor the trace is multiplied by after every robot step, in [0, 1]. **Assumed**: 1, a
+    # latch that holds until the next signal clears it (MODEL.md §4).
+    tan_decay: float | None = None
+    # T_aN_k counts as charged when its trace is above this (`V_TN > V_TNthresh`). **Assumed**:
+    # 0.5, i.e. one target-sensor spike charges it.
+    tan_threshold: float | None = None
+    # Decay time constant of inhibitory synaptic currents (ms). **Assumed**, tuned: 20 (a slow,
+    # GABA_B-like inhibition). With the excitatory 5 ms, an avoidance neuron's inhibition
+    # arrives in short pulses between which the other side's excitation fires the "inhibited"
+    # motor neuron anyway; the slower decay makes inhibition hold over a window.
+    tau_syn_inh_ms: float | None = None
+    # Decay time constant of the synaptic current (ms). **Assumed**: 5.
+    tau_syn_ms: float | None = None
+    # Input current of a target-sensor neuron TLC/TRC while its sensor is on. **Assumed**: 20.
+    touch_current: float | None = None
+    # Sampling interval of the membrane trace a snapshot can return (ms); a whole multiple of
+    # `dt_ms` that divides `window_ms`. **Assumed**: 1.
+    trace_dt_ms: float | None = None
+    # Floor of the membrane potential (mV), an integration guard. **Assumed**: −100. Current-
+    # based synapses have no reversal potential, so strong inhibition (several avoidance
+    # synapses at once) can drive `v` so low that the quadratic term makes forward Euler at 0.25
+    # ms unstable: `v` overshoots past 30 mV and the *inhibited* neuron fires at full rate.
+    # Below the lowest resting point of any bias in use (−87.5 mV at bias 0), so it never
+    # touches the paper's dynamics.
+    v_floor: float | None = None
+    # Spike cut-off (mV): a spike when `v ≥ v_peak` after both Euler updates. **Paper** prints
+    # 0.03; read 30 mV (MODEL.md §2).
+    v_peak: float | None = None
+    # Share of `vision_gain` given by the mere presence of the target in a sector: the input is
+    # `gain · (floor + (1 − floor) · f)` for a fill `f > 0`, and 0 when the sector is empty.
+    # **Assumed**, tuned: 0.4. With a purely linear encoding (floor 0) a robot at the start bias
+    # 20 is blind to a target more than about 1.4 m away — it would find targets by wandering
+    # alone, unlike the paper's Fig. 9a where both robots are drawn to every target across the
+    # arena. With 0.4, bias 20 sees the target anywhere in range, bias 18 within about 1.6 m,
+    # bias 16 within about 0.7 m, and bias 14 never: the reach of vision shrinks with the bias.
+    vision_floor: float | None = None
+    # Input current of a vision neuron at full sector fill (`gain · f`). **Assumed**: 8; must
+    # stay below rheobase − `i_ina` (8.5625) so a bias at or below I_ina silences vision.
+    vision_gain: float | None = None
+    # Contact and distance neurons → both interneurons, negative: avoidance overrides approach
+    # (MODEL.md §3, assumed mechanism). **Assumed**.
+    w_avoid_vis: float | None = None
+    # Contact neuron → motor neuron on its own side (CL → MLN): turns away. **Assumed**.
+    w_contact_exc: float | None = None
+    # Contact neuron → motor neuron on the other side (CL → MRN), negative: the far wheel backs
+    # up. **Assumed**.
+    w_contact_inh: float | None = None
+    # Distance neuron → motor neuron on its own side (DL → MLN). **Assumed**.
+    w_distance_exc: float | None = None
+    # Distance neuron → motor neuron on the other side (DL → MRN), negative. **Assumed**.
+    w_distance_inh: float | None = None
+    # Innate US path, target sensor → interneuron (TLC_k → VISRN, TRC_k → VISLN). **Assumed**:
+    # strong enough that one sensor spike fires the interneuron.
+    w_target_vis: float | None = None
+    # Interneuron → motor neuron (VISLN → MLN, VISRN → MRN). **Assumed**, tuned.
+    w_vis_motor: float | None = None
+    # Wheel speed with a silent motor neuron (m/s); negative so an inhibited motor neuron backs
+    # its wheel up. **Assumed**, tuned: −0.1.
+    wheel_base_speed: float | None = None
+    # Wheel speed per motor spike in one window (m/s). **Assumed**, tuned: 0.02.
+    wheel_gain: float | None = None
+    # Wheel speeds are clamped to ±this (m/s); the arena's robot top speed. **Assumed**: 0.3.
+    wheel_max_speed: float | None = None
+    # Neural time integrated per robot step (ms); sensor currents are held constant over it.
+    # **Assumed** (MODEL.md §3 suggests 300).
+    window_ms: float | None = None
+    raw: dict[str, Any] = dataclasses.field(default_factory=dict, repr=False, compare=False)
+
+    @classmethod
+    def from_json(cls, value: Any, where: str = "BrainParams") -> BrainParams:
+        o = d.obj(value, where)
+        return cls(
+            adaptation_rule=d.opt(o, "adaptation_rule", _literal_AdaptationRule, where),
+            avoid_asymmetry=d.opt(o, "avoid_asymmetry", d.as_float, where),
+            bias_init=d.opt(o, "bias_init", d.as_float, where),
+            bias_max=d.opt(o, "bias_max", d.as_float, where),
+            bias_min=d.opt(o, "bias_min", d.as_float, where),
+            contact_current=d.opt(o, "contact_current", d.as_float, where),
+            cs_w_max=d.opt(o, "cs_w_max", d.as_float, where),
+            cs_w_naive=d.opt(o, "cs_w_naive", d.as_float, where),
+            cs_weights=d.opt(o, "cs_weights", d.as_any, where),
+            delta_vd=d.opt(o, "delta_vd", d.as_float, where),
+            delta_vh=d.opt(o, "delta_vh", d.as_float, where),
+            distance_gain=d.opt(o, "distance_gain", d.as_float, where),
+            dt_ms=d.opt(o, "dt_ms", d.as_float, where),
+            exploration=d.opt(o, "exploration", _literal_Exploration, where),
+            g_a=d.opt(o, "g_a", d.as_float, where),
+            i_ina=d.opt(o, "i_ina", d.as_float, where),
+            inactivation=d.opt(o, "inactivation", _literal_Inactivation, where),
+            interneuron_bias=d.opt(o, "interneuron_bias", d.as_float, where),
+            izh_a=d.opt(o, "izh_a", d.as_float, where),
+            izh_b=d.opt(o, "izh_b", d.as_float, where),
+            izh_c=d.opt(o, "izh_c", d.as_float, where),
+            izh_d=d.opt(o, "izh_d", d.as_float, where),
+            motor_noise=d.opt(o, "motor_noise", d.as_float, where),
+            motor_tonic=d.opt(o, "motor_tonic", d.as_float, where),
+            scan_speed=d.opt(o, "scan_speed", d.as_float, where),
+            scan_steps=d.opt(o, "scan_steps", d.as_int, where),
+            scan_wander_steps=d.opt(o, "scan_wander_steps", d.as_int, where),
+            sensor_bias=d.opt(o, "sensor_bias", d.as_float, where),
+            stdp_a_minus=d.opt(o, "stdp_a_minus", d.as_float, where),
+            stdp_a_plus=d.opt(o, "stdp_a_plus", d.as_float, where),
+            stdp_enabled=d.opt(o, "stdp_enabled", d.as_bool, where),
+            stdp_gate=d.opt(o, "stdp_gate", _literal_StdpGate, where),
+            stdp_tau_minus_ms=d.opt(o, "stdp_tau_minus_ms", d.as_float, where),
+            stdp_tau_plus_ms=d.opt(o, "stdp_tau_plus_ms", d.as_float, where),
+            tan_charge=d.opt(o, "tan_charge", d.as_float, where),
+            tan_decay=d.opt(o, "tan_decay", d.as_float, where),
+            tan_threshold=d.opt(o, "tan_threshold", d.as_float, where),
+            tau_syn_inh_ms=d.opt(o, "tau_syn_inh_ms", d.as_float, where),
+            tau_syn_ms=d.opt(o, "tau_syn_ms", d.as_float, where),
+            touch_current=d.opt(o, "touch_current", d.as_float, where),
+            trace_dt_ms=d.opt(o, "trace_dt_ms", d.as_float, where),
+            v_floor=d.opt(o, "v_floor", d.as_float, where),
+            v_peak=d.opt(o, "v_peak", d.as_float, where),
+            vision_floor=d.opt(o, "vision_floor", d.as_float, where),
+            vision_gain=d.opt(o, "vision_gain", d.as_float, where),
+            w_avoid_vis=d.opt(o, "w_avoid_vis", d.as_float, where),
+            w_contact_exc=d.opt(o, "w_contact_exc", d.as_float, where),
+            w_contact_inh=d.opt(o, "w_contact_inh", d.as_float, where),
+            w_distance_exc=d.opt(o, "w_distance_exc", d.as_float, where),
+            w_distance_inh=d.opt(o, "w_distance_inh", d.as_float, where),
+            w_target_vis=d.opt(o, "w_target_vis", d.as_float, where),
+            w_vis_motor=d.opt(o, "w_vis_motor", d.as_float, where),
+            wheel_base_speed=d.opt(o, "wheel_base_speed", d.as_float, where),
+            wheel_gain=d.opt(o, "wheel_gain", d.as_float, where),
+            wheel_max_speed=d.opt(o, "wheel_max_speed", d.as_float, where),
+            window_ms=d.opt(o, "window_ms", d.as_float, where),
+            raw=o,
+        )
+
+    def to_json(self) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        if self.adaptation_rule is not None:
+            out["adaptation_rule"] = self.adaptation_rule
+        if self.avoid_asymmetry is not None:
+            out["avoid_asymmetry"] = self.avoid_asymmetry
+        if self.bias_init is not None:
+            out["bias_init"] = self.bias_init
+        if self.bias_max is not None:
+            out["bias_max"] = self.bias_max
+        if self.bias_min is not None:
+            out["bias_min"] = self.bias_min
+        if self.contact_current is not None:
+            out["contact_current"] = self.contact_current
+        if self.cs_w_max is not None:
+            out["cs_w_max"] = self.cs_w_max
+        if self.cs_w_naive is not None:
+            out["cs_w_naive"] = self.cs_w_naive
+        if self.cs_weights is not None:
+            out["cs_weights"] = self.cs_weights
+        if self.delta_vd is not None:
+            out["delta_vd"] = self.delta_vd
+        if self.delta_vh is not None:
+            out["delta_vh"] = self.delta_vh
+        if self.distance_gain is not None:
+            out["distance_gain"] = self.distance_gain
+        if self.dt_ms is not None:
+            out["dt_ms"] = self.dt_ms
+        if self.exploration is not None:
+            out["exploration"] = self.exploration
+        if self.g_a is not None:
+            out["g_a"] = self.g_a
+        if self.i_ina is not None:
+            out["i_ina"] = self.i_ina
+        if self.inactivation is not None:
+            out["inactivation"] = self.inactivation
+        if self.interneuron_bias is not None:
+            out["interneuron_bias"] = self.interneuron_bias
+        if self.izh_a is not None:
+            out["izh_a"] = self.izh_a
+        if self.izh_b is not None:
+            out["izh_b"] = self.izh_b
+        if self.izh_c is not None:
+            out["izh_c"] = self.izh_c
+        if self.izh_d is not None:
+            out["izh_d"] = self.izh_d
+        if self.motor_noise is not None:
+            out["motor_noise"] = self.motor_noise
+        if self.motor_tonic is not None:
+            out["motor_tonic"] = self.motor_tonic
+        if self.scan_speed is not None:
+            out["scan_speed"] = self.scan_speed
+        if self.scan_steps is not None:
+            out["scan_steps"] = self.scan_steps
+        if self.scan_wander_steps is not None:
+            out["scan_wander_steps"] = self.scan_wander_steps
+        if self.sensor_bias is not None:
+            out["sensor_bias"] = self.sensor_bias
+        if self.stdp_a_minus is not None:
+            out["stdp_a_minus"] = self.stdp_a_minus
+        if self.stdp_a_plus is not None:
+            out["stdp_a_plus"] = self.stdp_a_plus
+        if self.stdp_enabled is not None:
+            out["stdp_enabled"] = self.stdp_enabled
+        if self.stdp_gate is not None:
+            out["stdp_gate"] = self.stdp_gate
+        if self.stdp_tau_minus_ms is not None:
+            out["stdp_tau_minus_ms"] = self.stdp_tau_minus_ms
+        if self.stdp_tau_plus_ms is not None:
+            out["stdp_tau_plus_ms"] = self.stdp_tau_plus_ms
+        if self.tan_charge is not None:
+            out["tan_charge"] = self.tan_charge
+        if self.tan_decay is not None:
+            out["tan_decay"] = self.tan_decay
+        if self.tan_threshold is not None:
+            out["tan_threshold"] = self.tan_threshold
+        if self.tau_syn_inh_ms is not None:
+            out["tau_syn_inh_ms"] = self.tau_syn_inh_ms
+        if self.tau_syn_ms is not None:
+            out["tau_syn_ms"] = self.tau_syn_ms
+        if self.touch_current is not None:
+            out["touch_current"] = self.touch_current
+        if self.trace_dt_ms is not None:
+            out["trace_dt_ms"] = self.trace_dt_ms
+        if self.v_floor is not None:
+            out["v_floor"] = self.v_floor
+        if self.v_peak is not None:
+            out["v_peak"] = self.v_peak
+        if self.vision_floor is not None:
+            out["vision_floor"] = self.vision_floor
+        if self.vision_gain is not None:
+            out["vision_gain"] = self.vision_gain
+        if self.w_avoid_vis is not None:
+            out["w_avoid_vis"] = self.w_avoid_vis
+        if self.w_contact_exc is not None:
+            out["w_contact_exc"] = self.w_contact_exc
+        if self.w_contact_inh is not None:
+            out["w_contact_inh"] = self.w_contact_inh
+        if self.w_distance_exc is not None:
+            out["w_distance_exc"] = self.w_distance_exc
+        if self.w_distance_inh is not None:
+            out["w_distance_inh"] = self.w_distance_inh
+        if self.w_target_vis is not None:
+            out["w_target_vis"] = self.w_target_vis
+        if self.w_vis_motor is not None:
+            out["w_vis_motor"] = self.w_vis_motor
+        if self.wheel_base_speed is not None:
+            out["wheel_base_speed"] = self.wheel_base_speed
+        if self.wheel_gain is not None:
+            out["wheel_gain"] = self.wheel_gain
+        if self.wheel_max_speed is not None:
+            out["wheel_max_speed"] = self.wheel_max_speed
+        if self.window_ms is not None:
+            out["window_ms"] = self.window_ms
+        return out
 
 
 @dataclass(frozen=True)
@@ -131,8 +550,7 @@ class CreateSession:
     # Where robots' brains run, merged over the scenario's own `brains`: `{"r1": "remote"}`
     # makes r1's brain attach over Zenoh (docs/PROTOCOL.md).
     brains: dict[str, Any] | None = None
-    # A full scenario config (start from `GET /v1/presets/{name}`).
-    config: dict[str, Any] | None = None
+    config: ScenarioConfig | None = None
     # A shipped scenario (`GET /v1/presets`).
     preset: str | None = None
     remote: RemoteOptions | None = None
@@ -145,7 +563,7 @@ class CreateSession:
         o = d.obj(value, where)
         return cls(
             brains=d.opt(o, "brains", d.as_json_object, where),
-            config=d.opt(o, "config", d.as_json_object, where),
+            config=d.opt(o, "config", ScenarioConfig.from_json, where),
             preset=d.opt(o, "preset", d.as_str, where),
             remote=d.opt(o, "remote", RemoteOptions.from_json, where),
             seed=d.opt(o, "seed", d.as_int, where),
@@ -157,7 +575,7 @@ class CreateSession:
         if self.brains is not None:
             out["brains"] = self.brains
         if self.config is not None:
-            out["config"] = self.config
+            out["config"] = self.config.to_json()
         if self.preset is not None:
             out["preset"] = self.preset
         if self.remote is not None:
@@ -167,17 +585,24 @@ class CreateSession:
         return out
 
 
+# Which weights the plastic CS synapses (vision → VISLN/VISRN) start from.
+CsWeights: TypeAlias = Any
+
+
 @dataclass(frozen=True)
 class CycleStats:
     """CycleStats."""
 
     completed: int
-    # Robot steps of every completed cycle, in order.
+    # Robot steps of every completed cycle, in order; past the server's history limit, of every
+    # `lengths_every`-th (the first, then evenly over the run).
     lengths: list[int]
     avoid: list[int] | None = None
     # Mean robot steps per cycle over the first five and the last five completed cycles.
     first5_mean: float | None = None
     last5_mean: float | None = None
+    # 1 unless `lengths` is decimated (then absent from older summaries, which kept all).
+    lengths_every: int | None = None
     # Where the steps of each completed cycle went, aligned with `lengths` (they add up to it):
     # each tick is charged to the target active at its start and classified by the state of the
     # robot that went on to reach it — `avoid` (its contact or distance sensors report an
@@ -196,6 +621,7 @@ class CycleStats:
             avoid=d.opt(o, "avoid", d.as_list(d.as_int), where),
             first5_mean=d.opt(o, "first5_mean", d.as_float, where),
             last5_mean=d.opt(o, "last5_mean", d.as_float, where),
+            lengths_every=d.opt(o, "lengths_every", d.as_int, where),
             search=d.opt(o, "search", d.as_list(d.as_int), where),
             travel=d.opt(o, "travel", d.as_list(d.as_int), where),
             raw=o,
@@ -211,10 +637,43 @@ class CycleStats:
             out["first5_mean"] = self.first5_mean
         if self.last5_mean is not None:
             out["last5_mean"] = self.last5_mean
+        if self.lengths_every is not None:
+            out["lengths_every"] = self.lengths_every
         if self.search is not None:
             out["search"] = self.search
         if self.travel is not None:
             out["travel"] = self.travel
+        return out
+
+
+@dataclass(frozen=True)
+class DataDirState:
+    """The data dir as `GET /healthz` reports it."""
+
+    # A small file could just be written, flushed and removed there.
+    writable: bool
+    # Sessions whose journal cannot be written now (`not_durable` in their status).
+    not_durable: list[str]
+    # Why not, when it could not.
+    error: str | None = None
+    raw: dict[str, Any] = dataclasses.field(default_factory=dict, repr=False, compare=False)
+
+    @classmethod
+    def from_json(cls, value: Any, where: str = "DataDirState") -> DataDirState:
+        o = d.obj(value, where)
+        return cls(
+            writable=d.req(o, "writable", d.as_bool, where),
+            not_durable=d.req(o, "not_durable", d.as_list(d.as_str), where),
+            error=d.opt(o, "error", d.as_str, where),
+            raw=o,
+        )
+
+    def to_json(self) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        out["writable"] = self.writable
+        out["not_durable"] = self.not_durable
+        if self.error is not None:
+            out["error"] = self.error
         return out
 
 
@@ -245,7 +704,7 @@ class ErrorDetail:
 
     # Stable code: `bad_request`, `invalid_json`, `unsupported_media_type`, `payload_too_large`,
     # `invalid_field`, `not_found`, `method_not_allowed`, `unauthorized`, `wrong_state`,
-    # `too_many_sessions`, `too_many_subscribers`, `too_large`, `limit`, `busy`,
+    # `too_many_sessions`, `too_many_subscribers`, `too_large`, `limit`, `busy`, `not_durable`,
     # `shutting_down`, `session_failed`, `internal`.
     code: str
     # What went wrong and what to do about it; names the field at fault.
@@ -328,10 +787,12 @@ class ExportFile:
 class Health:
     """`GET /healthz`."""
 
-    # `ok`, or `shutting_down`.
+    # `ok`; `degraded` when the data dir takes no writes or a session's journal cannot be
+    # written (`data_dir` says which); `shutting_down`.
     status: str
     version: str
     sessions: int
+    data_dir: DataDirState | None = None
     raw: dict[str, Any] = dataclasses.field(default_factory=dict, repr=False, compare=False)
 
     @classmethod
@@ -341,6 +802,7 @@ class Health:
             status=d.req(o, "status", d.as_str, where),
             version=d.req(o, "version", d.as_str, where),
             sessions=d.req(o, "sessions", d.as_int, where),
+            data_dir=d.opt(o, "data_dir", DataDirState.from_json, where),
             raw=o,
         )
 
@@ -349,6 +811,8 @@ class Health:
         out["status"] = self.status
         out["version"] = self.version
         out["sessions"] = self.sessions
+        if self.data_dir is not None:
+            out["data_dir"] = self.data_dir.to_json()
         return out
 
 
@@ -364,14 +828,20 @@ class HistoryView:
     last_seq: int
     robots: list[str]
     colours: list[str]
-    # Bias of every (robot, colour) after every reward (Fig. 5/7).
+    # Bias of every (robot, colour) after every reward (Fig. 5/7), or after every
+    # `kept_every.rewards`-th.
     rewards: list[RewardBias]
-    # Targets reached so far, `[robot][colour]` (Fig. 8 totals).
+    # Targets reached so far, `[robot][colour]` (Fig. 8 totals; always exact).
     targets_reached: dict[str, dict[str, int]]
-    # Every target reached, in order.
+    # Every target reached, in order, or every `kept_every.reaches`-th.
     reaches: list[ReachView]
-    # Robot steps of every completed cycle.
+    # Robot steps of every completed cycle, or of every `kept_every.cycle_lengths`-th.
     cycle_lengths: list[int]
+    kept_every: KeptEvery
+    # Cycles completed (always exact).
+    cycles_completed: int
+    # Values each series keeps at most (`swarmstep serve --history-limit`).
+    limit: int
     raw: dict[str, Any] = dataclasses.field(default_factory=dict, repr=False, compare=False)
 
     @classmethod
@@ -386,6 +856,9 @@ class HistoryView:
             targets_reached=d.req(o, "targets_reached", d.as_map(d.as_map(d.as_int)), where),
             reaches=d.req(o, "reaches", d.as_list(ReachView.from_json), where),
             cycle_lengths=d.req(o, "cycle_lengths", d.as_list(d.as_int), where),
+            kept_every=d.req(o, "kept_every", KeptEvery.from_json, where),
+            cycles_completed=d.req(o, "cycles_completed", d.as_int, where),
+            limit=d.req(o, "limit", d.as_int, where),
             raw=o,
         )
 
@@ -398,6 +871,38 @@ class HistoryView:
         out["rewards"] = [x.to_json() for x in self.rewards]
         out["targets_reached"] = self.targets_reached
         out["reaches"] = [x.to_json() for x in self.reaches]
+        out["cycle_lengths"] = self.cycle_lengths
+        out["kept_every"] = self.kept_every.to_json()
+        out["cycles_completed"] = self.cycles_completed
+        out["limit"] = self.limit
+        return out
+
+
+@dataclass(frozen=True)
+class KeptEvery:
+    """Which entries of each series are kept: every one (1), or past the history limit every `n`-th
+    (the first, then evenly over the whole run).
+    """
+
+    rewards: int
+    reaches: int
+    cycle_lengths: int
+    raw: dict[str, Any] = dataclasses.field(default_factory=dict, repr=False, compare=False)
+
+    @classmethod
+    def from_json(cls, value: Any, where: str = "KeptEvery") -> KeptEvery:
+        o = d.obj(value, where)
+        return cls(
+            rewards=d.req(o, "rewards", d.as_int, where),
+            reaches=d.req(o, "reaches", d.as_int, where),
+            cycle_lengths=d.req(o, "cycle_lengths", d.as_int, where),
+            raw=o,
+        )
+
+    def to_json(self) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        out["rewards"] = self.rewards
+        out["reaches"] = self.reaches
         out["cycle_lengths"] = self.cycle_lengths
         return out
 
@@ -543,6 +1048,47 @@ class NeuronSnapshot:
 
 
 @dataclass(frozen=True)
+class Obstacle:
+    """A fixed box obstacle, centred at (x, y), rotated by `angle` (rad). It blocks robots,
+    distance rays and the camera. The whole box, rotated, must lie inside the arena.
+    """
+
+    # Centre x (m).
+    x: float
+    # Centre y (m).
+    y: float
+    # Extent along the box's own x axis (m), before rotation.
+    width: float
+    # Extent along the box's own y axis (m), before rotation.
+    height: float
+    # Rotation (rad, counter-clockwise). Default 0.
+    angle: float | None = None
+    raw: dict[str, Any] = dataclasses.field(default_factory=dict, repr=False, compare=False)
+
+    @classmethod
+    def from_json(cls, value: Any, where: str = "Obstacle") -> Obstacle:
+        o = d.obj(value, where)
+        return cls(
+            x=d.req(o, "x", d.as_float, where),
+            y=d.req(o, "y", d.as_float, where),
+            width=d.req(o, "width", d.as_float, where),
+            height=d.req(o, "height", d.as_float, where),
+            angle=d.opt(o, "angle", d.as_float, where),
+            raw=o,
+        )
+
+    def to_json(self) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        out["x"] = self.x
+        out["y"] = self.y
+        out["width"] = self.width
+        out["height"] = self.height
+        if self.angle is not None:
+            out["angle"] = self.angle
+        return out
+
+
+@dataclass(frozen=True)
 class PresetInfo:
     """A shipped scenario, in brief."""
 
@@ -583,6 +1129,8 @@ class ReachView:
     tick: int
     robot: str
     colour: str
+    # Targets of this colour the robot has reached so far, this one included.
+    count: int
     raw: dict[str, Any] = dataclasses.field(default_factory=dict, repr=False, compare=False)
 
     @classmethod
@@ -592,6 +1140,7 @@ class ReachView:
             tick=d.req(o, "tick", d.as_int, where),
             robot=d.req(o, "robot", d.as_str, where),
             colour=d.req(o, "colour", d.as_str, where),
+            count=d.req(o, "count", d.as_int, where),
             raw=o,
         )
 
@@ -600,6 +1149,7 @@ class ReachView:
         out["tick"] = self.tick
         out["robot"] = self.robot
         out["colour"] = self.colour
+        out["count"] = self.count
         return out
 
 
@@ -683,6 +1233,39 @@ class RewardBias:
 
 
 @dataclass(frozen=True)
+class RobotBody:
+    """The robot's body: a TriBot-sized differential-drive disc. **(assumed)**"""
+
+    # Top wheel speed (m/s); commands are clamped to ±this. Default 0.3.
+    max_speed: float | None = None
+    # Collision radius (m). Default 0.1.
+    radius: float | None = None
+    # Distance between the wheels (m): turn rate = (right − left) / wheel_base. Default 0.18.
+    wheel_base: float | None = None
+    raw: dict[str, Any] = dataclasses.field(default_factory=dict, repr=False, compare=False)
+
+    @classmethod
+    def from_json(cls, value: Any, where: str = "RobotBody") -> RobotBody:
+        o = d.obj(value, where)
+        return cls(
+            max_speed=d.opt(o, "max_speed", d.as_float, where),
+            radius=d.opt(o, "radius", d.as_float, where),
+            wheel_base=d.opt(o, "wheel_base", d.as_float, where),
+            raw=o,
+        )
+
+    def to_json(self) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        if self.max_speed is not None:
+            out["max_speed"] = self.max_speed
+        if self.radius is not None:
+            out["radius"] = self.radius
+        if self.wheel_base is not None:
+            out["wheel_base"] = self.wheel_base
+        return out
+
+
+@dataclass(frozen=True)
 class RobotPose:
     """RobotPose."""
 
@@ -717,6 +1300,43 @@ class RobotPose:
         out["heading"] = self.heading
         out["left"] = self.left
         out["right"] = self.right
+        return out
+
+
+@dataclass(frozen=True)
+class RobotStart:
+    """A robot and its start pose. The body must fit inside the arena, clear of obstacles and of
+    the other robots.
+    """
+
+    # Robot id, `[A-Za-z0-9_-]{1,64}`, unique.
+    id: str
+    # Start centre x (m).
+    x: float
+    # Start centre y (m).
+    y: float
+    # Radians, counter-clockwise from +x.
+    heading: float | None = None
+    raw: dict[str, Any] = dataclasses.field(default_factory=dict, repr=False, compare=False)
+
+    @classmethod
+    def from_json(cls, value: Any, where: str = "RobotStart") -> RobotStart:
+        o = d.obj(value, where)
+        return cls(
+            id=d.req(o, "id", d.as_str, where),
+            x=d.req(o, "x", d.as_float, where),
+            y=d.req(o, "y", d.as_float, where),
+            heading=d.opt(o, "heading", d.as_float, where),
+            raw=o,
+        )
+
+    def to_json(self) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        out["id"] = self.id
+        out["x"] = self.x
+        out["y"] = self.y
+        if self.heading is not None:
+            out["heading"] = self.heading
         return out
 
 
@@ -899,6 +1519,157 @@ class RunSummary:
             out["state_hash_complete"] = self.state_hash_complete
         if self.state_hash_missing is not None:
             out["state_hash_missing"] = self.state_hash_missing
+        return out
+
+
+@dataclass(frozen=True)
+class ScenarioConfig:
+    """ScenarioConfig."""
+
+    # Preset or scenario name, reported in summaries.
+    name: str
+    # Floor targets, one per colour; every target's colour appears exactly once in `chain`.
+    targets: list[Target]
+    # Colours in activation order (at least two). Also fixes the colour order of brains and
+    # frames.
+    chain: list[str]
+    # Robots and their start poses, in a fixed order: the order of frames, commands and seeds.
+    robots: list[RobotStart]
+    # The walled area (default: the paper's 3 m × 2 m).
+    arena: Arena | None = None
+    # The body every robot shares (the robots are homogeneous).
+    body: RobotBody | None = None
+    # Parameters of the reference spiking brain.
+    brain: BrainParams | None = None
+    # Where each robot's brain runs: `local` (default, in-process) or `remote` (over Zenoh).
+    brains: dict[str, BrainHost] | None = None
+    # Free text for people: what the scenario is for.
+    description: str | None = None
+    # Fixed box obstacles inside the arena (default: none).
+    obstacles: list[Obstacle] | None = None
+    # Seed used when a run does not give one.
+    seed: int | None = None
+    # Sensor geometry shared by every robot.
+    sensors: Sensors | None = None
+    # Duration of a robot step and of a physics substep.
+    timing: Timing | None = None
+    raw: dict[str, Any] = dataclasses.field(default_factory=dict, repr=False, compare=False)
+
+    @classmethod
+    def from_json(cls, value: Any, where: str = "ScenarioConfig") -> ScenarioConfig:
+        o = d.obj(value, where)
+        return cls(
+            name=d.req(o, "name", d.as_str, where),
+            targets=d.req(o, "targets", d.as_list(Target.from_json), where),
+            chain=d.req(o, "chain", d.as_list(d.as_str), where),
+            robots=d.req(o, "robots", d.as_list(RobotStart.from_json), where),
+            arena=d.opt(o, "arena", Arena.from_json, where),
+            body=d.opt(o, "body", RobotBody.from_json, where),
+            brain=d.opt(o, "brain", BrainParams.from_json, where),
+            brains=d.opt(o, "brains", d.as_map(_literal_BrainHost), where),
+            description=d.opt(o, "description", d.as_str, where),
+            obstacles=d.opt(o, "obstacles", d.as_list(Obstacle.from_json), where),
+            seed=d.opt(o, "seed", d.as_int, where),
+            sensors=d.opt(o, "sensors", Sensors.from_json, where),
+            timing=d.opt(o, "timing", Timing.from_json, where),
+            raw=o,
+        )
+
+    def to_json(self) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        out["name"] = self.name
+        out["targets"] = [x.to_json() for x in self.targets]
+        out["chain"] = self.chain
+        out["robots"] = [x.to_json() for x in self.robots]
+        if self.arena is not None:
+            out["arena"] = self.arena.to_json()
+        if self.body is not None:
+            out["body"] = self.body.to_json()
+        if self.brain is not None:
+            out["brain"] = self.brain.to_json()
+        if self.brains is not None:
+            out["brains"] = self.brains
+        if self.description is not None:
+            out["description"] = self.description
+        if self.obstacles is not None:
+            out["obstacles"] = [x.to_json() for x in self.obstacles]
+        if self.seed is not None:
+            out["seed"] = self.seed
+        if self.sensors is not None:
+            out["sensors"] = self.sensors.to_json()
+        if self.timing is not None:
+            out["timing"] = self.timing.to_json()
+        return out
+
+
+@dataclass(frozen=True)
+class Sensors:
+    """Sensor geometry and scaling. **(assumed)** — the paper gives none of these."""
+
+    # Total horizontal field of view of the camera (rad), split into three equal sectors (left =
+    # counter-clockwise side, centre, right). The camera sits on the body's front surface.
+    # Default 1.6, in (0, 2π).
+    camera_fov: float | None = None
+    # Camera range (m) from the camera: targets farther away are not seen. Default 4.
+    camera_range: float | None = None
+    # Rays cast per sector (evenly spread, 1..=1024) to measure how much of it the target fills
+    # and what occludes it; vision = hits / rays. Default 16.
+    camera_rays_per_sector: int | None = None
+    # A contact within this angle (rad) of the heading, ahead, is head-on and sets both contact
+    # sensors. The contact sensors are front bumpers: contacts on the rear half are not sensed.
+    # Default 0.2, in [0, π/2]. **(assumed)**
+    contact_head_on: float | None = None
+    # A wall, obstacle or robot closer to the body surface than this (m) counts as a contact.
+    # Must be below the body radius. Default 0.005. **(assumed)**
+    contact_margin: float | None = None
+    # Distance rays leave the body surface at ±`distance_angle` (rad) from the heading, left =
+    # counter-clockwise. Default 0.5, in [0, π].
+    distance_angle: float | None = None
+    # Range of a distance ray beyond the body surface (m); proximity = 1 − hit / range. Default
+    # 0.25.
+    distance_range: float | None = None
+    # Target sensors sit at this distance ahead of the body centre (m) ... Default 0.08.
+    target_sensor_forward: float | None = None
+    # ... and this far to the left / right of the heading line (m). Default 0.05.
+    target_sensor_lateral: float | None = None
+    raw: dict[str, Any] = dataclasses.field(default_factory=dict, repr=False, compare=False)
+
+    @classmethod
+    def from_json(cls, value: Any, where: str = "Sensors") -> Sensors:
+        o = d.obj(value, where)
+        return cls(
+            camera_fov=d.opt(o, "camera_fov", d.as_float, where),
+            camera_range=d.opt(o, "camera_range", d.as_float, where),
+            camera_rays_per_sector=d.opt(o, "camera_rays_per_sector", d.as_int, where),
+            contact_head_on=d.opt(o, "contact_head_on", d.as_float, where),
+            contact_margin=d.opt(o, "contact_margin", d.as_float, where),
+            distance_angle=d.opt(o, "distance_angle", d.as_float, where),
+            distance_range=d.opt(o, "distance_range", d.as_float, where),
+            target_sensor_forward=d.opt(o, "target_sensor_forward", d.as_float, where),
+            target_sensor_lateral=d.opt(o, "target_sensor_lateral", d.as_float, where),
+            raw=o,
+        )
+
+    def to_json(self) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        if self.camera_fov is not None:
+            out["camera_fov"] = self.camera_fov
+        if self.camera_range is not None:
+            out["camera_range"] = self.camera_range
+        if self.camera_rays_per_sector is not None:
+            out["camera_rays_per_sector"] = self.camera_rays_per_sector
+        if self.contact_head_on is not None:
+            out["contact_head_on"] = self.contact_head_on
+        if self.contact_margin is not None:
+            out["contact_margin"] = self.contact_margin
+        if self.distance_angle is not None:
+            out["distance_angle"] = self.distance_angle
+        if self.distance_range is not None:
+            out["distance_range"] = self.distance_range
+        if self.target_sensor_forward is not None:
+            out["target_sensor_forward"] = self.target_sensor_forward
+        if self.target_sensor_lateral is not None:
+            out["target_sensor_lateral"] = self.target_sensor_lateral
         return out
 
 
@@ -1334,6 +2105,10 @@ class SessionInfo:
     error: str | None = None
     # While running: the tick budget of the run, if any.
     max_ticks: int | None = None
+    # With a data dir, when the session's journal cannot be written now (a full or read-only
+    # disk): why. Every mutating request is then refused with 503 `not_durable` until a write
+    # succeeds again.
+    not_durable: str | None = None
     # While a paced run runs: its pace, robot steps per `timing.step_seconds` of wall time (1.0
     # is real time). Absent: unpaced (as fast as the machine goes), or not running.
     pace: float | None = None
@@ -1361,6 +2136,7 @@ class SessionInfo:
             brains=d.opt(o, "brains", d.as_map(BrainStatus.from_json), where),
             error=d.opt(o, "error", d.as_str, where),
             max_ticks=d.opt(o, "max_ticks", d.as_int, where),
+            not_durable=d.opt(o, "not_durable", d.as_str, where),
             pace=d.opt(o, "pace", d.as_float, where),
             remote=d.opt(o, "remote", RemoteOptions.from_json, where),
             stopped_by=d.opt(o, "stopped_by", d.as_any, where),
@@ -1388,6 +2164,8 @@ class SessionInfo:
             out["error"] = self.error
         if self.max_ticks is not None:
             out["max_ticks"] = self.max_ticks
+        if self.not_durable is not None:
+            out["not_durable"] = self.not_durable
         if self.pace is not None:
             out["pace"] = self.pace
         if self.remote is not None:
@@ -1612,6 +2390,43 @@ class SynapseSnapshot:
 
 
 @dataclass(frozen=True)
+class Target:
+    """A coloured floor disc. Targets never block anything; only the active one can be seen or
+    reached. The disc must lie inside the arena and not overlap another target.
+    """
+
+    # Colour name, `[A-Za-z0-9_-]{1,64}`, unique among targets.
+    colour: str
+    # Centre x (m).
+    x: float
+    # Centre y (m).
+    y: float
+    # Disc radius (m). Default 0.12. **(assumed)**
+    radius: float | None = None
+    raw: dict[str, Any] = dataclasses.field(default_factory=dict, repr=False, compare=False)
+
+    @classmethod
+    def from_json(cls, value: Any, where: str = "Target") -> Target:
+        o = d.obj(value, where)
+        return cls(
+            colour=d.req(o, "colour", d.as_str, where),
+            x=d.req(o, "x", d.as_float, where),
+            y=d.req(o, "y", d.as_float, where),
+            radius=d.opt(o, "radius", d.as_float, where),
+            raw=o,
+        )
+
+    def to_json(self) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        out["colour"] = self.colour
+        out["x"] = self.x
+        out["y"] = self.y
+        if self.radius is not None:
+            out["radius"] = self.radius
+        return out
+
+
+@dataclass(frozen=True)
 class TargetState:
     """TargetState."""
 
@@ -1680,6 +2495,39 @@ class TickFrame:
         out["world"] = self.world.to_json()
         out["bias"] = self.bias
         out["active_colours"] = self.active_colours
+        return out
+
+
+@dataclass(frozen=True)
+class Timing:
+    """Time per robot step. **(assumed)**"""
+
+    # Physics substep (s) of the robots rapier moves (those that may touch something; the others
+    # follow the closed form of their drive); `step_seconds` must be a whole multiple of it (at
+    # most 100000 substeps), and a robot at top speed may move at most a quarter of its radius
+    # per substep so that nothing tunnels. Contacts are sampled at the end of every substep;
+    # target reaches are found exactly along each substep's motion. Default 0.05 (docs/MODEL.md,
+    # "The arena's integration rule").
+    physics_dt: float | None = None
+    # Simulated robot time of one robot step (s): wheel speeds are held this long. Default 1.
+    step_seconds: float | None = None
+    raw: dict[str, Any] = dataclasses.field(default_factory=dict, repr=False, compare=False)
+
+    @classmethod
+    def from_json(cls, value: Any, where: str = "Timing") -> Timing:
+        o = d.obj(value, where)
+        return cls(
+            physics_dt=d.opt(o, "physics_dt", d.as_float, where),
+            step_seconds=d.opt(o, "step_seconds", d.as_float, where),
+            raw=o,
+        )
+
+    def to_json(self) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        if self.physics_dt is not None:
+            out["physics_dt"] = self.physics_dt
+        if self.step_seconds is not None:
+            out["step_seconds"] = self.step_seconds
         return out
 
 
@@ -1809,5 +2657,5 @@ ROUTES: dict[str, Route] = {
     "stream": Route("GET", "/v1/sessions/{id}/stream", 200, "text/event-stream"),
     "summary": Route("GET", "/v1/sessions/{id}/summary", 200, "RunSummary"),
     "world": Route("GET", "/v1/sessions/{id}/world", 200, "WorldSnapshot"),
-    "file": Route("GET", "/web/{file}", 200, "dict[str, Any]"),
+    "file": Route("GET", "/web/{file}", 200, "text/css"),
 }

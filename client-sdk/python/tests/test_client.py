@@ -140,6 +140,24 @@ def test_a_run_can_be_paused_and_waited_for(client: Client) -> None:
     client.delete_session(s.id)
 
 
+def test_a_paced_run_changes_pace_while_it_runs_and_the_server_says_what_it_is(
+    client: Client,
+) -> None:
+    server = client.server()
+    assert server.version == client.health().version and server.limits.max_sessions >= 1
+    s = client.create_session("paper-sim1")
+    running = client.run(s.id, until={"ticks": 1_000_000}, pace=2.0)
+    assert running.status == "running" and running.pace == 2.0
+    assert client.set_pace(s.id, 0.5).pace == 0.5
+    unpaced = client.set_pace(s.id, None)
+    assert unpaced.status == "running" and unpaced.pace is None
+    client.pause(s.id)
+    with pytest.raises(ApiError) as e:
+        client.set_pace(s.id, 1.0)
+    assert e.value.code == "wrong_state"
+    client.delete_session(s.id)
+
+
 def test_the_stream_yields_typed_messages_and_resumes_after_the_last_event(client: Client) -> None:
     s = client.create_session("paper-sim1")
     client.step(s.id, 40)

@@ -22,6 +22,8 @@ PROTOCOL_MD = PACKAGE.parents[1] / "docs" / "PROTOCOL.md"
 METHODS = {
     "healthz": "health",
     "openapi_json": "openapi",
+    "server": "server",
+    "patch_session": "set_pace",
     "list_presets": "presets",
     "get_preset": "preset",
     "list_sessions": "sessions",

@@ -72,7 +72,7 @@ impl<T> Sampled<T> {
     }
 
     fn push(&mut self, value: T) {
-        if self.seen % self.every == 0 {
+        if self.seen.is_multiple_of(self.every) {
             self.kept.push(value);
             while self.kept.len() > self.limit {
                 let mut i = 0usize;

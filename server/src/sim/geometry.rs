@@ -115,13 +115,14 @@ impl Block {
         }
     }
 
-    fn to_local(&self, v: Vec2) -> Vec2 {
+    /// `v` (a vector from the centre) in the block's own axes.
+    fn in_frame(&self, v: Vec2) -> Vec2 {
         Vec2::new(v.dot(self.ux), v.dot(left_of(self.ux)))
     }
 
     /// The closest point of the solid box to `p`, and whether `p` is inside it (closed).
     pub fn project(&self, p: Vec2) -> (Vec2, bool) {
-        let q = self.to_local(p - self.centre);
+        let q = self.in_frame(p - self.centre);
         let c = q.clamp(-self.half, self.half);
         (self.centre + rotate(c, self.ux), c == q)
     }
@@ -129,8 +130,8 @@ impl Block {
     /// Distance along the ray `origin + t·dir` (`dir` a unit vector) to the solid box, 0 if the
     /// origin is inside it, `None` if it misses it within `max`.
     pub fn ray(&self, origin: Vec2, dir: Vec2, max: f32) -> Option<f32> {
-        let o = self.to_local(origin - self.centre);
-        let d = self.to_local(dir);
+        let o = self.in_frame(origin - self.centre);
+        let d = self.in_frame(dir);
         let (mut lo, mut hi) = (0.0f32, max);
         for (o, d, h) in [(o.x, d.x, self.half.x), (o.y, d.y, self.half.y)] {
             if d == 0.0 {

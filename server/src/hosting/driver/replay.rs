@@ -159,10 +159,10 @@ impl Driver {
     /// Before a mutating request on a session whose journal could not be written: write again
     /// (a failure left unwritten, or how far the session is). `Err`: still not durable, refuse.
     pub(super) fn recover(&mut self) -> Result<(), HostError> {
-        if !self
+        if self
             .durable
             .as_ref()
-            .is_some_and(|d| d.not_durable.is_some())
+            .is_none_or(|d| d.not_durable.is_none())
         {
             return Ok(());
         }

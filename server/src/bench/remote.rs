@@ -245,15 +245,20 @@ fn measure(
         let mut round_trip = Vec::new();
         for t in 0..WARM_UP + case.ticks {
             let began = Instant::now();
-            match host.tick(&mut remote) {
-                Some(r) => r?,
-                None => {
-                    return Err(err(format!(
-                        "tick {t} did not close: {}",
-                        host.stall.clone().unwrap_or_default()
-                    )));
+            // `None` with no stall: the answers are still coming in (the session's thread
+            // would look at its requests between these calls).
+            loop {
+                match host.tick(&mut remote) {
+                    Some(r) => break r?,
+                    None if host.stall.is_none() => continue,
+                    None => {
+                        return Err(err(format!(
+                            "tick {t} did not close: {}",
+                            host.stall.clone().unwrap_or_default()
+                        )));
+                    }
                 }
-            };
+            }
             let remote_tick = began.elapsed();
             let rtt = host.last_exchange.unwrap_or_default();
             let began = Instant::now();

@@ -389,7 +389,12 @@ mod tests {
         assert!(poses.len() <= 100, "{}", poses.len());
         assert!(h.poses_truncated());
         assert_eq!(poses[0].tick, 0, "the start is kept");
-        assert_eq!(poses.last().map(|p| p.tick), Some(500), "so is the latest");
+        // A pose is numbered by the tick it ends (0-based: the 500th tick is tick 499).
+        assert_eq!(
+            poses.last().map(|p| p.tick),
+            Some(exp.tick() - 1),
+            "so is the latest"
+        );
         assert!(poses.windows(2).all(|w| w[0].tick <= w[1].tick));
         // Totals stay exact whatever is kept.
         let reached: u32 = (0..2)

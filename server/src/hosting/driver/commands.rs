@@ -1,8 +1,9 @@
 //! The command loop of a session's thread: step, run, pause, reset, signal, pace, stop, and one
 //! tick of the job in hand.
 //!
-//! *Invariant*: a command is taken only between ticks, and what it changes is journalled before
-//! it is answered; a mutating command on a session whose journal cannot be written is refused.
+//! *Invariant*: a command is taken only between ticks, or while a tick waits for its remote
+//! brains (its frames out, nothing of it applied), and what it changes is journalled before it
+//! is answered; a mutating command on a session whose journal cannot be written is refused.
 
 use super::pace::Pacer;
 use super::status::status_word;

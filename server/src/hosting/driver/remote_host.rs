@@ -698,9 +698,9 @@ impl RemoteHost {
         let answers = match self.in_flight.as_mut() {
             None => Vec::new(),
             Some(f) => {
-                // Wait a slice at a time: the session takes requests between slices.
+                // Wait a slice at a time: the session takes requests between slices. A tick
+                // that already stalled stays stalled (and says why) while it is retried.
                 if !f.wait(&self.link, Some(IN_FLIGHT_SLICE)) {
-                    self.stall = None;
                     return None;
                 }
                 let answers = self

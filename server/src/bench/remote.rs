@@ -249,7 +249,10 @@ fn measure(
             // would look at its requests between these calls).
             loop {
                 match host.tick(&mut remote) {
-                    Some(r) => break r?,
+                    Some(r) => {
+                        r?;
+                        break;
+                    }
                     None if host.stall.is_none() => continue,
                     None => {
                         return Err(err(format!(

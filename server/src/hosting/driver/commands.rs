@@ -306,7 +306,6 @@ impl Driver {
             }
             Some(Job::Step { .. }) => {}
         }
-        self.publish_before_waiting();
         let stalled = self.stalled();
         let stepped = catch_unwind(AssertUnwindSafe(|| match &mut self.remote {
             None => Some(self.exp.step()),

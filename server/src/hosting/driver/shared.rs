@@ -184,9 +184,7 @@ impl Driver {
         let world = {
             let mut at = lock(&self.shared.world_watched);
             *at = at.filter(|t| now.duration_since(*t) < WATCH_FOR);
-            // A session with remote brains may wait inside a tick for as long as its
-            // `timeout_ms`: its world is always published, so a reader never waits on the tick.
-            at.is_some() || self.remote.is_some()
+            at.is_some()
         };
         let robots: Vec<String> = {
             let mut watched = lock(&self.shared.watched);
@@ -212,21 +210,6 @@ impl Driver {
             brains,
             world,
         };
-    }
-
-    /// A session with remote brains publishes its state before a tick that may wait for them
-    /// (for up to its `timeout_ms`), so that readers are answered meanwhile.
-    pub(super) fn publish_before_waiting(&mut self) {
-        if self.remote.is_none() {
-            return;
-        }
-        let stale = {
-            let p = lock(&self.shared.published);
-            p.tick != self.exp.tick() || p.world.is_none()
-        };
-        if stale {
-            self.publish_watched();
-        }
     }
 
     /// The state changed outside a tick (reset, a failed tick): nothing published stands.

@@ -75,6 +75,16 @@ we = (plastic * learn_pre) * clip(we + a_plus * xpre_pre, 0, w_max) + (1 - plast
 """
 
 
+#: The one name prefix of every brain's Brian2 objects. Brian2's compiled code (cached on disk)
+#: names its arrays after the objects, so with the same names every robot's brain — in one
+#: process or many, rebuilt after a reset, or the isolated neurons of `reference_counts` —
+#: reuses the code compiled once. Each brain has a `Network` of its own, and Brian2 checks
+#: names only within a network, so equal names in one process do not clash. (A name with a
+#: suffix that Brian2 makes unique in the process, such as a default clock's, would end up in
+#: the code and defeat this: every object is named.)
+PREFIX = "brain_"
+
+
 def configure() -> None:
     """Brian2 preferences for bit-exact arithmetic (see the module doc)."""
     b2.prefs.codegen.target = "cython"
@@ -108,7 +118,7 @@ def namespace(p: Params) -> dict[str, float]:
     }
 
 
-def neuron_group(p: Params, n: int, ns: dict[str, float], prefix: str) -> Any:
+def neuron_group(p: Params, n: int, ns: dict[str, float]) -> Any:
     """`n` Izhikevich neurons integrated as the reference brain does (see the module doc)."""
     g = b2.NeuronGroup(
         n,
@@ -128,10 +138,12 @@ def neuron_group(p: Params, n: int, ns: dict[str, float], prefix: str) -> Any:
         threshold="v >= v_peak",
         reset=RESET,
         namespace=ns,
-        dt=p.dt_ms * b2.ms,
-        name=f"{prefix}neurons",
+        # A clock named as the objects (the default one is named with a suffix unique in the
+        # process, which the monitors' code reads, and would be compiled again per brain).
+        clock=b2.Clock(p.dt_ms * b2.ms, name=f"{PREFIX}clock"),
+        name=f"{PREFIX}neurons",
     )
-    g.run_regularly(UPDATE, when="groups", name=f"{prefix}euler")
+    g.run_regularly(UPDATE, when="groups", name=f"{PREFIX}euler")
     return g
 
 
@@ -139,7 +151,7 @@ def reference_counts(p: Params, cases: list[tuple[float, float]], ms: float = 30
     """Spikes in `ms` of isolated neurons of this brain's integration, each from its bias's
     resting point with constant input: MODEL.md §2's protocol."""
     configure()
-    g = neuron_group(p, len(cases), namespace(p), "reference_")
+    g = neuron_group(p, len(cases), namespace(p))
     rest = [resting_state(p, b) for b, _ in cases]
     g.v = np.array([r[0] for r in rest])
     g.u = np.array([r[1] for r in rest])
@@ -159,10 +171,7 @@ class Brian2Brain(SimulatorBrain):
         configure()
         p, lay = self.p, self.layout
         ns = namespace(p)
-        # Names fixed per robot: Brian2's compiled code (cached on disk) names its arrays after
-        # the objects, so the same robot's brain rebuilt (a reset, a new process) reuses it.
-        prefix = "r_" + "".join(ch if ch.isalnum() else f"_{ord(ch):x}_" for ch in self.robot) + "_"
-        g = neuron_group(p, lay.n, ns, prefix)
+        g = neuron_group(p, lay.n, ns)
         rest = [resting_state(p, x) for x in lay.bias]
         g.v = np.array([r[0] for r in rest])
         g.u = np.array([r[1] for r in rest])
@@ -181,21 +190,27 @@ class Brian2Brain(SimulatorBrain):
             on_pre=ON_PRE,
             on_post=ON_POST,
             namespace=ns,
-            dt=p.dt_ms * b2.ms,
-            name=f"{prefix}synapses",
+            clock=g.clock,
+            name=f"{PREFIX}synapses",
         )
         s.connect(i=np.array([e.pre for e in syn]), j=np.array([e.post for e in syn]))
         s.we = np.array([e.weight if e.weight >= 0.0 else -0.0 for e in syn])
         s.wi = np.array([e.weight if e.weight < 0.0 else -0.0 for e in syn])
         s.plastic = np.array([1.0 if e.plastic else 0.0 for e in syn])
         objs.append(s)
-        self._spikes = b2.SpikeMonitor(g, name=f"{prefix}spikes")
+        self._spikes = b2.SpikeMonitor(g, name=f"{PREFIX}spikes")
         self._spikes.active = False
-        self._trace = b2.StateMonitor(g, "v", record=True, when="end", name=f"{prefix}trace")
+        self._trace = b2.StateMonitor(g, "v", record=True, when="end", name=f"{PREFIX}trace")
         self._trace.active = False
         objs += [self._spikes, self._trace]
         self.g, self.syn = g, s
         self.net = b2.Network(*objs)
+        # Every code object compiled now, the monitors' too (a run of no duration compiles what
+        # is active): the setup takes the compiler's time, once per cache, and no window or
+        # snapshot query waits for it.
+        self._spikes.active = self._trace.active = True
+        self.net.run(0 * b2.ms)
+        self._spikes.active = self._trace.active = False
         self._window = p.steps_per_window * p.dt_ms * b2.ms
         self._ran = False
         # Brian2 calls gc.collect() at every run; with every live object (this build's and the

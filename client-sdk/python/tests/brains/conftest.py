@@ -24,31 +24,24 @@ def recording() -> dict[str, Any]:
     and every robot's final BrainSnapshot (trace of TRACED)."""
     cargo = shutil.which("cargo")
     assert cargo, "cargo is needed to record the reference brain's run"
-    out = subprocess.run(
-        [
-            cargo,
-            "run",
-            "-q",
-            "-p",
-            "swarmstep-server",
-            "--example",
-            "record_frames",
-            "--",
-            "--preset",
-            "paper-sim1",
-            "--seed",
-            "1",
-            "--ticks",
-            str(TICKS),
-            "--state",
-            "--snapshot",
-            TRACED,
-        ],
-        cwd=ROOT,
-        check=True,
-        capture_output=True,
-        text=True,
+    # Built with the whole workspace's features, as `cargo test --workspace` builds it: a
+    # `cargo run -p swarmstep-server` would build the server and half its dependencies again
+    # with the features of that one package.
+    built = subprocess.run(
+        [cargo, "build", "-q", "--workspace", "--example", "record_frames",
+         "--message-format=json"],
+        cwd=ROOT, check=True, capture_output=True, text=True,
+    )  # fmt: skip
+    exe = next(
+        m["executable"]
+        for m in map(json.loads, built.stdout.splitlines())
+        if m.get("reason") == "compiler-artifact" and m["target"]["name"] == "record_frames"
     )
+    out = subprocess.run(
+        [exe, "--preset", "paper-sim1", "--seed", "1", "--ticks", str(TICKS),
+         "--state", "--snapshot", TRACED],
+        cwd=ROOT, check=True, capture_output=True, text=True,
+    )  # fmt: skip
     data: dict[str, Any] = json.loads(out.stdout)
     return data
 

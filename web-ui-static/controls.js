@@ -97,7 +97,7 @@ export async function refreshSessions() {
 export function deselect() {
   if (S.es) S.es.close();
   Object.assign(S, { sel: null, info: null, config: null, frame: null, history: null, es: null });
-  Object.assign(S, { events: [], lastSeq: 0, trail: {}, prevTrail: {}, stream: "none", signalNote: "" });
+  Object.assign(S, { events: [], lastSeq: 0, trail: {}, prevTrail: {}, stream: "none", signalNote: "", recentBias: [], pendingSignals: [] });
   Object.assign(S, { firstTrail: null, firstCycleDone: false });
   mark("all");
 }

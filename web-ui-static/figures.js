@@ -4,6 +4,7 @@
 import { $, chip, esc, fmtSigned, hook, ROBOT_COLOURS, S } from "./state.js";
 import { Plots } from "./plots.js";
 import { brainHost } from "./arena.js";
+import { effectText } from "./stream.js";
 
 export function describe(e) {
   switch (e.type) {
@@ -14,7 +15,7 @@ export function describe(e) {
     case "reward":
       return `REWARD ${e.index} — cycle of ${e.cycle_ticks} steps`;
     case "signal":
-      return `signal ${fmtSigned(e.value)} → ${e.robots.length ? e.robots.join(", ") : "all"}`;
+      return `signal ${fmtSigned(e.value)} → ${e.robots.length ? e.robots.join(", ") : "all"}` + (e.effect ? `: ${effectText(e.effect)}` : "");
     case "brain_attached":
       return `${e.robot}: remote brain attached`;
     case "brain_detached":
@@ -36,13 +37,16 @@ export function drawEvents() {
   $("events").textContent = lines.join("\n") || "—";
 }
 
-// Colours reached since the last reward, per robot: the modules a signal would change now.
+// Colours reached since the robot's last signal (a reward is one, to every robot), per robot:
+// the modules a signal would change now (a signal clears the latches of the robots it reaches).
 export function eligibility() {
   const out = {};
+  const done = new Set();
   for (let i = S.events.length - 1; i >= 0; i--) {
     const e = S.events[i];
-    if (e.type === "reward") break;
-    if (e.type === "target_reached") {
+    if (e.type === "reward" || (e.type === "signal" && !e.robots.length)) break;
+    if (e.type === "signal") for (const r of e.robots) done.add(r);
+    if (e.type === "target_reached" && !done.has(e.robot)) {
       const set = (out[e.robot] = out[e.robot] || []);
       if (!set.includes(e.colour)) set.push(e.colour);
     }

@@ -35,6 +35,8 @@ export const S = {
   es: null,
   stream: "none", // none | open | reconnecting | closed
   signalNote: "",
+  recentBias: [], // [{ tick, bias }] of the latest frames (stream.js)
+  pendingSignals: [], // delivered signals whose effect awaits a later frame
   gone: "",
   insp: { robot: null, neuron: "MLN", list: null, one: null, synapses: null },
   dirty: new Set(["all"]),

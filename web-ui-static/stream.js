@@ -86,6 +86,11 @@ export async function resync() {
   fetchExports();
 }
 
+// The biases of the latest frames, by tick: what a signal changed is the difference between the
+// last frame before its tick and the first one after it (a frame shows the biases its tick
+// starts with).
+const RECENT_FRAMES = 16;
+
 export function onFrame(f) {
   const prev = S.frame;
   S.frame = f;
@@ -97,8 +102,13 @@ export function onFrame(f) {
     S.prevTrail = {};
     S.events = [];
     S.lastSeq = 0;
+    S.recentBias = [];
+    S.pendingSignals = [];
     resync();
   }
+  S.recentBias.push({ tick: f.tick, bias: f.bias });
+  if (S.recentBias.length > RECENT_FRAMES) S.recentBias.shift();
+  if (S.pendingSignals.length) resolveSignals();
   for (const r of f.world.robots) {
     const t = (S.trail[r.id] = S.trail[r.id] || []);
     const last = t[t.length - 1];
@@ -137,10 +147,68 @@ export function onEvent(e) {
   }
   if (S.history) appendToHistory(S.history, e);
   if (e.type === "signal") {
-    S.signalNote = `signal ${fmtSigned(e.value)} delivered at tick ${e.tick} to ${e.robots.length ? e.robots.join(", ") : "all robots"}`;
+    S.signalNote = `${signalHead(e)}; its effect shows with the next frame`;
     if (S.info) S.info.signals = Math.max(S.info.signals, hook.signals.length);
+    S.pendingSignals.push(e);
+    resolveSignals();
   }
   mark("events", "robots", "controls");
+}
+
+function signalHead(e) {
+  return `signal ${fmtSigned(e.value)} delivered at tick ${e.tick} to ${e.robots.length ? e.robots.join(", ") : "all robots"}`;
+}
+
+// What each delivered signal changed, once a frame after its tick has come: `e.effect` is
+// `{ changes: [[robot, colour, delta], ...], mixed: [events], seen }` (`seen` false when no frame
+// before the signal's tick was kept, e.g. after a reconnect), and the note says it in words —
+// a signal with no charged module (none since the last signal; MODEL.md §4) changes nothing.
+function resolveSignals() {
+  const kept = [];
+  for (const e of S.pendingSignals) {
+    const after = S.recentBias.find((x) => x.tick > e.tick);
+    if (!after) {
+      kept.push(e);
+      continue;
+    }
+    const before = S.recentBias.filter((x) => x.tick <= e.tick).pop();
+    const changes = [];
+    if (before) {
+      for (const r of Object.keys(after.bias)) {
+        for (const c of Object.keys(after.bias[r])) {
+          const was = before.bias[r] ? before.bias[r][c] : undefined;
+          if (was !== undefined && after.bias[r][c] !== was) changes.push([r, c, after.bias[r][c] - was]);
+        }
+      }
+    }
+    // Other signals and rewards between the two frames change biases too.
+    const mixed = before
+      ? S.events.filter((x) => x !== e && (x.type === "reward" || x.type === "signal") && x.tick >= before.tick && x.tick < after.tick)
+      : [];
+    e.effect = { changes, mixed, seen: !!before };
+    S.signalNote = `${signalHead(e)}: ${effectText(e.effect)}`;
+    mark("events", "controls");
+  }
+  S.pendingSignals = kept;
+}
+
+function fmtDelta(d) {
+  return Math.abs(d) >= 0.05 ? fmtSigned(d) : (d > 0 ? "+" : "−") + Math.abs(d).toPrecision(2);
+}
+
+export function effectText(eff) {
+  if (!eff.seen) return "its effect is not in the frames this page saw";
+  const with_ = eff.mixed.length
+    ? ` (with ${eff.mixed.map((x) => (x.type === "reward" ? `reward ${x.index}` : `another signal`)).join(", ")} in the same frames)`
+    : "";
+  if (!eff.changes.length) {
+    return eff.mixed.length
+      ? `no bias changed${with_}`
+      : "no module was charged (no target seen since the last signal), so no bias changed";
+  }
+  const shown = eff.changes.slice(0, 6).map(([r, c, d]) => `${r}·${c} ${fmtDelta(d)}`);
+  const more = eff.changes.length > 6 ? `, ${eff.changes.length - 6} more` : "";
+  return `${shown.join(", ")}${more}${with_}`;
 }
 
 // A run or step ended: fetch what only changes slowly.

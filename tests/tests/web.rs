@@ -296,6 +296,14 @@ fn the_page_shows_steers_and_inspects_a_session_and_reconnects() {
         &format!("__swarmstep.bias.now[{r}][{c}] < {was} - 1"),
         &format!("the punishment lowered the plotted bias of {robot}·{colour} from {was}"),
     );
+    // The note says what the punishment changed: that module, lowered.
+    ui.wait_for(
+        &format!(
+            "document.getElementById('signal-note').textContent.includes({})",
+            json!(format!("{robot}·{colour} −"))
+        ),
+        &format!("the signal's note naming {robot}·{colour} lowered"),
+    );
     let now_after = ui.js("JSON.stringify(__swarmstep.bias.now)");
     let now_after: Value = serde_json::from_str(now_after.as_str().unwrap_or("{}")).expect("now");
     for other in robots.as_array().into_iter().flatten() {
@@ -315,6 +323,20 @@ fn the_page_shows_steers_and_inspects_a_session_and_reconnects() {
         "__swarmstep.session.status === 'finished' && __swarmstep.bias.rewards.length === 15 \
          && __swarmstep.cycles.length >= 14",
         "the plots after a run to 15 rewards",
+    );
+    // A punishment right after the run's last reward charges no module: the page says that it
+    // changed nothing (instead of only "delivered"), in the note and in the events.
+    ui.set("#signal-robot", "");
+    ui.click("#signal-send");
+    ui.wait_for(
+        "__swarmstep.signals.length === 2",
+        "the second punishment was accepted",
+    );
+    ui.step(1);
+    ui.wait_for(
+        "/no module was charged/.test(document.getElementById('signal-note').textContent) \
+         && /signal −1.0 → all: no module was charged/.test(document.getElementById('events').textContent)",
+        "the note and the events saying that a punishment right after a reward changed nothing",
     );
     // The bias figure: a panel per robot, the whole bias range with a margin (nothing clipped
     // on bias_min or bias_max), a text summary, and a window of the last rewards.
@@ -708,6 +730,157 @@ fn the_page_paces_a_run_attaches_a_remote_brain_edits_a_config_and_offers_the_da
         ui.page.console
     );
     drop(brain);
+    drop(ui);
+    server.shutdown(&rt);
+}
+
+/// Rewards of paper-sim1 the frame-time measurement waits for before it measures: the page past
+/// 5000 rewards of a free-running session (about 317,000 ticks).
+const LONG_RUN_REWARDS: u64 = 5000;
+
+/// The intervals between `ms` milliseconds of animation frames of the page, in ms (the page
+/// draws in its own requestAnimationFrame callback, so a long draw shows as a long interval).
+fn frame_intervals(ui: &mut Ui, ms: u32) -> Vec<f64> {
+    let got = ui.js(&format!(
+        "new Promise(res => {{ const d = []; let last = null; const end = performance.now() + {ms}; \
+         const f = (t) => {{ if (last !== null) d.push(t - last); last = t; \
+         if (t < end) requestAnimationFrame(f); else res(d); }}; requestAnimationFrame(f); }})"
+    ));
+    serde_json::from_value(got).unwrap_or_default()
+}
+
+fn p95(mut xs: Vec<f64>) -> f64 {
+    if xs.is_empty() {
+        return f64::NAN;
+    }
+    xs.sort_by(f64::total_cmp);
+    xs[((xs.len() as f64 * 0.95).ceil() as usize).clamp(1, xs.len()) - 1]
+}
+
+/// The 1-minute load average, and the number of CPUs.
+fn load() -> (f64, usize) {
+    let l = std::fs::read_to_string("/proc/loadavg")
+        .ok()
+        .and_then(|s| s.split_whitespace().next()?.parse().ok())
+        .unwrap_or(f64::NAN);
+    (l, std::thread::available_parallelism().map_or(1, |n| n.get()))
+}
+
+#[test]
+fn the_page_keeps_its_frame_rate_with_a_session_free_running_past_5000_rewards() {
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .expect("runtime");
+    let mut server = start(&rt, "127.0.0.1:0");
+    let url = format!("http://{}/", server.addr);
+    let mut ui = Ui {
+        page: Page::launch(1440, 900),
+    };
+    ui.page.navigate(&url);
+    ui.wait_for(
+        "!!window.__swarmstep && __swarmstep.ready",
+        "the page loaded",
+    );
+    let post = |ui: &mut Ui, path: &str, body: &str| -> Value {
+        ui.js(&format!(
+            "fetch({}, {{method: 'POST', headers: {{'content-type': 'application/json'}}, body: {}}}) \
+             .then(async r => ({{status: r.status, body: await r.json()}}))",
+            json!(path),
+            json!(body)
+        ))
+    };
+    let made = post(&mut ui, "v1/sessions", r#"{"preset": "paper-sim1"}"#);
+    assert_eq!(made["status"], 201, "{made}");
+    let id = made["body"]["id"].as_str().expect("session id").to_string();
+    let run = post(
+        &mut ui,
+        &format!("v1/sessions/{id}/run"),
+        &format!(r#"{{"until": {{"rewards": {LONG_RUN_REWARDS}}}, "max_ticks": 1000000}}"#),
+    );
+    assert_eq!(run["status"], 202, "{run}");
+    // The page joins the session while it runs, as a user who opens it would.
+    ui.wait_for(
+        &format!("!!document.querySelector('#sessions li[data-id=\"{id}\"]')"),
+        "the running session listed",
+    );
+    ui.click(&format!("#sessions li[data-id=\"{id}\"] .sid"));
+    ui.wait_for(
+        &format!("!!__swarmstep.session && __swarmstep.session.id === {}", json!(id)),
+        "the session selected",
+    );
+    // About 317,000 ticks: polled for as long as the machine needs, never timed.
+    loop {
+        let done = ui.js(&format!(
+            "__swarmstep.session && __swarmstep.session.status === 'finished' \
+             && __swarmstep.frame && __swarmstep.frame.rewards === {LONG_RUN_REWARDS} \
+             && __swarmstep.bias.rewards.length === {LONG_RUN_REWARDS}"
+        ));
+        if done == json!(true) {
+            break;
+        }
+        let status = ui.js("__swarmstep.session && __swarmstep.session.status");
+        let rewards = ui.js("__swarmstep.frame && __swarmstep.frame.rewards");
+        assert!(
+            status == json!("running")
+                || (status == json!("finished") && rewards == json!(LONG_RUN_REWARDS)),
+            "the long run stopped before {LONG_RUN_REWARDS} rewards: {status} at {rewards} rewards"
+        );
+        std::thread::sleep(Duration::from_millis(500));
+    }
+    // The page idle, for comparison: how fast this machine gives animation frames at all.
+    let idle = p95(frame_intervals(&mut ui, 2000));
+    // Free-running on past 5000 rewards, watched.
+    let run = post(
+        &mut ui,
+        &format!("v1/sessions/{id}/run"),
+        &format!(r#"{{"until": {{"rewards": {}}}, "max_ticks": 1000000}}"#, LONG_RUN_REWARDS * 10),
+    );
+    assert_eq!(run["status"], 202, "{run}");
+    ui.wait_for(
+        &format!("__swarmstep.session.status === 'running' && __swarmstep.frame.rewards > {LONG_RUN_REWARDS}"),
+        "the session free-running past 5000 rewards",
+    );
+    let draws = ui.num("__swarmstep.draws.bias + __swarmstep.draws.arena");
+    let rewards = ui.num("__swarmstep.frame.rewards");
+    let running = frame_intervals(&mut ui, 5000);
+    let (load1, cpus) = load();
+    // It kept drawing what came in: the arena and the bias figure redrawn, rewards added.
+    assert!(
+        ui.num("__swarmstep.draws.bias + __swarmstep.draws.arena") > draws,
+        "the page stopped drawing the running session"
+    );
+    assert!(
+        ui.num("__swarmstep.frame.rewards") > rewards,
+        "the page showed no new reward in 5 s of a free-running session"
+    );
+    let pause = post(&mut ui, &format!("v1/sessions/{id}/pause"), "{}");
+    assert!(pause["status"] == 200 || pause["status"] == 409, "{pause}");
+    let frames = running.len();
+    let p = p95(running);
+    // Reported always; asserted only where the machine was quiet enough to judge the page:
+    // idle frames on time and no more runnable work than CPUs (CI machines are shared).
+    let quiet = idle <= 20.0 && load1 < cpus as f64;
+    let report = json!({
+        "rewards": rewards, "frames": frames, "p95_ms": p, "idle_p95_ms": idle,
+        "load1": load1, "cpus": cpus, "asserted": quiet,
+    });
+    eprintln!("web frame time, 1440x900, free-running past {LONG_RUN_REWARDS} rewards: {report}");
+    let _ = std::fs::create_dir_all(artifacts());
+    let _ = std::fs::write(artifacts().join("web-frame-time.json"), report.to_string());
+    if quiet {
+        assert!(
+            p < 33.0,
+            "frame time p95 {p:.1} ms (>= 33 ms) with a session free-running past {LONG_RUN_REWARDS} \
+             rewards, on a quiet machine (idle p95 {idle:.1} ms, load {load1} on {cpus} CPUs)"
+        );
+    }
+    assert!(
+        ui.page.console.is_empty(),
+        "the page logged errors: {:?}",
+        ui.page.console
+    );
     drop(ui);
     server.shutdown(&rt);
 }

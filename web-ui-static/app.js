@@ -14,28 +14,60 @@ import { drawBias, drawCycles, drawEvents, drawRobots, drawTargets } from "./fig
 import { drawInspector } from "./inspector.js";
 import { drawDownloads, drawRemote, loadServer, wirePanels } from "./panels.js";
 
+// Each drawing function, timed: `hook.drawMs[name]` is its total time in ms (and
+// `hook.drawMs.frames` the frames that drew anything), for the frame-time test and the curious.
+function timed(name, draw) {
+  const t0 = performance.now();
+  draw();
+  hook.drawMs[name] = (hook.drawMs[name] || 0) + performance.now() - t0;
+}
+
+// While a session runs, the figures that change per reward are redrawn at most every
+// SLOW_FIGURE_MS, one of them per animation frame: past thousands of rewards each costs several
+// ms, more than the frame has to spare, and a reader cannot follow tens of rewards a second.
+// Paused, stepped or finished, everything is drawn at once.
+const SLOW_FIGURE_MS = 500;
+const SLOW = ["bias", "targets", "cycles", "cycletrails"];
+const lastDrawn = {};
+
 function loop() {
   requestAnimationFrame(loop);
   if (!S.dirty.size) return;
   const all = S.dirty.has("all");
+  const now = performance.now();
+  const running = !all && S.info && S.info.status === "running";
+  let slowDrawn = false;
+  const due = (what) => {
+    if (!all && !S.dirty.has(what)) return false;
+    if (running && SLOW.includes(what)) {
+      if (slowDrawn || now - (lastDrawn[what] || 0) < SLOW_FIGURE_MS) return false;
+      slowDrawn = true;
+    }
+    lastDrawn[what] = now;
+    S.dirty.delete(what);
+    return true;
+  };
   try {
-    if (all || S.dirty.has("conn")) drawConn();
-    if (all || S.dirty.has("sessions")) drawSessions();
-    if (all || S.dirty.has("controls")) drawControls();
-    if (all || S.dirty.has("events")) drawEvents();
-    if (all || S.dirty.has("arena")) drawArena();
-    if (all || S.dirty.has("bias")) drawBias();
-    if (all || S.dirty.has("targets")) drawTargets();
-    if (all || S.dirty.has("cycles")) drawCycles();
-    if (all || S.dirty.has("robots")) drawRobots();
-    if (all || S.dirty.has("insp")) drawInspector();
-    if (all || S.dirty.has("remote")) drawRemote();
-    if (all || S.dirty.has("cycletrails")) drawCycleTrails();
-    if (all || S.dirty.has("downloads")) drawDownloads();
+    if (due("conn")) timed("conn", drawConn);
+    if (due("sessions")) timed("sessions", drawSessions);
+    if (due("controls")) timed("controls", drawControls);
+    if (due("events")) timed("events", drawEvents);
+    if (due("arena")) timed("arena", drawArena);
+    if (due("bias")) timed("bias", drawBias);
+    if (due("targets")) timed("targets", drawTargets);
+    if (due("cycles")) timed("cycles", drawCycles);
+    if (due("robots")) timed("robots", drawRobots);
+    if (due("insp")) timed("insp", drawInspector);
+    if (due("remote")) timed("remote", drawRemote);
+    if (due("cycletrails")) timed("cycletrails", drawCycleTrails);
+    if (due("downloads")) timed("downloads", drawDownloads);
   } catch (e) {
     console.error(e);
   }
-  S.dirty.clear();
+  hook.drawMs.frames = (hook.drawMs.frames || 0) + 1;
+  // What was put off stays marked for a later frame.
+  S.dirty.delete("all");
+  for (const w of [...S.dirty]) if (!(running && SLOW.includes(w))) S.dirty.delete(w);
 }
 
 async function main() {

@@ -46,6 +46,7 @@ export const S = {
 export const hook = {
   ready: false,
   draws: { arena: 0, bias: 0, targets: 0, cycles: 0, trace: 0, raster: 0 },
+  drawMs: {}, // total ms per drawing function, and `frames` that drew (app.js)
   robotsPx: [],
   bias: { rewards: [], points: 0, series: {}, now: {} },
   targets: {},

@@ -842,10 +842,12 @@ fn the_page_keeps_its_frame_rate_with_a_session_free_running_past_5000_rewards()
         &format!("__swarmstep.session.status === 'running' && __swarmstep.frame.rewards > {LONG_RUN_REWARDS}"),
         "the session free-running past 5000 rewards",
     );
+    ui.js("Object.keys(__swarmstep.drawMs).forEach(k => delete __swarmstep.drawMs[k])");
     let draws = ui.num("__swarmstep.draws.bias + __swarmstep.draws.arena");
     let rewards = ui.num("__swarmstep.frame.rewards");
     let running = frame_intervals(&mut ui, 5000);
     let (load1, cpus) = load();
+    let draw_ms = ui.js("JSON.parse(JSON.stringify(__swarmstep.drawMs))");
     // It kept drawing what came in: the arena and the bias figure redrawn, rewards added.
     assert!(
         ui.num("__swarmstep.draws.bias + __swarmstep.draws.arena") > draws,
@@ -864,7 +866,7 @@ fn the_page_keeps_its_frame_rate_with_a_session_free_running_past_5000_rewards()
     let quiet = idle <= 20.0 && load1 < cpus as f64;
     let report = json!({
         "rewards": rewards, "frames": frames, "p95_ms": p, "idle_p95_ms": idle,
-        "load1": load1, "cpus": cpus, "asserted": quiet,
+        "load1": load1, "cpus": cpus, "asserted": quiet, "draw_ms": draw_ms,
     });
     eprintln!("web frame time, 1440x900, free-running past {LONG_RUN_REWARDS} rewards: {report}");
     let _ = std::fs::create_dir_all(artifacts());

@@ -170,24 +170,34 @@ impl Ui {
     }
 }
 
-#[test]
-fn the_page_shows_steers_and_inspects_a_session_and_reconnects() {
-    let rt = tokio::runtime::Builder::new_multi_thread()
+/// A tokio runtime for the in-process server.
+fn runtime() -> Runtime {
+    tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
         .build()
-        .expect("runtime");
-    let mut server = start(&rt, "127.0.0.1:0");
-    let url = format!("http://{}/", server.addr);
+        .expect("runtime")
+}
+
+/// A `width` × `height` Chromium on the server's page, loaded, with the presets listed.
+fn open(server: &Server, width: u32, height: u32) -> Ui {
     let mut ui = Ui {
-        page: Page::launch(1600, 1300),
+        page: Page::launch(width, height),
     };
-    ui.page.navigate(&url);
+    ui.page.navigate(&format!("http://{}/", server.addr));
     ui.wait_for(
         "!!window.__swarmstep && __swarmstep.ready \
          && [...document.querySelectorAll('#preset option')].some(o => o.value === 'paper-sim1')",
         "the page loaded and listed the presets",
     );
+    ui
+}
+
+#[test]
+fn the_page_shows_steers_and_inspects_a_session_and_reconnects() {
+    let rt = runtime();
+    let mut server = start(&rt, "127.0.0.1:0");
+    let mut ui = open(&server, 1600, 1300);
 
     // Create paper-sim1 with seed 7 from the form.
     ui.set("#preset", "paper-sim1");
@@ -472,11 +482,7 @@ fn overflow(ui: &mut Ui) -> f64 {
 
 #[test]
 fn the_page_paces_a_run_attaches_a_remote_brain_edits_a_config_and_offers_the_data() {
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .expect("runtime");
+    let rt = runtime();
     let port = std::net::TcpListener::bind("127.0.0.1:0")
         .and_then(|l| l.local_addr())
         .expect("a free port")
@@ -491,16 +497,7 @@ fn the_page_paces_a_run_attaches_a_remote_brain_edits_a_config_and_offers_the_da
             ..ServeConfig::default()
         },
     );
-    let url = format!("http://{}/", server.addr);
-    let mut ui = Ui {
-        page: Page::launch(1440, 900),
-    };
-    ui.page.navigate(&url);
-    ui.wait_for(
-        "!!window.__swarmstep && __swarmstep.ready \
-         && [...document.querySelectorAll('#preset option')].some(o => o.value === 'paper-sim1')",
-        "the page loaded and listed the presets",
-    );
+    let mut ui = open(&server, 1440, 900);
     // The server has a Zenoh side: remote brains are offered.
     ui.wait_for(
         "!document.getElementById('remote-brains').hidden \
@@ -763,26 +760,17 @@ fn load() -> (f64, usize) {
         .ok()
         .and_then(|s| s.split_whitespace().next()?.parse().ok())
         .unwrap_or(f64::NAN);
-    (l, std::thread::available_parallelism().map_or(1, |n| n.get()))
+    (
+        l,
+        std::thread::available_parallelism().map_or(1, |n| n.get()),
+    )
 }
 
 #[test]
 fn the_page_keeps_its_frame_rate_with_a_session_free_running_past_5000_rewards() {
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .expect("runtime");
+    let rt = runtime();
     let mut server = start(&rt, "127.0.0.1:0");
-    let url = format!("http://{}/", server.addr);
-    let mut ui = Ui {
-        page: Page::launch(1440, 900),
-    };
-    ui.page.navigate(&url);
-    ui.wait_for(
-        "!!window.__swarmstep && __swarmstep.ready",
-        "the page loaded",
-    );
+    let mut ui = open(&server, 1440, 900);
     let post = |ui: &mut Ui, path: &str, body: &str| -> Value {
         ui.js(&format!(
             "fetch({}, {{method: 'POST', headers: {{'content-type': 'application/json'}}, body: {}}}) \
@@ -807,7 +795,10 @@ fn the_page_keeps_its_frame_rate_with_a_session_free_running_past_5000_rewards()
     );
     ui.click(&format!("#sessions li[data-id=\"{id}\"] .sid"));
     ui.wait_for(
-        &format!("!!__swarmstep.session && __swarmstep.session.id === {}", json!(id)),
+        &format!(
+            "!!__swarmstep.session && __swarmstep.session.id === {}",
+            json!(id)
+        ),
         "the session selected",
     );
     // About 317,000 ticks: polled for as long as the machine needs, never timed.
@@ -835,7 +826,10 @@ fn the_page_keeps_its_frame_rate_with_a_session_free_running_past_5000_rewards()
     let run = post(
         &mut ui,
         &format!("v1/sessions/{id}/run"),
-        &format!(r#"{{"until": {{"rewards": {}}}, "max_ticks": 1000000}}"#, LONG_RUN_REWARDS * 10),
+        &format!(
+            r#"{{"until": {{"rewards": {}}}, "max_ticks": 1000000}}"#,
+            LONG_RUN_REWARDS * 10
+        ),
     );
     assert_eq!(run["status"], 202, "{run}");
     ui.wait_for(

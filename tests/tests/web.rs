@@ -788,38 +788,37 @@ fn the_page_keeps_its_frame_rate_with_a_session_free_running_past_5000_rewards()
         &format!(r#"{{"until": {{"rewards": {LONG_RUN_REWARDS}}}, "max_ticks": 1000000}}"#),
     );
     assert_eq!(run["status"], 202, "{run}");
-    // The page joins the session while it runs, as a user who opens it would.
+    // About 317,000 ticks: polled for as long as the machine needs, never timed. The page does
+    // not watch this part (drawing it would take CPU from the simulation for minutes): it
+    // joins the session after, as a user opening a long-running session would.
+    loop {
+        let info = ui.js(&format!(
+            "fetch({}).then(r => r.json())",
+            json!(format!("v1/sessions/{id}"))
+        ));
+        if info["status"] == "finished" && info["rewards"] == json!(LONG_RUN_REWARDS) {
+            break;
+        }
+        assert_eq!(
+            info["status"], "running",
+            "the long run stopped before {LONG_RUN_REWARDS} rewards: {info}"
+        );
+        std::thread::sleep(Duration::from_millis(500));
+    }
     ui.wait_for(
         &format!("!!document.querySelector('#sessions li[data-id=\"{id}\"]')"),
-        "the running session listed",
+        "the session listed",
     );
     ui.click(&format!("#sessions li[data-id=\"{id}\"] .sid"));
     ui.wait_for(
         &format!(
-            "!!__swarmstep.session && __swarmstep.session.id === {}",
+            "!!__swarmstep.session && __swarmstep.session.id === {} \
+             && __swarmstep.frame && __swarmstep.frame.rewards === {LONG_RUN_REWARDS} \
+             && __swarmstep.bias.rewards.length === {LONG_RUN_REWARDS}",
             json!(id)
         ),
-        "the session selected",
+        "the finished session joined, its 5000 rewards in the bias figure",
     );
-    // About 317,000 ticks: polled for as long as the machine needs, never timed.
-    loop {
-        let done = ui.js(&format!(
-            "__swarmstep.session && __swarmstep.session.status === 'finished' \
-             && __swarmstep.frame && __swarmstep.frame.rewards === {LONG_RUN_REWARDS} \
-             && __swarmstep.bias.rewards.length === {LONG_RUN_REWARDS}"
-        ));
-        if done == json!(true) {
-            break;
-        }
-        let status = ui.js("__swarmstep.session && __swarmstep.session.status");
-        let rewards = ui.js("__swarmstep.frame && __swarmstep.frame.rewards");
-        assert!(
-            status == json!("running")
-                || (status == json!("finished") && rewards == json!(LONG_RUN_REWARDS)),
-            "the long run stopped before {LONG_RUN_REWARDS} rewards: {status} at {rewards} rewards"
-        );
-        std::thread::sleep(Duration::from_millis(500));
-    }
     // The page idle, for comparison: how fast this machine gives animation frames at all.
     let idle = p95(frame_intervals(&mut ui, 2000));
     // Free-running on past 5000 rewards, watched.

@@ -26,7 +26,7 @@ function timed(name, draw) {
 // SLOW_FIGURE_MS, one of them per animation frame: past thousands of rewards each costs several
 // ms, more than the frame has to spare, and a reader cannot follow tens of rewards a second.
 // Paused, stepped or finished, everything is drawn at once.
-const SLOW_FIGURE_MS = 500;
+const SLOW_FIGURE_MS = 1000;
 const SLOW = ["bias", "targets", "cycles", "cycletrails"];
 const lastDrawn = {};
 

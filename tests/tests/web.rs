@@ -193,6 +193,17 @@ fn open(server: &Server, width: u32, height: u32) -> Ui {
     ui
 }
 
+/// The test's end: the page logged no error; the browser closed, the server stopped.
+fn close(ui: Ui, server: &mut Server, rt: &Runtime) {
+    assert!(
+        ui.page.console.is_empty(),
+        "the page logged errors: {:?}",
+        ui.page.console
+    );
+    drop(ui);
+    server.shutdown(rt);
+}
+
 #[test]
 fn the_page_shows_steers_and_inspects_a_session_and_reconnects() {
     let rt = runtime();
@@ -424,13 +435,7 @@ fn the_page_shows_steers_and_inspects_a_session_and_reconnects() {
         "a new session on the restarted server, live",
     );
     ui.step(10);
-    assert!(
-        ui.page.console.is_empty(),
-        "the page logged errors: {:?}",
-        ui.page.console
-    );
-    drop(ui);
-    server.shutdown(&rt);
+    close(ui, &mut server, &rt);
 }
 
 /// With `SWARMSTEP_DOC_SCREENSHOTS=docs/img`, the test also saves the small screenshots that
@@ -721,14 +726,8 @@ fn the_page_paces_a_run_attaches_a_remote_brain_edits_a_config_and_offers_the_da
     doc_screenshot(&mut ui, "web-phone.jpg");
     let found = axe_violations(&mut ui, &axe);
     assert_eq!(found, json!([]), "axe-core at 390x844: {found:#}");
-    assert!(
-        ui.page.console.is_empty(),
-        "the page logged errors: {:?}",
-        ui.page.console
-    );
     drop(brain);
-    drop(ui);
-    server.shutdown(&rt);
+    close(ui, &mut server, &rt);
 }
 
 /// Rewards of paper-sim1 the frame-time measurement waits for before it measures: the page past
@@ -871,11 +870,5 @@ fn the_page_keeps_its_frame_rate_with_a_session_free_running_past_5000_rewards()
              rewards, on a quiet machine (idle p95 {idle:.1} ms, load {load1} on {cpus} CPUs)"
         );
     }
-    assert!(
-        ui.page.console.is_empty(),
-        "the page logged errors: {:?}",
-        ui.page.console
-    );
-    drop(ui);
-    server.shutdown(&rt);
+    close(ui, &mut server, &rt);
 }

@@ -30,6 +30,23 @@ const SLOW_FIGURE_MS = 1000;
 const SLOW = ["bias", "targets", "cycles", "cycletrails"];
 const lastDrawn = {};
 
+// What is drawn, in order, by the name it is marked with.
+const DRAWS = [
+  ["conn", drawConn],
+  ["sessions", drawSessions],
+  ["controls", drawControls],
+  ["events", drawEvents],
+  ["arena", drawArena],
+  ["bias", drawBias],
+  ["targets", drawTargets],
+  ["cycles", drawCycles],
+  ["robots", drawRobots],
+  ["insp", drawInspector],
+  ["remote", drawRemote],
+  ["cycletrails", drawCycleTrails],
+  ["downloads", drawDownloads],
+];
+
 function loop() {
   requestAnimationFrame(loop);
   if (!S.dirty.size) return;
@@ -48,19 +65,7 @@ function loop() {
     return true;
   };
   try {
-    if (due("conn")) timed("conn", drawConn);
-    if (due("sessions")) timed("sessions", drawSessions);
-    if (due("controls")) timed("controls", drawControls);
-    if (due("events")) timed("events", drawEvents);
-    if (due("arena")) timed("arena", drawArena);
-    if (due("bias")) timed("bias", drawBias);
-    if (due("targets")) timed("targets", drawTargets);
-    if (due("cycles")) timed("cycles", drawCycles);
-    if (due("robots")) timed("robots", drawRobots);
-    if (due("insp")) timed("insp", drawInspector);
-    if (due("remote")) timed("remote", drawRemote);
-    if (due("cycletrails")) timed("cycletrails", drawCycleTrails);
-    if (due("downloads")) timed("downloads", drawDownloads);
+    for (const [name, draw] of DRAWS) if (due(name)) timed(name, draw);
   } catch (e) {
     console.error(e);
   }

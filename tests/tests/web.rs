@@ -1,7 +1,8 @@
 //! The web page end to end: the real server on 127.0.0.1:0, in-process, and a real headless
 //! Chromium (Debian's `chromium`) that opens the page, creates and runs `paper-sim1`, punishes
-//! a robot, and survives a server restart. Every assertion reads what the page itself shows: its
-//! DOM and `window.__swarmstep`, the record of what it has drawn.
+//! a robot, and survives a server restart; paces a run, downloads the data and attaches a remote
+//! brain; and measures its frame time past 5000 free-running rewards. Every assertion reads what
+//! the page itself shows: its DOM and `window.__swarmstep`, the record of what it has drawn.
 
 #[path = "web/cdp.rs"]
 mod cdp;

@@ -791,6 +791,8 @@ fn the_page_keeps_its_frame_rate_with_a_session_free_running_past_5000_rewards()
     // About 317,000 ticks: polled for as long as the machine needs, never timed. The page does
     // not watch this part (drawing it would take CPU from the simulation for minutes): it
     // joins the session after, as a user opening a long-running session would.
+    // Only a run that stops advancing fails (no tick in `WAIT` × 4: a hang, not a slow machine).
+    let (mut last_tick, mut last_move) = (0, Instant::now());
     loop {
         let info = ui.js(&format!(
             "fetch({}).then(r => r.json())",
@@ -802,6 +804,14 @@ fn the_page_keeps_its_frame_rate_with_a_session_free_running_past_5000_rewards()
         assert_eq!(
             info["status"], "running",
             "the long run stopped before {LONG_RUN_REWARDS} rewards: {info}"
+        );
+        let tick = info["tick"].as_u64().unwrap_or(0);
+        if tick > last_tick {
+            (last_tick, last_move) = (tick, Instant::now());
+        }
+        assert!(
+            last_move.elapsed() < WAIT * 4,
+            "the long run stopped advancing at tick {tick}: {info}"
         );
         std::thread::sleep(Duration::from_millis(500));
     }

@@ -4,7 +4,6 @@
 import { $, chip, esc, fmtSigned, hook, ROBOT_COLOURS, S } from "./state.js";
 import { Plots } from "./plots.js";
 import { brainHost } from "./arena.js";
-import { effectText } from "./stream.js";
 
 export function describe(e) {
   switch (e.type) {
@@ -25,6 +24,27 @@ export function describe(e) {
     default:
       return e.type;
   }
+}
+
+function fmtDelta(d) {
+  return Math.abs(d) >= 0.05 ? fmtSigned(d) : (d > 0 ? "+" : "−") + Math.abs(d).toPrecision(2);
+}
+
+// A delivered signal's effect (`e.effect`, stream.js) in words: each bias it moved, or that no
+// module was charged, and the rewards or signals delivered between the same two frames.
+export function effectText(eff) {
+  if (!eff.seen) return "its effect is not in the frames this page saw";
+  const with_ = eff.mixed.length
+    ? ` (with ${eff.mixed.map((x) => (x.type === "reward" ? `reward ${x.index}` : `another signal`)).join(", ")} in the same frames)`
+    : "";
+  if (!eff.changes.length) {
+    return eff.mixed.length
+      ? `no bias changed${with_}`
+      : "no module was charged (no target seen since the last signal), so no bias changed";
+  }
+  const shown = eff.changes.slice(0, 6).map(([r, c, d]) => `${r}·${c} ${fmtDelta(d)}`);
+  const more = eff.changes.length > 6 ? `, ${eff.changes.length - 6} more` : "";
+  return `${shown.join(", ")}${more}${with_}`;
 }
 
 export function drawEvents() {

@@ -6,6 +6,7 @@ import { api, ApiError, sessionPath, throttled, withToken } from "./http.js";
 import { refreshSessions, setupSessionControls } from "./controls.js";
 import { fetchInspector } from "./inspector.js";
 import { fetchExports } from "./panels.js";
+import { effectText } from "./figures.js";
 
 let reopenTimer = null;
 
@@ -190,25 +191,6 @@ function resolveSignals() {
     mark("events", "controls");
   }
   S.pendingSignals = kept;
-}
-
-function fmtDelta(d) {
-  return Math.abs(d) >= 0.05 ? fmtSigned(d) : (d > 0 ? "+" : "−") + Math.abs(d).toPrecision(2);
-}
-
-export function effectText(eff) {
-  if (!eff.seen) return "its effect is not in the frames this page saw";
-  const with_ = eff.mixed.length
-    ? ` (with ${eff.mixed.map((x) => (x.type === "reward" ? `reward ${x.index}` : `another signal`)).join(", ")} in the same frames)`
-    : "";
-  if (!eff.changes.length) {
-    return eff.mixed.length
-      ? `no bias changed${with_}`
-      : "no module was charged (no target seen since the last signal), so no bias changed";
-  }
-  const shown = eff.changes.slice(0, 6).map(([r, c, d]) => `${r}·${c} ${fmtDelta(d)}`);
-  const more = eff.changes.length > 6 ? `, ${eff.changes.length - 6} more` : "";
-  return `${shown.join(", ")}${more}${with_}`;
 }
 
 // A run or step ended: fetch what only changes slowly.

@@ -318,6 +318,11 @@ fn the_page_shows_steers_and_inspects_a_session_and_reconnects() {
         &format!("__swarmstep.bias.now[{r}][{c}] < {was} - 1"),
         &format!("the punishment lowered the plotted bias of {robot}·{colour} from {was}"),
     );
+    // The signal cleared the robot's latches: its modules are no longer eligible.
+    ui.wait_for(
+        &format!("!(({}) in __swarmstep.eligible)", json!(robot)),
+        &format!("{robot} no longer eligible after its punishment"),
+    );
     // The note says what the punishment changed: that module, lowered.
     ui.wait_for(
         &format!(
@@ -851,14 +856,14 @@ fn the_page_keeps_its_frame_rate_with_a_session_free_running_past_5000_rewards()
     let running = frame_intervals(&mut ui, 5000);
     let (load1, cpus) = load();
     let draw_ms = ui.js("JSON.parse(JSON.stringify(__swarmstep.drawMs))");
-    // It kept drawing what came in: the arena and the bias figure redrawn, rewards added.
-    assert!(
-        ui.num("__swarmstep.draws.bias + __swarmstep.draws.arena") > draws,
-        "the page stopped drawing the running session"
-    );
-    assert!(
-        ui.num("__swarmstep.frame.rewards") > rewards,
-        "the page showed no new reward in 5 s of a free-running session"
+    // It keeps drawing what comes in: the arena and the bias figure redrawn, rewards added
+    // (polled, not timed: a slow machine only takes longer).
+    ui.wait_for(
+        &format!(
+            "__swarmstep.draws.bias + __swarmstep.draws.arena > {draws} \
+             && __swarmstep.frame.rewards > {rewards}"
+        ),
+        "the running session drawn, with new rewards",
     );
     let pause = post(&mut ui, &format!("v1/sessions/{id}/pause"), "{}");
     assert!(pause["status"] == 200 || pause["status"] == 409, "{pause}");

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import copy
 import json
+import os
 from collections.abc import Iterator
 from typing import Any
 
@@ -165,3 +166,28 @@ def test_digest_follows_the_state_and_a_refused_frame_changes_nothing(
         close = getattr(other, "close", None)
         if close:
             close()
+
+
+def test_brian2_brains_of_every_robot_share_one_compiled_code(recording: dict[str, Any]) -> None:
+    """Brian2 compiles its generated code once for every brain: with r1's brain built (which
+    compiles everything at its setup, the monitors of a snapshot included), building r2's, then
+    taking its snapshot, adds nothing to the cache."""
+    from brian2.codegen.runtime.cython_rt.extension_manager import get_cython_cache_dir
+
+    from swarmstep.brains import brian2 as bb
+
+    bb.configure()
+    cache = get_cython_cache_dir()
+
+    def compiled() -> set[str]:
+        return {f for f in os.listdir(cache) if f.endswith(".so")}
+
+    setups = recording["setups"]
+    first = brain_class("brian2")(copy.deepcopy(setups[0]))
+    before = compiled()
+    second = brain_class("brian2")(copy.deepcopy(setups[1]))
+    second.step(recording["steps"][0]["frames"][1])
+    second.snapshot("MLN")
+    assert compiled() == before, sorted(compiled() - before)
+    for b in (first, second):
+        b.close()

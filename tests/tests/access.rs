@@ -560,6 +560,16 @@ async fn a_stalled_client_is_dropped_and_a_body_over_the_limit_is_refused_unread
     assert!(answer.starts_with("HTTP/1.1 413"), "{answer}");
     assert_eq!(code(&raw_body(&answer)), "payload_too_large", "{answer}");
     assert!(started.elapsed() < Duration::from_secs(20));
+    // A body of no declared length (chunked) is read up to the limit, then refused: 413.
+    let mut chunked = format!(
+        "POST /v1/sessions HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nTransfer-Encoding: chunked\r\n\r\n{:x}\r\n",
+        (1 << 20) + 16
+    )
+    .into_bytes();
+    chunked.extend(std::iter::repeat_n(b' ', (1 << 20) + 16));
+    let (answer, _) = raw(&s.url, &chunked, Duration::from_secs(20)).await?;
+    assert!(answer.starts_with("HTTP/1.1 413"), "{answer}");
+    assert_eq!(code(&raw_body(&answer)), "payload_too_large", "{answer}");
     // None of it created a session, and the server still answers.
     let (_, list) = s.send(s.get("/v1/sessions")).await?;
     assert_eq!(list.as_array().map(Vec::len), Some(0), "{list}");

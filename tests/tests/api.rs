@@ -993,17 +993,6 @@ async fn errors_have_one_shape_and_the_right_status() {
         StatusCode::UNSUPPORTED_MEDIA_TYPE,
         "no content type"
     );
-    let big = format!("{{\"ticks\": 3, \"pad\": \"{}\"}}", "x".repeat(1 << 21));
-    let r = s
-        .send(
-            s.http
-                .post(&step)
-                .header("content-type", "application/json")
-                .body(big),
-        )
-        .await;
-    assert_eq!(r.status, StatusCode::PAYLOAD_TOO_LARGE);
-    assert_eq!(r.code(), "payload_too_large");
     let r = s
         .post(&format!("/v1/sessions/{id}/step"), json!({"tics": 3}))
         .await;

@@ -135,19 +135,28 @@ mod tests {
 
         let sim2 = get("paper-sim2").expect("paper-sim2");
         assert_eq!(sim2.chain, ["blue", "red", "yellow", "violet"]);
-        // The multi-robot presets: robots x colours as named, with the balanced rule; the
-        // paper presets keep the paper's.
-        for (name, robots, colours) in [
-            ("swarm-2x3", 2, 3),
-            ("swarm-3x3", 3, 3),
-            ("swarm-3x6", 3, 6),
-            ("swarm-4x4", 4, 4),
-            ("swarm-6x6", 6, 6),
+        // The multi-robot presets: robots x colours as named, each with the rule measured to
+        // divide it (docs/STUDY.md, "Beyond two robots and four colours"); the paper presets
+        // keep the paper's rule and wandering.
+        use swarmstep_proto::brain::Exploration::{Scan, Wander};
+        let (balanced, paper) = (AdaptationRule::Balanced, AdaptationRule::Paper);
+        for (name, robots, colours, rule, delta_vh, exploration) in [
+            ("swarm-2x3", 2, 3, balanced, -0.6, Wander),
+            ("swarm-3x3", 3, 3, paper, -2.7, Scan),
+            ("swarm-3x6", 3, 6, paper, -0.6, Scan),
+            ("swarm-4x4", 4, 4, paper, -2.7, Scan),
+            ("swarm-6x6", 6, 6, balanced, -0.6, Wander),
         ] {
             let c = get(name).expect(name);
             assert_eq!((c.robots.len(), c.chain.len()), (robots, colours), "{name}");
-            assert_eq!(c.brain.adaptation_rule, AdaptationRule::Balanced, "{name}");
+            let b = &c.brain;
+            assert_eq!(
+                (b.adaptation_rule, b.delta_vh, b.exploration),
+                (rule, delta_vh, exploration),
+                "{name}"
+            );
         }
+        assert_eq!(sim1.brain.exploration, Wander);
         assert_eq!(sim1.brain.adaptation_rule, AdaptationRule::Paper);
         assert_eq!(sim2.brain.adaptation_rule, AdaptationRule::Paper);
         assert!(!sim1.brain.stdp_enabled && !sim2.brain.stdp_enabled);

@@ -1,7 +1,7 @@
-//! The science the CLI answers: the balanced rule divides the labour beyond the paper's four
-//! colours, the no-adaptation control is the paper's deltas set to zero, and the steps of every
-//! cycle are accounted for (search + travel + avoid = cycle length). Short sweeps only: the
-//! full tables are docs/STUDY.md's commands.
+//! The science the CLI answers: the multi-robot presets divide the labour with their rules,
+//! the no-adaptation control is the paper's deltas set to zero, and the steps of every cycle
+//! are accounted for (search + travel + avoid = cycle length). Short sweeps only: the full
+//! tables are docs/STUDY.md's commands.
 
 use swarmstep_tests::{last_json_line, run_ok};
 
@@ -11,9 +11,19 @@ fn sweep(args: &[&str]) -> serde_json::Value {
     last_json_line(&run_ok(&all))
 }
 
+/// The count of runs that end in a full division of labour, and how many ran.
+fn divided(args: &[&str]) -> (u64, u64) {
+    let s = sweep(args);
+    let dol = &s["cells"][0]["division_of_labour"];
+    (
+        dol["count"].as_u64().expect("count"),
+        dol["n"].as_u64().expect("n"),
+    )
+}
+
 /// Where the balanced rule is measured to reach the goal (docs/STUDY.md): two robots and three
 /// colours, where the paper's rule leaves a robot that reaches everything gaining (+0.6 per
-/// colour and reward). The larger presets do not reach it yet (docs/STUDY.md, "Open").
+/// colour and reward).
 #[test]
 fn two_robots_three_colours_divide_the_labour_with_the_balanced_rule() {
     let s = sweep(&[
@@ -35,6 +45,33 @@ fn two_robots_three_colours_divide_the_labour_with_the_balanced_rule() {
         held["mean"].as_f64().is_some_and(|m| m < 60.0),
         "the division should hold within tens of rewards: {held}"
     );
+}
+
+/// The presets of three and four robots divide the labour with the rules they ship (a loss of
+/// 1.5 times the gain where every robot is to keep one colour, the paper's rule where it is to
+/// keep two), within tens of rewards; with the balanced rule's loss for four colours (0.6) two
+/// of four robots keep the same colours (docs/MODEL.md §4, "Rules").
+#[test]
+fn three_and_four_robots_divide_the_labour_with_their_presets_rules() {
+    for (preset, seeds, rewards) in [
+        ("swarm-3x3", "1..2", "20"),
+        ("swarm-4x4", "1..2", "20"),
+        ("swarm-3x6", "2..3", "40"),
+    ] {
+        let args = ["--preset", preset, "--seeds", seeds, "--rewards", rewards];
+        assert_eq!(divided(&args), (2, 2), "{preset}: not every run divides");
+    }
+    let shared = divided(&[
+        "--preset",
+        "swarm-4x4",
+        "--seeds",
+        "1..2",
+        "--rewards",
+        "20",
+        "--set",
+        "brain.delta_vh=-0.6",
+    ]);
+    assert_eq!(shared, (0, 2), "a loss of 0.6 should leave colours shared");
 }
 
 #[test]

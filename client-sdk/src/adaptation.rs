@@ -72,7 +72,9 @@ impl Adaptation {
         self.delta.iter_mut().for_each(|d| *d = 0.0);
         let n = self.bias.len();
         let other = match self.rule {
-            AdaptationRule::Paper => self.delta_vh,
+            // `team` reaches a brain resolved (ScenarioConfig::brain_params); SpikingBrain::new
+            // refuses it unresolved.
+            AdaptationRule::Paper | AdaptationRule::Team => self.delta_vh,
             AdaptationRule::Balanced if n > 1 => -self.delta_vd / (n - 1) as f64,
             AdaptationRule::Balanced => 0.0,
             AdaptationRule::None => {

@@ -22,7 +22,7 @@ use crate::weights::PretrainedWeights;
 use rand_chacha::ChaCha8Rng;
 use rand_core::{RngCore, SeedableRng};
 use sha2::{Digest, Sha256};
-use swarmstep_proto::brain::{CsWeights, Exploration, StdpGate};
+use swarmstep_proto::brain::{AdaptationRule, CsWeights, Exploration, StdpGate};
 use swarmstep_proto::{
     BrainParams, BrainSnapshot, ConfigError, MotorCommand, NeuronSnapshot, PROTOCOL_VERSION,
     SensorFrame, SynapseSnapshot,
@@ -139,6 +139,12 @@ impl SpikingBrain {
         seed: u64,
     ) -> Result<Self, BrainError> {
         params.validate()?;
+        if params.adaptation_rule == AdaptationRule::Team {
+            return Err(BrainError::Params(ConfigError {
+                field: "adaptation_rule".into(),
+                message: "`team` depends on the team's size: build the brain from the scenario's ScenarioConfig::brain_params(), which resolves it".into(),
+            }));
+        }
         for (i, c) in colours.iter().enumerate() {
             if c.is_empty() || colours[..i].contains(c) {
                 return Err(BrainError::BadColour(c.clone()));

@@ -95,8 +95,11 @@ pub struct BrainParams {
     /// How a signal changes the biases (MODEL.md §4): `paper` (ΔV_D on each charged module,
     /// ΔV_H on every other one, per charged module), `balanced` (each charged module gains
     /// ΔV_D and the others lose ΔV_D/(n − 1) each, so a robot's total bias is kept for any
-    /// number n of colours; `delta_vh` is not used) or `none` (biases never adapt: the control
-    /// team of the team-performance study). Default `paper`.
+    /// number n of colours; `delta_vh` is not used), `team` (the paper's rule with ΔV_H chosen
+    /// from the team, −ΔV_D/(2k − 1) for k = n/R colours per robot: −0.6 for the paper's two
+    /// robots and four colours, −1.8 when every robot is to keep one colour; `delta_vh` is not
+    /// used; needs R ≤ n) or `none` (biases never adapt: the control team of the
+    /// team-performance study). Default `paper`.
     pub adaptation_rule: AdaptationRule,
     /// What an inactivated module (`B_k ≤ i_ina`) still does (MODEL.md §4): `vision` (its
     /// vision neurons, the ones the bias acts on, are silent; a target it bumps into blind
@@ -321,6 +324,11 @@ pub enum AdaptationRule {
     Paper,
     /// ΔV_D on each charged module, −ΔV_D/(n − 1) on each of the n − 1 others.
     Balanced,
+    /// The paper's rule with ΔV_H = −ΔV_D/(2k − 1), k = n/R colours per robot: the loss at
+    /// which a colour two robots share neither grows nor falls (MODEL.md §4). Resolved into
+    /// `paper` by [`crate::ScenarioConfig::brain_params`], which knows the team; a brain is
+    /// always given the resolved parameters.
+    Team,
     /// No change: the biases stay at `bias_init` (the control team).
     None,
 }

@@ -5,7 +5,7 @@
 //! [0, height]; headings in radians counter-clockwise from +x. Every field has a documented
 //! default so a config file only needs what it changes.
 
-use crate::brain::BrainParams;
+use crate::brain::{AdaptationRule, BrainParams};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
@@ -59,6 +59,21 @@ impl ScenarioConfig {
     /// The colour order of modules and frames: the chain order.
     pub fn colours(&self) -> &[String] {
         &self.chain
+    }
+
+    /// The parameters every robot's brain is built with: `brain`, with the `team` rule
+    /// resolved into the paper's with its ΔV_H computed from the team: −ΔV_D/(2k − 1) for
+    /// k = n/R colours per robot (R robots, n colours), computed in that order so that the
+    /// paper's team gets exactly the paper's −0.6. For a config that passed
+    /// [`crate::validate`] (R ≤ n under `team`).
+    pub fn brain_params(&self) -> BrainParams {
+        let mut p = self.brain.clone();
+        if p.adaptation_rule == AdaptationRule::Team {
+            let k = self.chain.len() as f64 / self.robots.len() as f64;
+            p.adaptation_rule = AdaptationRule::Paper;
+            p.delta_vh = -p.delta_vd / (2.0 * k - 1.0);
+        }
+        p
     }
 
     /// Where `robot`'s brain runs.

@@ -565,6 +565,18 @@ fn check_robots(c: &ScenarioConfig) -> Result<(), ConfigError> {
 }
 
 fn check_brains(c: &ScenarioConfig) -> Result<(), ConfigError> {
+    if c.brain.adaptation_rule == crate::brain::AdaptationRule::Team
+        && c.robots.len() > c.chain.len()
+    {
+        return Err(err(
+            "brain.adaptation_rule",
+            format!(
+                "`team` chooses the loss for a division of labour, which gives every robot at least one colour: {} robots and {} colours have none; use `paper` or `balanced`",
+                c.robots.len(),
+                c.chain.len()
+            ),
+        ));
+    }
     let ids: BTreeSet<&str> = c.robots.iter().map(|r| r.id.as_str()).collect();
     for key in c.brains.keys() {
         if !ids.contains(key.as_str()) {
@@ -608,6 +620,38 @@ mod tests {
                 assert!(!e.message.is_empty());
             }
         }
+    }
+
+    #[test]
+    fn the_team_rule_takes_its_loss_from_the_team_and_needs_a_colour_per_robot() {
+        use crate::brain::AdaptationRule;
+        let mut c = base();
+        c.brain.adaptation_rule = AdaptationRule::Team;
+        c.brain.delta_vh = 5.0; // not used
+        assert_eq!(validate(&c), Ok(()));
+        // Two robots, two colours: one colour each, ΔV_H = −ΔV_D.
+        let p = c.brain_params();
+        assert_eq!(p.adaptation_rule, AdaptationRule::Paper);
+        assert_eq!(p.delta_vh, -1.8);
+        // The paper's team (2 robots, 4 colours) gets the paper's −0.6 exactly; 2 robots and
+        // 3 colours the balanced rule's −ΔV_D/(n − 1) = −0.9, bit for bit.
+        for (colours, want) in [(4, -0.6), (3, -1.8 / 2.0), (6, -1.8 / 5.0)] {
+            c.chain = (0..colours).map(|i| format!("c{i}")).collect();
+            assert_eq!(
+                c.brain_params().delta_vh.to_bits(),
+                f64::to_bits(want),
+                "{colours}"
+            );
+        }
+        // Other rules pass through untouched.
+        c.brain.adaptation_rule = AdaptationRule::Balanced;
+        assert_eq!(c.brain_params(), c.brain);
+        // More robots than colours: no division of labour to tune for.
+        let mut c = base();
+        c.brain.adaptation_rule = AdaptationRule::Team;
+        c.chain.truncate(1);
+        c.targets.truncate(1);
+        fails(&c, "brain.adaptation_rule");
     }
 
     #[test]

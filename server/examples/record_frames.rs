@@ -56,7 +56,7 @@ fn main() -> anyhow::Result<()> {
     let a = args()?;
     let cfg = swarmstep_server::presets::get(&a.preset)
         .with_context(|| format!("no preset {:?}", a.preset))?;
-    let brain = serde_json::to_value(&cfg.brain)?;
+    let brain = serde_json::to_value(cfg.brain_params())?;
     let mut exp = Experiment::new(cfg, a.seed)?;
     let robots = exp.world().robot_ids().to_vec();
     let colours = exp.world().colours().to_vec();
@@ -128,7 +128,7 @@ fn main() -> anyhow::Result<()> {
         .map(|s| serde_json::from_value(s["frames"][0].clone()))
         .collect::<Result<_, _>>()?;
     let mut fresh = SpikingBrain::new(
-        &exp.config().brain,
+        &exp.config().brain_params(),
         &colours,
         &robots[0],
         robot_seed(a.seed, 0),

@@ -139,22 +139,24 @@ mod tests {
         // divide it (docs/STUDY.md, "Beyond two robots and four colours"); the paper presets
         // keep the paper's rule and wandering.
         use swarmstep_proto::brain::Exploration::{Scan, Wander};
-        let (balanced, paper) = (AdaptationRule::Balanced, AdaptationRule::Paper);
-        for (name, robots, colours, rule, delta_vh, exploration) in [
-            ("swarm-2x3", 2, 3, balanced, -0.6, Wander),
-            ("swarm-3x3", 3, 3, paper, -2.7, Scan),
-            ("swarm-3x6", 3, 6, paper, -0.6, Scan),
-            ("swarm-4x4", 4, 4, paper, -2.7, Scan),
-            ("swarm-6x6", 6, 6, balanced, -0.6, Wander),
+        let (balanced, team) = (AdaptationRule::Balanced, AdaptationRule::Team);
+        for (name, robots, colours, rule, exploration, delta_vh) in [
+            ("swarm-2x3", 2, 3, team, Wander, -0.9),
+            ("swarm-3x3", 3, 3, team, Scan, -1.8),
+            ("swarm-3x6", 3, 6, team, Scan, -0.6),
+            ("swarm-4x4", 4, 4, team, Scan, -1.8),
+            ("swarm-6x6", 6, 6, balanced, Wander, -0.6),
         ] {
             let c = get(name).expect(name);
             assert_eq!((c.robots.len(), c.chain.len()), (robots, colours), "{name}");
             let b = &c.brain;
             assert_eq!(
-                (b.adaptation_rule, b.delta_vh, b.exploration),
-                (rule, delta_vh, exploration),
+                (b.adaptation_rule, b.exploration),
+                (rule, exploration),
                 "{name}"
             );
+            // The loss every brain of the preset is built with.
+            assert_eq!(c.brain_params().delta_vh, delta_vh, "{name}");
         }
         assert_eq!(sim1.brain.exploration, Wander);
         assert_eq!(sim1.brain.adaptation_rule, AdaptationRule::Paper);

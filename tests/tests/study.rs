@@ -21,9 +21,9 @@ fn divided(args: &[&str]) -> (u64, u64) {
     )
 }
 
-/// Where the balanced rule is measured to reach the goal (docs/STUDY.md): two robots and three
-/// colours, where the paper's rule leaves a robot that reaches everything gaining (+0.6 per
-/// colour and reward).
+/// Two robots and three colours, where the paper's loss leaves a robot that reaches everything
+/// gaining (+0.6 per colour and reward): the preset's `team` loss, the balanced rule's 0.9,
+/// divides it (docs/STUDY.md).
 #[test]
 fn two_robots_three_colours_divide_the_labour_with_the_balanced_rule() {
     let s = sweep(&[
@@ -47,10 +47,11 @@ fn two_robots_three_colours_divide_the_labour_with_the_balanced_rule() {
     );
 }
 
-/// The presets of three and four robots divide the labour with the rules they ship (a loss of
-/// 1.5 times the gain where every robot is to keep one colour, the paper's rule where it is to
-/// keep two), within tens of rewards; with the balanced rule's loss for four colours (0.6) two
-/// of four robots keep the same colours (docs/MODEL.md §4, "Rules").
+/// The presets of three and four robots divide the labour with the rule they ship (`team`: the
+/// paper's rule with the loss at which a shared colour neither grows nor falls, 1.8 where every
+/// robot is to keep one colour, the paper's 0.6 where it is to keep two), within tens of
+/// rewards; with the balanced rule (a loss of 0.6 for four colours) two of four robots keep the
+/// same colours (docs/MODEL.md §4, "Which loss divides which team").
 #[test]
 fn three_and_four_robots_divide_the_labour_with_their_presets_rules() {
     for (preset, seeds, rewards) in [
@@ -69,9 +70,42 @@ fn three_and_four_robots_divide_the_labour_with_their_presets_rules() {
         "--rewards",
         "20",
         "--set",
-        "brain.delta_vh=-0.6",
+        "brain.adaptation_rule=balanced",
     ]);
     assert_eq!(shared, (0, 2), "a loss of 0.6 should leave colours shared");
+}
+
+/// `team` chooses the paper's loss for the paper's team (the same run, bit for bit: the same
+/// `state_hash`) and the balanced rule's for two robots and three colours (the same
+/// trajectory and biases; the hash differs, as it covers the brains' parameters, and these
+/// name another rule).
+#[test]
+fn the_team_rule_is_the_papers_on_the_papers_team_and_the_balanced_one_on_two_by_three() {
+    let run = |preset: &str, rule: &str| {
+        let set = format!("brain.adaptation_rule={rule}");
+        let s = sweep(&[
+            "--preset",
+            preset,
+            "--seeds",
+            "1",
+            "--rewards",
+            "15",
+            "--set",
+            &set,
+        ]);
+        s["runs"][0].clone()
+    };
+    let (team, paper) = (run("paper-sim1", "team"), run("paper-sim1", "paper"));
+    assert_eq!(team["state_hash"], paper["state_hash"]);
+    let trajectory = |r: &serde_json::Value| {
+        let biases: Vec<_> = (r["robots"].as_array().expect("robots").iter())
+            .map(|robot| robot["bias"].clone())
+            .collect();
+        (r["ticks"].clone(), r["cycles"].clone(), biases)
+    };
+    let team = run("swarm-2x3", "team");
+    assert_eq!(trajectory(&team), trajectory(&run("swarm-2x3", "balanced")));
+    assert_ne!(trajectory(&team), trajectory(&run("swarm-2x3", "paper")));
 }
 
 #[test]

@@ -17,8 +17,8 @@ from typing import Any, ClassVar, Literal, NamedTuple, TypeAlias, cast
 from . import _decode as d
 
 # How a signal changes the module biases (see `BrainParams::adaptation_rule`).
-AdaptationRule: TypeAlias = Literal["paper", "balanced", "none"]
-ADAPTATION_RULE_VALUES: tuple[str, ...] = ("paper", "balanced", "none")
+AdaptationRule: TypeAlias = Literal["paper", "balanced", "team", "none"]
+ADAPTATION_RULE_VALUES: tuple[str, ...] = ("paper", "balanced", "team", "none")
 
 
 def _literal_AdaptationRule(value: Any, where: str) -> AdaptationRule:

@@ -91,8 +91,9 @@ impl Experiment {
         let world = World::new(&config)?;
         let colours = world.colours().to_vec();
         let mut brains: Vec<Box<dyn Brain>> = Vec::with_capacity(config.robots.len());
+        let params = config.brain_params();
         for (i, robot) in config.robots.iter().enumerate() {
-            let brain = SpikingBrain::new(&config.brain, &colours, &robot.id, robot_seed(seed, i))
+            let brain = SpikingBrain::new(&params, &colours, &robot.id, robot_seed(seed, i))
                 .map_err(|e| ExperimentError::Brain {
                     robot: robot.id.clone(),
                     message: e.to_string(),

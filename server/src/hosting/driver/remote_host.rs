@@ -172,7 +172,7 @@ impl RemoteHost {
                     index: *i,
                     seed: robot_seed(seed, *i),
                     colours: config.colours().to_vec(),
-                    brain: config.brain.clone(),
+                    brain: config.brain_params(),
                     tick: 0,
                 },
             );

@@ -347,3 +347,55 @@ async fn a_brain_whose_connection_drops_and_comes_back_continues_the_run() -> Re
     relay.cut().await;
     Ok(())
 }
+
+/// A remote brain of a `team` session is given the resolved rule (the paper's, with the loss
+/// the team stands for) and runs exactly like the in-process brain: a `swarmstep-brain` would
+/// refuse an unresolved `team`.
+#[tokio::test(flavor = "multi_thread")]
+async fn a_remote_brain_of_a_team_session_gets_the_resolved_rule_and_hashes_like_local()
+-> Result<()> {
+    let server = Server::start()?;
+    let run = |brains: Value| {
+        let server = &server;
+        async move {
+            let s = server
+                .post(
+                    "/v1/sessions",
+                    json!({"preset": "swarm-4x4", "brains": brains}),
+                )
+                .await?;
+            let id = s["id"].as_str().context("id")?.to_string();
+            Ok::<_, anyhow::Error>((id, s))
+        }
+    };
+    let (id, s) = run(json!({"r2": "remote"})).await?;
+    let (_, key) = id_and_key(&s)?;
+    let _brain = server.brain(&id, &key, "r2")?;
+    server
+        .wait_for(&id, "paused", |s| status(s) == "paused")
+        .await?;
+    let mut summaries = Vec::new();
+    for id in [id, run(json!({})).await?.0] {
+        server
+            .post(
+                &format!("/v1/sessions/{id}/run"),
+                json!({"until": {"rewards": REWARDS}}),
+            )
+            .await?;
+        let done = server
+            .wait_for(&id, "finished", |s| status(s) == "finished")
+            .await?;
+        if let Some(b) = done["brains"].get("r2") {
+            common::assert_no_rejects(b);
+        }
+        summaries.push(server.get(&format!("/v1/sessions/{id}/summary")).await?);
+    }
+    let (remote, local) = (&summaries[0], &summaries[1]);
+    assert_eq!(remote["ticks"], local["ticks"]);
+    assert_eq!(
+        remote["state_hash"], local["state_hash"],
+        "{remote}\n{local}"
+    );
+    assert_eq!(remote["robots"], local["robots"]);
+    Ok(())
+}

@@ -649,9 +649,12 @@ mod tests {
         // More robots than colours: no division of labour to tune for.
         let mut c = base();
         c.brain.adaptation_rule = AdaptationRule::Team;
-        c.chain.truncate(1);
-        c.targets.truncate(1);
+        let mut r3 = c.robots[0].clone();
+        (r3.id, r3.x) = ("r3".into(), 2.5);
+        c.robots.push(r3);
         fails(&c, "brain.adaptation_rule");
+        c.brain.adaptation_rule = AdaptationRule::Paper;
+        assert_eq!(validate(&c), Ok(()));
     }
 
     #[test]

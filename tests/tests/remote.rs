@@ -42,15 +42,7 @@ async fn paper_sim1_with_both_brains_remote_hashes_like_all_local() -> Result<()
         .await?;
     assert_eq!(ready["brains"]["r2"]["attached"], true, "{ready}");
 
-    server
-        .post(
-            &format!("/v1/sessions/{id}/run"),
-            json!({"until": {"rewards": REWARDS}}),
-        )
-        .await?;
-    let done = server
-        .wait_for(&id, "finished", |s| status(s) == "finished")
-        .await?;
+    let done = server.run_until(&id, json!({"rewards": REWARDS})).await?;
     let remote = server.get(&format!("/v1/sessions/{id}/summary")).await?;
     let local = run_local(&server).await?;
     assert_eq!(remote["rewards"], REWARDS);
@@ -376,15 +368,7 @@ async fn a_remote_brain_of_a_team_session_gets_the_resolved_rule_and_hashes_like
         .await?;
     let mut summaries = Vec::new();
     for id in [id, run(json!({})).await?.0] {
-        server
-            .post(
-                &format!("/v1/sessions/{id}/run"),
-                json!({"until": {"rewards": REWARDS}}),
-            )
-            .await?;
-        let done = server
-            .wait_for(&id, "finished", |s| status(s) == "finished")
-            .await?;
+        let done = server.run_until(&id, json!({"rewards": REWARDS})).await?;
         if let Some(b) = done["brains"].get("r2") {
             common::assert_no_rejects(b);
         }

@@ -75,15 +75,7 @@ fn count(events: &str, what: &str) -> usize {
 async fn both_brains_through_a_router_hash_like_all_local() -> Result<()> {
     let (_router, server, _) = server_behind_router()?;
     let (id, _brains) = both_brains_attached(&server).await?;
-    server
-        .post(
-            &format!("/v1/sessions/{id}/run"),
-            json!({"until": {"rewards": REWARDS}}),
-        )
-        .await?;
-    let done = server
-        .wait_for(&id, "finished", |s| status(s) == "finished")
-        .await?;
+    let done = server.run_until(&id, json!({"rewards": REWARDS})).await?;
     let remote = server.get(&format!("/v1/sessions/{id}/summary")).await?;
     let local = server.run_local(json!({ "rewards": REWARDS })).await?;
     assert_eq!(remote["rewards"], REWARDS, "{remote}");

@@ -249,11 +249,17 @@ impl Server {
             .post("/v1/sessions", json!({"preset": "paper-sim1"}))
             .await?;
         let id = s["id"].as_str().context("id")?.to_string();
+        self.run_until(&id, until).await?;
+        self.get(&format!("/v1/sessions/{id}/summary")).await
+    }
+
+    /// Run session `id` until `until` (e.g. `{"rewards": 5}`) and wait for it to finish;
+    /// returns the session as it finished.
+    pub async fn run_until(&self, id: &str, until: Value) -> Result<Value> {
         self.post(&format!("/v1/sessions/{id}/run"), json!({ "until": until }))
             .await?;
-        self.wait_for(&id, "finished", |s| status(s) == "finished")
-            .await?;
-        self.get(&format!("/v1/sessions/{id}/summary")).await
+        self.wait_for(id, "finished", |s| status(s) == "finished")
+            .await
     }
 
     /// GET JSON whatever the status (to read an error body).

@@ -56,7 +56,8 @@ pub fn validate(config: &ScenarioConfig) -> Result<(), ConfigError> {
     check_chain(config)?;
     check_robots(config)?;
     check_brains(config)?;
-    config.brain.validate()
+    config.brain.validate()?;
+    check_brain_in_scenario(config)
 }
 
 /// Physics substeps per robot step for a config that passed [`validate`].
@@ -564,7 +565,9 @@ fn check_robots(c: &ScenarioConfig) -> Result<(), ConfigError> {
     Ok(())
 }
 
-fn check_brains(c: &ScenarioConfig) -> Result<(), ConfigError> {
+/// What of the brain's parameters depends on the rest of the scenario (`BrainParams::validate`
+/// checks the parameters alone).
+fn check_brain_in_scenario(c: &ScenarioConfig) -> Result<(), ConfigError> {
     if c.brain.adaptation_rule == crate::brain::AdaptationRule::Team
         && c.robots.len() > c.chain.len()
     {
@@ -577,6 +580,10 @@ fn check_brains(c: &ScenarioConfig) -> Result<(), ConfigError> {
             ),
         ));
     }
+    Ok(())
+}
+
+fn check_brains(c: &ScenarioConfig) -> Result<(), ConfigError> {
     let ids: BTreeSet<&str> = c.robots.iter().map(|r| r.id.as_str()).collect();
     for key in c.brains.keys() {
         if !ids.contains(key.as_str()) {

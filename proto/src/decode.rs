@@ -75,6 +75,11 @@ impl From<ConfigError> for DecodeError {
 /// Parse one JSON document into `T`, keeping the path of the value at fault. Trailing bytes
 /// other than whitespace are refused.
 pub fn json<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, DecodeError> {
+    // Most messages are well-formed: parse them without tracking the path (a tick's batch of
+    // frames runs through here), and parse again with it only to name the field at fault.
+    if let Ok(value) = serde_json::from_slice(bytes) {
+        return Ok(value);
+    }
     let mut de = serde_json::Deserializer::from_slice(bytes);
     let value: T = serde_path_to_error::deserialize(&mut de).map_err(|e| {
         let path = e.path().to_string();
@@ -129,13 +134,25 @@ pub fn check_signal(s: &SignalRecord) -> Result<(), ConfigError> {
     robot_list("robots", &s.robots)
 }
 
+/// The index of the first name that repeats an earlier one. A set, not a scan of the names
+/// before each: a brain's batch can hold hundreds of robots, and this runs every tick.
+fn first_repeat<'a>(names: impl Iterator<Item = &'a str>) -> Option<usize> {
+    let mut seen = std::collections::HashSet::new();
+    names
+        .enumerate()
+        .find_map(|(i, n)| (!seen.insert(n)).then_some(i))
+}
+
 /// A list of robot ids: each well-formed, none twice.
 pub fn robot_list(field: &str, robots: &[String]) -> Result<(), ConfigError> {
+    let repeat = first_repeat(robots.iter().map(String::as_str));
     for (i, r) in robots.iter().enumerate() {
-        let f = format!("{field}[{i}]");
-        name(&f, r, "robot id")?;
-        if robots[..i].contains(r) {
-            return Err(err(f, format!("robot {r:?} is listed twice")));
+        name(|| format!("{field}[{i}]"), r, "robot id")?;
+        if repeat == Some(i) {
+            return Err(err(
+                format!("{field}[{i}]"),
+                format!("robot {r:?} is listed twice"),
+            ));
         }
     }
     Ok(())
@@ -168,10 +185,10 @@ pub fn check_sensor_frame(f: &SensorFrame) -> Result<(), ConfigError> {
     version(f.protocol_version)?;
     name("robot", &f.robot, "robot id")?;
     for (i, &d) in f.distance.iter().enumerate() {
-        in_range(&format!("distance[{i}]"), d, 0.0, 1.0, "[0, 1]")?;
+        in_range(|| format!("distance[{i}]"), d, 0.0, 1.0, "[0, 1]")?;
     }
     for (k, c) in f.colours.iter().enumerate() {
-        name(&format!("colours[{k}].colour"), &c.colour, "colour")?;
+        name(|| format!("colours[{k}].colour"), &c.colour, "colour")?;
         if f.colours[..k].iter().any(|o| o.colour == c.colour) {
             return Err(err(
                 format!("colours[{k}].colour"),
@@ -179,11 +196,17 @@ pub fn check_sensor_frame(f: &SensorFrame) -> Result<(), ConfigError> {
             ));
         }
         for (j, &v) in c.vision.iter().enumerate() {
-            in_range(&format!("colours[{k}].vision[{j}]"), v, 0.0, 1.0, "[0, 1]")?;
+            in_range(
+                || format!("colours[{k}].vision[{j}]"),
+                v,
+                0.0,
+                1.0,
+                "[0, 1]",
+            )?;
         }
     }
     for (i, &s) in f.signals.iter().enumerate() {
-        in_range(&format!("signals[{i}]"), s, -1.0, 1.0, "[-1, 1]")?;
+        in_range(|| format!("signals[{i}]"), s, -1.0, 1.0, "[-1, 1]")?;
     }
     Ok(())
 }
@@ -329,9 +352,10 @@ pub fn claim_reply(bytes: &[u8]) -> Result<ClaimReply, DecodeError> {
 /// The rules of a lease query: this protocol version, unique robots, valid setups.
 pub fn check_lease_query(q: &LeaseQuery) -> Result<(), ConfigError> {
     version(q.protocol_version)?;
+    let repeat = first_repeat(q.leases.iter().map(|l| l.robot.as_str()));
     for (i, l) in q.leases.iter().enumerate() {
-        name(&format!("leases[{i}].robot"), &l.robot, "robot id")?;
-        if q.leases[..i].iter().any(|o| o.robot == l.robot) {
+        name(|| format!("leases[{i}].robot"), &l.robot, "robot id")?;
+        if repeat == Some(i) {
             return Err(err(
                 format!("leases[{i}].robot"),
                 format!("robot {:?} appears twice", l.robot),
@@ -356,6 +380,7 @@ pub fn lease_query(bytes: &[u8]) -> Result<LeaseQuery, DecodeError> {
 /// tick, no robot twice.
 pub fn check_frame_batch(b: &FrameBatch) -> Result<(), ConfigError> {
     version(b.protocol_version)?;
+    let repeat = first_repeat(b.frames.iter().map(|f| f.robot.as_str()));
     for (i, f) in b.frames.iter().enumerate() {
         check_sensor_frame(f).map_err(|e| err(format!("frames[{i}].{}", e.field), e.message))?;
         if f.tick != b.tick {
@@ -364,7 +389,7 @@ pub fn check_frame_batch(b: &FrameBatch) -> Result<(), ConfigError> {
                 format!("is {}, the batch is tick {}'s", f.tick, b.tick),
             ));
         }
-        if b.frames[..i].iter().any(|o| o.robot == f.robot) {
+        if repeat == Some(i) {
             return Err(err(
                 format!("frames[{i}].robot"),
                 format!("robot {:?} appears twice", f.robot),
@@ -386,13 +411,14 @@ pub fn frame_batch(bytes: &[u8]) -> Result<FrameBatch, DecodeError> {
 /// frame (robot, tick, epoch, one bias per colour) is for the receiver, which holds the frames.
 pub fn check_command_batch(b: &CommandBatch) -> Result<(), ConfigError> {
     version(b.protocol_version)?;
+    let repeat = first_repeat(b.commands.iter().map(|c| c.robot.as_str()));
     for (i, c) in b.commands.iter().enumerate() {
         let at = |f: &str| format!("commands[{i}].{f}");
         version(c.protocol_version).map_err(|e| err(at("protocol_version"), e.message))?;
-        name(&at("robot"), &c.robot, "robot id")?;
-        finite(&at("left"), c.left)?;
-        finite(&at("right"), c.right)?;
-        if b.commands[..i].iter().any(|o| o.robot == c.robot) {
+        name(|| at("robot"), &c.robot, "robot id")?;
+        finite(|| at("left"), c.left)?;
+        finite(|| at("right"), c.right)?;
+        if repeat == Some(i) {
             return Err(err(
                 at("robot"),
                 format!("robot {:?} appears twice", c.robot),
@@ -400,7 +426,7 @@ pub fn check_command_batch(b: &CommandBatch) -> Result<(), ConfigError> {
         }
     }
     for (i, r) in b.refused.iter().enumerate() {
-        name(&format!("refused[{i}].robot"), &r.robot, "robot id")?;
+        name(|| format!("refused[{i}].robot"), &r.robot, "robot id")?;
     }
     Ok(())
 }
@@ -423,15 +449,16 @@ pub fn is_digest(d: &str) -> bool {
 /// hex, no robot twice.
 pub fn check_digest_batch(b: &DigestBatch) -> Result<(), ConfigError> {
     version(b.protocol_version)?;
+    let repeat = first_repeat(b.digests.iter().map(|d| d.robot.as_str()));
     for (i, d) in b.digests.iter().enumerate() {
-        name(&format!("digests[{i}].robot"), &d.robot, "robot id")?;
+        name(|| format!("digests[{i}].robot"), &d.robot, "robot id")?;
         if !is_digest(&d.digest) {
             return Err(err(
                 format!("digests[{i}].digest"),
                 "must be a SHA-256 as 64 lowercase hex digits",
             ));
         }
-        if b.digests[..i].iter().any(|o| o.robot == d.robot) {
+        if repeat == Some(i) {
             return Err(err(
                 format!("digests[{i}].robot"),
                 format!("robot {:?} appears twice", d.robot),
@@ -783,5 +810,41 @@ mod tests {
         let e = scenario_config(extra.as_bytes()).unwrap_err();
         assert_eq!(e.field(), Some("robots[0].z"), "{e}");
         assert!(e.to_string().contains("unknown field `z`"), "{e}");
+    }
+
+    #[test]
+    fn a_command_batch_names_the_command_at_fault() {
+        let cmd = |robot: &str| MotorCommand {
+            protocol_version: PROTOCOL_VERSION,
+            tick: 7,
+            robot: robot.into(),
+            epoch: 1,
+            left: 0.1,
+            right: 0.2,
+            bias: None,
+        };
+        let batch = |robots: &[&str]| CommandBatch {
+            protocol_version: PROTOCOL_VERSION,
+            session: "s".into(),
+            brain: "b".into(),
+            tick: 7,
+            commands: robots.iter().map(|r| cmd(r)).collect(),
+            refused: Vec::new(),
+        };
+        let ok = batch(&["r1", "r2", "r3"]);
+        assert_eq!(command_batch(&bytes(&ok)), Ok(ok.clone()));
+        // The first repeat is named, by its own index, whatever follows it.
+        let two = batch(&["r1", "r2", "r1", "r2"]);
+        assert_eq!(field_of(command_batch(&bytes(&two))), "commands[2].robot");
+        // A bad name before the repeat is what is named.
+        let named = batch(&["r1", "r 2", "r1"]);
+        assert_eq!(field_of(command_batch(&bytes(&named))), "commands[1].robot");
+        let mut wheel = batch(&["r1", "r2"]);
+        wheel.commands[1].right = f32::NAN;
+        // NaN is not JSON: serde writes null, which the parser refuses at its path.
+        assert_eq!(field_of(command_batch(&bytes(&wheel))), "commands[1].right");
+        let mut inf = batch(&["r1", "r2"]);
+        inf.commands[1].left = f32::INFINITY;
+        assert!(check_command_batch(&inf).is_err_and(|e| e.field == "commands[1].left"));
     }
 }

@@ -74,11 +74,38 @@ pub(crate) fn err(field: impl Into<String>, message: impl Into<String>) -> Confi
     }
 }
 
-pub(crate) fn finite(field: &str, value: f32) -> Result<(), ConfigError> {
+/// The path of a field a check names when it fails: a `&str`, or a closure that builds it, so
+/// that the decoders on a tick's path (hundreds of frames a tick) format no path that passes.
+pub(crate) trait Field {
+    fn path(self) -> String;
+}
+
+impl Field for &str {
+    fn path(self) -> String {
+        self.to_string()
+    }
+}
+
+impl Field for &String {
+    fn path(self) -> String {
+        self.clone()
+    }
+}
+
+impl<F: FnOnce() -> String> Field for F {
+    fn path(self) -> String {
+        self()
+    }
+}
+
+pub(crate) fn finite(field: impl Field, value: f32) -> Result<(), ConfigError> {
     if value.is_finite() {
         Ok(())
     } else {
-        Err(err(field, format!("must be a finite number, got {value}")))
+        Err(err(
+            field.path(),
+            format!("must be a finite number, got {value}"),
+        ))
     }
 }
 
@@ -95,40 +122,36 @@ fn positive(field: &str, value: f32, unit: &str) -> Result<(), ConfigError> {
 }
 
 pub(crate) fn in_range(
-    field: &str,
+    field: impl Field,
     value: f32,
     lo: f32,
     hi: f32,
     what: &str,
 ) -> Result<(), ConfigError> {
-    finite(field, value)?;
+    if !value.is_finite() {
+        return finite(field, value);
+    }
     if (lo..=hi).contains(&value) {
         Ok(())
     } else {
-        Err(err(field, format!("must be in {what}, got {value}")))
+        Err(err(field.path(), format!("must be in {what}, got {value}")))
     }
 }
 
-pub(crate) fn name(field: &str, value: &str, what: &str) -> Result<(), ConfigError> {
-    if value.is_empty() {
-        return Err(err(field, format!("{what} must not be empty")));
-    }
-    if value.len() > MAX_NAME_LEN {
-        return Err(err(
-            field,
-            format!("{what} {value:?} is longer than {MAX_NAME_LEN} characters: shorten it"),
-        ));
-    }
-    if !value
+pub(crate) fn name(field: impl Field, value: &str, what: &str) -> Result<(), ConfigError> {
+    let message = if value.is_empty() {
+        format!("{what} must not be empty")
+    } else if value.len() > MAX_NAME_LEN {
+        format!("{what} {value:?} is longer than {MAX_NAME_LEN} characters: shorten it")
+    } else if !value
         .bytes()
         .all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-')
     {
-        return Err(err(
-            field,
-            format!("{what} {value:?} may only use letters, digits, '_' and '-'"),
-        ));
-    }
-    Ok(())
+        format!("{what} {value:?} may only use letters, digits, '_' and '-'")
+    } else {
+        return Ok(());
+    };
+    Err(err(field.path(), message))
 }
 
 /// The point (px, py) in the frame of the obstacle: (along its width, along its height).

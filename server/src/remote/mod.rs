@@ -12,14 +12,14 @@
 //! server sends or reads, with the signature check and the judgement each gets — and a message's
 //! handling reads against the others'; who holds what lives apart, in `hosting::driver::remote_host`.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, mpsc};
 use std::time::{Duration, Instant};
 use swarmstep_proto::attach::{self, Kind};
 use swarmstep_proto::remote::{
     self as keys, BrainSetup, Claim, ClaimReply, CommandBatch, DigestBatch, LeaseAnswer,
-    LeaseQuery, Refusal, SnapshotReply, StateDigest,
+    LeaseQuery, Refusal, Refused, SnapshotReply, StateDigest,
 };
 use swarmstep_proto::{BrainSnapshot, MotorCommand, PROTOCOL_VERSION, SensorFrame};
 use swarmstep_sdk::{Brain, StateHasher};
@@ -334,10 +334,19 @@ pub enum Verdict {
 /// command is applied only for a robot of the batch, under its epoch, that passes
 /// `swarmstep_proto::decode::check_motor_reply`.
 pub fn judge(frames: &[&SensorFrame], batch: &CommandBatch) -> Vec<(String, Verdict)> {
+    // By robot, the first of each (a batch serves hundreds of robots; no scan per frame).
+    let mut commands: HashMap<&str, &MotorCommand> = HashMap::new();
+    for c in &batch.commands {
+        commands.entry(c.robot.as_str()).or_insert(c);
+    }
+    let mut refused: HashMap<&str, &Refused> = HashMap::new();
+    for r in &batch.refused {
+        refused.entry(r.robot.as_str()).or_insert(r);
+    }
     frames
         .iter()
         .map(|f| {
-            let verdict = match batch.commands.iter().find(|c| c.robot == f.robot) {
+            let verdict = match commands.get(f.robot.as_str()) {
                 Some(c) if c.epoch < f.epoch => Verdict::Stale(format!(
                     "a command under epoch {} of robot {}, whose lease is epoch {} now",
                     c.epoch, f.robot, f.epoch
@@ -347,10 +356,10 @@ pub fn judge(frames: &[&SensorFrame], batch: &CommandBatch) -> Vec<(String, Verd
                     c.epoch, f.robot, f.epoch
                 )),
                 Some(c) => match swarmstep_proto::decode::check_motor_reply(f, c) {
-                    Ok(()) => Verdict::Command(c.clone()),
+                    Ok(()) => Verdict::Command((*c).clone()),
                     Err(e) => Verdict::Reject(format!("motor command refused: {e}")),
                 },
-                None => match batch.refused.iter().find(|r| r.robot == f.robot) {
+                None => match refused.get(f.robot.as_str()) {
                     Some(r) if r.epoch < f.epoch => Verdict::Stale(format!(
                         "a refusal under epoch {}: {}",
                         r.epoch, r.message

@@ -139,13 +139,14 @@ mod tests {
         // divide it (docs/STUDY.md, "Beyond two robots and four colours"); the paper presets
         // keep the paper's rule and wandering.
         use swarmstep_proto::brain::Exploration::{Scan, Wander};
-        let (balanced, team) = (AdaptationRule::Balanced, AdaptationRule::Team);
-        for (name, robots, colours, rule, exploration, delta_vh) in [
-            ("swarm-2x3", 2, 3, team, Wander, -0.9),
-            ("swarm-3x3", 3, 3, team, Scan, -1.8),
-            ("swarm-3x6", 3, 6, team, Scan, -0.6),
-            ("swarm-4x4", 4, 4, team, Scan, -1.8),
-            ("swarm-6x6", 6, 6, balanced, Wander, -0.6),
+        let team = AdaptationRule::Team;
+        for (name, robots, colours, rule, exploration, delta_vh, bias_min) in [
+            ("swarm-2x3", 2, 3, team, Wander, -0.9, 0.0),
+            ("swarm-3x3", 3, 3, team, Scan, -1.8, 0.0),
+            ("swarm-3x6", 3, 6, team, Scan, -0.6, 0.0),
+            ("swarm-4x4", 4, 4, team, Scan, -1.8, 0.0),
+            // Six robots: a lost colour is two solo reaches (2 × 1.8) from I_ina = 14.
+            ("swarm-6x6", 6, 6, team, Scan, -1.8, 11.6),
         ] {
             let c = get(name).expect(name);
             assert_eq!((c.robots.len(), c.chain.len()), (robots, colours), "{name}");
@@ -157,6 +158,7 @@ mod tests {
             );
             // The loss every brain of the preset is built with.
             assert_eq!(c.brain_params().delta_vh, delta_vh, "{name}");
+            assert_eq!(b.bias_min, bias_min, "{name}");
         }
         assert_eq!(sim1.brain.exploration, Wander);
         assert_eq!(sim1.brain.adaptation_rule, AdaptationRule::Paper);

@@ -47,13 +47,14 @@ fn two_robots_three_colours_divide_the_labour_with_the_balanced_rule() {
     );
 }
 
-/// The presets of three and four robots divide the labour with the rule they ship (`team`: the
-/// paper's rule with the loss at which a shared colour neither grows nor falls, 1.8 where every
-/// robot is to keep one colour, the paper's 0.6 where it is to keep two), within tens of
-/// rewards; with the balanced rule (a loss of 0.6 for four colours) two of four robots keep the
-/// same colours (docs/MODEL.md §4, "Which loss divides which team").
+/// The presets of three, four and six robots divide the labour with the rule they ship (`team`:
+/// the paper's rule with the loss at which a shared colour neither grows nor falls, 1.8 where
+/// every robot is to keep one colour, the paper's 0.6 where it is to keep two; for six robots
+/// with a bias floor), within tens of rewards; with the balanced rule (a loss of 0.6 for four
+/// colours) two of four robots keep the same colours (docs/MODEL.md §4, "Which loss divides
+/// which team").
 #[test]
-fn three_and_four_robots_divide_the_labour_with_their_presets_rules() {
+fn three_four_and_six_robots_divide_the_labour_with_their_presets_rules() {
     for (preset, seeds, rewards) in [
         ("swarm-3x3", "1..2", "20"),
         ("swarm-4x4", "1..2", "20"),
@@ -62,6 +63,12 @@ fn three_and_four_robots_divide_the_labour_with_their_presets_rules() {
         let args = ["--preset", preset, "--seeds", seeds, "--rewards", rewards];
         assert_eq!(divided(&args), (2, 2), "{preset}: not every run divides");
     }
+    // Six robots with the preset's bias floor; without it (the paper's floor, 0) a colour every
+    // robot has lost stays lost, and its robot is left without work.
+    let six = ["--preset", "swarm-6x6", "--seeds", "4..5", "--rewards", "30"];
+    assert_eq!(divided(&six), (2, 2), "swarm-6x6: not every run divides");
+    let floorless = divided(&[&six[..], &["--set", "brain.bias_min=0"]].concat());
+    assert_eq!(floorless, (0, 2), "without the floor these runs should strand a colour");
     let shared = divided(&[
         "--preset",
         "swarm-4x4",

@@ -65,10 +65,21 @@ fn three_four_and_six_robots_divide_the_labour_with_their_presets_rules() {
     }
     // Six robots with the preset's bias floor; without it (the paper's floor, 0) a colour every
     // robot has lost stays lost, and its robot is left without work.
-    let six = ["--preset", "swarm-6x6", "--seeds", "4..5", "--rewards", "30"];
+    let six = [
+        "--preset",
+        "swarm-6x6",
+        "--seeds",
+        "4..5",
+        "--rewards",
+        "30",
+    ];
     assert_eq!(divided(&six), (2, 2), "swarm-6x6: not every run divides");
     let floorless = divided(&[&six[..], &["--set", "brain.bias_min=0"]].concat());
-    assert_eq!(floorless, (0, 2), "without the floor these runs should strand a colour");
+    assert_eq!(
+        floorless,
+        (0, 2),
+        "without the floor these runs should strand a colour"
+    );
     let shared = divided(&[
         "--preset",
         "swarm-4x4",

@@ -156,6 +156,7 @@ class NestNetwork:
         self.bundles: dict[int, Any] = {}
         kernel = getattr(nest, "nestkernel_api", None) or sys.modules.get("nest.nestkernel_api")
         self._set_status = getattr(kernel, "llapi_set_connection_status", None)
+        self._set_nodes = getattr(kernel, "llapi_set_nc_status", None)
         self._profiles: dict[float, np.ndarray] = {}
         pre, post, wts, dls = [], [], [], []
         for s in lay.synapses:
@@ -198,7 +199,14 @@ class NestNetwork:
         self.ie = np.zeros(n)
         self.ii = np.zeros(n)
         self.inp = np.zeros(n)
-        self.t0 = 0.0
+        # Euler steps NEST had advanced when the current (or last) window began: a spike at
+        # time t fell on the window's step round(t / h) − t0 − 1. Counted here, not read from
+        # `nest.biological_time`: reading any kernel attribute fetches the whole kernel status,
+        # whose `spike_buffer_resize_log` NEST 3.10 grows by one entry per communication step
+        # (here every Euler step), so each read costs ~0.25 ms more per window already run
+        # (0.12 s a window after 450 windows).
+        self.t0 = 0
+        self.clock = 0
         self.last_steps: list[list[int]] = [[] for _ in range(n)]
 
     def _profile(self, w: float) -> np.ndarray:
@@ -231,16 +239,25 @@ class NestNetwork:
     def _read_spikes(self, since: int = 0) -> tuple[np.ndarray, np.ndarray]:
         ev = self.sr.get("events")
         senders = np.asarray(ev["senders"], dtype=np.int64)[since:] - int(self.ids[0])
-        steps = np.rint((np.asarray(ev["times"], dtype=float)[since:] - self.t0) / self.h)
-        return senders, steps.astype(np.int64) - 1
+        steps = np.rint(np.asarray(ev["times"], dtype=float)[since:] / self.h).astype(np.int64)
+        return senders, steps - self.t0 - 1
+
+    def _set(self, nodes: Any, params: list[dict[str, Any]]) -> None:
+        """Set per-node parameters by the kernel call `NodeCollection.set` ends in: the
+        high-level call first fetches the first node's whole status (for the multimeter, every
+        sample it holds) to decide how to spread the values, ~5 ms a call."""
+        if self._set_nodes is not None:
+            self._set_nodes(nodes._datum, params)
+        else:
+            nodes.set(params if len(params) > 1 else params[0])
 
     def run_window(self, ext: list[float], learn: list[bool]) -> list[int]:
         nest, p, lay, n = self.nest, self.p, self.lay, self.lay.n
         self.ext = list(ext)
-        self.pop.set(I_e=[b + x for b, x in zip(self.bias, ext, strict=True)])
-        self.sr.n_events = 0
-        self.mm.n_events = 0
-        self.t0 = float(nest.biological_time)
+        self._set(self.pop, [{"I_e": b + x} for b, x in zip(self.bias, ext, strict=True)])
+        self._set(self.sr, [{"n_events": 0}])
+        self._set(self.mm, [{"n_events": 0}])
+        self.t0 = self.clock
         learning = p.stdp_enabled and any(learn[s.pre] for s in lay.synapses if s.plastic)
         counts = [0] * n
         steps: list[list[int]] = [[] for _ in range(n)]
@@ -267,6 +284,7 @@ class NestNetwork:
                         steps[i].append(s)
                     self._stdp_step(fired, learn)
             self._account_end(steps)
+        self.clock += self.steps
         for i in range(n):
             counts[i] = len(steps[i])
         self.last_steps = steps
@@ -387,8 +405,7 @@ class NestNetwork:
             vm = np.asarray(ev["V_m"], dtype=float)
             sel = senders == self.ids[trace_of]
             by_step = {
-                round((t - self.t0) / self.h) - 1: v
-                for t, v in zip(times[sel], vm[sel], strict=True)
+                round(t / self.h) - self.t0 - 1: v for t, v in zip(times[sel], vm[sel], strict=True)
             }
             # The multimeter hands over a step's sample one communication interval (here one
             # step) later: the window's last one is the neuron's V_m now.

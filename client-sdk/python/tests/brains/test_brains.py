@@ -7,6 +7,7 @@ from __future__ import annotations
 import copy
 import json
 import os
+import sys
 from collections.abc import Iterator
 from typing import Any
 
@@ -79,6 +80,41 @@ def test_nest_replays_the_reference_run_closely(recording: dict[str, Any], ticks
     assert abs(row["spikes"] - row["reference_spikes"]) <= 0.03 * row["reference_spikes"], row
     assert row["steps_all_equal"] >= 0.25 * ticks, row
     assert row["state_bits_equal"] == 0  # another integration scheme: not the same bits
+
+
+def test_nest_windows_read_no_kernel_status(
+    setup_r1: dict[str, Any], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A NEST window must not read the kernel's status: NEST 3.10 logs every communication
+    step in it (`spike_buffer_resize_log`), so each read costs more the longer the run, and a
+    brain that read its clock from there slowed from 0.03 s to 0.27 s a window in 550 windows.
+    The spike steps it reports come from its own clock instead, and stay right."""
+    from swarmstep.brains.nest import NestNetwork, _import_nest
+
+    nest = _import_nest()
+    net = NestNetwork(setup_r1["brain"], setup_r1["colours"])
+    kernel = sys.modules["nest.nestkernel_api"]
+    reads = 0
+    real = kernel.llapi_get_kernel_status
+
+    def counted() -> Any:
+        nonlocal reads
+        reads += 1
+        return real()
+
+    monkeypatch.setattr(kernel, "llapi_get_kernel_status", counted)
+    n = net.lay.n
+    strong = [30.0] * n
+    for w in range(3):
+        counts = net.run_window(strong, [False] * n)
+        assert sum(counts) > n, (w, counts)
+        for i, steps in enumerate(net.last_steps):
+            assert all(0 <= s < net.steps for s in steps), (w, i, steps)
+    assert reads == 0
+    monkeypatch.undo()
+    # Checked against NEST's own clock, read once here: three windows have run.
+    assert float(nest.biological_time) == pytest.approx(3 * net.steps * net.h)
+    assert net.t0 == 2 * net.steps
 
 
 @pytest.fixture(params=SIMULATORS)

@@ -24,13 +24,26 @@ same order, so that the two agree bit for bit (docs/REPLICATION.md measures it):
   rewrites expressions through sympy, is off.
 The trace and spike times of a snapshot come from running the last window again from its
 stored start (`Network.store`/`restore`) with monitors switched on, as the Rust brain does.
+
+**One `Network.run` for many windows.** Every `Network.run` call first prepares each object
+again (its code objects looked up through Brian2's codegen cache, ~30 ms on this package's
+network, as long as integrating a whole window). So the brain does not call `run` per window:
+`_Windows` runs the network in a thread of its own, as one run of up to 10^6 windows, and a
+network operation in the `end` slot of each window's last Euler step hands the window over —
+the caller reads the spike counts, sets the next window's inputs and biases while the run waits
+there, and lets it go on. Nothing of the arithmetic changes (the operation only reads the clock;
+a test checks the brain against the Rust brain bit for bit), and a snapshot, which runs the last
+window again, first stops the run at that point (`Network.stop`) and starts the next one.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import gc
 import os
+import queue
+import threading
 from typing import Any
 
 import numpy as np
@@ -95,6 +108,9 @@ def configure() -> None:
     if cache:
         b2.prefs.codegen.runtime.cython.cache_dir = cache
     b2.prefs.logging.console_log_level = "ERROR"
+    # A run waits between windows for the next frame, so Ctrl+C must interrupt the process as
+    # usual, not ask Brian2 to end the run at its next step.
+    b2.prefs.core.stop_on_keyboard_interrupt = False
     b2.BrianLogger.suppress_name("brian2.codegen")
 
 
@@ -162,6 +178,106 @@ def reference_counts(p: Params, cases: list[tuple[float, float]], ms: float = 30
     return [int(x) for x in g.nspk[:]]
 
 
+#: Windows one `Network.run` of `_Windows` lasts at most (then the next one starts).
+RUN_WINDOWS = 1_000_000
+
+
+class _Windows:
+    """Runs a Brian2 network window by window as one long `Network.run` in a thread, paused at
+    the end of each window (see the module doc). `window()` integrates the next window from
+    the state the caller left; between two calls the run waits, and the caller may read and set
+    any variable. `stop()` ends the run where it waits (the network then is exactly as after a
+    `Network.run` of the windows so far); the next `window()` starts another."""
+
+    def __init__(self, net: Any, clock: Any, steps: int):
+        self.net, self.steps = net, steps
+        # The clock's live step counter, which `Network.run` advances in place, and its dt (s),
+        # by which it computes t.
+        self._timestep = clock.variables["timestep"].get_value()
+        self.dt_s = float(clock.variables["dt"].get_value()[0])
+        self._clock = clock
+        self._end = -1
+        self._go: queue.Queue[bool] = queue.Queue()
+        self._paused: queue.Queue[BaseException | None] = queue.Queue()
+        self._thread: threading.Thread | None = None
+        self.op = b2.NetworkOperation(
+            self._at_step, when="end", order=1_000_000, clock=clock, name=f"{PREFIX}windows"
+        )
+        self.op.active = False
+        net.add(self.op)
+
+    def _at_step(self) -> None:
+        step = int(self._timestep[0])
+        if step != self._end:
+            return
+        last = step + 1 >= self._clock._i_end
+        self._paused.put(None)
+        if last:
+            return  # the run ends here by itself; the next window starts another
+        if self._go.get():
+            self._end += self.steps
+        else:
+            self.net.stop()
+
+    def _run(self) -> None:
+        try:
+            self.net.run(RUN_WINDOWS * self.steps * self.dt_s * b2.second, namespace={})
+        except BaseException as e:  # handed to the caller, which raises it
+            self._paused.put(e)
+
+    def _wait(self) -> None:
+        err = self._paused.get()
+        if err is not None:
+            self._thread = None
+            self.op.active = False
+            raise RuntimeError(f"Brian2's run failed: {err}") from err
+        thread = self._thread
+        if thread is not None and self._end + 1 >= self._clock._i_end:
+            thread.join()
+            self._thread = None
+
+    def now(self) -> float:
+        """The network's time (s) where it stands: after a stopped run Brian2 leaves `t_` a
+        live view of the clock's t, which this reads once."""
+        return float(np.asarray(self.net.t_).reshape(-1)[0])
+
+    def start_of_window(self) -> float:
+        """The network time (s) at which the next window starts."""
+        if self._thread is None:
+            return self.now()
+        return (self._end + 1) * self.dt_s
+
+    def window(self) -> None:
+        """Integrate one window and return once it is done."""
+        if self._thread is None:
+            self._end = round(self.now() / self.dt_s) + self.steps - 1
+            self.op.active = True
+            self._thread = threading.Thread(target=self._run, name="brian2-windows", daemon=True)
+            self._thread.start()
+        else:
+            self._go.put(True)
+        self._wait()
+
+    def stop(self) -> None:
+        """End the run where it waits, if one is running; either way the network can then be
+        run by hand (the hand-over operation is off)."""
+        self.op.active = False
+        thread = self._thread
+        if thread is None:
+            return
+        self._go.put(False)
+        thread.join()
+        self._thread = None
+        self.net.t_ = self.now()  # a number, as after a run that was not stopped
+        # A failure at the run's very end (after the stop) is reported, not dropped.
+        try:
+            err = self._paused.get_nowait()
+        except queue.Empty:
+            err = None
+        if err is not None:
+            raise RuntimeError(f"Brian2's run failed: {err}") from err
+
+
 class Brian2Brain(SimulatorBrain):
     """The paper's brain of one robot in Brian2 (see the module doc)."""
 
@@ -212,6 +328,8 @@ class Brian2Brain(SimulatorBrain):
         self.net.run(0 * b2.ms)
         self._spikes.active = self._trace.active = False
         self._window = p.steps_per_window * p.dt_ms * b2.ms
+        self._windows: _Windows | None = _Windows(self.net, g.clock, p.steps_per_window)
+        self._window_t0 = 0.0
         self._ran = False
         # Brian2 calls gc.collect() at every run; with every live object (this build's and the
         # caller's) moved out of the collector's reach (`gc.freeze`) that costs microseconds,
@@ -220,11 +338,29 @@ class Brian2Brain(SimulatorBrain):
         gc.freeze()
 
     def close(self) -> None:
-        """Let this brain's Brian2 objects be collected (they were frozen at the build)."""
+        """End the brain's run and let its Brian2 objects be collected (they were frozen at
+        the build)."""
+        windows = getattr(self, "_windows", None)
+        if windows is not None:
+            with contextlib.suppress(RuntimeError):  # a failed run has nothing left to stop
+                windows.stop()
+        self._windows = None
         self.net = self.g = self.syn = None
         gc.unfreeze()
         gc.collect()
         gc.freeze()
+
+    def __del__(self) -> None:
+        # A brain dropped without `close` would leave its run waiting in its thread for good.
+        windows = getattr(self, "_windows", None)
+        if windows is not None:
+            with contextlib.suppress(Exception):  # at interpreter shutdown, anything goes
+                windows.stop()
+
+    def _live(self) -> _Windows:
+        if self._windows is None:
+            raise RuntimeError(f"the Brian2 brain of {self.robot} is closed")
+        return self._windows
 
     def _run_window(self, ext: list[float], learn: list[bool]) -> list[int]:
         g = self.g
@@ -233,8 +369,11 @@ class Brian2Brain(SimulatorBrain):
         on = 1.0 if self.p.stdp_enabled else 0.0
         g.learn = np.array([on if x else 0.0 for x in learn])
         g.nspk = 0
+        # Stored where the run waits (or stands), i.e. with the clock at the previous window's
+        # last step: `_last_window_detail` puts the window's start time back.
+        self._window_t0 = self._live().start_of_window()
         self.net.store("window")
-        self.net.run(self._window)
+        self._live().window()
         self._ran = True
         return [int(x) for x in g.nspk[:]]
 
@@ -290,9 +429,11 @@ class Brian2Brain(SimulatorBrain):
         """Run the last window again from its stored start with the monitors on, then put the
         network back as it was after the window."""
         n, p = self.layout.n, self.p
+        self._live().stop()
         self.net.store("after")
         try:
             self.net.restore("window")
+            self.net.t_ = self._window_t0
             self._spikes.active = True
             self._trace.active = trace_of is not None
             self.net.run(self._window)

@@ -169,6 +169,37 @@ def test_snapshot_has_the_reference_form(
             )
 
 
+def test_brian2_windows_of_one_run_snapshots_and_restarts_are_the_rust_brain(
+    recording: dict[str, Any],
+    setup_r1: dict[str, Any],
+    ticks: int,
+    traced: str,
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The Brian2 brain integrates its windows as one long `Network.run`, paused between
+    windows; a snapshot stops that run (it runs the last window again) and the next window
+    starts another; a run that reaches its last window ends by itself. None of it may change a
+    bit: with runs of at most 4 windows and snapshots in the middle (two in a row, and on the
+    window a run ended with), the brain ends on the Rust brain's digest and snapshot."""
+    from swarmstep.brains import brian2 as bb
+
+    monkeypatch.setattr(bb, "RUN_WINDOWS", 4)
+    b = bb.Brian2Brain(copy.deepcopy(setup_r1))
+    try:
+        for k, st in enumerate(recording["steps"][:ticks]):
+            b.step(st["frames"][0])
+            if k in (2, 3, 7, 16):
+                mid = b.snapshot(traced)
+                assert mid["tick"] == k and len(mid["neurons"]) == len(
+                    recording["snapshots"][0]["neurons"]
+                )
+        assert b.digest() == recording["digests"][0]
+        assert b.snapshot(traced) == recording["snapshots"][0]
+    finally:
+        b.close()
+    assert b._windows is None  # closed: no run left waiting in a thread
+
+
 def test_digest_follows_the_state_and_a_refused_frame_changes_nothing(
     brain_r1: SimulatorBrain, recording: dict[str, Any], setup_r1: dict[str, Any]
 ) -> None:

@@ -3,13 +3,14 @@
 //! they answered and every neuron's spike count in that robot step — the input and the answer
 //! key of a cross-simulator replay (`python -m swarmstep.brains.replay`, docs/REPLICATION.md).
 //!
-//! `cargo run -p swarmstep-server --example record_frames -- --preset paper-sim1 --seed 1 --ticks 200 [--state] > run.json`
+//! `cargo run -p swarmstep-server --example record_frames -- --preset paper-sim1 --seed 1 --ticks 200 [--state] [--set PATH=VALUE …] > run.json`
 //!
 //! With `--state` each robot step also carries every neuron's `v` and `u` at its end (exact
 //! f64, for a bit-for-bit comparison) and the output each brain's state digest at the end
 //! (`digests`, robot order); with `--snapshot NEURON` the output ends with every
-//! robot's `BrainSnapshot` after the last tick, with the membrane trace of NEURON. Output: one
-//! JSON object on stdout.
+//! robot's `BrainSnapshot` after the last tick, with the membrane trace of NEURON; each
+//! `--set PATH=VALUE` sets one field of the preset's config, as `swarmstep run --set` does
+//! (e.g. `brain.stdp_enabled=true`). Output: one JSON object on stdout.
 
 use anyhow::{Context, bail};
 use serde_json::{Value, json};
@@ -17,6 +18,7 @@ use std::collections::BTreeMap;
 use std::time::Instant;
 use swarmstep_proto::SensorFrame;
 use swarmstep_sdk::{Brain, SpikingBrain};
+use swarmstep_server::cli::grid;
 use swarmstep_server::session::{Experiment, robot_seed};
 
 struct Args {
@@ -25,6 +27,7 @@ struct Args {
     ticks: u64,
     state: bool,
     snapshot: Option<String>,
+    set: Vec<String>,
 }
 
 fn args() -> anyhow::Result<Args> {
@@ -34,6 +37,7 @@ fn args() -> anyhow::Result<Args> {
         ticks: 200,
         state: false,
         snapshot: None,
+        set: Vec::new(),
     };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
@@ -44,8 +48,9 @@ fn args() -> anyhow::Result<Args> {
             "--ticks" => a.ticks = value()?.parse().context("--ticks")?,
             "--state" => a.state = true,
             "--snapshot" => a.snapshot = Some(value()?),
+            "--set" => a.set.push(value()?),
             other => bail!(
-                "unknown argument {other:?}; usage: --preset NAME --seed N --ticks N [--state] [--snapshot NEURON]"
+                "unknown argument {other:?}; usage: --preset NAME --seed N --ticks N [--state] [--snapshot NEURON] [--set PATH=VALUE …]"
             ),
         }
     }
@@ -54,8 +59,17 @@ fn args() -> anyhow::Result<Args> {
 
 fn main() -> anyhow::Result<()> {
     let a = args()?;
-    let cfg = swarmstep_server::presets::get(&a.preset)
+    let base = swarmstep_server::presets::get(&a.preset)
         .with_context(|| format!("no preset {:?}", a.preset))?;
+    let axes = grid::parse_axes(&a.set)?;
+    if let Some(axis) = axes.iter().find(|x| x.values.len() != 1) {
+        bail!("--set {}: give one value", axis.path);
+    }
+    let set: Vec<(&str, &Value)> = axes
+        .iter()
+        .map(|x| (x.path.as_str(), &x.values[0]))
+        .collect();
+    let cfg = grid::apply(&base, &set)?;
     let brain = serde_json::to_value(cfg.brain_params())?;
     let mut exp = Experiment::new(cfg, a.seed)?;
     let robots = exp.world().robot_ids().to_vec();

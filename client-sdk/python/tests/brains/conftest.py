@@ -18,10 +18,7 @@ TICKS = 30
 TRACED = "V2_yellow"
 
 
-@pytest.fixture(scope="session")
-def recording() -> dict[str, Any]:
-    """paper-sim1, seed 1, the first TICKS robot steps, with every neuron's v and u per step
-    and every robot's final BrainSnapshot (trace of TRACED)."""
+def _record(*extra: str) -> dict[str, Any]:
     cargo = shutil.which("cargo")
     assert cargo, "cargo is needed to record the reference brain's run"
     # Built with the whole workspace's features, as `cargo test --workspace` builds it: a
@@ -39,11 +36,25 @@ def recording() -> dict[str, Any]:
     )
     out = subprocess.run(
         [exe, "--preset", "paper-sim1", "--seed", "1", "--ticks", str(TICKS),
-         "--state", "--snapshot", TRACED],
+         "--state", "--snapshot", TRACED, *extra],
         cwd=ROOT, check=True, capture_output=True, text=True,
     )  # fmt: skip
     data: dict[str, Any] = json.loads(out.stdout)
     return data
+
+
+@pytest.fixture(scope="session")
+def recording() -> dict[str, Any]:
+    """paper-sim1, seed 1, the first TICKS robot steps, with every neuron's v and u per step
+    and every robot's final BrainSnapshot (trace of TRACED)."""
+    return _record()
+
+
+@pytest.fixture(scope="session")
+def recording_stdp() -> dict[str, Any]:
+    """The same run with STDP on (the presets freeze it, MODEL.md §3): the windows in which a
+    robot touches a target learn, and the plastic CS weights move."""
+    return _record("--set", "brain.stdp_enabled=true")
 
 
 @pytest.fixture(scope="session")

@@ -117,6 +117,42 @@ def test_nest_windows_read_no_kernel_status(
     assert net.t0 == 2 * net.steps
 
 
+@pytest.mark.parametrize("simulator", SIMULATORS)
+def test_stdp_learns_as_the_reference_brain(
+    simulator: str, recording_stdp: dict[str, Any], ticks: int
+) -> None:
+    """With STDP on, the plastic weights after the learning windows: Brian2's are the Rust
+    brain's to the bit (and so is its digest); NEST's, which steps a learning window Euler step
+    by Euler step with the rule between steps, move where the Rust brain's move, by as much up
+    to the spikes its integration moved."""
+    setup = recording_stdp["setups"][0]
+    assert setup["brain"]["stdp_enabled"] is True
+    want = recording_stdp["snapshots"][0]["synapses"]
+    b = brain_class(simulator)(copy.deepcopy(setup))
+    try:
+        first = [s["weight"] for s in b.snapshot(None)["synapses"]]
+        for st in recording_stdp["steps"][:ticks]:
+            b.step(st["frames"][0])
+        got = b.snapshot(None)["synapses"]
+        if simulator == "brian2":
+            assert [s["weight"] for s in got] == [s["weight"] for s in want]
+            assert b.digest() == recording_stdp["digests"][0]
+        moved = [e for e, (w, f) in enumerate(zip(want, first, strict=True)) if w["weight"] != f]
+        assert moved, "the recording must have learnt something"
+        assert all(want[e]["plastic"] for e in moved)
+        assert [
+            e for e, (g, f) in enumerate(zip(got, first, strict=True)) if g["weight"] != f
+        ] == moved
+        for e in moved:
+            g, w, f = got[e]["weight"], want[e]["weight"], first[e]
+            assert (g - f) * (w - f) > 0, (e, f, g, w)
+            assert abs(g - w) <= 0.5 * abs(w - f), (e, f, g, w)
+    finally:
+        close = getattr(b, "close", None)
+        if close:
+            close()
+
+
 @pytest.fixture(params=SIMULATORS)
 def brain_r1(request: pytest.FixtureRequest, setup_r1: dict[str, Any]) -> Iterator[SimulatorBrain]:
     b = brain_class(request.param)(copy.deepcopy(setup_r1))

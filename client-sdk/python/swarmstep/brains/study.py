@@ -145,7 +145,29 @@ def table(rows: list[dict[str, Any]], preset: str) -> str:
         out.append(
             f"| {brain} | {len(rs)} | {len(held)}/{len(rs)} | {at} | {cyc} | {wall * 1e3:.1f} ms |"
         )
+    same = same_runs(rows)
+    if same:
+        out += ["", *same]
     return "\n".join(out)
+
+
+def same_runs(rows: list[dict[str, Any]]) -> list[str]:
+    """Per simulator brain, in how many of the seeds run with the Rust brain too it ran the
+    Rust brain's run: the same session `state_hash` (all state, every robot, at the end). The
+    Brian2 brain's digest is the Rust brain's own, so for it this is a bit-for-bit check."""
+    rust = {r["seed"]: r.get("state_hash") for r in rows if r["brain"] == "rust"}
+    lines = []
+    for brain in dict.fromkeys(r["brain"] for r in rows if r["brain"] != "rust"):
+        both = [r for r in rows if r["brain"] == brain and rust.get(r["seed"])]
+        if not both:
+            continue
+        same = [r["seed"] for r in both if r.get("state_hash") == rust[r["seed"]]]
+        lines.append(
+            f"{brain}: the Rust brain's run (the same state_hash) in {len(same)} of {len(both)}"
+            f" seed{'' if len(both) == 1 else 's'}"
+            + (f" ({', '.join(map(str, same))})" if 0 < len(same) < len(both) else "")
+        )
+    return lines
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -11,7 +11,8 @@ Per (brain, seed) it creates a session (`"brains": {robot: "remote"}` for a simu
 starts `python -m swarmstep.brains.<simulator>` for every robot of it, runs it until N rewards
 (`max_ticks` as budget), and keeps the session's summary: whether the division of labour held
 and from which reward, the mean robot steps per cycle over the first and the last five cycles,
-and the wall time per tick and per robot step (a tick's wall time over its robots: the brains
+where the steps of the last five cycles went (search, travel, avoid: docs/STUDY.md), and the
+wall time per tick and per robot step (a tick's wall time over its robots: the brains
 of a session step one after another; with `--jobs N` N sessions share the machine, which
 shows in that figure). A remote brain's counters must show no rejected message. The table it
 prints is the one of docs/REPLICATION.md.
@@ -99,6 +100,13 @@ def run_one(args: argparse.Namespace, brain: str, seed: int) -> dict[str, Any]:
             for r, b in (st.get("brains") or {}).items()
         }
         ticks = max(int(summary["ticks"]), 1)
+        cycles = summary["cycles"]
+        phases = {
+            k: (statistics.mean(cycles[k][-5:]) if cycles.get(k) else None)
+            for k in ("search", "travel", "avoid")
+        }
+        if cycles.get("lengths_every", 1) != 1:  # decimated: the last entries are not the last 5
+            phases = dict.fromkeys(phases)
         return {
             "brain": brain,
             "seed": seed,
@@ -109,6 +117,7 @@ def run_one(args: argparse.Namespace, brain: str, seed: int) -> dict[str, Any]:
             "division_of_labour_held_from": summary["division_of_labour_held_from"],
             "first5_mean": summary["cycles"]["first5_mean"],
             "last5_mean": summary["cycles"]["last5_mean"],
+            **{f"last5_{k}": v for k, v in phases.items()},
             "wall_s_per_tick": wall / ticks,
             "wall_s_per_robot_step": wall / ticks / len(robots),
             "rejected": rejects,
@@ -128,9 +137,10 @@ def table(rows: list[dict[str, Any]], preset: str) -> str:
     out = [
         (
             f"| {preset} | seeds | division of labour | held from reward (median, range) | "
-            "steps per cycle, first 5 → last 5 (mean) | wall time per robot step |"
+            "steps per cycle, first 5 → last 5 (mean) | last 5: search / travel / avoid | "
+            "wall time per robot step |"
         ),
-        "|---|---:|---:|---|---|---:|",
+        "|---|---:|---:|---|---|---|---:|",
     ]
     for brain in dict.fromkeys(r["brain"] for r in rows):
         rs = [r for r in rows if r["brain"] == brain]
@@ -142,8 +152,14 @@ def table(rows: list[dict[str, Any]], preset: str) -> str:
             f"{statistics.mean(first):.1f} → {statistics.mean(last):.1f}" if first and last else "—"
         )
         wall = statistics.median(r["wall_s_per_robot_step"] for r in rs)
+        ph = [[r.get(f"last5_{k}") for r in rs] for k in ("search", "travel", "avoid")]
+        known = [[float(x) for x in v if x is not None] for v in ph]
+        where = "—"
+        if all(len(v) == len(rs) for v in known):
+            where = " / ".join(f"{statistics.mean(v):.1f}" for v in known)
         out.append(
-            f"| {brain} | {len(rs)} | {len(held)}/{len(rs)} | {at} | {cyc} | {wall * 1e3:.1f} ms |"
+            f"| {brain} | {len(rs)} | {len(held)}/{len(rs)} | {at} | {cyc} | {where} "
+            f"| {wall * 1e3:.1f} ms |"
         )
     same = same_runs(rows)
     if same:

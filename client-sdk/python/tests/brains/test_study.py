@@ -16,6 +16,9 @@ def _row(brain: str, seed: int, held: int | None, h: str, wall: float = 0.02) ->
         "division_of_labour_held_from": held,
         "first5_mean": 40.0 + seed,
         "last5_mean": 50.0 + seed,
+        "last5_search": 20.0,
+        "last5_travel": 25.0 + seed,
+        "last5_avoid": 5.0 if brain != "nest" else None,
         "wall_s_per_robot_step": wall,
         "state_hash": h,
     }
@@ -33,9 +36,12 @@ def test_the_table_and_the_same_run_check() -> None:
         _row("nest", 4, 20, "y"),
     ]
     lines = table(rows, "paper-sim1").splitlines()
-    assert lines[2] == "| rust | 3 | 2/3 | 21 (11–31) | 42.0 → 52.0 | 1.0 ms |"
-    assert lines[3] == "| brian2 | 3 | 2/3 | 21 (11–31) | 42.0 → 52.0 | 20.0 ms |"
-    assert lines[4] == "| nest | 2 | 2/2 | 16 (12–20) | 42.5 → 52.5 | 20.0 ms |"
+    assert lines[2] == "| rust | 3 | 2/3 | 21 (11–31) | 42.0 → 52.0 | 20.0 / 27.0 / 5.0 | 1.0 ms |"
+    assert (
+        lines[3] == "| brian2 | 3 | 2/3 | 21 (11–31) | 42.0 → 52.0 | 20.0 / 27.0 / 5.0 | 20.0 ms |"
+    )
+    # A run without the figure (a decimated history) leaves the column empty.
+    assert lines[4] == "| nest | 2 | 2/2 | 16 (12–20) | 42.5 → 52.5 | — | 20.0 ms |"
     assert same_runs(rows) == [
         "brian2: the Rust brain's run (the same state_hash) in 2 of 3 seeds (1, 2)",
         "nest: the Rust brain's run (the same state_hash) in 0 of 1 seed",

@@ -118,3 +118,47 @@ def test_the_simulator_brain_drives_paper_sim1_as_both_remote_brains(
                 outs.append(p.communicate()[0])
     for p, out in zip(procs, outs, strict=True):
         assert p.returncode == 0 and "session_ended" in out, out
+
+
+def test_a_brian2_session_reset_and_inspected_mid_run_is_still_the_all_local_run(
+    client: Client, server: LocalServer
+) -> None:
+    """The Brian2 brain runs its windows as one long Brian2 run, which an inspector query stops
+    (it runs the last window again) and a reset replaces (the server sends a new setup): 70
+    ticks, a neuron query, a reset, 60 ticks, a query, 60 ticks end on the state_hash of 120
+    all-local ticks of the same seed, with no message refused."""
+    local = client.create_session("paper-sim1", seed=3)
+    try:
+        client.step(local.id, 120)
+        want = client.summary(local.id).state_hash
+    finally:
+        client.delete_session(local.id)
+    s = client.create_session(
+        "paper-sim1", seed=3, brains=dict.fromkeys(ROBOTS, "remote"),
+        remote={"deadline": "wait", "timeout_ms": TIMEOUT_MS},
+    )  # fmt: skip
+    procs = [start_brain("brian2", server, s, r) for r in ROBOTS]
+    try:
+        wait_attached(client, s.id, procs)
+        client.step(s.id, 70)
+        assert client.neuron(s.id, "r1", "MLN").trace is not None
+        client.reset(s.id)
+        wait_attached(client, s.id, procs)
+        client.step(s.id, 60)
+        assert client.neuron(s.id, "r2", "MLN").trace is not None
+        client.step(s.id, 60)
+        info = client.session(s.id)
+        assert info.tick == 120
+        summary = client.summary(s.id)
+        assert summary.state_hash == want
+        for r in ROBOTS:
+            c = info.raw["brains"][r]
+            assert (c["rejects"], c["stale"], c["foreign"], c["timeouts"]) == (0, 0, 0, 0), c
+    finally:
+        client.delete_session(s.id)
+        for p in procs:
+            try:
+                p.communicate(timeout=30)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.communicate()

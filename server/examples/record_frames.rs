@@ -9,8 +9,8 @@
 //! f64, for a bit-for-bit comparison) and the output each brain's state digest at the end
 //! (`digests`, robot order); with `--snapshot NEURON` the output ends with every
 //! robot's `BrainSnapshot` after the last tick, with the membrane trace of NEURON; each
-//! `--set PATH=VALUE` sets one field of the preset's config, as `swarmstep run --set` does
-//! (e.g. `brain.stdp_enabled=true`). Output: one JSON object on stdout.
+//! `--set PATH=VALUE` sets one field of the preset's config, as `swarmstep sweep --set` does
+//! with one value (e.g. `brain.stdp_enabled=true`). Output: one JSON object on stdout.
 
 use anyhow::{Context, bail};
 use serde_json::{Value, json};

@@ -241,12 +241,6 @@ class _Windows:
         live view of the clock's t, which this reads once."""
         return float(np.asarray(self.net.t_).reshape(-1)[0])
 
-    def start_of_window(self) -> float:
-        """The network time (s) at which the next window starts."""
-        if self._thread is None:
-            return self.now()
-        return (self._end + 1) * self.dt_s
-
     def window(self) -> None:
         """Integrate one window and return once it is done."""
         if self._thread is None:
@@ -329,7 +323,6 @@ class Brian2Brain(SimulatorBrain):
         self._spikes.active = self._trace.active = False
         self._window = p.steps_per_window * p.dt_ms * b2.ms
         self._windows: _Windows | None = _Windows(self.net, g.clock, p.steps_per_window)
-        self._window_t0 = 0.0
         self._ran = False
         # Brian2 calls gc.collect() at every run; with every live object (this build's and the
         # caller's) moved out of the collector's reach (`gc.freeze`) that costs microseconds,
@@ -371,7 +364,6 @@ class Brian2Brain(SimulatorBrain):
         g.nspk = 0
         # Stored where the run waits (or stands), i.e. with the clock at the previous window's
         # last step: `_last_window_detail` puts the window's start time back.
-        self._window_t0 = self._live().start_of_window()
         self.net.store("window")
         self._live().window()
         self._ran = True
@@ -429,11 +421,13 @@ class Brian2Brain(SimulatorBrain):
         """Run the last window again from its stored start with the monitors on, then put the
         network back as it was after the window."""
         n, p = self.layout.n, self.p
-        self._live().stop()
+        windows = self._live()
+        windows.stop()
+        end = windows.now()
         self.net.store("after")
         try:
             self.net.restore("window")
-            self.net.t_ = self._window_t0
+            self.net.t_ = end - float(self._window)
             self._spikes.active = True
             self._trace.active = trace_of is not None
             self.net.run(self._window)

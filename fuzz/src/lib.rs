@@ -10,7 +10,7 @@ use serde::Serialize;
 use serde::de::DeserializeOwned;
 use std::fmt::Debug;
 use swarmstep_proto::decode::{self, DecodeError};
-use swarmstep_proto::{ColourSense, PROTOCOL_VERSION, SensorFrame};
+use swarmstep_proto::{ColourSense, PROTOCOL_VERSION, SensorFrame, wire};
 
 /// An accepted value is accepted again, equal and bit-exact, after a round trip.
 fn again<T, F>(value: &T, decode: F)
@@ -39,6 +39,10 @@ fn refused(e: &DecodeError) {
         DecodeError::Shape { field, message } | DecodeError::Invalid { field, message } => {
             assert!(!message.is_empty(), "{e:?}");
             assert!(text.starts_with(field.as_str()) && text.ends_with(message.as_str()));
+        }
+        DecodeError::Binary { field, message } => {
+            assert!(!message.is_empty(), "{e:?}");
+            assert!(text.contains(field.as_str()) && text.ends_with(message.as_str()));
         }
     }
     if let Some(f) = e.field() {
@@ -73,15 +77,39 @@ pub fn signal_log(data: &[u8]) -> bool {
     outcome(data, decode::signal_log)
 }
 
-/// What a brain receives on its tick key: the frames of one tick.
+/// What a brain receives on its tick key: the frames of one tick, as JSON or in the binary
+/// layout. A binary batch it accepts is also accepted again, equal and bit-exact, after being
+/// written in that layout again.
 pub fn frame_batch(data: &[u8]) -> bool {
-    outcome(data, decode::frame_batch)
+    let accepted = outcome(data, decode::frame_batch);
+    if accepted && wire::is_binary_frames(data) {
+        let b = decode::frame_batch(data).expect("accepted above");
+        let frames: Vec<&SensorFrame> = b.frames.iter().collect();
+        let bytes = wire::encode_frames(b.protocol_version, &b.session, &b.brain, b.tick, &frames)
+            .expect("a decoded batch has one list of colours");
+        let back = decode::frame_batch(&bytes).expect("written again, accepted again");
+        assert_eq!(back, b);
+        assert_eq!(
+            serde_json::to_vec(&back).ok(),
+            serde_json::to_vec(&b).ok(),
+            "not bit-exact"
+        );
+    }
+    accepted
 }
 
 /// What the server receives from a brain for its frames; each command is also judged against a
 /// frame of its robot (robot, tick, epoch, one bias per colour), as the server does.
 pub fn command_batch(data: &[u8]) -> bool {
     let accepted = outcome(data, decode::command_batch);
+    if accepted && wire::is_binary_commands(data) {
+        let b = decode::command_batch(data).expect("accepted above");
+        let bytes = wire::encode_commands(&b).expect("a decoded batch is written again");
+        assert_eq!(
+            bytes, data,
+            "the binary layout of a batch of commands is unique"
+        );
+    }
     if let Ok(batch) = decode::command_batch(data) {
         for c in &batch.commands {
             let mut frame = reply_frame();

@@ -34,6 +34,11 @@ pub enum DecodeError {
     /// Well-formed, but a value breaks a rule of the message.
     #[error("{}{message}", prefix(field))]
     Invalid { field: String, message: String },
+    /// A binary tick message ([`crate::wire`]) that breaks its layout: cut short, a count larger
+    /// than the bytes that follow, undefined bits, text that is not UTF-8, bytes after its end.
+    /// `field` is the field being read there (empty: the message as a whole).
+    #[error("not a valid binary message{}: {message}", at(field))]
+    Binary { field: String, message: String },
 }
 
 fn at(field: &str) -> String {
@@ -58,7 +63,8 @@ impl DecodeError {
         match self {
             DecodeError::Syntax { field, .. }
             | DecodeError::Shape { field, .. }
-            | DecodeError::Invalid { field, .. } => Some(field.as_str()).filter(|f| !f.is_empty()),
+            | DecodeError::Invalid { field, .. }
+            | DecodeError::Binary { field, .. } => Some(field.as_str()).filter(|f| !f.is_empty()),
         }
     }
 }
@@ -399,9 +405,14 @@ pub fn check_frame_batch(b: &FrameBatch) -> Result<(), ConfigError> {
     Ok(())
 }
 
-/// A tick query's frames, as a brain receives them.
+/// A tick query's frames, as a brain receives them: JSON, or binary ([`crate::wire`]) if the
+/// bytes start with its mark.
 pub fn frame_batch(bytes: &[u8]) -> Result<FrameBatch, DecodeError> {
-    let b: FrameBatch = json(bytes)?;
+    let b: FrameBatch = if crate::wire::is_binary_frames(bytes) {
+        crate::wire::decode_frames(bytes)?
+    } else {
+        json(bytes)?
+    };
     check_frame_batch(&b)?;
     Ok(b)
 }
@@ -431,11 +442,23 @@ pub fn check_command_batch(b: &CommandBatch) -> Result<(), ConfigError> {
     Ok(())
 }
 
-/// A brain's reply to a tick query.
+/// A brain's reply to a tick query: JSON, or binary ([`crate::wire`]) if the bytes start with
+/// its mark.
 pub fn command_batch(bytes: &[u8]) -> Result<CommandBatch, DecodeError> {
-    let b: CommandBatch = json(bytes)?;
+    let b = command_batch_layout(bytes)?;
     check_command_batch(&b)?;
     Ok(b)
+}
+
+/// A brain's reply to a tick query, read in either encoding but not checked: the server judges
+/// each command against the frame it answers instead, so that one bad command refuses only its
+/// robot.
+pub fn command_batch_layout(bytes: &[u8]) -> Result<CommandBatch, DecodeError> {
+    if crate::wire::is_binary_commands(bytes) {
+        crate::wire::decode_commands(bytes)
+    } else {
+        json(bytes)
+    }
 }
 
 /// Whether `d` is a SHA-256 as 64 lowercase hex digits.
@@ -683,6 +706,7 @@ mod tests {
             robots: robots.iter().map(|r| r.to_string()).collect(),
             all,
             take_over: false,
+            tick_encoding: crate::wire::TickEncoding::Binary,
         };
         let c = claim_of(&["r1", "r2"], false);
         assert_eq!(claim(&bytes(&c)), Ok(c.clone()));
@@ -724,6 +748,7 @@ mod tests {
             brain: brain.clone(),
             setups: vec![setup.clone()],
             refused: None,
+            tick_encoding: crate::wire::TickEncoding::Json,
         };
         assert_eq!(claim_reply(&bytes(&reply)), Ok(reply.clone()));
         let mut r = reply.clone();

@@ -15,6 +15,7 @@ pub mod remote;
 pub mod snapshot;
 pub mod summary;
 pub mod validate;
+pub mod wire;
 
 pub use brain::BrainParams;
 pub use config::ScenarioConfig;

@@ -5,6 +5,7 @@
 //! `<session>/<brain>`.
 
 use crate::brain::BrainParams;
+use crate::wire::TickEncoding;
 use crate::{BrainSnapshot, MotorCommand, SensorFrame};
 use serde::{Deserialize, Serialize};
 
@@ -90,6 +91,9 @@ pub struct Claim {
     /// Replace the current owners of held robots.
     #[serde(default)]
     pub take_over: bool,
+    /// How this brain wants its tick queries and replies encoded (absent: JSON).
+    #[serde(default, skip_serializing_if = "TickEncoding::is_json")]
+    pub tick_encoding: TickEncoding,
 }
 
 /// The server's answer to a [`Claim`] (signed as [`crate::attach::Kind::ClaimReply`]): one setup
@@ -104,6 +108,10 @@ pub struct ClaimReply {
     pub setups: Vec<BrainSetup>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub refused: Option<Refusal>,
+    /// How the server will encode this brain's tick queries (absent: JSON). A brain replies in
+    /// the encoding of each query.
+    #[serde(default, skip_serializing_if = "TickEncoding::is_json")]
+    pub tick_encoding: TickEncoding,
 }
 
 /// Why a claim was refused.
@@ -294,6 +302,7 @@ mod tests {
             brain: "5d41402abc4b2a76b9719d911017c592".into(),
             setups: vec![setup],
             refused: None,
+            tick_encoding: TickEncoding::Binary,
         };
         let text = serde_json::to_string(&reply).expect("serialise");
         let back: ClaimReply = serde_json::from_str(&text).expect("parse");

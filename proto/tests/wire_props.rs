@@ -1,6 +1,7 @@
 //! Property tests of the wire types: every type survives a JSON round trip bit for bit, and
 //! malformed JSON (cut short, a value of the wrong type, an unknown field where the type denies
-//! them, a non-finite number) is refused with an error, never a panic, naming the field at fault.
+//! them, a non-finite number) is refused with an error, never a panic, naming the field at fault;
+//! and the binary tick messages do the same in their layout.
 
 mod strategies;
 
@@ -12,6 +13,7 @@ use serde_json::Value;
 use std::fmt::Debug;
 use strategies::*;
 use swarmstep_proto::decode::{self, DecodeError};
+use swarmstep_proto::remote::FrameBatch;
 use swarmstep_proto::*;
 
 /// Serialise, parse back, compare. Equality alone would let `-0.0` become `0.0`; comparing the
@@ -365,5 +367,100 @@ proptest! {
         let _ = decode::snapshot_reply(&bytes);
         let _ = decode::brain_snapshot(&bytes);
         let _ = decode::signal_log(&bytes);
+    }
+}
+
+/// `b` as the binary layout can carry it: one protocol version, one tick and one list of colours
+/// for the whole batch (the layout names them once).
+fn binary_shape(mut b: FrameBatch) -> FrameBatch {
+    let names: Vec<String> = b
+        .frames
+        .first()
+        .map(|f| f.colours.iter().map(|c| c.colour.clone()).collect())
+        .unwrap_or_default();
+    for f in &mut b.frames {
+        f.protocol_version = b.protocol_version;
+        f.tick = b.tick;
+        let template = f.colours.first().cloned();
+        f.colours.resize_with(names.len(), || {
+            template.clone().unwrap_or(ColourSense {
+                colour: String::new(),
+                vision: [0.5; 3],
+                touch: [true, false],
+            })
+        });
+        for (c, n) in f.colours.iter_mut().zip(&names) {
+            c.colour = n.clone();
+        }
+    }
+    b
+}
+
+fn frame_bits(f: &SensorFrame) -> Vec<u32> {
+    let mut out = bits32(&f.distance);
+    for c in &f.colours {
+        out.extend(bits32(&c.vision));
+    }
+    out.extend(bits32(&f.signals));
+    out
+}
+
+proptest! {
+    /// The binary layout (docs/PROTOCOL.md, "Binary tick messages") carries a batch of frames
+    /// and a batch of commands bit for bit, and the decoders that read JSON read it too.
+    #[test]
+    fn binary_tick_messages_round_trip_bit_for_bit(f in frame_batch(), mut c in command_batch()) {
+        let f = binary_shape(f);
+        let refs: Vec<&SensorFrame> = f.frames.iter().collect();
+        let bytes = wire::encode_frames(f.protocol_version, &f.session, &f.brain, f.tick, &refs)
+            .map_err(|e| TestCaseError::fail(e.to_string()))?;
+        let back = wire::decode_frames(&bytes).map_err(|e| TestCaseError::fail(e.to_string()))?;
+        prop_assert_eq!(&back, &f);
+        for (a, b) in back.frames.iter().zip(&f.frames) {
+            prop_assert_eq!(frame_bits(a), frame_bits(b));
+        }
+        for cmd in &mut c.commands {
+            cmd.protocol_version = c.protocol_version;
+        }
+        let bytes = wire::encode_commands(&c).map_err(|e| TestCaseError::fail(e.to_string()))?;
+        let back = decode::command_batch_layout(&bytes)
+            .map_err(|e| TestCaseError::fail(e.to_string()))?;
+        prop_assert_eq!(&back, &c);
+        for (a, b) in back.commands.iter().zip(&c.commands) {
+            prop_assert_eq!(bits32(&[a.left, a.right]), bits32(&[b.left, b.right]));
+            prop_assert_eq!(a.bias.as_deref().map(bits64), b.bias.as_deref().map(bits64));
+        }
+    }
+
+    /// A binary message cut anywhere is refused naming the field it stopped in, and arbitrary
+    /// bytes after either mark never panic a decoder.
+    #[test]
+    fn cut_or_corrupt_binary_messages_are_refused(
+        f in frame_batch(), c in command_batch(), cut in any::<Index>(),
+        noise in proptest::collection::vec(any::<u8>(), 0..256),
+    ) {
+        let f = binary_shape(f);
+        let refs: Vec<&SensorFrame> = f.frames.iter().collect();
+        let frames = wire::encode_frames(f.protocol_version, &f.session, &f.brain, f.tick, &refs)
+            .map_err(|e| TestCaseError::fail(e.to_string()))?;
+        let commands = wire::encode_commands(&c).map_err(|e| TestCaseError::fail(e.to_string()))?;
+        for bytes in [&frames, &commands] {
+            let at = 4 + cut.index(bytes.len() - 4);
+            let decoded = if bytes == &frames {
+                wire::decode_frames(&bytes[..at]).map(|_| ())
+            } else {
+                wire::decode_commands(&bytes[..at]).map(|_| ())
+            };
+            match decoded {
+                Err(e @ DecodeError::Binary { .. }) => prop_assert!(e.field().is_some(), "{}", e),
+                other => prop_assert!(false, "a cut at {} of {} gave {:?}", at, bytes.len(), other),
+            }
+        }
+        for magic in [wire::FRAME_MAGIC, wire::COMMAND_MAGIC] {
+            let mut bytes = magic.to_vec();
+            bytes.extend(&noise);
+            let _ = decode::frame_batch(&bytes);
+            let _ = decode::command_batch(&bytes);
+        }
     }
 }

@@ -16,6 +16,42 @@ async fn run_local(server: &Server) -> Result<Value> {
     server.run_local(json!({ "rewards": REWARDS })).await
 }
 
+/// A brain process asks for its tick queries as JSON or in the binary layout (docs/PROTOCOL.md,
+/// "Binary tick messages"), and gets what it asked for: here one robot each way. The run is the
+/// all-local one to the bit, and the session says which encoding each robot's brain gets.
+#[tokio::test(flavor = "multi_thread")]
+async fn json_and_binary_tick_queries_give_the_all_local_run() -> Result<()> {
+    let server = Server::start()?;
+    let s = server
+        .post(
+            "/v1/sessions",
+            json!({"preset": "paper-sim1", "brains": {"r1": "remote", "r2": "remote"}}),
+        )
+        .await?;
+    let (id, key) = id_and_key(&s)?;
+    let _json =
+        common::spawn_brain_with(&server.zenoh, &id, &key, "r1", &["--tick-encoding", "json"])?;
+    let _binary = spawn_brain(&server.zenoh, &id, &key, "r2")?;
+    let ready = server
+        .wait_for(&id, "paused", |s| status(s) == "paused")
+        .await?;
+    assert_eq!(ready["brains"]["r1"]["tick_encoding"], "json", "{ready}");
+    assert_eq!(ready["brains"]["r2"]["tick_encoding"], "binary", "{ready}");
+    let done = server.run_until(&id, json!({"rewards": REWARDS})).await?;
+    for r in ["r1", "r2"] {
+        common::assert_no_rejects(&done["brains"][r]);
+    }
+    let remote = server.get(&format!("/v1/sessions/{id}/summary")).await?;
+    let local = run_local(&server).await?;
+    assert_eq!(remote["rewards"], REWARDS);
+    assert_eq!(remote["ticks"], local["ticks"]);
+    assert_eq!(
+        remote["state_hash"], local["state_hash"],
+        "remote {remote}\nlocal {local}"
+    );
+    Ok(())
+}
+
 #[tokio::test(flavor = "multi_thread")]
 async fn paper_sim1_with_both_brains_remote_hashes_like_all_local() -> Result<()> {
     let server = Server::start()?;

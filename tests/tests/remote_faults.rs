@@ -69,6 +69,9 @@ enum Behaviour {
     WrongTick,
     /// A payload that is not JSON.
     Garbage,
+    /// A binary batch of commands (docs/PROTOCOL.md, "Binary tick messages") cut short in its
+    /// session name.
+    BinaryCutShort,
     /// A well-formed command for the frame's tick, in the name of another robot.
     WrongRobot,
     /// A well-formed command for the frame, of another protocol version.
@@ -258,6 +261,8 @@ impl FakeBrain {
                 let payload = match how {
                     Behaviour::WrongTick => reply(json!([command(tick + 1)]), json!([])),
                     Behaviour::Garbage => "{\"tick\": 0, \"commands\": [{\"left\": ".to_string(),
+                    // The mark, protocol version 3, then a session name of 2 bytes with 1 sent.
+                    Behaviour::BinaryCutShort => "SSC1\u{3}\0\0\0\u{2}\0\0\0s".to_string(),
                     Behaviour::WrongRobot => with(&|c| c["robot"] = json!("r2")),
                     Behaviour::OtherVersion => with(&|c| c["protocol_version"] = json!(99)),
                     Behaviour::OldEpoch => with(&|c| {
@@ -397,6 +402,16 @@ async fn a_brain_answering_for_the_wrong_tick_is_rejected_and_never_applied() ->
 #[tokio::test(flavor = "multi_thread")]
 async fn a_brain_answering_garbage_is_rejected_and_never_applied() -> Result<()> {
     never_applied_under_wait(Behaviour::Garbage, "rejects", "not valid JSON").await
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_brain_answering_a_cut_binary_batch_is_rejected_and_never_applied() -> Result<()> {
+    never_applied_under_wait(
+        Behaviour::BinaryCutShort,
+        "rejects",
+        "not a valid binary message at session: text of 2 bytes at byte 8, but only 1 bytes follow",
+    )
+    .await
 }
 
 #[tokio::test(flavor = "multi_thread")]

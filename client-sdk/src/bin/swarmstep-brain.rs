@@ -7,6 +7,7 @@ use clap::Parser;
 use std::path::PathBuf;
 use std::time::Duration;
 use swarmstep_proto::BrainParams;
+use swarmstep_proto::wire::TickEncoding;
 use swarmstep_sdk::SpikingBrain;
 use swarmstep_sdk::remote::{self, AttachConfig};
 
@@ -46,6 +47,10 @@ struct Args {
     /// Brain parameters (JSON, `BrainParams`) instead of the session's.
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
+    /// How to ask for each tick's frames and to answer them: `binary` (docs/PROTOCOL.md, "Binary
+    /// tick messages") or `json`, as every other message.
+    #[arg(long, value_name = "ENCODING", value_parser = ["binary", "json"], default_value = "binary")]
+    tick_encoding: String,
 }
 
 fn main() -> std::process::ExitCode {
@@ -94,6 +99,10 @@ fn brain(args: Args) -> anyhow::Result<()> {
     cfg.take_over = args.take_over;
     cfg.retry = Duration::from_millis(200);
     cfg.session_grace = Duration::from_secs_f64(args.session_grace);
+    cfg.tick_encoding = match args.tick_encoding.as_str() {
+        "json" => TickEncoding::Json,
+        _ => TickEncoding::Binary,
+    };
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()

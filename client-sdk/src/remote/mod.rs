@@ -19,6 +19,7 @@ use swarmstep_proto::remote::{
     self as keys, BrainSetup, Claim, CommandBatch, DigestBatch, FrameBatch, LeaseAnswer,
     LeaseQuery, Refused, SnapshotReply, StateDigest, parameter,
 };
+use swarmstep_proto::wire::{self, TickEncoding};
 use swarmstep_proto::{MotorCommand, PROTOCOL_VERSION, SensorFrame};
 use zenoh::Wait;
 use zenoh::query::{ConsolidationMode, QueryTarget};
@@ -77,6 +78,9 @@ pub struct AttachConfig {
     pub retry: Duration,
     /// How long the session's token may be missing, while connected, before the brain ends.
     pub session_grace: Duration,
+    /// How to ask for the tick queries to be encoded (binary by default: a tick's frames in
+    /// about a quarter of the bytes of their JSON, read and written without parsing text).
+    pub tick_encoding: TickEncoding,
 }
 
 impl AttachConfig {
@@ -91,6 +95,7 @@ impl AttachConfig {
             key: key.to_string(),
             retry: Duration::from_millis(200),
             session_grace: SESSION_GONE_GRACE,
+            tick_encoding: TickEncoding::Binary,
         }
     }
 }
@@ -163,20 +168,25 @@ impl<B: Brain> Server<B> {
         })
     }
 
-    fn signed(
-        &self,
-        kind: Kind,
-        value: &impl serde::Serialize,
-    ) -> Result<(String, String), String> {
-        let text = serde_json::to_string(value).map_err(|e| e.to_string())?;
-        let sig = attach::sign(
-            &self.key,
-            kind,
-            &self.session,
-            &self.brain_id,
-            text.as_bytes(),
-        );
-        Ok((text, sig))
+    fn signed(&self, kind: Kind, value: &impl serde::Serialize) -> Signed {
+        let body = serde_json::to_vec(value).map_err(|e| e.to_string())?;
+        Ok(self.sign(kind, body))
+    }
+
+    fn sign(&self, kind: Kind, body: Vec<u8>) -> (Vec<u8>, String) {
+        let sig = attach::sign(&self.key, kind, &self.session, &self.brain_id, &body);
+        (body, sig)
+    }
+
+    /// The signed reply to a tick query, in the encoding the query came in.
+    fn signed_commands(&self, reply: &CommandBatch, encoding: TickEncoding) -> Signed {
+        match encoding {
+            TickEncoding::Json => self.signed(Kind::Command, reply),
+            TickEncoding::Binary => {
+                let body = wire::encode_commands(reply).map_err(|e| e.to_string())?;
+                Ok(self.sign(Kind::Command, body))
+            }
+        }
     }
 
     fn build(&self, setup: &BrainSetup) -> Result<Robot<B>, String> {
@@ -214,7 +224,7 @@ impl<B: Brain> Server<B> {
     }
 
     /// The signed answer to a signed lease query.
-    fn lease(&mut self, payload: &[u8], sig: Option<&[u8]>) -> Result<(String, String), String> {
+    fn lease(&mut self, payload: &[u8], sig: Option<&[u8]>) -> Signed {
         self.verify(Kind::Lease, payload, sig)?;
         let q: LeaseQuery = swarmstep_proto::decode::lease_query(payload)
             .map_err(|e| format!("lease query refused: {e}"))?;
@@ -271,8 +281,13 @@ impl<B: Brain> Server<B> {
 
     /// The signed commands for a signed batch of frames: every robot stepped (in parallel), or
     /// answered from its cache when the frame comes again, or refused with the reason.
-    fn tick(&mut self, payload: &[u8], sig: Option<&[u8]>) -> Result<(String, String), String> {
+    fn tick(&mut self, payload: &[u8], sig: Option<&[u8]>) -> Signed {
         self.verify(Kind::Frame, payload, sig)?;
+        let encoding = if wire::is_binary_frames(payload) {
+            TickEncoding::Binary
+        } else {
+            TickEncoding::Json
+        };
         let mut reply = CommandBatch {
             protocol_version: PROTOCOL_VERSION,
             session: self.session.clone(),
@@ -285,9 +300,12 @@ impl<B: Brain> Server<B> {
             Ok(b) => b,
             Err(e) => {
                 // Refuse every robot this brain serves: the server counts it against the owner.
-                let tick = serde_json::from_slice::<serde_json::Value>(payload)
-                    .ok()
-                    .and_then(|v| v["tick"].as_u64());
+                let tick = match encoding {
+                    TickEncoding::Json => serde_json::from_slice::<serde_json::Value>(payload)
+                        .ok()
+                        .and_then(|v| v["tick"].as_u64()),
+                    TickEncoding::Binary => None,
+                };
                 reply.tick = tick.unwrap_or(0);
                 reply.refused = self
                     .robots
@@ -299,7 +317,7 @@ impl<B: Brain> Server<B> {
                         message: format!("unparseable frames: {e}"),
                     })
                     .collect();
-                return self.signed(Kind::Command, &reply);
+                return self.signed_commands(&reply, encoding);
             }
         };
         reply.tick = batch.tick;
@@ -352,11 +370,11 @@ impl<B: Brain> Server<B> {
             todo.into_iter().map(|(r, f)| step(r, f)).collect()
         };
         reply.commands.extend(stepped);
-        self.signed(Kind::Command, &reply)
+        self.signed_commands(&reply, encoding)
     }
 
     /// The signed answer to a signed state query.
-    fn state(&self, parameters: &str, sig: Option<&[u8]>) -> Result<(String, String), String> {
+    fn state(&self, parameters: &str, sig: Option<&[u8]>) -> Signed {
         self.verify(Kind::State, parameters.as_bytes(), sig)?;
         let header = |robot: &str, epoch: u64| SnapshotReply {
             protocol_version: PROTOCOL_VERSION,
@@ -482,6 +500,7 @@ pub async fn claim(
         },
         all: cfg.all,
         take_over: cfg.take_over,
+        tick_encoding: cfg.tick_encoding,
     })
     .map_err(zerr)?;
     let sig = attach::sign(
@@ -535,6 +554,10 @@ pub async fn claim(
                             message: x.message,
                         });
                     }
+                    tracing::debug!(
+                        "claim accepted; tick queries come as {}",
+                        r.tick_encoding.name()
+                    );
                     return Ok(r.setups);
                 }
                 Err(e) => {
@@ -592,8 +615,11 @@ fn signature_of(q: &zenoh::query::Query) -> Option<Vec<u8>> {
     q.attachment().map(|a| a.to_bytes().into_owned())
 }
 
-/// A signed answer (text, signature) to a query, or why there is none.
-type Answerer<B> = fn(&mut Server<B>, &zenoh::query::Query) -> Result<(String, String), String>;
+/// An answer to a query (payload, signature), or why there is none.
+type Signed = Result<(Vec<u8>, String), String>;
+
+/// A signed answer to a query, or why there is none.
+type Answerer<B> = fn(&mut Server<B>, &zenoh::query::Query) -> Signed;
 
 /// Declare a queryable on `key` whose queries are answered inside zenoh's callback, on the
 /// thread that received them — no channel and no task switch between the frames and their

@@ -77,6 +77,9 @@ pub struct BrainStatus {
     /// The epoch of its lease: it goes up with every new owner and every reset.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub epoch: Option<u64>,
+    /// How the holder's tick queries are encoded (`json` or `binary`, as its claim asked).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tick_encoding: Option<crate::wire::TickEncoding>,
     /// Commands applied.
     pub replies: u64,
     /// Frames not answered within the deadline (or with no brain to answer).

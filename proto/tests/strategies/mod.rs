@@ -20,6 +20,7 @@ use swarmstep_proto::remote::{
 };
 use swarmstep_proto::snapshot::{RobotPose, TargetState};
 use swarmstep_proto::summary::CycleStats;
+use swarmstep_proto::wire::TickEncoding;
 use swarmstep_proto::*;
 
 pub fn f32s() -> impl Strategy<Value = f32> {
@@ -282,15 +283,17 @@ pub fn claim() -> impl Strategy<Value = Claim> {
         vec(text(), 0..3),
         any::<bool>(),
         any::<bool>(),
+        prop_oneof![Just(TickEncoding::Json), Just(TickEncoding::Binary)],
     )
         .prop_map(
-            |(protocol_version, session, brain, robots, all, take_over)| Claim {
+            |(protocol_version, session, brain, robots, all, take_over, tick_encoding)| Claim {
                 protocol_version,
                 session,
                 brain,
                 robots,
                 all,
                 take_over,
+                tick_encoding,
             },
         )
 }

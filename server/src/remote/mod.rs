@@ -21,6 +21,7 @@ use swarmstep_proto::remote::{
     self as keys, BrainSetup, Claim, ClaimReply, CommandBatch, DigestBatch, LeaseAnswer,
     LeaseQuery, Refusal, Refused, SnapshotReply, StateDigest,
 };
+use swarmstep_proto::wire::{self, TickEncoding};
 use swarmstep_proto::{BrainSnapshot, MotorCommand, PROTOCOL_VERSION, SensorFrame};
 use swarmstep_sdk::{Brain, StateHasher};
 use zenoh::Wait;
@@ -313,11 +314,12 @@ impl InFlight {
     }
 }
 
-/// The frames of one tick for one brain.
+/// The frames of one tick for one brain, and how its claim asked for them to be encoded.
 #[derive(Debug)]
 pub struct Batch<'a> {
     pub brain: &'a str,
     pub frames: Vec<&'a SensorFrame>,
+    pub encoding: TickEncoding,
 }
 
 /// The verdict on one robot's entry in a [`CommandBatch`].
@@ -790,21 +792,12 @@ impl Link {
             .iter()
             .map(|b| {
                 let start = Instant::now();
-                let handler = serde_json::to_string(&BatchRef {
-                    protocol_version: PROTOCOL_VERSION,
-                    session: &self.id,
-                    brain: b.brain,
-                    tick,
-                    frames: &b.frames,
-                })
-                .map_err(zerr)
-                .and_then(|text| {
-                    let sig =
-                        attach::sign(&self.key, Kind::Frame, &self.id, b.brain, text.as_bytes());
+                let handler = encode_batch(&self.id, tick, b).and_then(|body| {
+                    let sig = attach::sign(&self.key, Kind::Frame, &self.id, b.brain, &body);
                     let (callback, replies) = replies();
                     self.session
                         .get(keys::tick_key(&self.id, b.brain))
-                        .payload(text)
+                        .payload(body)
                         .attachment(sig)
                         // Every queryable on the key gets the frames and a peer without the key
                         // cannot crowd out the brain's answer: each reply is judged on its own.
@@ -882,7 +875,7 @@ impl Link {
                         q.foreign += 1;
                         continue;
                     }
-                    break match swarmstep_proto::decode::json::<CommandBatch>(&bytes) {
+                    break match swarmstep_proto::decode::command_batch_layout(&bytes) {
                         Ok(b) if b.protocol_version != PROTOCOL_VERSION => {
                             BatchOutcome::Rejected(format!(
                                 "the reply speaks protocol version {}, the server {PROTOCOL_VERSION}",
@@ -944,6 +937,23 @@ impl Link {
 
     fn answer_of(&self, brain: &str, replies: &Replies) -> Result<Vec<u8>, String> {
         answer_of(&self.key, &self.id, brain, replies)
+    }
+}
+
+/// The payload of `b`'s tick query for `tick` in the encoding its brain asked for.
+fn encode_batch(session: &str, tick: u64, b: &Batch<'_>) -> Result<Vec<u8>, RemoteError> {
+    match b.encoding {
+        TickEncoding::Json => serde_json::to_vec(&BatchRef {
+            protocol_version: PROTOCOL_VERSION,
+            session,
+            brain: b.brain,
+            tick,
+            frames: &b.frames,
+        })
+        .map_err(zerr),
+        TickEncoding::Binary => {
+            wire::encode_frames(PROTOCOL_VERSION, session, b.brain, tick, &b.frames).map_err(zerr)
+        }
     }
 }
 

@@ -26,6 +26,7 @@ use std::sync::mpsc::Receiver;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use swarmstep_proto::remote::{BrainSetup, Claim, ClaimReply, Lease, Refusal};
+use swarmstep_proto::wire::TickEncoding;
 use swarmstep_proto::{Event, MotorCommand, PROTOCOL_VERSION, ScenarioConfig};
 
 /// Pause before a failed lease query of a brain whose liveliness token is there is sent again.
@@ -84,6 +85,8 @@ struct BrainLink {
     reason: &'static str,
     query: Option<LeaseCheck>,
     next_query: Option<Instant>,
+    /// How its tick queries are encoded: what its last accepted claim asked for.
+    encoding: TickEncoding,
 }
 
 /// The remote brains of a session.
@@ -347,6 +350,9 @@ impl RemoteHost {
                         brain: c.brain.clone(),
                         setups,
                         refused: None,
+                        // The server reads and writes both encodings: the brain gets what it
+                        // asked for.
+                        tick_encoding: c.tick_encoding,
                     },
                     Err(refusal) => self.refusal(&c.brain, refusal),
                 };
@@ -362,6 +368,7 @@ impl RemoteHost {
             brain: brain.to_string(),
             setups: Vec::new(),
             refused: Some(refusal),
+            tick_encoding: TickEncoding::Json,
         }
     }
 
@@ -439,6 +446,7 @@ impl RemoteHost {
         }
         let link = self.brains.entry(c.brain.clone()).or_default();
         link.dirty = true;
+        link.encoding = c.tick_encoding;
         if link.reason.is_empty() || link.reason == "revoke" {
             link.reason = "attach";
         }
@@ -688,6 +696,11 @@ impl RemoteHost {
                 .map(|(brain, frames)| Batch {
                     brain,
                     frames: frames.clone(),
+                    encoding: self
+                        .brains
+                        .get(brain)
+                        .map(|l| l.encoding)
+                        .unwrap_or_default(),
                 })
                 .collect();
             if !batches.is_empty() {
@@ -713,21 +726,17 @@ impl RemoteHost {
             }
         };
         for (x, frames) in answers {
-            let batch = Batch {
-                brain: &x.brain,
-                frames: frames.iter().collect(),
-            };
+            let sent: Vec<&swarmstep_proto::SensorFrame> = frames.iter().collect();
             let ms = x.rtt.as_secs_f64() * 1e3;
             let verdicts: Vec<(String, Verdict)> = match &x.outcome {
-                BatchOutcome::Commands(c) => judge(&batch.frames, c),
-                BatchOutcome::Rejected(why) => batch
-                    .frames
+                BatchOutcome::Commands(c) => judge(&sent, c),
+                BatchOutcome::Rejected(why) => sent
                     .iter()
                     .map(|f| (f.robot.clone(), Verdict::Reject(why.clone())))
                     .collect(),
                 BatchOutcome::Timeout | BatchOutcome::NoBrain => Vec::new(),
             };
-            for f in &batch.frames {
+            for f in &sent {
                 let Some(l) = self.robots.get_mut(&f.robot) else {
                     continue;
                 };
@@ -903,6 +912,11 @@ impl RemoteHost {
             .map(|(r, l)| {
                 let mut s = l.status.clone();
                 s.attached = self.served(r);
+                s.tick_encoding = l
+                    .holder
+                    .as_ref()
+                    .and_then(|b| self.brains.get(b))
+                    .map(|b| b.encoding);
                 let mut v: Vec<f64> = l.rtts.iter().copied().collect();
                 v.sort_by(f64::total_cmp);
                 let at = |q: f64| {

@@ -88,17 +88,18 @@ fn quick_bench_prints_every_figure() {
             (
                 f["robots"].as_u64().expect("robots"),
                 f["brains"].as_str().expect("brains"),
+                f["tick_encoding"].as_str().expect("tick_encoding"),
             )
         })
         .collect();
     assert_eq!(
         cases,
         [
-            (2, "in_process"),
-            (2, "one_process"),
-            (2, "processes"),
-            (32, "one_process"),
-            (32, "processes")
+            (2, "in_process", "binary"),
+            (2, "one_process", "binary"),
+            (2, "processes", "binary"),
+            (32, "one_process", "binary"),
+            (32, "processes", "binary")
         ]
     );
 }

@@ -79,7 +79,7 @@ pub struct AttachConfig {
     /// How long the session's token may be missing, while connected, before the brain ends.
     pub session_grace: Duration,
     /// How to ask for the tick queries to be encoded (binary by default: a tick's frames in
-    /// about a quarter of the bytes of their JSON, read and written without parsing text).
+    /// about a fifth of the bytes of their JSON, read and written without parsing text).
     pub tick_encoding: TickEncoding,
 }
 

@@ -16,6 +16,7 @@ use crate::session::{Experiment, ExperimentError, StopCondition};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::time::{Duration, Instant};
+use swarmstep_proto::wire::TickEncoding;
 use swarmstep_sdk::bench::{bench_neuron_updates, paper_brains, sample_frame};
 use swarmstep_sdk::{Brain, BrainError};
 
@@ -126,15 +127,17 @@ impl BenchPlan {
     }
 }
 
-/// Remote robots: 2 (one runner in this process — the headline —, one `swarmstep-brain` process
-/// for both, one each), 32 (one process for all, one each) and, with `ticks_256` > 0, 256 in one
-/// process.
+/// Remote robots, every brain asking for binary tick messages: 2 (one runner in this process —
+/// the headline —, one `swarmstep-brain` process for both, one each), 32 (one process for all,
+/// one each) and, with `ticks_256` > 0, 256 in one process, then again with JSON tick messages
+/// (what a brain that does not ask gets, the Python one's).
 fn remote_cases(ticks_2: u64, ticks_32: u64, ticks_256: u64) -> Vec<remote::Case> {
     use remote::{Case, Hosting};
     let case = |robots, hosting, ticks| Case {
         robots,
         hosting,
         ticks,
+        encoding: TickEncoding::Binary,
     };
     let mut cases = vec![
         case(2, Hosting::InProcess, ticks_2),
@@ -145,6 +148,10 @@ fn remote_cases(ticks_2: u64, ticks_32: u64, ticks_256: u64) -> Vec<remote::Case
     ];
     if ticks_256 > 0 {
         cases.push(case(256, Hosting::OneProcess, ticks_256));
+        cases.push(Case {
+            encoding: TickEncoding::Json,
+            ..case(256, Hosting::OneProcess, ticks_256)
+        });
     }
     cases
 }
@@ -359,10 +366,11 @@ pub fn remote_figures(
         match remote::tick_overhead(case) {
             Ok(f) => {
                 note(format!(
-                    "remote brains ({} robots, {hosting}, Zenoh on loopback, {} ticks): overhead \
-                     (remote tick − local tick) p50 {:.0} µs ({:.1} µs per robot), p99 {:.0} µs; \
-                     round trip p50 {:.0} µs, p99 {:.0} µs",
+                    "remote brains ({} robots, {hosting}, {} tick messages, Zenoh on loopback, {} \
+                     ticks): overhead (remote tick − local tick) p50 {:.0} µs ({:.1} µs per \
+                     robot), p99 {:.0} µs; round trip p50 {:.0} µs, p99 {:.0} µs",
                     case.robots,
+                    case.encoding.name(),
                     case.ticks,
                     f.overhead_us.p50,
                     f.overhead_per_robot_us_p50,

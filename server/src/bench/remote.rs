@@ -17,6 +17,7 @@ use crate::session::Experiment;
 use serde::Serialize;
 use std::time::{Duration, Instant};
 use swarmstep_proto::config::BrainHost;
+use swarmstep_proto::wire::TickEncoding;
 use swarmstep_sdk::remote::{AttachConfig, reference_brain};
 
 /// Ticks before the measured ones: the first operations on a Zenoh session are slower.
@@ -58,6 +59,8 @@ pub struct Case {
     pub robots: usize,
     pub hosting: Hosting,
     pub ticks: u64,
+    /// How the brains ask for their tick queries.
+    pub encoding: TickEncoding,
 }
 
 /// Per-tick cost (µs) of remote brains over local ones (remote tick − local tick, tick by
@@ -66,6 +69,7 @@ pub struct Case {
 pub struct RemoteFigure {
     pub robots: usize,
     pub brains: Hosting,
+    pub tick_encoding: TickEncoding,
     pub ticks: u64,
     pub overhead_us: Percentiles,
     /// `overhead_us.p50` per robot.
@@ -124,16 +128,18 @@ impl Drop for Children {
 impl Brains {
     fn start(
         runtime: &tokio::runtime::Runtime,
-        hosting: Hosting,
+        case: Case,
         robots: &[String],
         endpoint: &str,
         key: &str,
     ) -> Result<Brains, BenchError> {
+        let hosting = case.hosting;
         if hosting == Hosting::InProcess {
             let (stop, mut stopped) = tokio::sync::watch::channel(false);
             let mut attach =
                 AttachConfig::new(vec![endpoint.to_string()], SESSION, robots.to_vec(), key);
             attach.retry = Duration::from_millis(50);
+            attach.tick_encoding = case.encoding;
             let task = runtime.spawn(async move {
                 let stop = async move {
                     let _ = stopped.wait_for(|s| *s).await;
@@ -166,6 +172,7 @@ impl Brains {
             let child = std::process::Command::new(&brain)
                 .args(["--connect", endpoint, "--session", SESSION, "--robots", g])
                 .args(["--key", key])
+                .args(["--tick-encoding", case.encoding.name()])
                 .env("RUST_LOG", "warn")
                 .stdin(std::process::Stdio::null())
                 .stdout(std::process::Stdio::null())
@@ -223,7 +230,7 @@ fn measure(
         .map_err(err)?
         .ok_or_else(|| err("no remote robots"))?;
     let mut remote = Experiment::with_remote(cfg, seed, |robot, _| Box::new(host.stand_in(robot)))?;
-    let brains = Brains::start(runtime, case.hosting, &robots, endpoint, &key)?;
+    let brains = Brains::start(runtime, case, &robots, endpoint, &key)?;
 
     let measured = (|| {
         let start = Instant::now();
@@ -282,6 +289,7 @@ fn measure(
         Ok(RemoteFigure {
             robots: case.robots,
             brains: case.hosting,
+            tick_encoding: case.encoding,
             ticks: case.ticks,
             overhead_per_robot_us_p50: overhead_us.p50 / case.robots as f64,
             overhead_us,
@@ -305,6 +313,7 @@ mod tests {
             robots: 2,
             hosting: Hosting::InProcess,
             ticks: 10,
+            encoding: TickEncoding::Binary,
         })
         .expect("measured");
         assert!(f.round_trip_us.p50 > 0.0 && f.round_trip_us.p50 <= f.round_trip_us.p99);

@@ -76,7 +76,7 @@ fn quick_bench_prints_every_figure() {
     // 2 and 32 robots: one runner in the bench's process (2 only), one swarmstep-brain process for
     // all, one process each (built with the workspace, so none is skipped here). The full bench
     // adds 256 robots in one process.
-    let cases: Vec<(u64, &str)> = r["remote"]
+    let cases: Vec<(u64, &str, &str)> = r["remote"]
         .as_array()
         .expect("remote is a list")
         .iter()

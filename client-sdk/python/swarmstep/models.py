@@ -79,6 +79,16 @@ def _literal_StdpGate(value: Any, where: str) -> StdpGate:
     return cast(StdpGate, d.as_str(value, where))
 
 
+# How a brain process's tick queries and their replies are encoded. A brain asks for one in its
+# claim; the server's claim reply says which it will send. Every other message is JSON.
+TickEncoding: TypeAlias = Literal["json", "binary"]
+TICK_ENCODING_VALUES: tuple[str, ...] = ("json", "binary")
+
+
+def _literal_TickEncoding(value: Any, where: str) -> TickEncoding:
+    return cast(TickEncoding, d.as_str(value, where))
+
+
 @dataclass(frozen=True)
 class Arena:
     """Arena."""
@@ -493,6 +503,7 @@ class BrainStatus:
     # Round trip of the brain's tick query over the last 1024 replies (ms).
     rtt_p50_ms: float | None = None
     rtt_p99_ms: float | None = None
+    tick_encoding: TickEncoding | None = None
     raw: dict[str, Any] = dataclasses.field(default_factory=dict, repr=False, compare=False)
 
     @classmethod
@@ -514,6 +525,7 @@ class BrainStatus:
             last_error=d.opt(o, "last_error", d.as_str, where),
             rtt_p50_ms=d.opt(o, "rtt_p50_ms", d.as_float, where),
             rtt_p99_ms=d.opt(o, "rtt_p99_ms", d.as_float, where),
+            tick_encoding=d.opt(o, "tick_encoding", _literal_TickEncoding, where),
             raw=o,
         )
 
@@ -540,6 +552,8 @@ class BrainStatus:
             out["rtt_p50_ms"] = self.rtt_p50_ms
         if self.rtt_p99_ms is not None:
             out["rtt_p99_ms"] = self.rtt_p99_ms
+        if self.tick_encoding is not None:
+            out["tick_encoding"] = self.tick_encoding
         return out
 
 

@@ -44,6 +44,7 @@ fn quick_bench_prints_every_figure() {
             "swarm",
             "remote_tick_overhead_us",
             "remote",
+            "zenoh_exchange_us",
             "http_neuron_query_ms",
             "peak_rss_mb",
         ],
@@ -73,6 +74,7 @@ fn quick_bench_prints_every_figure() {
     }
     percentiles(&r["http_neuron_query_ms"], "http_neuron_query_ms");
     percentiles(&r["remote_tick_overhead_us"], "remote_tick_overhead_us");
+    percentiles(&r["zenoh_exchange_us"], "zenoh_exchange_us");
     // 2 and 32 robots: one runner in the bench's process (2 only), one swarmstep-brain process for
     // all, one process each (built with the workspace, so none is skipped here). The full bench
     // adds 256 robots in one process.
@@ -113,7 +115,10 @@ fn only_prints_one_group_of_figures() {
         ("paper", &["paper_sim1_40_rewards_s", "robot_step_us"]),
         ("swarm", &["swarm"]),
         ("http", &["http_neuron_query_ms"]),
-        ("remote", &["remote", "remote_tick_overhead_us"]),
+        (
+            "remote",
+            &["remote", "remote_tick_overhead_us", "zenoh_exchange_us"],
+        ),
     ];
     for (group, figures) in groups {
         let out = run_ok(&["bench", "--quick", "--json", "--only", group]);

@@ -73,7 +73,8 @@ pub enum Only {
     Swarm,
     /// The HTTP API under load (`http_neuron_query_ms`).
     Http,
-    /// Remote brains over Zenoh (`remote_tick_overhead_us`, `remote`).
+    /// Remote brains over Zenoh (`remote_tick_overhead_us`, `remote`), and Zenoh's own exchange
+    /// beside them (`zenoh_exchange_us`).
     Remote,
 }
 
@@ -94,6 +95,8 @@ pub struct BenchPlan {
     pub swarm_max_ticks: u64,
     /// Remote-brain measurements; the first is the headline figure (2 robots, brains in process).
     pub remote: Vec<remote::Case>,
+    /// Bare Zenoh exchanges measured for the floor under the remote figures.
+    pub zenoh_exchanges: u64,
     pub http: http::HttpLoad,
 }
 
@@ -108,6 +111,7 @@ impl BenchPlan {
             swarm_budget: Duration::from_secs(15),
             swarm_max_ticks: 2_000,
             remote: remote_cases(2_000, 300, 100),
+            zenoh_exchanges: 2_000,
             http: http::HttpLoad::full(),
         }
     }
@@ -122,6 +126,7 @@ impl BenchPlan {
             swarm_budget: Duration::from_millis(500),
             swarm_max_ticks: 20,
             remote: remote_cases(30, 5, 0),
+            zenoh_exchanges: 30,
             http: http::HttpLoad::quick(),
         }
     }
@@ -221,6 +226,9 @@ pub struct Report {
     pub remote_tick_overhead_us: Option<Percentiles>,
     /// Every remote measurement (2 and 32 robots, brains in this process or one process each).
     pub remote: Vec<remote::RemoteFigure>,
+    /// Zenoh's own query and reply on loopback, nothing else (µs): the floor under
+    /// `remote_tick_overhead_us` on this machine ([`remote::zenoh_floor`]).
+    pub zenoh_exchange_us: Option<Percentiles>,
     pub http_neuron_query_ms: Option<Percentiles>,
     pub peak_rss_mb: f64,
 }
@@ -260,6 +268,7 @@ pub fn run(plan: &BenchPlan, note: &mut dyn FnMut(String)) -> Result<Report, Ben
     let swarm = swarm_figures(plan, note)?;
     let load = http_figure(plan, note)?;
     let remote = remote_figures(plan, note)?;
+    let zenoh_exchange_us = zenoh_floor(plan, note);
     let peak_rss_mb = peak_rss(note);
     Ok(Report {
         neuron_updates_per_s,
@@ -268,6 +277,7 @@ pub fn run(plan: &BenchPlan, note: &mut dyn FnMut(String)) -> Result<Report, Ben
         swarm,
         remote_tick_overhead_us: headline(&remote),
         remote,
+        zenoh_exchange_us,
         http_neuron_query_ms: load.latency,
         peak_rss_mb,
     })
@@ -352,6 +362,24 @@ pub fn http_figure(
         load.sessions_unchanged,
     ));
     Ok(load)
+}
+
+/// Zenoh's own exchange (the floor under the remote figures), or `None` with a note saying why.
+fn zenoh_floor(plan: &BenchPlan, note: &mut dyn FnMut(String)) -> Option<Percentiles> {
+    match remote::zenoh_floor(plan.zenoh_exchanges) {
+        Ok(p) => {
+            note(format!(
+                "Zenoh alone (a query and its reply on loopback, empty answer, {} exchanges): \
+                 round trip p50 {:.0} µs, p99 {:.0} µs: the floor under the remote figures",
+                plan.zenoh_exchanges, p.p50, p.p99
+            ));
+            Some(p)
+        }
+        Err(e) => {
+            note(format!("Zenoh alone: not measured: {e}"));
+            None
+        }
+    }
 }
 
 /// Remote brains over Zenoh (figure 4). A case that cannot run (e.g. `swarmstep-brain` not
@@ -478,6 +506,7 @@ pub fn command(args: &BenchArgs) -> Result<Option<Report>, BenchError> {
             serde_json::json!({
                 "remote_tick_overhead_us": headline(&figures),
                 "remote": figures,
+                "zenoh_exchange_us": zenoh_floor(&plan, &mut note),
             })
         }
     };

@@ -102,6 +102,69 @@ pub fn tick_overhead(case: Case) -> Result<RemoteFigure, BenchError> {
     result
 }
 
+/// Zenoh's own exchange on this machine, the floor under any remote tick: `exchanges` queries
+/// from a peer session like the server's to a client session like a brain's, on loopback TCP in
+/// this process, each answered at once from the queryable's callback with a small payload (no
+/// signature, no JSON, no brain). Round trip per exchange (µs), after [`WARM_UP`] exchanges.
+pub fn zenoh_floor(exchanges: u64) -> Result<Percentiles, BenchError> {
+    use zenoh::Wait;
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()?;
+    let port = std::net::TcpListener::bind("127.0.0.1:0")?
+        .local_addr()?
+        .port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let (peer, client) = runtime.block_on(async {
+        let peer = crate::remote::open(std::slice::from_ref(&endpoint), &[])
+            .await
+            .map_err(err)?;
+        let config =
+            swarmstep_sdk::remote::client_config(std::slice::from_ref(&endpoint)).map_err(err)?;
+        let client = zenoh::open(config).await.map_err(err)?;
+        Ok::<_, BenchError>((peer, client))
+    })?;
+    let key = "swarmstep/bench-floor/tick";
+    let measured = (|| {
+        let _queryable = client
+            .declare_queryable(key)
+            .callback(|q| {
+                let _ = q.reply(q.key_expr().clone(), b"{}".as_slice()).wait();
+            })
+            .wait()
+            .map_err(err)?;
+        let mut rtts = Vec::with_capacity(exchanges as usize);
+        let start = Instant::now();
+        let mut t = 0;
+        while t < WARM_UP + exchanges {
+            let began = Instant::now();
+            let replies = peer.get(key).payload("{}").wait().map_err(err)?;
+            match replies.recv() {
+                Ok(r) if r.result().is_ok() => {}
+                // The client's queryable is not known to the peer yet: ask again.
+                _ if t == 0 && start.elapsed() < PATIENCE => {
+                    std::thread::sleep(Duration::from_millis(10));
+                    continue;
+                }
+                _ => return Err(err("no reply from the bench's own queryable")),
+            }
+            if t >= WARM_UP {
+                rtts.push(began.elapsed().as_secs_f64() * 1e6);
+            }
+            t += 1;
+        }
+        Percentiles::of(&mut rtts).ok_or_else(|| err("no exchanges"))
+    })();
+    runtime.block_on(async {
+        for z in [client, peer] {
+            if let Err(e) = z.close().await {
+                tracing::warn!("closing a bench zenoh session: {e}");
+            }
+        }
+    });
+    measured
+}
+
 /// The brains of a measurement, stopped when dropped.
 enum Brains {
     InProcess {

@@ -22,13 +22,8 @@ async fn run_local(server: &Server) -> Result<Value> {
 #[tokio::test(flavor = "multi_thread")]
 async fn json_and_binary_tick_queries_give_the_all_local_run() -> Result<()> {
     let server = Server::start()?;
-    let s = server
-        .post(
-            "/v1/sessions",
-            json!({"preset": "paper-sim1", "brains": {"r1": "remote", "r2": "remote"}}),
-        )
-        .await?;
-    let (id, key) = id_and_key(&s)?;
+    let (s, id, key) = server.both_remote().await?;
+    assert_eq!(status(&s), "waiting_for_brains", "{s}");
     let _json =
         common::spawn_brain_with(&server.zenoh, &id, &key, "r1", &["--tick-encoding", "json"])?;
     let _binary = spawn_brain(&server.zenoh, &id, &key, "r2")?;
@@ -41,27 +36,29 @@ async fn json_and_binary_tick_queries_give_the_all_local_run() -> Result<()> {
     for r in ["r1", "r2"] {
         common::assert_no_rejects(&done["brains"][r]);
     }
+    like_all_local(&server, &id).await?;
+    Ok(())
+}
+
+/// Session `id`'s summary is the all-local run's: the same rewards, ticks, state hash and
+/// robots. Returns the summary.
+async fn like_all_local(server: &Server, id: &str) -> Result<Value> {
     let remote = server.get(&format!("/v1/sessions/{id}/summary")).await?;
-    let local = run_local(&server).await?;
+    let local = run_local(server).await?;
     assert_eq!(remote["rewards"], REWARDS);
     assert_eq!(remote["ticks"], local["ticks"]);
     assert_eq!(
         remote["state_hash"], local["state_hash"],
         "remote {remote}\nlocal {local}"
     );
-    Ok(())
+    assert_eq!(remote["robots"], local["robots"]);
+    Ok(remote)
 }
 
 #[tokio::test(flavor = "multi_thread")]
 async fn paper_sim1_with_both_brains_remote_hashes_like_all_local() -> Result<()> {
     let server = Server::start()?;
-    let s = server
-        .post(
-            "/v1/sessions",
-            json!({"preset": "paper-sim1", "brains": {"r1": "remote", "r2": "remote"}}),
-        )
-        .await?;
-    let (id, key) = id_and_key(&s)?;
+    let (s, id, key) = server.both_remote().await?;
     assert_eq!(key.len(), 32, "a 128-bit key in hex: {s}");
     assert_eq!(status(&s), "waiting_for_brains", "{s}");
     let b1 = server.brain(&id, &key, "r1")?;
@@ -79,15 +76,7 @@ async fn paper_sim1_with_both_brains_remote_hashes_like_all_local() -> Result<()
     assert_eq!(ready["brains"]["r2"]["attached"], true, "{ready}");
 
     let done = server.run_until(&id, json!({"rewards": REWARDS})).await?;
-    let remote = server.get(&format!("/v1/sessions/{id}/summary")).await?;
-    let local = run_local(&server).await?;
-    assert_eq!(remote["rewards"], REWARDS);
-    assert_eq!(remote["ticks"], local["ticks"]);
-    assert_eq!(
-        remote["state_hash"], local["state_hash"],
-        "remote {remote}\nlocal {local}"
-    );
-    assert_eq!(remote["robots"], local["robots"]);
+    like_all_local(&server, &id).await?;
 
     // The overhead figures, for the report (no assertion on timing).
     for r in ["r1", "r2"] {

@@ -10,9 +10,7 @@ use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
 
 mod common;
-use common::{
-    Kill, Server, assert_no_rejects, free_port, id_and_key, python_brain, python_brain_with, status,
-};
+use common::{Kill, Server, assert_no_rejects, free_port, python_brain, python_brain_with, status};
 
 /// Rewards of the compared runs: the count the other remote test files use (see remote.rs).
 const REWARDS: u32 = 5;
@@ -46,13 +44,7 @@ fn server_behind_router() -> Result<(Kill, Server, String)> {
 /// A paper-sim1 session with both brains remote, both attached through the router; returns its
 /// id once it is paused and ready.
 async fn both_brains_attached(server: &Server) -> Result<(String, Vec<Kill>)> {
-    let s = server
-        .post(
-            "/v1/sessions",
-            json!({"preset": "paper-sim1", "brains": {"r1": "remote", "r2": "remote"}}),
-        )
-        .await?;
-    let (id, key) = id_and_key(&s)?;
+    let (s, id, key) = server.both_remote().await?;
     assert_eq!(status(&s), "waiting_for_brains", "{s}");
     let brains = vec![
         server.brain(&id, &key, "r1")?,

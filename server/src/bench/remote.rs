@@ -81,15 +81,20 @@ fn err(e: impl std::fmt::Display) -> BenchError {
     BenchError::Remote(e.to_string())
 }
 
-/// Measure `case` on a fresh Zenoh peer listening on a free loopback port.
-pub fn tick_overhead(case: Case) -> Result<RemoteFigure, BenchError> {
+/// A runtime for a measurement's Zenoh sessions, and a free loopback endpoint for its peer.
+fn loopback() -> Result<(tokio::runtime::Runtime, String), BenchError> {
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()?;
     let port = std::net::TcpListener::bind("127.0.0.1:0")?
         .local_addr()?
         .port();
-    let endpoint = format!("tcp/127.0.0.1:{port}");
+    Ok((runtime, format!("tcp/127.0.0.1:{port}")))
+}
+
+/// Measure `case` on a fresh Zenoh peer listening on a free loopback port.
+pub fn tick_overhead(case: Case) -> Result<RemoteFigure, BenchError> {
+    let (runtime, endpoint) = loopback()?;
     let zenoh = runtime
         .block_on(crate::remote::open(std::slice::from_ref(&endpoint), &[]))
         .map_err(err)?;
@@ -108,13 +113,7 @@ pub fn tick_overhead(case: Case) -> Result<RemoteFigure, BenchError> {
 /// signature, no JSON, no brain). Round trip per exchange (µs), after [`WARM_UP`] exchanges.
 pub fn zenoh_floor(exchanges: u64) -> Result<Percentiles, BenchError> {
     use zenoh::Wait;
-    let runtime = tokio::runtime::Builder::new_multi_thread()
-        .enable_all()
-        .build()?;
-    let port = std::net::TcpListener::bind("127.0.0.1:0")?
-        .local_addr()?
-        .port();
-    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let (runtime, endpoint) = loopback()?;
     let (peer, client) = runtime.block_on(async {
         let peer = crate::remote::open(std::slice::from_ref(&endpoint), &[])
             .await

@@ -243,6 +243,18 @@ impl Server {
         spawn_brain(&self.zenoh, session, key, robot)
     }
 
+    /// A paper-sim1 session with both robots remote: the answer, its id and its attach key.
+    pub async fn both_remote(&self) -> Result<(Value, String, String)> {
+        let s = self
+            .post(
+                "/v1/sessions",
+                json!({"preset": "paper-sim1", "brains": {"r1": "remote", "r2": "remote"}}),
+            )
+            .await?;
+        let (id, key) = id_and_key(&s)?;
+        Ok((s, id, key))
+    }
+
     /// An all-local paper-sim1 session run until `until`; returns its summary.
     pub async fn run_local(&self, until: Value) -> Result<Value> {
         let s = self

@@ -338,6 +338,17 @@ impl<'a> Reader<'a> {
     }
 }
 
+/// The tick of a binary batch of frames whose header (mark, version, session, brain, tick) can
+/// be read, even if the rest cannot: a brain refusing a batch it cannot read answers for it.
+pub fn frames_tick(bytes: &[u8]) -> Option<u64> {
+    let mut r = Reader { bytes, pos: 0 };
+    r.magic(FRAME_MAGIC, "batch of frames").ok()?;
+    r.u32(&String::new).ok()?;
+    r.str(&String::new).ok()?;
+    r.str(&String::new).ok()?;
+    r.u64(&String::new).ok()
+}
+
 /// Read a binary batch of frames (layout only: [`crate::decode::frame_batch`] also checks its
 /// rules).
 pub fn decode_frames(bytes: &[u8]) -> Result<FrameBatch, DecodeError> {
@@ -586,6 +597,10 @@ mod tests {
         }
         let e = decode_frames(&frames[..30]).unwrap_err();
         assert!(e.to_string().contains("cut short"), "{e}");
+        // The header ends with the tick at byte 4 + 4 + 6 + 5 + 8 = 27.
+        assert_eq!(frames_tick(&frames[..27]), Some(41));
+        assert_eq!(frames_tick(&frames[..26]), None);
+        assert_eq!(frames_tick(&cmds), None);
         let mut long = frames.clone();
         long.push(0);
         let e = decode_frames(&long).unwrap_err();

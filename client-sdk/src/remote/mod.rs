@@ -304,7 +304,7 @@ impl<B: Brain> Server<B> {
                     TickEncoding::Json => serde_json::from_slice::<serde_json::Value>(payload)
                         .ok()
                         .and_then(|v| v["tick"].as_u64()),
-                    TickEncoding::Binary => None,
+                    TickEncoding::Binary => wire::frames_tick(payload),
                 };
                 reply.tick = tick.unwrap_or(0);
                 reply.refused = self

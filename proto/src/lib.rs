@@ -12,6 +12,7 @@ pub mod decode;
 pub mod event;
 pub mod frame;
 pub mod remote;
+pub mod replay;
 pub mod snapshot;
 pub mod summary;
 pub mod validate;

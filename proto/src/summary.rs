@@ -29,6 +29,14 @@ pub struct RunSummary {
     pub state_hash_complete: bool,
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub state_hash_missing: Vec<String>,
+    /// The split of the colours at the end: how many colours are active (bias above I_ina)
+    /// for each robot, in robot order.
+    #[serde(default)]
+    pub split: Vec<u32>,
+    /// Whether the split is even: no robot has more than one colour more than another (2 + 2
+    /// of four colours; 3 + 1 is a division of labour, but not an even one).
+    #[serde(default)]
+    pub split_even: bool,
     pub robots: Vec<RobotSummary>,
     /// Team performance: robot steps per completed cycle.
     pub cycles: CycleStats,

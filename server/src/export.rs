@@ -29,6 +29,10 @@ pub const FILES: &[(&str, &str)] = &[
         "length of every completed cycle in robot steps",
     ),
     ("signals.csv", "the injected signal log"),
+    (
+        "signals.json",
+        "the injected signal log as the JSON list `swarmstep run --signals FILE` reads",
+    ),
     ("bias.svg", "plot of bias.csv with the I_ina line"),
     ("targets.svg", "plot of targets.csv"),
     (
@@ -36,7 +40,14 @@ pub const FILES: &[(&str, &str)] = &[
         "the arena with every robot's path during the first and the last cycle (Fig. 9)",
     ),
     ("summary.json", "the run summary, as `run --json` prints it"),
-    ("config.json", "the scenario that was run"),
+    (
+        "config.json",
+        "the scenario that was run, every override applied, with the seed it ran under",
+    ),
+    (
+        "replay.json",
+        "config, seed, signal log, tick and state hash: `swarmstep replay replay.json` runs it again and checks the state hash",
+    ),
 ];
 
 /// The manifest of an export: what each file holds, plus the run's identity.
@@ -136,8 +147,10 @@ pub fn render(exp: &Experiment, summary: &RunSummary, file: &str) -> Result<Vec<
             }
             s
         }
+        "signals.json" => pretty(&exp.signals(), file)?,
         "summary.json" => pretty(summary, file)?,
         "config.json" => pretty(exp.config(), file)?,
+        "replay.json" => pretty(&exp.replay_bundle(summary), file)?,
         "bias.svg" => plot_bias(exp).map_err(|e| fail(e.to_string()))?,
         "targets.svg" => plot_targets(exp).map_err(|e| fail(e.to_string()))?,
         "trajectories.svg" => plot_trajectories(exp).map_err(|e| fail(e.to_string()))?,
@@ -145,7 +158,11 @@ pub fn render(exp: &Experiment, summary: &RunSummary, file: &str) -> Result<Vec<
             let manifest = serde_json::json!({
                 "preset": summary.preset,
                 "seed": summary.seed,
+                "ticks": summary.ticks,
+                "rewards": summary.rewards,
                 "state_hash": summary.state_hash,
+                "swarmstep_version": env!("CARGO_PKG_VERSION"),
+                "replay": "swarmstep replay replay.json",
                 "trajectories_truncated": h.poses_truncated(),
                 "kept_every": {
                     "rewards": h.rewards_every(),

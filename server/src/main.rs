@@ -29,6 +29,8 @@ enum Command {
     },
     /// Run an experiment headless to N rewards.
     Run(cli::RunArgs),
+    /// Run a replay bundle (`replay.json` of an export) again and check its state hash.
+    Replay(cli::ReplayArgs),
     /// Run many seeds on all cores and count divisions of labour.
     Sweep(cli::SweepArgs),
     /// Serve the HTTP API: create, drive and inspect sessions with REST calls (docs/API.md).
@@ -208,6 +210,9 @@ fn dispatch(args: Cli) -> anyhow::Result<()> {
         }
         Command::Run(a) => {
             cli::run_command(&a)?;
+        }
+        Command::Replay(a) => {
+            cli::replay_command(&a)?;
         }
         Command::Sweep(a) => {
             cli::sweep_command(&a)?;

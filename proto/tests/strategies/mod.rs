@@ -615,7 +615,7 @@ pub fn run_summary() -> impl Strategy<Value = RunSummary> {
             text(),
         ),
         (any::<bool>(), vec(text(), 0..2)),
-        vec(robot, 0..3),
+        (vec(robot, 0..3), vec(any::<u32>(), 0..3), any::<bool>()),
         cycles,
     )
         .prop_map(
@@ -628,7 +628,7 @@ pub fn run_summary() -> impl Strategy<Value = RunSummary> {
                     state_hash,
                 ),
                 (state_hash_complete, state_hash_missing),
-                robots,
+                (robots, split, split_even),
                 cycles,
             )| RunSummary {
                 preset,
@@ -641,6 +641,8 @@ pub fn run_summary() -> impl Strategy<Value = RunSummary> {
                 state_hash,
                 state_hash_complete,
                 state_hash_missing,
+                split,
+                split_even,
                 robots,
                 cycles,
             },

@@ -60,7 +60,7 @@ pub fn load_scenario(preset: &str, config: Option<&Path>) -> anyhow::Result<Scen
                 .collect();
             if !remote.is_empty() {
                 bail!(
-                    "config {}: brains.{}: \"remote\" brains attach over Zenoh, which `swarmstep run` and `swarmstep sweep` do not have; run it with `swarmstep serve` (docs/PROTOCOL.md), or remove \"brains\" to run every brain in-process",
+                    "config {}: brains.{}: \"remote\" brains attach over Zenoh, which `swarmstep run` and `swarmstep sweep` do not have; run it with `swarmstep serve` (docs/PROTOCOL.md), or remove \"brains\" to run every brain in-process (`swarmstep replay replay.json` replays a session's export with every brain in-process)",
                     path.display(),
                     remote[0]
                 );
@@ -159,7 +159,7 @@ fn progress_message(exp: &Experiment) -> String {
     msg
 }
 
-fn print_human(s: &RunSummary, out: Option<&Path>) {
+pub(crate) fn print_human(s: &RunSummary, out: Option<&Path>) {
     println!(
         "{} seed {}: {} rewards in {} robot steps",
         s.preset, s.seed, s.rewards, s.ticks
@@ -185,6 +185,12 @@ fn print_human(s: &RunSummary, out: Option<&Path>) {
         ),
         _ => println!("division of labour: never reached"),
     }
+    let split: Vec<String> = s.split.iter().map(u32::to_string).collect();
+    println!(
+        "split of the colours (active per robot): {} ({})",
+        split.join(" + "),
+        if s.split_even { "even" } else { "uneven" }
+    );
     if let (Some(a), Some(b)) = (s.cycles.first5_mean, s.cycles.last5_mean) {
         println!("robot steps per cycle: first 5 cycles {a:.1}, last 5 cycles {b:.1}");
     }

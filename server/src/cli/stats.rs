@@ -1,66 +1,19 @@
 //! The statistics of a sweep's cells: a proportion with its Wilson score interval and a mean
-//! with its Student-t interval, both at 95 %. Pure functions of their samples, so a cell's
-//! figures depend only on its runs (and not on the order rayon finished them in).
+//! with its bootstrap percentile interval, both at 95 %. Pure functions of their samples, so a
+//! cell's figures depend only on its runs (and not on the order rayon finished them in).
 //!
-//! Hand-written rather than a statistics crate: the sweep needs one quantile of one
-//! distribution (Student's t at 0.975) and the Wilson formula, a few lines each; the t quantile
-//! is tabulated exactly for small samples and expanded (Cornish–Fisher) beyond, accurate to
-//! better than 1e-4.
+//! Every mean a sweep reports (rewards, robot steps) is of a quantity bounded below, often
+//! skewed: a Student-t interval can reach below zero (`45.0 [-12.2, 102.3]`), a percentile
+//! bootstrap interval stays inside the samples' range. The resampling is seeded (ChaCha8, a fixed
+//! seed), so the same samples give the same interval, bit for bit. Hand-written rather than a
+//! statistics crate: the Wilson formula and a percentile bootstrap are a few lines each.
 
+use rand_chacha::ChaCha8Rng;
+use rand_chacha::rand_core::{RngCore, SeedableRng};
 use serde::Serialize;
 
 /// z for a two-sided 95 % interval: the 0.975 quantile of the standard normal.
 pub const Z975: f64 = 1.959_963_984_540_054;
-
-/// t(0.975, df) for df = 1..=30.
-const T975: [f64; 30] = [
-    12.706_204_736,
-    4.302_652_730,
-    3.182_446_305,
-    2.776_445_105,
-    2.570_581_836,
-    2.446_911_851,
-    2.364_624_252,
-    2.306_004_135,
-    2.262_157_163,
-    2.228_138_852,
-    2.200_985_160,
-    2.178_812_830,
-    2.160_368_656,
-    2.144_786_688,
-    2.131_449_546,
-    2.119_905_299,
-    2.109_815_578,
-    2.100_922_040,
-    2.093_024_054,
-    2.085_963_447,
-    2.079_613_845,
-    2.073_873_068,
-    2.068_657_610,
-    2.063_898_562,
-    2.059_538_553,
-    2.055_529_439,
-    2.051_830_516,
-    2.048_407_142,
-    2.045_229_642,
-    2.042_272_456,
-];
-
-/// The 0.975 quantile of Student's t with `df` degrees of freedom (`df` ≥ 1).
-pub fn t975(df: u64) -> f64 {
-    match df {
-        0 => f64::INFINITY,
-        1..=30 => T975[df as usize - 1],
-        _ => {
-            // Cornish–Fisher expansion of the t quantile around the normal one.
-            let (z, n) = (Z975, df as f64);
-            let (z3, z5, z7) = (z.powi(3), z.powi(5), z.powi(7));
-            z + (z3 + z) / (4.0 * n)
-                + (5.0 * z5 + 16.0 * z3 + 3.0 * z) / (96.0 * n * n)
-                + (3.0 * z7 + 19.0 * z5 + 17.0 * z3 - 15.0 * z) / (384.0 * n * n * n)
-        }
-    }
-}
 
 /// A count of successes among trials, with the Wilson score 95 % interval of the rate.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -99,8 +52,14 @@ impl Proportion {
     }
 }
 
-/// The mean of some samples with its Student-t 95 % interval (`mean ± t(0.975, n−1)·s/√n`,
-/// `s` the sample standard deviation).
+/// Resamples of a bootstrap interval.
+pub const BOOTSTRAP_RESAMPLES: usize = 4000;
+/// Seed of the bootstrap's resampling stream (any fixed value: it makes intervals reproducible).
+const BOOTSTRAP_SEED: u64 = 0x5757_4152_4d53_5445;
+
+/// The mean of some samples with its 95 % percentile bootstrap interval: the 2.5th and 97.5th
+/// percentiles of the means of [`BOOTSTRAP_RESAMPLES`] resamples (with replacement, of the same
+/// size). It lies within the samples' smallest and largest values.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Mean {
     /// Samples the mean is over (runs for which the metric is defined).
@@ -133,13 +92,12 @@ impl Mean {
                 hi: None,
             };
         }
-        let var = samples.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (nf - 1.0);
-        let half = t975(n - 1) * (var / nf).sqrt();
+        let (lo, hi) = bootstrap_percentile(samples);
         Mean {
             n,
             mean: Some(mean),
-            lo: Some(mean - half),
-            hi: Some(mean + half),
+            lo: Some(lo),
+            hi: Some(hi),
         }
     }
 
@@ -149,22 +107,26 @@ impl Mean {
     }
 }
 
+/// The 2.5th and 97.5th percentiles of the bootstrap means of `samples` (at least two).
+fn bootstrap_percentile(samples: &[f64]) -> (f64, f64) {
+    let n = samples.len();
+    let mut rng = ChaCha8Rng::seed_from_u64(BOOTSTRAP_SEED);
+    let mut means: Vec<f64> = (0..BOOTSTRAP_RESAMPLES)
+        .map(|_| {
+            let sum: f64 = (0..n)
+                .map(|_| samples[(rng.next_u64() % n as u64) as usize])
+                .sum();
+            sum / n as f64
+        })
+        .collect();
+    means.sort_by(f64::total_cmp);
+    let at = |q: f64| means[((BOOTSTRAP_RESAMPLES - 1) as f64 * q).round() as usize];
+    (at(0.025), at(0.975))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn t_quantiles_match_the_tables() {
-        assert_eq!(t975(1), 12.706_204_736);
-        assert_eq!(t975(19), 2.093_024_054);
-        // Beyond the table: R's qt(0.975, df).
-        for (df, want) in [(31, 2.039_513_446), (40, 2.021_075_39), (60, 2.000_297_822)] {
-            assert!((t975(df) - want).abs() < 1e-4, "df {df}: {}", t975(df));
-        }
-        assert!((t975(1_000_000) - Z975).abs() < 1e-5);
-        // Continuous where the table ends.
-        assert!(t975(30) > t975(31) && t975(31) - t975(30) > -0.003);
-    }
 
     #[test]
     fn wilson_intervals() {
@@ -184,15 +146,26 @@ mod tests {
     }
 
     #[test]
-    fn t_interval_of_a_mean() {
+    fn bootstrap_interval_of_a_mean_stays_inside_the_samples() {
         let m = Mean::of(&[1.0, 2.0, 3.0, 4.0, 5.0]);
         assert_eq!(m.mean, Some(3.0));
-        // s = 1.5811, t(0.975, 4) = 2.7764: half width 1.9632.
-        assert!(
-            (m.half_width().expect("ci") - 1.963_243).abs() < 1e-5,
-            "{m:?}"
+        let (lo, hi) = (m.lo.expect("lo"), m.hi.expect("hi"));
+        // The bootstrap distribution of the mean of 1..5 has sd sqrt(2/5) = 0.632: its 95 %
+        // percentiles lie near 3 -/+ 1.2.
+        assert!((1.6..2.0).contains(&lo) && (4.0..4.4).contains(&hi), "{m:?}");
+        // Skewed non-negative samples whose t interval reaches below zero (README's
+        // `45.0 [-12.2, 102.3]` was such a cell).
+        let skewed = [0.0, 0.0, 0.0, 1.0, 2.0, 200.0];
+        let b = Mean::of(&skewed);
+        assert!(b.lo.expect("lo") >= 0.0 && b.hi.expect("hi") <= 200.0, "{b:?}");
+        // Reproducible bit for bit.
+        assert_eq!(
+            Mean::of(&skewed).lo.map(f64::to_bits),
+            b.lo.map(f64::to_bits)
         );
         assert_eq!(Mean::of(&[7.0]).lo, None);
         assert_eq!(Mean::of(&[]).mean, None);
+        let same = Mean::of(&[4.0, 4.0, 4.0]);
+        assert_eq!((same.lo, same.hi), (Some(4.0), Some(4.0)));
     }
 }

@@ -99,7 +99,7 @@ pub struct SweepIdentity {
 }
 
 /// One cell of the grid and its statistics over the seeds (95 % intervals: Wilson for the
-/// rate, Student t for the means).
+/// rates, percentile bootstrap for the means, `cli::stats`).
 #[derive(Debug, Clone, Serialize)]
 pub struct CellStats {
     pub cell: usize,
@@ -109,6 +109,8 @@ pub struct CellStats {
     pub config_hash: String,
     /// Runs that end with a full division of labour.
     pub division_of_labour: Proportion,
+    /// Runs that end with a division of labour whose split is even (`RunSummary::split_even`).
+    pub even_split: Proportion,
     /// Reward from which the division of labour held to the end, over the runs that end with it.
     pub held_from: Mean,
     /// Mean robot steps per cycle over the early cycles, over the runs that completed them.
@@ -255,6 +257,12 @@ fn cell_stats(cell: &CellPlan, runs: &[&RunSummary], id: &SweepIdentity) -> Cell
         config_hash: cell.config_hash.clone(),
         division_of_labour: Proportion::new(
             runs.iter().filter(|r| r.division_of_labour).count() as u64,
+            n,
+        ),
+        even_split: Proportion::new(
+            runs.iter()
+                .filter(|r| r.division_of_labour && r.split_even)
+                .count() as u64,
             n,
         ),
         held_from: Mean::of(&held),

@@ -78,12 +78,13 @@ pub fn table(r: &SweepReport) -> String {
     );
     let _ = writeln!(
         out,
-        "mean [95 % interval]: Wilson for the division rate, Student t for the means; (n=k): over k runs only"
+        "mean [95 % interval]: Wilson for the rates, percentile bootstrap for the means; (n=k): over k runs only; even split: divided with no robot holding more than one colour more than another"
     );
     let [a, b] = id.early_cycles;
     let mut header: Vec<String> = id.grid.iter().map(|a| a.path.clone()).collect();
     header.extend([
         "division of labour".to_string(),
+        "even split".to_string(),
         "held from reward".to_string(),
         format!("steps/cycle {a}..{b}"),
         format!("steps/cycle last {}", id.late_cycles),
@@ -102,6 +103,7 @@ pub fn table(r: &SweepReport) -> String {
                 .collect();
             row.extend([
                 rate_text(&c.division_of_labour),
+                rate_text(&c.even_split),
                 mean_text(&c.held_from, runs),
                 mean_text(&c.early, runs),
                 mean_text(&c.late, runs),
@@ -138,6 +140,7 @@ pub fn csv(r: &SweepReport) -> String {
         let _ = write!(out, ",{}", a.path);
     }
     out.push_str(",runs,division_count,division_rate,division_lo,division_hi");
+    out.push_str(",even_count,even_rate,even_lo,even_hi");
     for m in [
         "held_from",
         "early",
@@ -170,6 +173,15 @@ pub fn csv(r: &SweepReport) -> String {
             num(p.rate),
             num(p.lo),
             num(p.hi)
+        );
+        let e = &c.even_split;
+        let _ = write!(
+            out,
+            ",{},{},{},{}",
+            e.count,
+            num(e.rate),
+            num(e.lo),
+            num(e.hi)
         );
         for m in [
             &c.held_from,

@@ -5,6 +5,7 @@ use crate::sim::{SimError, World};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
 use swarmstep_proto::config::BrainHost;
+use swarmstep_proto::replay::ReplayBundle;
 use swarmstep_proto::summary::CycleStats;
 use swarmstep_proto::{
     ConfigError, Event, MotorCommand, RobotSummary, RunSummary, ScenarioConfig, SignalRecord,
@@ -123,11 +124,14 @@ impl Experiment {
     }
 
     fn with_brains(
-        config: ScenarioConfig,
+        mut config: ScenarioConfig,
         seed: u64,
         world: World,
         brains: Vec<Box<dyn Brain>>,
     ) -> Result<Experiment, ExperimentError> {
+        // The config an experiment holds is the one that reproduces it: its `seed` is the seed
+        // the run uses, whatever the scenario's own was (a download of it replays this run).
+        config.seed = seed;
         let biases = brains.iter().map(|b| b.biases()).collect();
         let history = History::new(&config, &world);
         let n = brains.len();
@@ -153,6 +157,7 @@ impl Experiment {
         Ok(exp)
     }
 
+    /// The scenario as run, every override applied, with `seed` = [`Experiment::seed`].
     pub fn config(&self) -> &ScenarioConfig {
         &self.config
     }
@@ -577,6 +582,11 @@ impl Experiment {
             })
             .collect();
         let (state_hash, state_hash_missing) = self.state_hash_report();
+        let split: Vec<u32> = active.iter().map(|a| a.len() as u32).collect();
+        let split_even = match (split.iter().min(), split.iter().max()) {
+            (Some(lo), Some(hi)) => hi - lo <= 1,
+            _ => true,
+        };
         RunSummary {
             preset: self.config.name.clone(),
             seed: self.seed,
@@ -588,8 +598,28 @@ impl Experiment {
             state_hash,
             state_hash_complete: state_hash_missing.is_empty(),
             state_hash_missing,
+            split,
+            split_even,
             robots,
             cycles: cycle_stats(&self.history),
+        }
+    }
+}
+
+impl Experiment {
+    /// The run's replay bundle (`replay.json`): config (seed = the run's), signal log, and where
+    /// the run stands, from its `summary`.
+    pub fn replay_bundle(&self, summary: &RunSummary) -> ReplayBundle {
+        ReplayBundle {
+            format: swarmstep_proto::replay::REPLAY_FORMAT,
+            swarmstep_version: env!("CARGO_PKG_VERSION").to_string(),
+            config: self.config.clone(),
+            seed: self.seed,
+            signals: self.signals.clone(),
+            ticks: self.tick(),
+            rewards: self.rewards_delivered,
+            state_hash: summary.state_hash.clone(),
+            state_hash_complete: summary.state_hash_complete,
         }
     }
 }

@@ -6,6 +6,8 @@
 
 mod experiment;
 pub mod history;
+#[cfg(test)]
+mod tests;
 
 pub use experiment::{Experiment, ExperimentError, PendingTick, StopCondition, robot_seed};
 pub use history::{DEFAULT_HISTORY_LIMIT, History};

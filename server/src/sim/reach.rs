@@ -5,8 +5,9 @@
 //! between its positions at the two instants (the closed form's for a robot nothing touches,
 //! rapier's for the others). The active target is reached at the earliest instant any sensor's
 //! segment enters its disc; ties go to the lower robot index. The touched sensors are the one(s)
-//! entering at that instant and any sensor inside the disc at `t_k`. The next target can be
-//! reached from `t_k` on (the next substep), so at most one target is reached per substep.
+//! entering at that instant and any sensor inside the disc at `t_k`. The next target is active
+//! from the next robot step on (docs/MODEL.md §6): at most one target is reached per robot step,
+//! so every reach is sensed in a frame of its own and every completed chain is its own reward.
 
 use super::drive::Heading;
 use super::geometry::{in_disc, rotate, segment_disc_entry};
@@ -31,8 +32,8 @@ impl World {
         self.params.target_sensors.map(|s| p + rotate(s, fwd))
     }
 
-    /// The earliest reach of chain target `target` from substep `from` on, if any.
-    fn first_reach(&self, target: usize, from: u64) -> Option<Hit> {
+    /// The earliest reach of chain target `target` during the tick just moved, if any.
+    fn first_reach(&self, target: usize) -> Option<Hit> {
         let disc = &self.chain[target];
         let sc = &self.scratch;
         let prm = &self.params;
@@ -50,8 +51,8 @@ impl World {
                 continue;
             }
             let last = best.map_or(prm.substeps, |b| b.k);
-            let mut prev = self.sensors_at(self.pose_at_substep(i, from - 1));
-            for k in from..=last {
+            let mut prev = self.sensors_at(self.pose_at_substep(i, 0));
+            for k in 1..=last {
                 let now = self.sensors_at(self.pose_at_substep(i, k));
                 let entry =
                     [0, 1].map(|j| segment_disc_entry(prev[j], now[j], disc.centre, disc.radius));
@@ -76,42 +77,39 @@ impl World {
         best
     }
 
-    /// Reaches of the tick just moved, in order: touch bits, events, chain and reward.
+    /// The reach of the tick just moved, if any: touch bits, events, chain and reward. The target
+    /// activated by a reach can be reached from the next tick on.
     pub(super) fn check_reaches(&mut self, tick: u64, events: &mut Vec<Event>) {
-        let mut from = 1;
-        while from <= self.params.substeps {
-            let k = self.position;
-            let Some(hit) = self.first_reach(k, from) else {
-                break;
-            };
-            let touch = &mut self.touch[hit.robot * self.colours.len() + k];
-            touch[0] |= hit.bits[0];
-            touch[1] |= hit.bits[1];
-            events.push(Event::TargetReached {
+        let k = self.position;
+        let Some(hit) = self.first_reach(k) else {
+            return;
+        };
+        let touch = &mut self.touch[hit.robot * self.colours.len() + k];
+        touch[0] |= hit.bits[0];
+        touch[1] |= hit.bits[1];
+        events.push(Event::TargetReached {
+            tick,
+            robot: self.ids[hit.robot].clone(),
+            colour: self.chain[k].colour.clone(),
+            chain_index: k,
+        });
+        self.position += 1;
+        if self.position == self.chain.len() {
+            self.rewards += 1;
+            // The cycle began at tick `cycle_start` and ends in tick `tick`, both counted.
+            let cycle_ticks = (tick + 1).saturating_sub(self.cycle_start);
+            events.push(Event::Reward {
                 tick,
-                robot: self.ids[hit.robot].clone(),
-                colour: self.chain[k].colour.clone(),
-                chain_index: k,
+                index: self.rewards,
+                cycle_ticks,
             });
-            self.position += 1;
-            if self.position == self.chain.len() {
-                self.rewards += 1;
-                // The cycle began at tick `cycle_start` and ends in tick `tick`, both counted.
-                let cycle_ticks = (tick + 1).saturating_sub(self.cycle_start);
-                events.push(Event::Reward {
-                    tick,
-                    index: self.rewards,
-                    cycle_ticks,
-                });
-                self.cycle_start = tick + 1;
-                self.position = 0;
-            }
-            events.push(Event::TargetActivated {
-                tick,
-                colour: self.chain[self.position].colour.clone(),
-                chain_index: self.position,
-            });
-            from = hit.k + 1;
+            self.cycle_start = tick + 1;
+            self.position = 0;
         }
+        events.push(Event::TargetActivated {
+            tick,
+            colour: self.chain[self.position].colour.clone(),
+            chain_index: self.position,
+        });
     }
 }

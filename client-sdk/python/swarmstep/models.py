@@ -1489,6 +1489,12 @@ class RunSummary:
     # Rewards delivered when the division of labour began to hold without a break up to the end
     # of the run; `null` when it does not hold at the end.
     division_of_labour_held_from: int | None = None
+    # The split of the colours at the end: how many colours are active (bias above I_ina) for
+    # each robot, in robot order.
+    split: list[int] | None = None
+    # Whether the split is even: no robot has more than one colour more than another (2 + 2 of
+    # four colours; 3 + 1 is a division of labour, but not an even one).
+    split_even: bool | None = None
     # Whether `state_hash` covers every brain. A remote brain's digest is taken when the session
     # stops; where it could not be had, `state_hash` covers the world and the other brains only,
     # and `state_hash_missing` names the robots left out.
@@ -1510,6 +1516,8 @@ class RunSummary:
             cycles=d.req(o, "cycles", CycleStats.from_json, where),
             division_of_labour_first_at=d.opt(o, "division_of_labour_first_at", d.as_int, where),
             division_of_labour_held_from=d.opt(o, "division_of_labour_held_from", d.as_int, where),
+            split=d.opt(o, "split", d.as_list(d.as_int), where),
+            split_even=d.opt(o, "split_even", d.as_bool, where),
             state_hash_complete=d.opt(o, "state_hash_complete", d.as_bool, where),
             state_hash_missing=d.opt(o, "state_hash_missing", d.as_list(d.as_str), where),
             raw=o,
@@ -1529,6 +1537,10 @@ class RunSummary:
             out["division_of_labour_first_at"] = self.division_of_labour_first_at
         if self.division_of_labour_held_from is not None:
             out["division_of_labour_held_from"] = self.division_of_labour_held_from
+        if self.split is not None:
+            out["split"] = self.split
+        if self.split_even is not None:
+            out["split_even"] = self.split_even
         if self.state_hash_complete is not None:
             out["state_hash_complete"] = self.state_hash_complete
         if self.state_hash_missing is not None:

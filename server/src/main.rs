@@ -33,6 +33,8 @@ enum Command {
     Replay(cli::ReplayArgs),
     /// Run many seeds on all cores and count divisions of labour.
     Sweep(cli::SweepArgs),
+    /// Every number the paper gives about its two simulations, beside ours over many seeds.
+    Paper(cli::PaperArgs),
     /// Serve the HTTP API: create, drive and inspect sessions with REST calls (docs/API.md).
     Serve(ServeArgs),
     /// Measure every performance figure (BENCHMARKS.md); `--quick` only proves it runs.
@@ -216,6 +218,9 @@ fn dispatch(args: Cli) -> anyhow::Result<()> {
         }
         Command::Sweep(a) => {
             cli::sweep_command(&a)?;
+        }
+        Command::Paper(a) => {
+            cli::paper_command(&a)?;
         }
         Command::Serve(a) => serve(a)?,
         Command::Bench(a) => {

@@ -47,7 +47,7 @@ fn write(dir: &Path, name: &str, v: &Value) -> String {
 #[tokio::test(flavor = "multi_thread")]
 async fn every_download_of_a_session_replays_to_its_state_hash() {
     let mut cmd = swarmstep();
-    cmd.args(["serve", "--http", "127.0.0.1:0"]);
+    cmd.args(["serve", "--http", "127.0.0.1:0", "--zenoh", "off"]);
     let (child, base) = spawn_announced(cmd);
     let _server = Kill(child);
     let api = Api {

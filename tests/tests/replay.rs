@@ -68,20 +68,33 @@ async fn every_download_of_a_session_replays_to_its_state_hash() {
     let id = created["id"].as_str().expect("session id").to_string();
     let s = format!("/v1/sessions/{id}");
     api.post(&format!("{s}/step"), json!({"ticks": 300})).await;
-    api.post(&format!("{s}/signals"), json!({"value": -1, "robots": ["r1"]}))
-        .await;
-    api.post(&format!("{s}/signals"), json!({"value": 0.5, "at_tick": 520}))
-        .await;
+    api.post(
+        &format!("{s}/signals"),
+        json!({"value": -1, "robots": ["r1"]}),
+    )
+    .await;
+    api.post(
+        &format!("{s}/signals"),
+        json!({"value": 0.5, "at_tick": 520}),
+    )
+    .await;
     api.post(&format!("{s}/step"), json!({"ticks": 450})).await;
     let summary = api.get(&format!("{s}/summary")).await;
-    let hash = summary["state_hash"].as_str().expect("state_hash").to_string();
+    let hash = summary["state_hash"]
+        .as_str()
+        .expect("state_hash")
+        .to_string();
     let ticks = summary["ticks"].as_u64().expect("ticks");
     assert_eq!((summary["seed"].as_u64(), ticks), (Some(7), 750));
 
     let dir = tempfile::tempdir().expect("tempdir");
     let api_config = api.get(&format!("{s}/config")).await;
     let export_config = api.get(&format!("{s}/export/config.json")).await;
-    assert_eq!(api_config["seed"], json!(7), "the config download names the run's seed");
+    assert_eq!(
+        api_config["seed"],
+        json!(7),
+        "the config download names the run's seed"
+    );
     assert_eq!(api_config["brain"]["delta_vd"], json!(2.2));
     assert_eq!(api_config, export_config, "one config, two routes");
     let api_signals = api.get(&format!("{s}/signals")).await;
@@ -110,7 +123,10 @@ async fn every_download_of_a_session_replays_to_its_state_hash() {
     // 1. The replay bundle, by its one command.
     let replay = write(dir.path(), "replay.json", &bundle);
     let out = run_ok(&["replay", &replay, "--json"]);
-    assert_eq!(last_json_line(&out)["state_hash"].as_str(), Some(hash.as_str()));
+    assert_eq!(
+        last_json_line(&out)["state_hash"].as_str(),
+        Some(hash.as_str())
+    );
     assert!(
         String::from_utf8_lossy(&out.stderr).contains("reproduced"),
         "{}",
@@ -118,15 +134,29 @@ async fn every_download_of_a_session_replays_to_its_state_hash() {
     );
 
     // 2. The config and signal downloads with `run`: no `--seed` needed, the config has it.
-    for (cfg, sig) in [(&api_config, &api_signals), (&export_config, &export_signals)] {
+    for (cfg, sig) in [
+        (&api_config, &api_signals),
+        (&export_config, &export_signals),
+    ] {
         let c = write(dir.path(), "config.json", cfg);
         let g = write(dir.path(), "signals.json", sig);
         let t = ticks.to_string();
         let out = run_ok(&[
-            "run", "--config", &c, "--signals", &g, "--max-ticks", &t, "--rewards", "100000",
+            "run",
+            "--config",
+            &c,
+            "--signals",
+            &g,
+            "--max-ticks",
+            &t,
+            "--rewards",
+            "100000",
             "--json",
         ]);
-        assert_eq!(last_json_line(&out)["state_hash"].as_str(), Some(hash.as_str()));
+        assert_eq!(
+            last_json_line(&out)["state_hash"].as_str(),
+            Some(hash.as_str())
+        );
     }
 
     // 3. `--out DIR` of a run replays too, with a seed of its own given on the command line.
@@ -157,16 +187,16 @@ async fn every_download_of_a_session_replays_to_its_state_hash() {
         out_dir.join("replay.json").to_str().expect("utf-8"),
         "--json",
     ]);
-    assert_eq!(last_json_line(&out)["state_hash"].as_str(), Some(run_hash.as_str()));
+    assert_eq!(
+        last_json_line(&out)["state_hash"].as_str(),
+        Some(run_hash.as_str())
+    );
 
     // 4. A bundle that does not reproduce is said to, with a non-zero exit.
     let mut wrong = bundle.clone();
     wrong["signals"] = json!([]);
     let bad = write(dir.path(), "wrong.json", &wrong);
-    let out = swarmstep()
-        .args(["replay", &bad])
-        .output()
-        .expect("spawn");
+    let out = swarmstep().args(["replay", &bad]).output().expect("spawn");
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success(), "a replay that differs must fail");
     assert!(err.contains("differs from the run's"), "{err}");

@@ -66,17 +66,77 @@ pub fn paper_values() -> Vec<(u8, Quantity, PaperValue)> {
     };
     use Quantity::*;
     vec![
-        (1, FirstCrossing, v(17.0, false, "Fig. 5(b): robot 2's blue needs 17 rewards")),
-        (1, DivisionComplete, v(35.0, false, "Fig. 5(b): robot 2's yellow after 35 rewards")),
-        (1, FirstCycle, v(18.0, false, "Fig. 9(a): violet disabled at 18 rs")),
-        (1, FirstCycleReach(1), v(2.0, false, "Fig. 9(a): blue disabled at 2 rs")),
-        (1, FirstCycleReach(2), v(12.0, false, "Fig. 9(a): yellow disabled at 12 rs")),
-        (1, FirstCycleReach(3), v(15.0, false, "Fig. 9(a): red disabled at 15 rs")),
-        (1, FirstCycleReach(4), v(18.0, false, "Fig. 9(a): violet disabled at 18 rs")),
-        (1, DividedAtReward40, v(1.0, false, "Fig. 9(b): division clearly visible at e_r = 40")),
-        (1, OwnerShareLast10, v(f64::NAN, false, "Fig. 8: owned colours dominate (no number)")),
-        (2, FirstCrossing, v(15.0, true, "Fig. 7(a): robot 1's red after about 15 rewards")),
-        (2, DivisionComplete, v(23.0, true, "Fig. 7: about 23 rewards to complete the adaptation")),
+        (
+            1,
+            FirstCrossing,
+            v(17.0, false, "Fig. 5(b): robot 2's blue needs 17 rewards"),
+        ),
+        (
+            1,
+            DivisionComplete,
+            v(35.0, false, "Fig. 5(b): robot 2's yellow after 35 rewards"),
+        ),
+        (
+            1,
+            FirstCycle,
+            v(18.0, false, "Fig. 9(a): violet disabled at 18 rs"),
+        ),
+        (
+            1,
+            FirstCycleReach(1),
+            v(2.0, false, "Fig. 9(a): blue disabled at 2 rs"),
+        ),
+        (
+            1,
+            FirstCycleReach(2),
+            v(12.0, false, "Fig. 9(a): yellow disabled at 12 rs"),
+        ),
+        (
+            1,
+            FirstCycleReach(3),
+            v(15.0, false, "Fig. 9(a): red disabled at 15 rs"),
+        ),
+        (
+            1,
+            FirstCycleReach(4),
+            v(18.0, false, "Fig. 9(a): violet disabled at 18 rs"),
+        ),
+        (
+            1,
+            DividedAtReward40,
+            v(
+                1.0,
+                false,
+                "Fig. 9(b): division clearly visible at e_r = 40",
+            ),
+        ),
+        (
+            1,
+            OwnerShareLast10,
+            v(
+                f64::NAN,
+                false,
+                "Fig. 8: owned colours dominate (no number)",
+            ),
+        ),
+        (
+            2,
+            FirstCrossing,
+            v(
+                15.0,
+                true,
+                "Fig. 7(a): robot 1's red after about 15 rewards",
+            ),
+        ),
+        (
+            2,
+            DivisionComplete,
+            v(
+                23.0,
+                true,
+                "Fig. 7: about 23 rewards to complete the adaptation",
+            ),
+        ),
     ]
 }
 
@@ -103,7 +163,9 @@ impl PaperRun {
             Quantity::DivisionComplete => self.division_complete.map(f64::from),
             Quantity::FirstCycle => self.first_cycle.map(|t| t as f64),
             Quantity::FirstCycleReach(k) => self.first_cycle_reaches.get(k - 1).map(|&t| t as f64),
-            Quantity::DividedAtReward40 => self.divided_at_reward_40.map(|d| f64::from(u8::from(d))),
+            Quantity::DividedAtReward40 => {
+                self.divided_at_reward_40.map(|d| f64::from(u8::from(d)))
+            }
             Quantity::OwnerShareLast10 => self.owner_share_last10,
         }
     }
@@ -127,7 +189,10 @@ pub fn measure(sim: u8, seed: u64, rewards: u32) -> anyhow::Result<PaperRun> {
         for ev in &events {
             match ev {
                 Event::TargetReached {
-                    tick, robot, colour, ..
+                    tick,
+                    robot,
+                    colour,
+                    ..
                 } => {
                     if first_cycle.is_none() && first_cycle_reaches.len() < colours {
                         first_cycle_reaches.push(tick + 1);
@@ -159,7 +224,10 @@ pub fn measure(sim: u8, seed: u64, rewards: u32) -> anyhow::Result<PaperRun> {
         .min();
     // The owner of a colour: the robot for which it is active at the end, if exactly one.
     let owner = |colour: &str| {
-        let mut owners = s.robots.iter().filter(|r| r.active_colours.iter().any(|c| c == colour));
+        let mut owners = s
+            .robots
+            .iter()
+            .filter(|r| r.active_colours.iter().any(|c| c == colour));
         match (owners.next(), owners.next()) {
             (Some(r), None) => Some(r.id.as_str()),
             _ => None,
@@ -282,7 +350,10 @@ fn label(q: Quantity) -> String {
 /// The table as Markdown (docs/REPLICATION.md).
 pub fn markdown(r: &PaperReport) -> String {
     let mut out = String::new();
-    let (a, b) = (r.seeds.first().copied().unwrap_or(0), r.seeds.last().copied().unwrap_or(0));
+    let (a, b) = (
+        r.seeds.first().copied().unwrap_or(0),
+        r.seeds.last().copied().unwrap_or(0),
+    );
     let _ = writeln!(
         out,
         "| sim | quantity | paper | ours: median; mean [95 % bootstrap] (runs) | paper outside? |"

@@ -152,12 +152,18 @@ mod tests {
         let (lo, hi) = (m.lo.expect("lo"), m.hi.expect("hi"));
         // The bootstrap distribution of the mean of 1..5 has sd sqrt(2/5) = 0.632: its 95 %
         // percentiles lie near 3 -/+ 1.2.
-        assert!((1.6..2.0).contains(&lo) && (4.0..4.4).contains(&hi), "{m:?}");
+        assert!(
+            (1.6..2.0).contains(&lo) && (4.0..4.4).contains(&hi),
+            "{m:?}"
+        );
         // Skewed non-negative samples whose t interval reaches below zero (README's
         // `45.0 [-12.2, 102.3]` was such a cell).
         let skewed = [0.0, 0.0, 0.0, 1.0, 2.0, 200.0];
         let b = Mean::of(&skewed);
-        assert!(b.lo.expect("lo") >= 0.0 && b.hi.expect("hi") <= 200.0, "{b:?}");
+        assert!(
+            b.lo.expect("lo") >= 0.0 && b.hi.expect("hi") <= 200.0,
+            "{b:?}"
+        );
         // Reproducible bit for bit.
         assert_eq!(
             Mean::of(&skewed).lo.map(f64::to_bits),

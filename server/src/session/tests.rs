@@ -18,7 +18,13 @@ const TICKS: u64 = 120;
 /// on a target (so that parked robots complete chains as fast as the rules allow) or anywhere.
 fn layout(case: u64) -> (ScenarioConfig, u64) {
     let mut rng = ChaCha8Rng::seed_from_u64(case);
-    let names = ["swarm-3x3", "swarm-4x4", "swarm-2x3", "paper-sim1", "swarm-3x6"];
+    let names = [
+        "swarm-3x3",
+        "swarm-4x4",
+        "swarm-2x3",
+        "paper-sim1",
+        "swarm-3x6",
+    ];
     let name = names[(rng.next_u64() % names.len() as u64) as usize];
     let mut cfg = presets::get(name).expect("a shipped preset");
     let n = cfg.targets.len();
@@ -83,7 +89,9 @@ fn every_completed_chain_is_one_reward_one_signal_one_cycle_one_completion() {
                     .map(|f| f.signals.iter().filter(|&&v| v == 1.0).count())
                     .collect();
                 if per_frame.iter().any(|&c| c != per_frame[0]) {
-                    return Some(format!("case {case} ({name}): rewards differ between robots"));
+                    return Some(format!(
+                        "case {case} ({name}): rewards differ between robots"
+                    ));
                 }
                 signals += per_frame[0] as u64;
                 exp.finish_tick(pending, Default::default())
@@ -110,7 +118,11 @@ fn every_completed_chain_is_one_reward_one_signal_one_cycle_one_completion() {
             (!agree).then(|| format!("case {case} ({name}, seed {seed}): {c:?}, due {due}"))
         })
         .collect();
-    assert!(failures.is_empty(), "{} of {RUNS} runs: {failures:#?}", failures.len());
+    assert!(
+        failures.is_empty(),
+        "{} of {RUNS} runs: {failures:#?}",
+        failures.len()
+    );
 }
 
 #[test]
@@ -123,7 +135,11 @@ fn a_run_to_n_rewards_stops_at_exactly_n() {
     let s = exp.summary();
     assert_eq!(s.rewards, 100);
     assert_eq!(s.cycles.completed, 100);
-    assert!(s.cycles.lengths.iter().all(|&l| l >= 3), "{:?}", s.cycles.lengths);
+    assert!(
+        s.cycles.lengths.iter().all(|&l| l >= 3),
+        "{:?}",
+        s.cycles.lengths
+    );
 }
 
 #[test]
@@ -145,7 +161,10 @@ fn parked_robots_complete_at_most_one_target_per_tick() {
                 .count(),
         );
     }
-    assert!(reaches_per_tick.iter().all(|&n| n <= 1), "{reaches_per_tick:?}");
+    assert!(
+        reaches_per_tick.iter().all(|&n| n <= 1),
+        "{reaches_per_tick:?}"
+    );
     assert!(
         reaches_per_tick.iter().sum::<usize>() >= 3,
         "parked robots reached their targets: {reaches_per_tick:?}"

@@ -6,6 +6,7 @@
 //! with the sweep's percentile bootstrap interval (`cli::stats`). A paper value outside our
 //! interval is flagged: the table's point is to show where the model differs, not to tune it.
 
+use super::grid::{self, Axis};
 use super::run::DEFAULT_REWARDS;
 use super::stats::Mean;
 use super::sweep::parse_seed_range;
@@ -14,8 +15,10 @@ use crate::session::{Experiment, StopCondition};
 use anyhow::Context;
 use rayon::prelude::*;
 use serde::Serialize;
+use serde_json::Value;
+use std::collections::BTreeMap;
 use std::fmt::Write as _;
-use swarmstep_proto::{Event, RunSummary};
+use swarmstep_proto::{Event, RunSummary, ScenarioConfig};
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct PaperArgs {
@@ -25,6 +28,10 @@ pub struct PaperArgs {
     /// Rewards of each run.
     #[arg(long, default_value_t = DEFAULT_REWARDS)]
     pub rewards: u32,
+    /// Change a field of both presets by its JSON path, one value (repeatable), to see which
+    /// assumption moves a number: `--set body.max_speed=0.4`.
+    #[arg(long = "set", value_name = "PATH=VALUE")]
+    pub set: Vec<String>,
     /// Print the table and every run's measurements as one JSON object instead.
     #[arg(long)]
     pub json: bool,
@@ -171,10 +178,19 @@ impl PaperRun {
     }
 }
 
-/// Run simulation `sim` (1 or 2) with `seed` to `rewards`, measuring as it goes.
-pub fn measure(sim: u8, seed: u64, rewards: u32) -> anyhow::Result<PaperRun> {
+/// Simulation `sim`'s preset with `set` applied.
+pub fn scenario(sim: u8, set: &[Axis]) -> anyhow::Result<ScenarioConfig> {
     let name = format!("paper-sim{sim}");
-    let cfg = presets::get(&name).with_context(|| format!("preset {name}"))?;
+    let base = presets::get(&name).with_context(|| format!("preset {name}"))?;
+    let pairs: Vec<(&str, &Value)> = set
+        .iter()
+        .map(|a| (a.path.as_str(), &a.values[0]))
+        .collect();
+    Ok(grid::apply(&base, &pairs).with_context(|| format!("--set on {name}"))?)
+}
+
+/// Run `cfg` (simulation `sim`, 1 or 2) with `seed` to `rewards`, measuring as it goes.
+pub fn measure(sim: u8, cfg: ScenarioConfig, seed: u64, rewards: u32) -> anyhow::Result<PaperRun> {
     let colours = cfg.chain.len();
     let mut exp = Experiment::new(cfg, seed)?;
     let mut first_cycle_reaches = Vec::new();
@@ -277,6 +293,8 @@ pub struct PaperRow {
 pub struct PaperReport {
     pub seeds: Vec<u64>,
     pub rewards: u32,
+    /// The `--set` changes applied to both presets.
+    pub set: BTreeMap<String, Value>,
     pub rows: Vec<PaperRow>,
     pub runs: Vec<PaperRun>,
 }
@@ -295,14 +313,15 @@ fn median(xs: &[f64]) -> Option<f64> {
     })
 }
 
-pub fn report(seeds: &[u64], rewards: u32) -> anyhow::Result<PaperReport> {
+pub fn report(seeds: &[u64], rewards: u32, set: &[Axis]) -> anyhow::Result<PaperReport> {
+    let configs = [scenario(1, set)?, scenario(2, set)?];
     let jobs: Vec<(u8, u64)> = [1u8, 2]
         .iter()
         .flat_map(|&sim| seeds.iter().map(move |&s| (sim, s)))
         .collect();
     let runs: Vec<PaperRun> = jobs
         .par_iter()
-        .map(|&(sim, seed)| measure(sim, seed, rewards))
+        .map(|&(sim, seed)| measure(sim, configs[sim as usize - 1].clone(), seed, rewards))
         .collect::<anyhow::Result<_>>()?;
     let rows = paper_values()
         .into_iter()
@@ -331,6 +350,10 @@ pub fn report(seeds: &[u64], rewards: u32) -> anyhow::Result<PaperReport> {
     Ok(PaperReport {
         seeds: seeds.to_vec(),
         rewards,
+        set: set
+            .iter()
+            .map(|a| (a.path.clone(), a.values[0].clone()))
+            .collect(),
         rows,
         runs,
     })
@@ -392,9 +415,11 @@ pub fn markdown(r: &PaperReport) -> String {
             row.paper.source,
         );
     }
+    let set: Vec<String> = r.set.iter().map(|(p, v)| format!("`{p}={v}`")).collect();
     let _ = writeln!(
         out,
-        "\nSeeds {a}..{b} of `paper-sim1` and `paper-sim2`, {} rewards each; a robot step counts from 1 (the paper's `rs`): a reach during tick t is at robot step t + 1.",
+        "\nSeeds {a}..{b} of `paper-sim1` and `paper-sim2`{}, {} rewards each; a robot step counts from 1 (the paper's `rs`): a reach during tick t is at robot step t + 1.",
+        if set.is_empty() { String::new() } else { format!(" with {}", set.join(", ")) },
         r.rewards
     );
     out
@@ -402,7 +427,14 @@ pub fn markdown(r: &PaperReport) -> String {
 
 pub fn paper_command(args: &PaperArgs) -> anyhow::Result<PaperReport> {
     let seeds: Vec<u64> = parse_seed_range(&args.seeds)?.collect();
-    let r = report(&seeds, args.rewards)?;
+    let set = grid::parse_axes(&args.set)?;
+    if let Some(a) = set.iter().find(|a| a.values.len() != 1) {
+        anyhow::bail!(
+            "--set {}: `paper` takes one value per path (a grid of values is `swarmstep sweep`'s)",
+            a.path
+        );
+    }
+    let r = report(&seeds, args.rewards, &set)?;
     if args.json {
         println!("{}", serde_json::to_string(&r)?);
     } else {

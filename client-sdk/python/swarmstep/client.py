@@ -17,7 +17,7 @@ from urllib.parse import quote
 import httpx
 
 from . import _decode as d
-from . import models
+from . import _process, models
 from ._closing import Closing
 from .errors import ApiError, DecodeError, TransportError
 from .models import (
@@ -82,14 +82,31 @@ class Client(Closing):
         self.token = token or None
         headers = {"Authorization": f"Bearer {self.token}"} if self.token else {}
         self.timeout = timeout
-        self._http = httpx.Client(
-            base_url=self.base_url, headers=headers, timeout=httpx.Timeout(timeout, connect=10.0)
-        )
+        self._headers = headers
+        self._pid = _process.pid()
+        self._pool = self._open_pool()
 
     # -- plumbing ---------------------------------------------------------------------------
+    def _open_pool(self) -> httpx.Client:
+        return httpx.Client(
+            base_url=self.base_url,
+            headers=self._headers,
+            timeout=httpx.Timeout(self.timeout, connect=10.0),
+        )
+
+    @property
+    def _http(self) -> httpx.Client:
+        """This process's connection pool: a forked child opens its own (the parent's sockets
+        stay the parent's; a child that wrote on them would cross the two processes' answers)."""
+        if self._pid != _process.pid():
+            self._pid = _process.pid()
+            self._pool = self._open_pool()
+        return self._pool
+
     def close(self) -> None:
         """Close the connection pool."""
-        self._http.close()
+        if self._pid == _process.pid():
+            self._pool.close()
 
     def __repr__(self) -> str:
         return f"Client({self.base_url!r})"

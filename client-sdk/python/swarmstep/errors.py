@@ -84,6 +84,11 @@ class ClaimRefused(AttachError):
         super().__init__(f"claim refused ({code}): {message}")
 
 
+class ForkError(SwarmstepError):
+    """This process was forked from one that had opened a Zenoh session, which cannot be used
+    again in the child: start the child with the ``spawn`` method (docs/PYTHON.md, "Processes")."""
+
+
 class ServerStartError(SwarmstepError):
     """A ``swarmstep serve`` process could not be started (binary missing, or it exited)."""
 

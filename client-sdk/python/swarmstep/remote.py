@@ -24,6 +24,7 @@ from typing import Any, TypeVar
 
 import zenoh
 
+from . import _process
 from . import protocol as p
 from .errors import AttachError, ClaimRefused, DecodeError
 
@@ -69,6 +70,7 @@ def client_config(endpoints: Sequence[str]) -> zenoh.Config:
 def open_session(endpoints: Sequence[str], give_up: float) -> zenoh.Session:
     """Open a client session; a client fails at once while nothing listens, so retry for up to
     `give_up` seconds."""
+    _process.zenoh_opening()
     start = time.monotonic()
     while True:
         try:

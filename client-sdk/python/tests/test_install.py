@@ -1,0 +1,63 @@
+"""The package as a user installs it: the wheel ships every file the package reads at run time,
+and the tests (these, and the brains they start) run against that install, not the checkout."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import zipfile
+from importlib import metadata
+from pathlib import Path
+
+import pytest
+
+import swarmstep
+from swarmstep.brains import common
+
+ROOT = Path(__file__).resolve().parents[3]
+SOURCES = ROOT / "client-sdk" / "python" / "swarmstep"
+#: The files the package reads at run time, at their place in the package, and their one copy
+#: in the repository (the Rust brain embeds the same file).
+DATA = {"swarmstep/data/pretrained_weights.json": ROOT / "client-sdk/data/pretrained_weights.json"}
+
+
+def wheel() -> Path:
+    given = os.environ.get("SWARMSTEP_WHEEL")
+    assert given, "SWARMSTEP_WHEEL is not set: run these tests with client-sdk/python/run-tests"
+    return Path(given)
+
+
+def test_the_wheel_ships_every_module_and_data_file() -> None:
+    with zipfile.ZipFile(wheel()) as z:
+        names = set(z.namelist())
+        for packaged, repo in DATA.items():
+            assert packaged in names, sorted(names)
+            assert z.read(packaged) == repo.read_bytes(), packaged
+    modules = {str(p.relative_to(SOURCES.parent)) for p in SOURCES.rglob("*.py")}
+    assert modules - names == set(), "modules missing from the wheel"
+    assert "swarmstep/py.typed" in names
+
+
+def test_the_package_under_test_is_the_installed_wheel() -> None:
+    here = Path(swarmstep.__file__).resolve()
+    assert not here.is_relative_to(SOURCES), f"imported from the checkout: {here}"
+    dist = metadata.distribution("swarmstep")
+    direct = dist.read_text("direct_url.json")
+    assert direct is not None and not json.loads(direct).get("dir_info", {}).get("editable")
+    recorded = {str(f) for f in dist.files or []}
+    assert set(DATA) <= recorded
+    # A process the tests start (a brain: `python -m swarmstep.brains.…`) imports it too.
+    out = subprocess.run(
+        [sys.executable, "-c", "import swarmstep; print(swarmstep.__file__)"],
+        cwd=SOURCES.parent, capture_output=True, text=True, check=True,
+    )  # fmt: skip
+    assert Path(out.stdout.strip()).resolve() == here
+
+
+def test_the_pretrained_weights_come_from_the_package(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv("SWARMSTEP_PRETRAINED_WEIGHTS", raising=False)
+    path = common.pretrained_weights_path()
+    assert path == Path(common.__file__).resolve().parents[1] / "data" / "pretrained_weights.json"
+    assert path.read_bytes() == DATA["swarmstep/data/pretrained_weights.json"].read_bytes()

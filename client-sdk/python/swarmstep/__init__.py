@@ -8,17 +8,20 @@
 """
 
 from .brain import Brain, ServeResult, serve
-from .client import Client, Session
+from .client import Client, Neuron, Session
 from .errors import (
     ApiError,
     AttachError,
     ClaimRefused,
     DecodeError,
     ForkError,
+    MissingExtra,
     ServerStartError,
+    SimulatorError,
     SwarmstepError,
     SweepError,
     TransportError,
+    UsageError,
 )
 from .local import LocalServer
 from .protocol import PROTOCOL_VERSION, ColourSense, Frame, Setup
@@ -40,15 +43,19 @@ __all__ = [
     "ForkError",
     "Frame",
     "LocalServer",
+    "MissingExtra",
+    "Neuron",
     "PartProgress",
     "ServeResult",
     "ServerStartError",
     "Session",
     "Setup",
+    "SimulatorError",
     "StreamMessage",
     "SwarmstepError",
     "SweepError",
     "TransportError",
+    "UsageError",
     "__version__",
     "serve",
     "sweep",

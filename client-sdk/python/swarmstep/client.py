@@ -7,9 +7,12 @@ server's ``code``, ``message`` and ``field``.
 
 from __future__ import annotations
 
+import dataclasses
+import json
+import math
 import os
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Any, TypeVar
 from urllib.parse import quote
@@ -19,7 +22,7 @@ import httpx
 from . import _decode as d
 from . import _process, models
 from ._closing import Closing
-from .errors import ApiError, DecodeError, TransportError
+from .errors import ApiError, DecodeError, TransportError, UsageError
 from .models import (
     CreateSession,
     EventsPage,
@@ -54,6 +57,40 @@ DEFAULT_URL = "http://127.0.0.1:8080"
 
 # A session has stopped (for `wait`) once its status is one of these.
 STOPPED = ("paused", "finished", "failed")
+
+
+def robot_list(robots: Iterable[str] | None, where: str) -> list[str] | None:
+    """``robots`` as a list of robot ids; a bare string (a sequence of one-letter "ids" to
+    Python) is refused, naming ``where``."""
+    if robots is None:
+        return None
+    if isinstance(robots, (str, bytes)):
+        raise UsageError(
+            f"{where}: a list of robot ids is wanted, got the string {robots!r} "
+            f"(write [{robots!r}] for that one robot)"
+        )
+    out = list(robots)
+    bad = [r for r in out if not isinstance(r, str)]
+    if bad:
+        raise UsageError(f"{where}: robot ids are strings, got {bad[0]!r}")
+    return out
+
+
+@dataclasses.dataclass(frozen=True)
+class Neuron(NeuronSnapshot):
+    """One neuron as ``Client.neuron`` answers it: a :class:`NeuronSnapshot` whose ``trace`` (one
+    sample per ``trace_dt_ms`` over the last step) and ``trace_dt_ms`` the route always fills."""
+
+    trace: list[float] = dataclasses.field(default_factory=list)
+    trace_dt_ms: float = 0.0
+
+    @classmethod
+    def of(cls, snapshot: NeuronSnapshot, where: str) -> Neuron:
+        """``snapshot`` with its trace, or DecodeError if the answer had none."""
+        if snapshot.trace is None or snapshot.trace_dt_ms is None:
+            raise DecodeError(where, "the answer of one neuron has no trace (trace, trace_dt_ms)")
+        fields = {f.name: getattr(snapshot, f.name) for f in dataclasses.fields(snapshot)}
+        return cls(**fields)
 
 
 class Client(Closing):
@@ -132,7 +169,11 @@ class Client(Closing):
         if query:
             kwargs["params"] = {k: v for k, v in query.items() if v is not None}
         if body is not None:
-            kwargs["json"] = body
+            try:
+                kwargs["content"] = json.dumps(body, allow_nan=False, separators=(",", ":"))
+            except (ValueError, TypeError) as e:
+                raise UsageError(f"{route.method} {path}: the request body is not JSON: {e}") from e
+            kwargs["headers"] = {"Content-Type": "application/json"}
         if timeout is not None:
             kwargs["timeout"] = timeout
         try:
@@ -285,15 +326,20 @@ class Client(Closing):
         self,
         id: str,
         value: float,
-        robots: Sequence[str] | None = None,
+        robots: list[str] | tuple[str, ...] | None = None,
         *,
         at_tick: int | None = None,
     ) -> SignalRecord:
         """``POST /v1/sessions/{id}/signals``: a reward (+1) or punishment (−1), in [−1, 1], to
-        every robot or to ``robots``, at the next tick or at ``at_tick``."""
-        body = SignalRequest(
-            value=value, robots=list(robots) if robots is not None else None, at_tick=at_tick
-        )
+        every robot or to ``robots`` (a list of robot ids: ``["r1"]``, not ``"r1"``), at the next
+        tick or at ``at_tick``."""
+        if (
+            not isinstance(value, (int, float))
+            or isinstance(value, bool)
+            or not math.isfinite(value)
+        ):
+            raise UsageError(f"value: a number in [-1, 1] is wanted, got {value!r}")
+        body = SignalRequest(value=value, robots=robot_list(robots, "robots"), at_tick=at_tick)
         return self._get(
             "post_signal", SignalRecord.from_json, params={"id": id}, body=body.to_json()
         )
@@ -329,12 +375,13 @@ class Client(Closing):
             query={"module": module, "role": role},
         )
 
-    def neuron(self, id: str, robot: str, name: str) -> NeuronSnapshot:
+    def neuron(self, id: str, robot: str, name: str) -> Neuron:
         """``GET /v1/sessions/{id}/robots/{robot}/neurons/{name}``: one neuron, with its
-        membrane-potential ``trace`` over the last step."""
-        return self._get(
+        membrane-potential ``trace`` over the last step (always there, so typed ``list[float]``)."""
+        snapshot = self._get(
             "neuron", NeuronSnapshot.from_json, params={"id": id, "robot": robot, "name": name}
         )
+        return Neuron.of(snapshot, f"neuron {robot}/{name}")
 
     def synapses(self, id: str, robot: str) -> SynapseList:
         """``GET /v1/sessions/{id}/robots/{robot}/synapses``."""

@@ -84,6 +84,30 @@ class ClaimRefused(AttachError):
         super().__init__(f"claim refused ({code}): {message}")
 
 
+class UsageError(SwarmstepError, ValueError):
+    """An argument the package refuses before anything is sent: a value JSON cannot carry (a NaN),
+    a bare string where a list of robots is wanted, a malformed sweep grid. Also a ValueError."""
+
+
+class MissingExtra(SwarmstepError, ImportError):
+    """A module of the package needs an optional extra that is not installed; the message names
+    the ``pip install`` that brings it. Also an ImportError."""
+
+    def __init__(self, module: str, extra: str, missing: str, more: str = "") -> None:
+        self.extra = extra
+        super().__init__(
+            f"{module} needs the package's [{extra}] extra, which is not installed (no module "
+            f'{missing!r}): pip install "swarmstep[{extra}]" (from a checkout: pip install '
+            f'"./client-sdk/python[{extra}]"){". " + more if more else ""}',
+            name=missing,
+        )
+
+
+class SimulatorError(SwarmstepError, RuntimeError):
+    """A simulator behind one of the paper's brains (Brian2, NEST) failed or has been closed.
+    Also a RuntimeError."""
+
+
 class ForkError(SwarmstepError):
     """This process was forked from one that had opened a Zenoh session, which cannot be used
     again in the child: start the child with the ``spawn`` method (docs/PYTHON.md, "Processes")."""

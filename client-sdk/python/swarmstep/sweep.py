@@ -23,15 +23,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .errors import SweepError
+from .errors import MissingExtra, SweepError, UsageError
 from .local import find_binary
 
 log = logging.getLogger("swarmstep.sweep")
 
 RAY_MISSING = (
-    "swarmstep.sweep runs its parts as Ray tasks and needs Ray, an optional extra of the package: "
-    'pip install "swarmstep[ray]" (from the source tree: pip install "./client-sdk/python[ray]"). '
-    "Without Ray, `swarmstep sweep` runs the same sweep on every core of this machine."
+    "It runs its parts as Ray tasks; without Ray, `swarmstep sweep` runs the same sweep on every "
+    "core of this machine."
 )
 
 
@@ -74,11 +73,11 @@ class PartFailed(RuntimeError):
 def _seed_range(seeds: Iterable[int]) -> str:
     got = list(seeds)
     if not got:
-        raise ValueError("seeds: no seeds given")
+        raise UsageError("seeds: no seeds given")
     if not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in got):
-        raise ValueError(f"seeds: every seed is a whole number >= 0, got {got[:5]!r}…")
+        raise UsageError(f"seeds: every seed is a whole number >= 0, got {got[:5]!r}…")
     if got != list(range(got[0], got[0] + len(got))):
-        raise ValueError(
+        raise UsageError(
             "seeds: a sweep runs a contiguous, increasing range of seeds (like range(1, 21)); "
             f"got {got[:5]!r}…"
         )
@@ -90,9 +89,9 @@ def _set_args(grid: Mapping[str, Sequence[Any]]) -> list[str]:
     args: list[str] = []
     for path, values in grid.items():
         if isinstance(values, str | bytes) or not isinstance(values, Sequence):
-            raise ValueError(f"set[{path!r}]: want a list of values, got {values!r}")
+            raise UsageError(f"set[{path!r}]: want a list of values, got {values!r}")
         if not values:
-            raise ValueError(f"set[{path!r}]: no values")
+            raise UsageError(f"set[{path!r}]: no values")
         text = ",".join(json.dumps(v, separators=(",", ":")) for v in values)
         args += ["--set", f"{path}={text}"]
     return args
@@ -148,7 +147,7 @@ def _count_runs(binary: str, args: Sequence[str], config_text: str | None) -> in
     try:
         text = run_part(binary, binary, args, config_text, NO_RUNS_SHARD, 1)
     except PartFailed as e:
-        raise ValueError(f"swarmstep sweep refused the arguments: {e.detail}") from e
+        raise UsageError(f"swarmstep sweep refused the arguments: {e.detail}") from e
     header: dict[str, Any] = json.loads(text.splitlines()[0])
     return int(header["part"]["of"])
 
@@ -202,18 +201,18 @@ def sweep(
     try:
         import ray
     except ImportError as e:
-        raise ImportError(RAY_MISSING) from e
+        raise MissingExtra("swarmstep.sweep", "ray", e.name or "ray", RAY_MISSING) from e
 
     if preset is not None and config is not None:
-        raise ValueError("preset and config: give one of them (config replaces the preset)")
+        raise UsageError("preset and config: give one of them (config replaces the preset)")
     if not isinstance(rewards, int) or isinstance(rewards, bool) or rewards < 0:
-        raise ValueError(f"rewards: want a whole number >= 0, got {rewards!r}")
+        raise UsageError(f"rewards: want a whole number >= 0, got {rewards!r}")
     if not isinstance(retries, int) or retries < 0:
-        raise ValueError(f"retries: want a whole number >= 0, got {retries!r}")
+        raise UsageError(f"retries: want a whole number >= 0, got {retries!r}")
     if not isinstance(cpus_per_part, int) or cpus_per_part < 1:
-        raise ValueError(f"cpus_per_part: want a whole number >= 1, got {cpus_per_part!r}")
+        raise UsageError(f"cpus_per_part: want a whole number >= 1, got {cpus_per_part!r}")
     if parts is not None and (not isinstance(parts, int) or parts < 1):
-        raise ValueError(f"parts: want a whole number >= 1, got {parts!r}")
+        raise UsageError(f"parts: want a whole number >= 1, got {parts!r}")
     seed_range = _seed_range(seeds)
     set_args = _set_args(set or {})
     sweep_args = ["--seeds", seed_range, "--rewards", str(rewards), *set_args, *args]
@@ -226,7 +225,7 @@ def sweep(
         try:
             config_text = Path(config).read_text()
         except OSError as e:
-            raise ValueError(f"config: cannot read {config}: {e}") from e
+            raise UsageError(f"config: cannot read {config}: {e}") from e
     driver_binary = str(find_binary(binary))
     given_binary = str(binary) if binary is not None else None
     # Checked here before any task starts (a bad path or value is refused naming it), and the

@@ -243,3 +243,44 @@ def test_answers_that_break_the_schema_are_refused_by_name() -> None:
     assert e.value.where.startswith("SessionInfo.")
     err = ApiError.from_body(502, b"<html>bad gateway</html>", "GET", "/v1/sessions")
     assert (err.status, err.code) == (502, "http_error") and "bad gateway" in err.message
+
+
+def test_refused_arguments_are_swarmstep_errors_naming_the_argument(
+    client: swarmstep.Client,
+) -> None:
+    s = client.create_session("paper-sim1")
+    for bad in (float("nan"), float("inf"), "1"):
+        with pytest.raises(swarmstep.UsageError, match=r"^value: a number in \[-1, 1\]") as e:
+            client.signal(s.id, bad)  # type: ignore[arg-type]
+        assert isinstance(e.value, swarmstep.SwarmstepError) and isinstance(e.value, ValueError)
+    with pytest.raises(swarmstep.UsageError, match=r"""robots: .*got the string 'r1'.*\['r1'\]"""):
+        client.signal(s.id, 1.0, "r1")  # type: ignore[arg-type]
+    with pytest.raises(swarmstep.UsageError, match="robot ids are strings"):
+        client.signal(s.id, 1.0, ["r1", 2])  # type: ignore[list-item]
+    # A body JSON cannot carry, sent through the generic request.
+    with pytest.raises(swarmstep.UsageError, match="not JSON"):
+        client.request("post_signal", params={"id": s.id}, body={"value": float("nan")})
+    assert client.signals(s.id) == []
+    record = client.signal(s.id, 1.0, ("r1",))
+    assert record.robots == ["r1"]
+
+
+def test_one_neuron_is_typed_with_its_trace(client: swarmstep.Client) -> None:
+    s = client.create_session("paper-sim1", seed=3)
+    client.step(s.id, 2)
+    n = client.neuron(s.id, "r1", "V1_blue")
+    assert isinstance(n, swarmstep.Neuron) and isinstance(n, swarmstep.models.NeuronSnapshot)
+    first: list[float] = n.trace[:5]
+    assert len(first) == 5 and n.trace_dt_ms > 0
+    assert n.name == "V1_blue"
+
+
+def test_the_server_says_what_until_takes(client: swarmstep.Client) -> None:
+    s = client.create_session("paper-sim1")
+    for until in ("rewards", {"rewards": 2, "ticks": 5}):
+        with pytest.raises(swarmstep.ApiError) as e:
+            client.request("run", params={"id": s.id}, body={"until": until})
+        assert e.value.field == "until"
+        assert e.value.message.startswith("until: `until` must be an object with one key")
+        assert '{"rewards": 40}' in e.value.message
+        assert "variant" not in e.value.message and "expected value" not in e.value.message

@@ -1,4 +1,5 @@
-"""docs/PYTHON.md's examples run as written, against a real server."""
+"""docs/PYTHON.md's examples run as written, against a real server; every Python example of the
+documents (docs/*.md, the READMEs) passes `mypy --strict` as written."""
 
 from __future__ import annotations
 
@@ -12,8 +13,28 @@ import pytest
 
 from swarmstep import LocalServer
 
-PYTHON_MD = Path(__file__).resolve().parents[3] / "docs" / "PYTHON.md"
-BLOCKS = re.findall(r"```python\n(.*?)```", PYTHON_MD.read_text(), re.S)
+ROOT = Path(__file__).resolve().parents[3]
+PACKAGE = ROOT / "client-sdk" / "python"
+PYTHON_MD = ROOT / "docs" / "PYTHON.md"
+FENCE = re.compile(r"```python\n(.*?)```", re.S)
+BLOCKS = FENCE.findall(PYTHON_MD.read_text())
+DOCUMENTS = [*sorted((ROOT / "docs").glob("*.md")), ROOT / "README.md", PACKAGE / "README.md"]
+
+
+def test_every_python_example_of_the_documents_passes_mypy_strict(tmp_path: Path) -> None:
+    files: list[str] = []
+    for doc in DOCUMENTS:
+        for i, code in enumerate(FENCE.findall(doc.read_text())):
+            path = tmp_path / f"{doc.stem.lower().replace('-', '_')}_{i}.py"
+            path.write_text(code)
+            files.append(str(path))
+    assert len(files) >= len(BLOCKS) + 2
+    done = subprocess.run(
+        [sys.executable, "-m", "mypy", "--strict", "--config-file", str(PACKAGE / "pyproject.toml"),
+         "--no-incremental", *files],
+        cwd=tmp_path, capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stdout + done.stderr
 
 
 def test_the_document_has_its_examples() -> None:

@@ -61,3 +61,32 @@ def test_the_pretrained_weights_come_from_the_package(monkeypatch: pytest.Monkey
     path = common.pretrained_weights_path()
     assert path == Path(common.__file__).resolve().parents[1] / "data" / "pretrained_weights.json"
     assert path.read_bytes() == DATA["swarmstep/data/pretrained_weights.json"].read_bytes()
+
+
+@pytest.mark.parametrize(
+    ("module", "missing", "extra"),
+    [
+        ("swarmstep.gym", "gymnasium", "gym"),
+        ("swarmstep.gym", "pettingzoo", "gym"),
+        ("swarmstep.brains.brian2", "brian2", "brian2"),
+        ("swarmstep.brains.nest", "numpy", "nest"),
+    ],
+)
+def test_a_missing_extra_names_the_pip_install_that_brings_it(
+    module: str, missing: str, extra: str
+) -> None:
+    # The module of the extra made unimportable, as in an install without that extra.
+    code = (
+        f"import sys; sys.modules[{missing!r}] = None\n"
+        "import swarmstep\n"
+        "try:\n"
+        f"    import {module}\n"
+        "except swarmstep.MissingExtra as e:\n"
+        "    assert isinstance(e, ImportError)\n"
+        "    print(e)\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    ).stdout
+    assert f'pip install "swarmstep[{extra}]"' in out, out
+    assert f"no module {missing!r}" in out, out

@@ -124,7 +124,137 @@ pub fn parse<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> {
     if field.is_empty() {
         field = named_in(detail).unwrap_or_else(|| "body".into());
     }
-    Err(ApiError::invalid(field, detail))
+    let (field, message) = plain(field, detail);
+    Err(ApiError::invalid(field, message))
+}
+
+/// Fields whose type serde can describe only in its own terms (an enum of objects and strings),
+/// and what they take, in the API's words.
+const SHAPES: &[(&str, &str)] = &[(
+    "until",
+    "must be an object with one key, {\"rewards\": N} (run until N rewards) or {\"ticks\": N} \
+     (run to tick N) such as {\"rewards\": 40}, or the string \"division_of_labour\"",
+)];
+
+/// The field at fault and what to say about it: for a field of [`SHAPES`] whose shape is wrong
+/// (not a number inside it), that field and what it takes; otherwise serde's message in plain
+/// words ([`words`]).
+fn plain(field: String, detail: &str) -> (String, String) {
+    for (name, shape) in SHAPES {
+        let inner = field
+            .strip_prefix(name)
+            .is_some_and(|rest| rest.is_empty() || rest.starts_with('.'));
+        let about_shape = field == *name
+            || detail.contains("variant")
+            || detail == "expected value"
+            || detail.starts_with("unknown field");
+        if inner && about_shape {
+            let got = got_of(detail).map_or(String::new(), |g| format!(" (got {g})"));
+            return (field_root(&field, name), format!("`{name}` {shape}{got}"));
+        }
+    }
+    let message = words(detail);
+    (field, message)
+}
+
+/// `until.rewards` → `until`: the field of [`SHAPES`] itself.
+fn field_root(field: &str, name: &str) -> String {
+    field.get(..name.len()).unwrap_or(field).to_string()
+}
+
+/// What serde says was given (`invalid type: string "rewards", expected …` → `the string
+/// "rewards"`), in plain words, when it says.
+fn got_of(detail: &str) -> Option<String> {
+    let rest = detail
+        .strip_prefix("invalid type: ")
+        .or_else(|| detail.strip_prefix("invalid value: "))?;
+    let (got, _) = rest.split_once(", expected ")?;
+    Some(value_words(got))
+}
+
+/// A value as serde names it (`integer `-1``, `string "x"`, `map`, `unit variant`), in words.
+fn value_words(got: &str) -> String {
+    let quoted = |s: &str| s.trim_matches('`').to_string();
+    if let Some(n) = got
+        .strip_prefix("integer ")
+        .or_else(|| got.strip_prefix("floating point "))
+    {
+        return quoted(n);
+    }
+    if let Some(s) = got.strip_prefix("string ") {
+        return format!("the string {s}");
+    }
+    match got {
+        "map" => "an object".into(),
+        "sequence" => "a list".into(),
+        "null" => "null".into(),
+        "unit variant" => "a string".into(),
+        "newtype variant" | "struct variant" => "an object".into(),
+        other => other.trim_matches('`').to_string(),
+    }
+}
+
+/// A type as serde names it (`u64`, `a sequence`, `struct RunRequest`), in words.
+fn type_words(expected: &str) -> String {
+    match expected {
+        "u8" | "u16" | "u32" | "u64" | "usize" => "a whole number, 0 or more".into(),
+        "i8" | "i16" | "i32" | "i64" | "isize" => "a whole number".into(),
+        "f32" | "f64" => "a number".into(),
+        "a sequence" => "a list".into(),
+        "a boolean" | "a string" => expected.into(),
+        "map" | "a map" => "an object".into(),
+        "newtype variant" | "struct variant" => "an object".into(),
+        "unit variant" => "a string".into(),
+        e if e.starts_with("struct ") => "an object".into(),
+        e if e.starts_with("enum ") => "one of the values this field takes (docs/API.md)".into(),
+        e => e.to_string(),
+    }
+}
+
+/// serde's message in plain words: what was expected, and what came.
+fn words(detail: &str) -> String {
+    let unquote = |s: &str| s.replace('`', "\"");
+    if let Some(rest) = detail
+        .strip_prefix("invalid type: ")
+        .or_else(|| detail.strip_prefix("invalid value: "))
+        && let Some((got, expected)) = rest.split_once(", expected ")
+    {
+        return format!(
+            "expected {}, got {}",
+            type_words(expected),
+            value_words(got)
+        );
+    }
+    if let Some(rest) = detail.strip_prefix("unknown variant ") {
+        let (got, expected) = rest.split_once(", expected ").unwrap_or((rest, ""));
+        let expected = expected.strip_prefix("one of ").unwrap_or(expected);
+        return format!(
+            "{} is not a value this field takes ({})",
+            unquote(got),
+            unquote(expected)
+        );
+    }
+    if let Some(rest) = detail.strip_prefix("unknown field ") {
+        let (got, expected) = rest.split_once(", expected ").unwrap_or((rest, ""));
+        let expected = expected.strip_prefix("one of ").unwrap_or(expected);
+        return format!(
+            "unknown field {} (this object takes {})",
+            unquote(got),
+            unquote(expected)
+        );
+    }
+    if let Some(name) = detail.strip_prefix("missing field ") {
+        return format!("the field {} is required", unquote(name));
+    }
+    if let Some(name) = detail.strip_prefix("duplicate field ") {
+        return format!("the field {} is given twice", unquote(name));
+    }
+    if let Some(rest) = detail.strip_prefix("invalid length ")
+        && let Some((n, expected)) = rest.split_once(", expected ")
+    {
+        return format!("expected {expected}, got {n} items");
+    }
+    detail.to_string()
 }
 
 impl<S: Send + Sync, T: DeserializeOwned> FromRequest<S> for Json<T> {
@@ -266,5 +396,72 @@ mod tests {
         }
         let e = refused::<Signal>(r#"{"value": 1, "robots": ["r1", 2]}"#);
         assert_eq!(e.field.as_deref(), Some("robots[1]"), "{e}");
+    }
+
+    #[test]
+    fn a_wrong_until_says_what_until_takes_in_plain_words() {
+        for body in [
+            r#"{"until": "rewards"}"#,
+            r#"{"until": {"rewards": 2, "ticks": 5}}"#,
+            r#"{"until": {}}"#,
+            r#"{"until": null}"#,
+            r#"{"until": 40}"#,
+            r#"{"until": {"reward": 40}}"#,
+            r#"{"until": "division"}"#,
+            r#"{"until": {"division_of_labour": 1}}"#,
+        ] {
+            let e = refused::<Run>(body);
+            assert_eq!(e.field.as_deref(), Some("until"), "{body}: {e}");
+            assert!(
+                e.message.starts_with("until: `until` must be an object with one key")
+                    && e.message.contains(r#"{"rewards": 40}"#)
+                    && e.message.contains(r#""division_of_labour""#),
+                "{body}: {}",
+                e.message
+            );
+            for serde_word in ["variant", "expected value", "newtype", "map"] {
+                assert!(!e.message.contains(serde_word), "{body}: {}", e.message);
+            }
+        }
+        let e = refused::<Run>(r#"{"until": "rewards"}"#);
+        assert!(e.message.ends_with("(got a string)"), "{}", e.message);
+    }
+
+    #[test]
+    fn serde_wording_is_put_in_plain_words() {
+        for (body, field, message) in [
+            (
+                r#"{"until": {"ticks": -1}}"#,
+                "until.ticks",
+                "expected a whole number, 0 or more, got -1",
+            ),
+            (
+                r#"{"until": {"ticks": "5"}}"#,
+                "until.ticks",
+                r#"expected a whole number, 0 or more, got the string "5""#,
+            ),
+            (
+                r#"{"until": "division_of_labour", "max_ticks": "x"}"#,
+                "max_ticks",
+                r#"expected a whole number, 0 or more, got the string "x""#,
+            ),
+            (
+                r#"{"until": "division_of_labour", "tics": 3}"#,
+                "tics",
+                r#"unknown field "tics" (this object takes "until" or "max_ticks")"#,
+            ),
+            (r#"{"max_ticks": 3}"#, "until", r#"the field "until" is required"#),
+        ] {
+            let e = refused::<Run>(body);
+            assert_eq!(e.field.as_deref(), Some(field), "{body}: {e}");
+            assert_eq!(e.message, format!("{field}: {message}"), "{body}");
+        }
+        let e = refused::<Signal>(r#"{"value": "1"}"#);
+        assert_eq!(
+            e.message, r#"value: expected a number, got the string "1""#,
+            "{e}"
+        );
+        let e = refused::<Signal>(r#"{"value": 1, "robots": "r1"}"#);
+        assert_eq!(e.message, r#"robots: expected a list, got the string "r1""#, "{e}");
     }
 }

@@ -46,12 +46,16 @@ import queue
 import threading
 from typing import Any
 
-import numpy as np
-
-from .common import Params, SimulatorBrain, decay_factor, resting_state
+from ..errors import MissingExtra, SimulatorError
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
-import brian2 as b2
+try:
+    import brian2 as b2
+    import numpy as np
+except ImportError as e:  # without the [brian2] extra
+    raise MissingExtra("swarmstep.brains.brian2", "brian2", e.name or "brian2") from e
+
+from .common import Params, SimulatorBrain, decay_factor, resting_state
 
 #: Versions this module was written and measured against (pyproject pins the same).
 BRIAN2_VERSION = "2.9.0"
@@ -230,7 +234,7 @@ class _Windows:
         if err is not None:
             self._thread = None
             self.op.active = False
-            raise RuntimeError(f"Brian2's run failed: {err}") from err
+            raise SimulatorError(f"Brian2's run failed: {err}") from err
         thread = self._thread
         if thread is not None and self._end + 1 >= self._clock._i_end:
             thread.join()
@@ -269,7 +273,7 @@ class _Windows:
         except queue.Empty:
             err = None
         if err is not None:
-            raise RuntimeError(f"Brian2's run failed: {err}") from err
+            raise SimulatorError(f"Brian2's run failed: {err}") from err
 
 
 class Brian2Brain(SimulatorBrain):
@@ -352,7 +356,7 @@ class Brian2Brain(SimulatorBrain):
 
     def _live(self) -> _Windows:
         if self._windows is None:
-            raise RuntimeError(f"the Brian2 brain of {self.robot} is closed")
+            raise SimulatorError(f"the Brian2 brain of {self.robot} is closed")
         return self._windows
 
     def _run_window(self, ext: list[float], learn: list[bool]) -> list[int]:

@@ -62,7 +62,12 @@ import sys
 from pathlib import Path
 from typing import Any
 
-import numpy as np
+from ..errors import MissingExtra, SimulatorError
+
+try:
+    import numpy as np
+except ImportError as e:  # without the [nest] extra
+    raise MissingExtra("swarmstep.brains.nest", "nest", e.name or "numpy") from e
 
 from .common import (
     Layout,
@@ -99,7 +104,10 @@ def neuron_params(p: Params) -> dict[str, Any]:
 def _import_nest() -> Any:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     os.environ.setdefault("PYNEST_QUIET", "1")
-    import nest
+    try:
+        import nest
+    except ImportError as e:  # without the [nest] extra
+        raise MissingExtra("swarmstep.brains.nest", "nest", e.name or "nest") from e
 
     return nest
 
@@ -482,14 +490,16 @@ class NestBrain(SimulatorBrain):
     def _call(self, name: str, *args: Any) -> Any:
         proc = self._proc
         if proc is None or proc.stdin is None or proc.stdout is None:
-            raise RuntimeError(f"NEST worker of {self.robot} is closed")
+            raise SimulatorError(f"NEST worker of {self.robot} is closed")
         try:
             _send(proc.stdin, (name, args))
             status, result = _recv(proc.stdout)
         except (OSError, EOFError) as e:
-            raise RuntimeError(f"NEST worker of {self.robot} died (exit {proc.poll()}): {e}") from e
+            raise SimulatorError(
+                f"NEST worker of {self.robot} died (exit {proc.poll()}): {e}"
+            ) from e
         if status != "ok":
-            raise RuntimeError(f"NEST worker of {self.robot}: {result}")
+            raise SimulatorError(f"NEST worker of {self.robot}: {result}")
         return result
 
     def close(self) -> None:

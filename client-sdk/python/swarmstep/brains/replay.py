@@ -22,6 +22,7 @@ import sys
 import time
 from typing import Any
 
+from ..errors import UsageError
 from .common import SimulatorBrain
 
 SIMULATORS = {
@@ -32,7 +33,7 @@ SIMULATORS = {
 
 def brain_class(simulator: str) -> type[SimulatorBrain]:
     if simulator not in SIMULATORS:
-        raise ValueError(f"unknown simulator {simulator!r} (one of {sorted(SIMULATORS)})")
+        raise UsageError(f"unknown simulator {simulator!r} (one of {sorted(SIMULATORS)})")
     module, name = SIMULATORS[simulator]
     cls: type[SimulatorBrain] = getattr(importlib.import_module(module), name)
     return cls

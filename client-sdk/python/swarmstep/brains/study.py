@@ -31,6 +31,8 @@ import urllib.request
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
+from ..errors import SimulatorError
+
 SIMULATORS = ("brian2", "nest")
 
 
@@ -44,7 +46,7 @@ def _call(url: str, method: str = "GET", body: Any = None, token: str | None = N
         with urllib.request.urlopen(req, timeout=60) as r:
             text = r.read().decode()
     except urllib.error.HTTPError as e:
-        raise RuntimeError(f"{method} {url}: {e.code} {e.read().decode()}") from e
+        raise SimulatorError(f"{method} {url}: {e.code} {e.read().decode()}") from e
     return json.loads(text) if text else None
 
 
@@ -83,7 +85,7 @@ def run_one(args: argparse.Namespace, brain: str, seed: int) -> dict[str, Any]:
                 "waiting_for_brains"
             ):
                 if time.monotonic() > deadline:
-                    raise RuntimeError(f"{brain}: brains did not attach to {sid}")
+                    raise SimulatorError(f"{brain}: brains did not attach to {sid}")
                 time.sleep(0.5)
         t0 = time.monotonic()
         until = {"until": {"rewards": args.rewards}, "max_ticks": args.max_ticks}

@@ -19,10 +19,15 @@ import functools
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
-import gymnasium
-import numpy as np
-from gymnasium import spaces
-from pettingzoo import ParallelEnv
+from ..errors import MissingExtra, UsageError
+
+try:
+    import gymnasium
+    import numpy as np
+    from gymnasium import spaces
+    from pettingzoo import ParallelEnv
+except ImportError as e:  # without the [gym] extra
+    raise MissingExtra("swarmstep.gym", "gym", e.name or "gymnasium") from e
 
 from ..protocol import Frame
 from ._runner import EnvError, Runner
@@ -82,7 +87,7 @@ def _signal(frame: Frame) -> float:
 def _wheels(action: Any, space: spaces.Box, who: str) -> tuple[float, float]:
     a = np.asarray(action, dtype=np.float32).reshape(-1)
     if a.shape != (2,) or not np.all(np.isfinite(a)):
-        raise ValueError(f"the action of {who} must be two finite wheel speeds, got {action!r}")
+        raise UsageError(f"the action of {who} must be two finite wheel speeds, got {action!r}")
     a = np.clip(a, space.low, space.high)
     return float(a[0]), float(a[1])
 
@@ -104,7 +109,7 @@ class _SessionEnv:
         **runner: Any,
     ) -> Runner:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode {render_mode!r}: this environment renders only 'ansi'")
+            raise UsageError(f"render_mode {render_mode!r}: this environment renders only 'ansi'")
         self.render_mode = render_mode
         self.reward_fn = reward or _signal
         self.runner = Runner(preset=preset if config is None else None, config=config, **runner)
@@ -287,7 +292,7 @@ class SwarmstepParallelEnv(_SessionEnv, ParallelEnv[str, Obs, np.ndarray]):  # t
             raise EnvError("the episode is over: reset the environment")
         missing = [a for a in self.agents if a not in actions]
         if missing:
-            raise ValueError(f"no action for {', '.join(missing)}")
+            raise UsageError(f"no action for {', '.join(missing)}")
         wheels = {a: _wheels(actions[a], self._act_space, a) for a in self.agents}
         frames = self.runner.step(wheels)
         self._cycles += 1

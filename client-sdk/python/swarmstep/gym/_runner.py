@@ -19,7 +19,7 @@ from typing import Any
 
 from .. import protocol as p
 from ..client import Client
-from ..errors import ApiError, SwarmstepError
+from ..errors import ApiError, SwarmstepError, UsageError
 from ..local import LocalServer
 from ..protocol import Frame
 from ..remote import LeaseRequest, Link, StateRequest, TickRequest, default_connect, finalise
@@ -274,7 +274,7 @@ class Runner:
         frame_timeout: float,
     ) -> None:
         if (preset is None) == (config is None):
-            raise ValueError("give exactly one of preset= and config=")
+            raise UsageError("give exactly one of preset= and config=")
         self._local: LocalServer | None = None
         if server is None:
             self._local = LocalServer(binary).start()
@@ -292,7 +292,7 @@ class Runner:
         self.driven = list(driven) if driven is not None else list(self.robots)
         unknown = [r for r in self.driven if r not in self.robots]
         if unknown:
-            raise ValueError(
+            raise UsageError(
                 f"no robot {', '.join(unknown)} in this scenario (robots: {', '.join(self.robots)})"
             )
         self.seed = seed
@@ -305,7 +305,7 @@ class Runner:
     def drive_only(self, robot: str) -> None:
         """Drive ``robot`` alone (before the first reset); the others keep their own brains."""
         if robot not in self.robots:
-            raise ValueError(
+            raise UsageError(
                 f"no robot {robot} in this scenario (robots: {', '.join(self.robots)})"
             )
         self.driven = [robot]

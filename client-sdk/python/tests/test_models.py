@@ -91,7 +91,10 @@ def test_every_route_has_a_client_method_returning_its_schema(client: Client) ->
             assert returned is str  # CSV, SVG or JSON, as text
         else:
             expected = "dict" if route.response == "dict[str, Any]" else route.response
-            assert name == expected, (operation, name, route.response)
+            # The schema's class, or a subclass that types what the route always fills
+            # (`neuron`: a NeuronSnapshot with its trace).
+            names = [c.__name__ for c in getattr(returned, "__mro__", [returned])]
+            assert expected in names, (operation, name, route.response)
 
 
 def _doc_examples() -> list[dict[str, Any]]:

@@ -1,7 +1,12 @@
 #!/usr/bin/env python3
-"""Steps per second of the Python side, on paper-sim1 with both robots remote (BENCHMARKS.md).
+"""Steps per second of the Python side (BENCHMARKS.md, "The Python side").
 
-- ``pettingzoo``: the PettingZoo env, both robots driven from Python (constant actions);
+- ``gym``: the Gymnasium env on paper-sim1, one robot driven by a random policy
+  (``action_space.sample()``), the other with the server's own brain;
+- ``pettingzoo``: the PettingZoo env on paper-sim1, both robots driven from Python (constant
+  actions);
+- ``pettingzoo-6x6``: the PettingZoo env on swarm-6x6, its six robots driven by a random policy
+  (one parallel step answers all six);
 - ``python-brain``: a ``swarmstep.Brain`` (the Braitenberg example's) serving both robots from
   one process while the session free-runs;
 - ``swarmstep-brain``: the Rust runner with the reference spiking brain, same session shape;
@@ -25,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 import swarmstep
-from swarmstep.gym import parallel_env
+from swarmstep.gym import SwarmstepEnv, parallel_env
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "examples" / "python"))
 from braitenberg import Braitenberg
@@ -48,6 +53,36 @@ def pettingzoo(server: swarmstep.LocalServer, ticks: int) -> float:
         start = time.perf_counter()
         while env.agents:
             env.step(actions)
+        return time.perf_counter() - start
+    finally:
+        env.close()
+
+
+def gym_env(server: swarmstep.LocalServer, ticks: int) -> float:
+    env = SwarmstepEnv("paper-sim1", server=server.url, connect=server.zenoh)
+    try:
+        env.reset(seed=1)
+        env.action_space.seed(1)
+        for _ in range(20):  # warm up
+            env.step(env.action_space.sample())
+        start = time.perf_counter()
+        for _ in range(ticks):
+            env.step(env.action_space.sample())
+        return time.perf_counter() - start
+    finally:
+        env.close()
+
+
+def pettingzoo_6x6(server: swarmstep.LocalServer, ticks: int) -> float:
+    env = parallel_env("swarm-6x6", server=server.url, connect=server.zenoh, max_cycles=ticks)
+    try:
+        env.reset(seed=1)
+        spaces = {a: env.action_space(a) for a in env.possible_agents}
+        for i, space in enumerate(spaces.values()):
+            space.seed(i)
+        start = time.perf_counter()
+        while env.agents:
+            env.step({a: spaces[a].sample() for a in env.agents})
         return time.perf_counter() - start
     finally:
         env.close()
@@ -106,7 +141,9 @@ def local(server: swarmstep.LocalServer, ticks: int) -> float:
 
 
 CASES: dict[str, Callable[[swarmstep.LocalServer, int], float]] = {
+    "gym": gym_env,
     "pettingzoo": pettingzoo,
+    "pettingzoo-6x6": pettingzoo_6x6,
     "python-brain": python_brain,
     "swarmstep-brain": rust_brain,
     "local": local,

@@ -144,8 +144,9 @@ fn plain(field: String, detail: &str) -> (String, String) {
         let inner = field
             .strip_prefix(name)
             .is_some_and(|rest| rest.is_empty() || rest.starts_with('.'));
-        let about_shape = field == *name
+        let about_shape = (field == *name && !detail.starts_with("missing field"))
             || detail.contains("variant")
+            || detail.ends_with("expected unit")
             || detail == "expected value"
             || detail.starts_with("unknown field");
         if inner && about_shape {
@@ -244,7 +245,7 @@ fn words(detail: &str) -> String {
         );
     }
     if let Some(name) = detail.strip_prefix("missing field ") {
-        return format!("the field {} is required", unquote(name));
+        return format!("missing field {}: it is required", unquote(name));
     }
     if let Some(name) = detail.strip_prefix("duplicate field ") {
         return format!("the field {} is given twice", unquote(name));
@@ -450,7 +451,11 @@ mod tests {
                 "tics",
                 r#"unknown field "tics" (this object takes "until" or "max_ticks")"#,
             ),
-            (r#"{"max_ticks": 3}"#, "until", r#"the field "until" is required"#),
+            (
+                r#"{"max_ticks": 3}"#,
+                "until",
+                r#"missing field "until": it is required"#,
+            ),
         ] {
             let e = refused::<Run>(body);
             assert_eq!(e.field.as_deref(), Some(field), "{body}: {e}");

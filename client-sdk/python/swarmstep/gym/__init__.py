@@ -16,6 +16,7 @@ same actions give the same observations, bit for bit.
 from __future__ import annotations
 
 import functools
+import math
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
@@ -85,11 +86,20 @@ def _signal(frame: Frame) -> float:
 
 
 def _wheels(action: Any, space: spaces.Box, who: str) -> tuple[float, float]:
-    a = np.asarray(action, dtype=np.float32).reshape(-1)
-    if a.shape != (2,) or not np.all(np.isfinite(a)):
+    """The action as two wheel speeds, each rounded to float32 and clipped to the space's bounds
+    (float32 too): the same values as ``np.clip(np.float32 array, low, high)``, without numpy's
+    per-call overhead, which dominates for a few scalars (a PettingZoo step clips every agent's)."""
+    if type(action) is np.ndarray and action.dtype == np.float32 and action.shape == (2,):
+        left, right = action.tolist()
+    else:
+        a = np.asarray(action, dtype=np.float32).reshape(-1)
+        if a.shape != (2,):
+            raise UsageError(f"the action of {who} must be two finite wheel speeds, got {action!r}")
+        left, right = a.tolist()
+    if not (math.isfinite(left) and math.isfinite(right)):
         raise UsageError(f"the action of {who} must be two finite wheel speeds, got {action!r}")
-    a = np.clip(a, space.low, space.high)
-    return float(a[0]), float(a[1])
+    low, high = space.low.tolist(), space.high.tolist()
+    return min(max(left, low[0]), high[0]), min(max(right, low[1]), high[1])
 
 
 class _SessionEnv:

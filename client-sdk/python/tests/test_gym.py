@@ -13,7 +13,7 @@ from pettingzoo.test import parallel_api_test
 import swarmstep
 import swarmstep.gym
 from swarmstep import LocalServer
-from swarmstep.gym import SwarmstepEnv, SwarmstepParallelEnv, parallel_env
+from swarmstep.gym import SwarmstepEnv, SwarmstepParallelEnv, SwarmstepVectorEnv, parallel_env
 
 
 def on(server: LocalServer) -> dict[str, Any]:
@@ -121,3 +121,46 @@ def test_an_env_started_without_a_server_starts_and_stops_its_own(binary: Path) 
     env.close()
     assert not local.running()
     assert swarmstep.gym.frame_space(4)["vision"].shape == (4, 3)
+
+
+def test_the_vector_env_is_each_session_alone_bit_for_bit_and_autoresets(
+    server: LocalServer,
+) -> None:
+    n, steps, seed = 3, 12, 5
+    rng = np.random.default_rng(3)
+    actions = rng.uniform(-0.3, 0.3, (steps + 2, n, 2)).astype(np.float32)
+    vec = SwarmstepVectorEnv("paper-sim1", n, **on(server), max_steps=steps)
+    try:
+        assert vec.observation_space.shape is None  # a Dict space, batched per key
+        obs, infos = vec.reset(seed=seed)
+        assert list(infos["tick"]) == [0] * n
+        assert len(set(vec.session_ids)) == n
+        trace = [obs]
+        rewards, truncations = [], []
+        for t in range(steps):
+            obs, r, term, trunc, infos = vec.step(actions[t])
+            trace.append(obs)
+            rewards.append(r)
+            truncations.append(trunc)
+            assert list(infos["tick"]) == [t + 1] * n and not term.any()
+        assert truncations[-1].all() and not any(x.any() for x in truncations[:-1])
+        # NEXT_STEP autoreset: the step after the truncation is each environment's tick 0.
+        obs, r, term, trunc, infos = vec.step(actions[steps])
+        assert list(infos["tick"]) == [0] * n and not trunc.any() and not r.any()
+        assert _same(obs, trace[0])
+    finally:
+        vec.close()
+    for i in range(n):
+        alone = SwarmstepEnv("paper-sim1", **on(server), max_steps=steps)
+        try:
+            o, _ = alone.reset(seed=seed + i)
+            mine = [o]
+            for t in range(steps):
+                o, *_ = alone.step(actions[t][i])
+                mine.append(o)
+        finally:
+            alone.close()
+        theirs = [{k: v[i] for k, v in batch.items()} for batch in trace]
+        assert _same(mine, theirs), f"environment {i} differs from its session alone"
+    moved = [not _same(trace[0]["distance"], b["distance"]) for b in trace[1:]]
+    assert any(moved), "the observations never changed: the test would prove nothing"

@@ -7,6 +7,8 @@
   actions);
 - ``pettingzoo-6x6``: the PettingZoo env on swarm-6x6, its six robots driven by a random policy
   (one parallel step answers all six);
+- ``vector``: a ``SwarmstepVectorEnv`` of ``--vector-envs`` paper-sim1 sessions (random policy,
+  one robot each), its steps per second (each is ``--vector-envs`` environment steps);
 - ``python-brain``: a ``swarmstep.Brain`` (the Braitenberg example's) serving both robots from
   one process while the session free-runs;
 - ``swarmstep-brain``: the Rust runner with the reference spiking brain, same session shape;
@@ -30,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 import swarmstep
-from swarmstep.gym import SwarmstepEnv, parallel_env
+from swarmstep.gym import SwarmstepEnv, SwarmstepVectorEnv, parallel_env
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "examples" / "python"))
 from braitenberg import Braitenberg
@@ -64,6 +66,28 @@ def gym_env(server: swarmstep.LocalServer, ticks: int) -> float:
         env.reset(seed=1)
         env.action_space.seed(1)
         for _ in range(20):  # warm up
+            env.step(env.action_space.sample())
+        start = time.perf_counter()
+        for _ in range(ticks):
+            env.step(env.action_space.sample())
+        return time.perf_counter() - start
+    finally:
+        env.close()
+
+
+VECTOR_ENVS = 16
+
+
+def vector(server: swarmstep.LocalServer, ticks: int) -> float:
+    """``VECTOR_ENVS`` sessions in one SwarmstepVectorEnv; the time of ``ticks`` vector steps,
+    so steps/s here are vector steps (× VECTOR_ENVS environment steps)."""
+    env = SwarmstepVectorEnv(
+        "paper-sim1", VECTOR_ENVS, server=server.url, connect=server.zenoh, copy=False
+    )
+    try:
+        env.reset(seed=1)
+        env.action_space.seed(1)
+        for _ in range(5):  # warm up
             env.step(env.action_space.sample())
         start = time.perf_counter()
         for _ in range(ticks):
@@ -144,6 +168,7 @@ CASES: dict[str, Callable[[swarmstep.LocalServer, int], float]] = {
     "gym": gym_env,
     "pettingzoo": pettingzoo,
     "pettingzoo-6x6": pettingzoo_6x6,
+    "vector": vector,
     "python-brain": python_brain,
     "swarmstep-brain": rust_brain,
     "local": local,
@@ -151,12 +176,15 @@ CASES: dict[str, Callable[[swarmstep.LocalServer, int], float]] = {
 
 
 def main() -> None:
+    global VECTOR_ENVS
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--binary", help="the swarmstep binary (default: $SWARMSTEP_BIN or PATH)")
     p.add_argument("--ticks", type=int, default=2000)
     p.add_argument("--repeat", type=int, default=3)
     p.add_argument("--only", choices=sorted(CASES), action="append")
+    p.add_argument("--vector-envs", type=int, default=VECTOR_ENVS)
     args = p.parse_args()
+    VECTOR_ENVS = args.vector_envs
     results = {}
     with swarmstep.LocalServer(args.binary) as server:
         for name in args.only or list(CASES):

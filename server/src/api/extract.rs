@@ -414,7 +414,8 @@ mod tests {
             let e = refused::<Run>(body);
             assert_eq!(e.field.as_deref(), Some("until"), "{body}: {e}");
             assert!(
-                e.message.starts_with("until: `until` must be an object with one key")
+                e.message
+                    .starts_with("until: `until` must be an object with one key")
                     && e.message.contains(r#"{"rewards": 40}"#)
                     && e.message.contains(r#""division_of_labour""#),
                 "{body}: {}",
@@ -467,6 +468,9 @@ mod tests {
             "{e}"
         );
         let e = refused::<Signal>(r#"{"value": 1, "robots": "r1"}"#);
-        assert_eq!(e.message, r#"robots: expected a list, got the string "r1""#, "{e}");
+        assert_eq!(
+            e.message, r#"robots: expected a list, got the string "r1""#,
+            "{e}"
+        );
     }
 }

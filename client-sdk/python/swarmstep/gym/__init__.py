@@ -37,6 +37,7 @@ __all__ = [
     "EnvError",
     "SwarmstepEnv",
     "SwarmstepParallelEnv",
+    "SwarmstepVectorEnv",
     "frame_space",
     "observation",
     "parallel_env",
@@ -208,10 +209,19 @@ class SwarmstepEnv(_SessionEnv, gymnasium.Env[dict[str, Any], np.ndarray]):
         return observation(frame), _info(frame)
 
     def step(self, action: Any) -> tuple[Obs, float, bool, bool, dict[str, Any]]:
+        self.send(action)
+        return self.receive()
+
+    def send(self, action: Any) -> None:
+        """The first half of :meth:`step` (for :class:`SwarmstepVectorEnv`): the action goes out,
+        and the session computes the next tick meanwhile."""
         wheels = _wheels(action, self._wheel_space, self.robot)
-        frames = self.runner.step({self.robot: wheels})
+        self.runner.send({self.robot: wheels})
         self._steps += 1
-        frame = frames[self.robot]
+
+    def receive(self) -> tuple[Obs, float, bool, bool, dict[str, Any]]:
+        """The second half of :meth:`step`: what the tick :meth:`send` moved to shows."""
+        frame = self.runner.receive()[self.robot]
         truncated = self.max_steps is not None and self._steps >= self.max_steps
         return observation(frame), float(self.reward_fn(frame)), False, truncated, _info(frame)
 
@@ -330,6 +340,9 @@ def parallel_env(
     """Every robot of a ``preset`` session as a PettingZoo ``ParallelEnv`` (PettingZoo's naming
     convention); see :class:`SwarmstepParallelEnv`."""
     return SwarmstepParallelEnv(preset, server=server, binary=binary, **kwargs)
+
+
+from .vector import SwarmstepVectorEnv  # noqa: E402 - it builds on the classes above
 
 
 def _register() -> None:

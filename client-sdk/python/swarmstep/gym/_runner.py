@@ -385,10 +385,21 @@ class Runner:
 
     def step(self, wheels: Mapping[str, tuple[float, float]]) -> dict[str, Frame]:
         """Answer the open tick with ``wheels``; the frames of the next tick."""
+        self.send(wheels)
+        return self.receive()
+
+    def send(self, wheels: Mapping[str, tuple[float, float]]) -> None:
+        """The first half of :meth:`step`: answer the open tick with ``wheels`` (the session then
+        computes the next tick while the caller sends other sessions theirs)."""
         if self.lockstep is None:
             raise EnvError("reset the environment before stepping it")
         self.lockstep.answer(wheels)
         self.tick += 1
+
+    def receive(self) -> dict[str, Frame]:
+        """The second half of :meth:`step`: the frames of the tick :meth:`send` moved to."""
+        if self.lockstep is None:
+            raise EnvError("reset the environment before stepping it")
         return self.lockstep.frames(self.tick, self.frame_timeout)
 
     def close(self) -> None:

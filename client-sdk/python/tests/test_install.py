@@ -7,6 +7,7 @@ import json
 import os
 import subprocess
 import sys
+import tarfile
 import zipfile
 from importlib import metadata
 from pathlib import Path
@@ -90,3 +91,27 @@ def test_a_missing_extra_names_the_pip_install_that_brings_it(
     ).stdout
     assert f'pip install "swarmstep[{extra}]"' in out, out
     assert f"no module {missing!r}" in out, out
+
+
+def test_a_wheel_built_from_the_sdist_ships_the_data_too(tmp_path: Path) -> None:
+    # An sdist has no ../data beside it: the build hook puts the files into it.
+    build = (
+        "import sys; from setuptools import build_meta; print(build_meta.build_sdist(sys.argv[1]))"
+    )
+    made = subprocess.run(
+        [sys.executable, "-c", build, str(tmp_path)],
+        cwd=SOURCES.parent, capture_output=True, text=True, check=True,
+    )  # fmt: skip
+    sdist = tmp_path / made.stdout.strip().splitlines()[-1]
+    with tarfile.open(sdist) as tar:
+        tar.extractall(tmp_path / "src", filter="data")
+    (tree,) = (tmp_path / "src").iterdir()
+    subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "-q", "--no-build-isolation", "--no-deps",
+         "-w", str(tmp_path / "wheel"), str(tree)],
+        capture_output=True, text=True, check=True,
+    )  # fmt: skip
+    (built,) = (tmp_path / "wheel").glob("swarmstep-*.whl")
+    with zipfile.ZipFile(built) as z:
+        for packaged, repo in DATA.items():
+            assert z.read(packaged) == repo.read_bytes(), packaged

@@ -16,13 +16,19 @@ same actions give the same observations, bit for bit.
 from __future__ import annotations
 
 import functools
+import math
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
-import gymnasium
-import numpy as np
-from gymnasium import spaces
-from pettingzoo import ParallelEnv
+from ..errors import MissingExtra, UsageError
+
+try:
+    import gymnasium
+    import numpy as np
+    from gymnasium import spaces
+    from pettingzoo import ParallelEnv
+except ImportError as e:  # without the [gym] extra
+    raise MissingExtra("swarmstep.gym", "gym", e.name or "gymnasium") from e
 
 from ..protocol import Frame
 from ._runner import EnvError, Runner
@@ -31,6 +37,7 @@ __all__ = [
     "EnvError",
     "SwarmstepEnv",
     "SwarmstepParallelEnv",
+    "SwarmstepVectorEnv",
     "frame_space",
     "observation",
     "parallel_env",
@@ -80,11 +87,20 @@ def _signal(frame: Frame) -> float:
 
 
 def _wheels(action: Any, space: spaces.Box, who: str) -> tuple[float, float]:
-    a = np.asarray(action, dtype=np.float32).reshape(-1)
-    if a.shape != (2,) or not np.all(np.isfinite(a)):
-        raise ValueError(f"the action of {who} must be two finite wheel speeds, got {action!r}")
-    a = np.clip(a, space.low, space.high)
-    return float(a[0]), float(a[1])
+    """The action as two wheel speeds, each rounded to float32 and clipped to the space's bounds
+    (float32 too): the same values as ``np.clip(np.float32 array, low, high)``, without numpy's
+    per-call overhead, which dominates for a few scalars (a PettingZoo step clips every agent's)."""
+    if type(action) is np.ndarray and action.dtype == np.float32 and action.shape == (2,):
+        left, right = action.tolist()
+    else:
+        a = np.asarray(action, dtype=np.float32).reshape(-1)
+        if a.shape != (2,):
+            raise UsageError(f"the action of {who} must be two finite wheel speeds, got {action!r}")
+        left, right = a.tolist()
+    if not (math.isfinite(left) and math.isfinite(right)):
+        raise UsageError(f"the action of {who} must be two finite wheel speeds, got {action!r}")
+    low, high = space.low.tolist(), space.high.tolist()
+    return min(max(left, low[0]), high[0]), min(max(right, low[1]), high[1])
 
 
 class _SessionEnv:
@@ -104,7 +120,7 @@ class _SessionEnv:
         **runner: Any,
     ) -> Runner:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode {render_mode!r}: this environment renders only 'ansi'")
+            raise UsageError(f"render_mode {render_mode!r}: this environment renders only 'ansi'")
         self.render_mode = render_mode
         self.reward_fn = reward or _signal
         self.runner = Runner(preset=preset if config is None else None, config=config, **runner)
@@ -193,10 +209,19 @@ class SwarmstepEnv(_SessionEnv, gymnasium.Env[dict[str, Any], np.ndarray]):
         return observation(frame), _info(frame)
 
     def step(self, action: Any) -> tuple[Obs, float, bool, bool, dict[str, Any]]:
+        self.send(action)
+        return self.receive()
+
+    def send(self, action: Any) -> None:
+        """The first half of :meth:`step` (for :class:`SwarmstepVectorEnv`): the action goes out,
+        and the session computes the next tick meanwhile."""
         wheels = _wheels(action, self._wheel_space, self.robot)
-        frames = self.runner.step({self.robot: wheels})
+        self.runner.send({self.robot: wheels})
         self._steps += 1
-        frame = frames[self.robot]
+
+    def receive(self) -> tuple[Obs, float, bool, bool, dict[str, Any]]:
+        """The second half of :meth:`step`: what the tick :meth:`send` moved to shows."""
+        frame = self.runner.receive()[self.robot]
         truncated = self.max_steps is not None and self._steps >= self.max_steps
         return observation(frame), float(self.reward_fn(frame)), False, truncated, _info(frame)
 
@@ -287,7 +312,7 @@ class SwarmstepParallelEnv(_SessionEnv, ParallelEnv[str, Obs, np.ndarray]):  # t
             raise EnvError("the episode is over: reset the environment")
         missing = [a for a in self.agents if a not in actions]
         if missing:
-            raise ValueError(f"no action for {', '.join(missing)}")
+            raise UsageError(f"no action for {', '.join(missing)}")
         wheels = {a: _wheels(actions[a], self._act_space, a) for a in self.agents}
         frames = self.runner.step(wheels)
         self._cycles += 1
@@ -315,6 +340,9 @@ def parallel_env(
     """Every robot of a ``preset`` session as a PettingZoo ``ParallelEnv`` (PettingZoo's naming
     convention); see :class:`SwarmstepParallelEnv`."""
     return SwarmstepParallelEnv(preset, server=server, binary=binary, **kwargs)
+
+
+from .vector import SwarmstepVectorEnv  # noqa: E402 - it builds on the classes above
 
 
 def _register() -> None:

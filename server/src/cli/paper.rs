@@ -186,7 +186,7 @@ pub fn scenario(sim: u8, set: &[Axis]) -> anyhow::Result<ScenarioConfig> {
         .iter()
         .map(|a| (a.path.as_str(), &a.values[0]))
         .collect();
-    Ok(grid::apply(&base, &pairs).with_context(|| format!("--set on {name}"))?)
+    grid::apply(&base, &pairs).with_context(|| format!("--set on {name}"))
 }
 
 /// Run `cfg` (simulation `sim`, 1 or 2) with `seed` to `rewards`, measuring as it goes.
@@ -419,7 +419,11 @@ pub fn markdown(r: &PaperReport) -> String {
     let _ = writeln!(
         out,
         "\nSeeds {a}..{b} of `paper-sim1` and `paper-sim2`{}, {} rewards each; a robot step counts from 1 (the paper's `rs`): a reach during tick t is at robot step t + 1.",
-        if set.is_empty() { String::new() } else { format!(" with {}", set.join(", ")) },
+        if set.is_empty() {
+            String::new()
+        } else {
+            format!(" with {}", set.join(", "))
+        },
         r.rewards
     );
     out

@@ -64,10 +64,14 @@ function loop() {
     S.dirty.delete(what);
     return true;
   };
-  try {
-    for (const [name, draw] of DRAWS) if (due(name)) timed(name, draw);
-  } catch (e) {
-    console.error(e);
+  // One drawing's error is reported and does not keep the others of the frame from drawing.
+  for (const [name, draw] of DRAWS) {
+    if (!due(name)) continue;
+    try {
+      timed(name, draw);
+    } catch (e) {
+      console.error(e);
+    }
   }
   hook.drawMs.frames = (hook.drawMs.frames || 0) + 1;
   // What was put off stays marked for a later frame.

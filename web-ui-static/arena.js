@@ -17,7 +17,9 @@ export function drawArena() {
   const H = cfg.arena.height;
   const wall = cfg.arena.wall_thickness;
   const margin = 14;
-  const s = Math.min((w - 2 * margin) / (W + 2 * wall), (h - 2 * margin - 14) / (H + 2 * wall));
+  // Two caption lines below the arena (scale bar and size; tick and rewards when they do not
+  // fit beside it).
+  const s = Math.min((w - 2 * margin) / (W + 2 * wall), (h - 2 * margin - 28) / (H + 2 * wall));
   const ox = (w - W * s) / 2;
   const oy = margin + wall * s;
   const P = (x, y) => [ox + x * s, oy + (H - y) * s];
@@ -170,9 +172,14 @@ export function drawArena() {
   ctx.fillStyle = "#3a4255";
   ctx.font = "11px system-ui, sans-serif";
   ctx.textBaseline = "middle";
-  ctx.fillText(`1 m   ·   arena ${W} m × ${H} m`, bx + s + 8, by);
-  ctx.textAlign = "right";
-  if (f) ctx.fillText(`tick ${f.tick} · rewards ${f.rewards}`, ox + W * s, by);
+  const size = `1 m   ·   arena ${W} m × ${H} m`;
+  ctx.fillText(size, bx + s + 8, by);
+  if (f) {
+    const now = `tick ${f.tick} · rewards ${f.rewards}`;
+    const beside = bx + s + 8 + ctx.measureText(size).width + 16 <= ox + W * s - ctx.measureText(now).width;
+    ctx.textAlign = "right";
+    ctx.fillText(now, ox + W * s, beside ? by : by + 15);
+  }
   ctx.restore();
   canvas.dataset.robots = JSON.stringify(hook.robotsPx);
 }
@@ -192,7 +199,16 @@ export function drawCycleTrails() {
     const pts = trail ? Object.values(trail).reduce((n, t) => n + t.length, 0) : 0;
     hook.cycleTrails[id] = pts;
     if (!cfg || !trail || !pts) {
-      Plots.message(ctx, w, h, !cfg ? "no session" : S.frame && S.frame.tick > EXACT_TRAIL_MAX_TICKS ? "long session: see trajectories.svg" : `no ${name} yet`);
+      // Say why there is no path: no session, no such cycle yet, or one this page has not read.
+      const need = id === "trail-first" ? 1 : 2;
+      const why = !cfg
+        ? "no session"
+        : done < need
+        ? `no ${name} yet`
+        : S.frame && S.frame.tick > EXACT_TRAIL_MAX_TICKS
+        ? "long session: see trajectories.svg"
+        : `${name}: drawn when the run stops`;
+      Plots.message(ctx, w, h, why);
       continue;
     }
     const W = cfg.arena.width;

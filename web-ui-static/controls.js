@@ -88,6 +88,12 @@ export async function refreshSessions() {
       S.info.brains = mine.brains;
       mark("remote", "robots");
     }
+    // The signal log's length: a signal another client sends is in the stream only once it is
+    // delivered, so the count comes from the list too (never from an older tick than shown).
+    if (mine && mine.tick >= S.info.tick && mine.signals !== S.info.signals) {
+      S.info.signals = mine.signals;
+      mark("controls");
+    }
   } catch (e) {
     S.serverUp = false;
   }
@@ -98,7 +104,7 @@ export function deselect() {
   if (S.es) S.es.close();
   Object.assign(S, { sel: null, info: null, config: null, frame: null, history: null, es: null });
   Object.assign(S, { events: [], lastSeq: 0, trail: {}, prevTrail: {}, stream: "none", signalNote: "", recentBias: [], pendingSignals: [] });
-  Object.assign(S, { firstTrail: null, firstCycleDone: false });
+  Object.assign(S, { firstTrail: null, firstCycleDone: false, trailFromStart: false });
   mark("all");
 }
 
@@ -135,7 +141,7 @@ export function setupSessionControls() {
   ir.innerHTML = robots.map((r) => `<option value="${r}">${r}</option>`).join("");
   if (robots.includes(keepR)) ir.value = keepR;
   S.insp.robot = ir.value || null;
-  S.insp.list = null;
+  S.insp.list = S.insp.one = S.insp.synapses = null;
 }
 
 export function signalChanged() {
@@ -207,7 +213,7 @@ export function wireControls() {
   $("signal-send").addEventListener("click", sendSignal);
   $("insp-robot").addEventListener("change", () => {
     S.insp.robot = $("insp-robot").value;
-    S.insp.list = null;
+    S.insp.list = S.insp.one = S.insp.synapses = null;
     fetchInspector();
   });
   $("insp-neuron").addEventListener("change", () => {
@@ -277,6 +283,22 @@ export function drawSessions() {
   if (S.gone) $("no-sessions").style.display = "";
 }
 
+// The control that started the job in progress, to come back to when it ends.
+let actor = null;
+const STARTERS = ["step-1", "step-10", "step-100", "run-rewards-btn", "run-dol-btn"];
+
+// A control that acted and disabled itself (Run while running, Pause once paused) does not drop
+// the keyboard focus to the page: it goes to the control that undoes it, and back.
+function keepFocus(was) {
+  if (!was || !was.id || !was.disabled) return;
+  if (STARTERS.includes(was.id)) actor = was.id;
+  const next = STARTERS.includes(was.id)
+    ? ["pause", "reset"]
+    : [actor, "run-rewards-btn", "step-1", "reset", "signal-send"];
+  const to = next.map((id) => id && $(id)).find((e) => e && !e.disabled);
+  if (to) to.focus();
+}
+
 export function drawControls() {
   const info = S.info;
   const status = info ? info.status : null;
@@ -287,6 +309,7 @@ export function drawControls() {
   badge.style.display = status ? "" : "none";
   $("session-reason").textContent = info ? info.reason + (info.error ? ": " + info.error : "") : "";
   // A control is enabled only when the server would act on it (no 409 on a click).
+  const focused = document.activeElement;
   const job = !!info && (status === "running" || (status === "waiting_for_brains" && info.until != null));
   const idle = !!info && !job && status !== "failed";
   for (const id of ["step-1", "step-10", "step-100", "run-dol-btn"]) $(id).disabled = !idle;
@@ -298,6 +321,7 @@ export function drawControls() {
   $("reset").disabled = !info || job;
   drawPace(info);
   $("signal-send").disabled = !info || status === "failed";
+  keepFocus(focused);
   const f = S.frame;
   $("tick").textContent = f ? f.tick : info ? info.tick : "–";
   $("rewards").textContent = f ? f.rewards : info ? info.rewards : "–";
@@ -306,5 +330,6 @@ export function drawControls() {
   $("signals").textContent = info ? info.signals : "–";
   $("dol").textContent = info ? (info.division_of_labour ? "yes" : "not yet") : "–";
   $("signal-note").textContent = S.signalNote;
+  hook.header = { tick: f ? f.tick : info ? info.tick : null, dol: $("dol").textContent };
   document.body.dataset.status = status || "none";
 }

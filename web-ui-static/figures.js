@@ -154,8 +154,6 @@ export function drawBias() {
     ctx.lineTo(m.X(xMax), m.Y(b.i_ina));
     ctx.stroke();
     ctx.setLineDash([]);
-    ctx.font = "11px system-ui, sans-serif";
-    ctx.fillText(`I_ina = ${b.i_ina}`, m.X(firstIndex) + 4, m.Y(b.i_ina) + 3);
     series[r] = {};
     now[r] = {};
     const above = [];
@@ -191,6 +189,17 @@ export function drawBias() {
         ctx.stroke();
       }
     }
+    // The I_ina label last, on white, so that no curve runs through it.
+    ctx.font = "11px system-ui, sans-serif";
+    ctx.textAlign = "left";
+    ctx.textBaseline = "top";
+    const label = `I_ina = ${b.i_ina}`;
+    const lx = m.X(firstIndex) + 4;
+    const ly = m.Y(b.i_ina) + 3;
+    ctx.fillStyle = "rgba(255,255,255,0.9)";
+    ctx.fillRect(lx - 2, ly - 1, ctx.measureText(label).width + 4, 13);
+    ctx.fillStyle = "#1d2330";
+    ctx.fillText(label, lx, ly);
     summary.push(`${r}: ${above.length ? "above I_ina: " + above.join(", ") : "no module above I_ina"}.`);
     ctx.restore();
   });

@@ -51,6 +51,8 @@ export async function api(method, path, body, retried) {
   }
   const text = await res.text();
   if (!res.ok) {
+    hook.failed.push({ method, path, status: res.status });
+    if (hook.failed.length > 200) hook.failed.splice(0, 100);
     let code = "http_" + res.status;
     let message = text || res.statusText;
     let field = null;

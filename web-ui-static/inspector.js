@@ -6,7 +6,8 @@ import { Plots } from "./plots.js";
 import { brainHost } from "./arena.js";
 
 export const fetchInspector = throttled(async () => {
-  if (!S.sel || !S.insp.robot) return;
+  // Without the session's config the page cannot tell whether the robot's brain is remote.
+  if (!S.sel || !S.insp.robot || !S.config) return;
   const id = S.sel;
   const robot = S.insp.robot;
   if (brainHost(robot) === "remote") {
@@ -43,8 +44,10 @@ export function fillNeuronSelect() {
 }
 
 export function drawInspector() {
-  const one = S.insp.one;
+  // A neuron's reading belongs to the robot's neuron list it was read with: when the list is
+  // dropped (a reset, another robot, a remote brain), the reading goes with it.
   const list = S.insp.list;
+  const one = list ? S.insp.one : null;
   const window_ms = S.config ? S.config.brain.window_ms : 300;
   const remoteBrain = !!S.insp.robot && brainHost(S.insp.robot) === "remote";
   // facts
@@ -54,7 +57,7 @@ export function drawInspector() {
     ? `<span>tick <b>${list && list.tick != null ? list.tick : "–"}</b></span><span>v <b>${one.v.toFixed(1)} mV</b></span><span>u <b>${one.u.toFixed(2)}</b></span>` +
       `<span>bias <b>${one.bias.toFixed(2)}</b></span><span>input <b>${one.input.toFixed(2)}</b></span>` +
       `<span>spikes <b>${one.spikes_last_step}</b> last step, <b>${one.spikes_total}</b> total</span>` +
-      (one.module ? `<span>module ${chip(one.module)} bias <b>${list.bias[one.module].toFixed(2)}</b></span>` : "")
+      (one.module && list.bias && list.bias[one.module] != null ? `<span>module ${chip(one.module)} bias <b>${list.bias[one.module].toFixed(2)}</b></span>` : "")
     : "";
   // trace
   {

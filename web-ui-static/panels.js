@@ -58,6 +58,10 @@ export async function paceChanged() {
 
 // --- remote brains ---
 
+// The Rust brain from a checkout of the repository, as pasted in a shell at its root: cargo
+// builds it first (once), then runs it with the arguments after `--`.
+export const BRAIN_RUN = "cargo run -p swarmstep-sdk --features remote --bin swarmstep-brain --";
+
 export function remoteRobots() {
   const cfg = S.config;
   if (!cfg || !cfg.brains) return [];
@@ -76,7 +80,7 @@ export function drawRemote() {
   $("attach-key").textContent = key;
   $("zenoh-endpoint").textContent = ep || "none: this server has no Zenoh side, remote brains cannot attach";
   const args = ep ? `--connect ${ep} --session ${info.id} --robots ${list} --key ${key}` : "";
-  $("brain-cmd").textContent = ep ? `swarmstep-brain ${args}` : "—";
+  $("brain-cmd").textContent = ep ? `${BRAIN_RUN} ${args}` : "—";
   $("python-cmd").textContent = ep ? `python3 client-sdk/examples/python/braitenberg.py ${args}` : "—";
   const cols = ["replies", "timeouts", "rejects", "stale", "foreign", "refused_claims", "replaced"];
   const brains = info.brains || {};
@@ -177,8 +181,8 @@ export function configEditorValue() {
   }
 }
 
-// Show an error under the editor and select its field in the text (`e.field` is a path such as
-// `config.robots[0].x`: its last name is looked up).
+// Show an error under the editor and select its field's own line in the text (`e.field` is a
+// path such as `config.robots[1].x`, found by walking the JSON text), scrolled into view.
 export function configEditorError(e) {
   const out = $("config-error");
   const ta = $("config-text");
@@ -192,12 +196,109 @@ export function configEditorError(e) {
   ta.setAttribute("aria-invalid", "true");
   out.textContent = e.field && !e.message.startsWith(e.field) ? `${e.field}: ${e.message}` : e.message;
   hook.configError = { field: e.field, message: e.message };
-  const name = e.field ? e.field.replace(/\[\d+\]$/, "").split(/[.[\]]/).filter(Boolean).pop() : null;
-  const at = name ? ta.value.indexOf(`"${name}"`) : -1;
-  if (at >= 0) {
-    ta.focus();
-    ta.setSelectionRange(at, at + name.length + 2);
-    hook.configError.selected = ta.value.slice(at, at + name.length + 2);
+  const at = e.field ? locateField(ta.value, e.field) : null;
+  if (!at) return;
+  const text = ta.value;
+  const lineEnd = text.indexOf("\n", at.start);
+  const end = lineEnd < 0 ? text.length : lineEnd;
+  const line = text.slice(0, at.start).split("\n").length - 1;
+  ta.focus();
+  ta.setSelectionRange(at.start, end);
+  const lh = parseFloat(getComputedStyle(ta).lineHeight) || 16;
+  ta.scrollTop = Math.max(0, (line - 2) * lh);
+  hook.configError.selected = text.slice(at.start, end);
+  hook.configError.line = line;
+}
+
+// Where the field at `path` (`robots[1].x`, with or without a leading `config.`) is in the JSON
+// `text`: `{start, end}` of its key (a member) or of its value (an array's element), or null.
+export function locateField(text, path) {
+  const segs = [];
+  for (const m of path.matchAll(/([^.[\]]+)|\[(\d+)\]/g)) segs.push(m[2] !== undefined ? Number(m[2]) : m[1]);
+  const found = walkJson(text, segs);
+  return found || (segs[0] === "config" ? walkJson(text, segs.slice(1)) : null);
+}
+
+function walkJson(text, segs) {
+  let i = 0;
+  const ws = () => {
+    while (i < text.length && /\s/.test(text[i])) i++;
+  };
+  const str = () => {
+    const from = i++;
+    while (i < text.length && text[i] !== '"') i += text[i] === "\\" ? 2 : 1;
+    i++;
+    return JSON.parse(text.slice(from, i));
+  };
+  // Skip one value, from i (at its first character).
+  const skip = () => {
+    ws();
+    const c = text[i];
+    if (c === '"') return void str();
+    if (c === "{" || c === "[") {
+      const close = c === "{" ? "}" : "]";
+      i++;
+      ws();
+      while (i < text.length && text[i] !== close) {
+        if (c === "{") {
+          str();
+          ws();
+          i++; // :
+        }
+        skip();
+        ws();
+        if (text[i] === ",") i++;
+        ws();
+      }
+      i++;
+      return;
+    }
+    while (i < text.length && !/[\s,\]}]/.test(text[i])) i++;
+  };
+  const descend = (rest, keyStart) => {
+    ws();
+    if (!rest.length) {
+      const start = keyStart != null ? keyStart : i;
+      skip();
+      return { start, end: i };
+    }
+    const c = text[i];
+    const want = rest[0];
+    if (c === "{" && typeof want === "string") {
+      i++;
+      for (;;) {
+        ws();
+        if (text[i] !== '"') return null;
+        const ks = i;
+        const key = str();
+        ws();
+        if (text[i] !== ":") return null;
+        i++;
+        if (key === want) return descend(rest.slice(1), ks);
+        skip();
+        ws();
+        if (text[i] !== ",") return null;
+        i++;
+      }
+    }
+    if (c === "[" && typeof want === "number") {
+      i++;
+      for (let n = 0; ; n++) {
+        ws();
+        if (text[i] === "]") return null;
+        if (n === want) return descend(rest.slice(1), null);
+        skip();
+        ws();
+        if (text[i] !== ",") return null;
+        i++;
+      }
+    }
+    return null;
+  };
+  try {
+    return descend(segs, null);
+  } catch (_) {
+    return null;
   }
 }
 

@@ -54,6 +54,8 @@ export const hook = {
   eligible: {},
   signals: [],
   errors: [],
+  failed: [], // API calls answered with an error: { method, path, status }
+  header: { tick: null, dol: "" }, // the header as last drawn, and the tick of its frame
   frameTicks: [], // ticks of the latest stream frames, in order of arrival
   remote: null,
   configError: null,

@@ -105,8 +105,11 @@ export function onFrame(f) {
     S.lastSeq = 0;
     S.recentBias = [];
     S.pendingSignals = [];
+    S.firstTrail = null;
+    S.firstCycleDone = false;
     resync();
   }
+  if (f.tick === 0) S.trailFromStart = true;
   S.recentBias.push({ tick: f.tick, bias: f.bias });
   if (S.recentBias.length > RECENT_FRAMES) S.recentBias.shift();
   if (S.pendingSignals.length) resolveSignals();
@@ -116,8 +119,11 @@ export function onFrame(f) {
     if (!last || last[0] !== r.x || last[1] !== r.y) t.push([r.x, r.y]);
   }
   if (S.info) {
+    // The header's values follow the frames, not only the status messages (which come when the
+    // status changes): a division of labour that starts mid-run shows with its frame.
     S.info.tick = f.tick;
     S.info.rewards = f.rewards;
+    S.info.division_of_labour = divisionOfLabour(f, S.info.colours || (S.config ? S.config.chain : []));
   }
   // A reward's row has the biases the reward left: those of the frame after its tick.
   if (S.history) {
@@ -134,13 +140,31 @@ export function onFrame(f) {
   if ($("insp-live").checked) fetchInspector();
 }
 
+// MODEL.md §5, from a frame's active colours (those above I_ina, as the server computes them):
+// every robot has a non-empty set, the sets are disjoint and together cover every colour.
+export function divisionOfLabour(f, colours) {
+  const owners = new Map(colours.map((c) => [c, 0]));
+  const sets = Object.values(f.active_colours || {});
+  if (!sets.length) return false;
+  for (const set of sets) {
+    if (!set.length) return false;
+    for (const c of set) owners.set(c, (owners.get(c) || 0) + 1);
+  }
+  return [...owners.values()].every((n) => n === 1);
+}
+
 export function onEvent(e) {
   if (e.seq <= S.lastSeq) return;
   S.lastSeq = e.seq;
   S.events.push(e);
   if (S.events.length > EVENTS_KEPT) S.events.splice(0, S.events.length - EVENTS_KEPT);
   if (e.type === "reward") {
-    // A new cycle starts: its trail starts where the robots are.
+    // A new cycle starts: its trail starts where the robots are. The first cycle's, when this
+    // page watched it from tick 0, is kept for Fig. 9a (until trajectories.csv gives it exactly).
+    if (e.index === 1 && S.trailFromStart) {
+      S.firstTrail = S.trail;
+      S.firstCycleDone = true;
+    }
     S.prevTrail = S.trail;
     S.trail = {};
     mark("cycletrails");

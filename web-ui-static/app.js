@@ -12,6 +12,7 @@ import { drawConn, drawControls, drawSessions, loadPresets, refreshSessions, wir
 import { drawArena, drawCycleTrails } from "./arena.js";
 import { drawBias, drawCycles, drawEvents, drawRobots, drawTargets } from "./figures.js";
 import { drawInspector } from "./inspector.js";
+import { Plots } from "./plots.js";
 import { drawDownloads, drawRemote, loadServer, wirePanels } from "./panels.js";
 
 // Each drawing function, timed: `hook.drawMs[name]` is its total time in ms (and
@@ -25,9 +26,12 @@ function timed(name, draw) {
 // While a session runs, the figures that change per reward are redrawn at most every
 // SLOW_FIGURE_MS, one of them per animation frame: past thousands of rewards each costs several
 // ms, more than the frame has to spare, and a reader cannot follow tens of rewards a second.
-// Paused, stepped or finished, everything is drawn at once.
+// The tables (a row per robot) are rebuilt at most every TABLE_MS. Paused, stepped or finished,
+// everything is drawn at once.
 const SLOW_FIGURE_MS = 1000;
 const SLOW = ["bias", "targets", "cycles", "cycletrails"];
+const TABLE_MS = 250;
+const TABLES = ["robots", "remote", "events"];
 const lastDrawn = {};
 
 // What is drawn, in order, by the name it is marked with.
@@ -49,6 +53,11 @@ const DRAWS = [
 
 function loop() {
   requestAnimationFrame(loop);
+  // Robots on their way between two ticks (arena.js) are drawn again each frame until there.
+  if (S.tweening) {
+    S.tweening = false;
+    mark("arena");
+  }
   if (!S.dirty.size) return;
   const all = S.dirty.has("all");
   const now = performance.now();
@@ -60,6 +69,7 @@ function loop() {
       if (slowDrawn || now - (lastDrawn[what] || 0) < SLOW_FIGURE_MS) return false;
       slowDrawn = true;
     }
+    if (running && TABLES.includes(what) && now - (lastDrawn[what] || 0) < TABLE_MS) return false;
     lastDrawn[what] = now;
     S.dirty.delete(what);
     return true;
@@ -76,10 +86,12 @@ function loop() {
   hook.drawMs.frames = (hook.drawMs.frames || 0) + 1;
   // What was put off stays marked for a later frame.
   S.dirty.delete("all");
-  for (const w of [...S.dirty]) if (!(running && SLOW.includes(w))) S.dirty.delete(w);
+  for (const w of [...S.dirty]) if (!(running && (SLOW.includes(w) || TABLES.includes(w)))) S.dirty.delete(w);
 }
 
 async function main() {
+  // A canvas that changed size (a new layout, a taller figure) is drawn again at its size.
+  Plots.onResize(() => mark("all"));
   wireControls();
   wirePanels();
   requestAnimationFrame(loop);

@@ -223,6 +223,8 @@ export function wireControls() {
   window.addEventListener("resize", () => mark("all"));
   $("bias-window").addEventListener("change", () => mark("bias"));
   $("bias-zoom").addEventListener("change", () => mark("bias"));
+  $("bias-robots").addEventListener("change", () => mark("bias"));
+  $("targets-robots").addEventListener("change", () => mark("targets"));
   signalChanged();
 }
 

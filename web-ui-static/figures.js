@@ -85,15 +85,44 @@ export function biasWindow(rows) {
   return n > 0 && rows.length > n ? rows.slice(rows.length - n) : rows;
 }
 
+// A figure shows at most `size` robots' panels at once, whatever the swarm's size (its canvas
+// does not grow with the robots): a menu (`selectId`, shown only when there are more robots)
+// picks which ones. Returns the robots shown.
+export function robotPage(selectId, robots, size) {
+  const sel = $(selectId);
+  const label = $(selectId + "-label");
+  label.hidden = robots.length <= size;
+  if (robots.length <= size) return robots;
+  const key = robots.join(",");
+  if (sel.dataset.key !== key) {
+    const keep = sel.value;
+    sel.dataset.key = key;
+    const opts = [];
+    for (let i = 0; i < robots.length; i += size) {
+      const page = robots.slice(i, i + size);
+      opts.push(`<option value="${i}">${esc(page[0])}–${esc(page[page.length - 1])}</option>`);
+    }
+    sel.innerHTML = opts.join("");
+    if ([...sel.options].some((o) => o.value === keep)) sel.value = keep;
+  }
+  const from = Number(sel.value) || 0;
+  return robots.slice(from, from + size);
+}
+
+export const BIAS_ROBOTS_SHOWN = 4;
+export const TARGETS_ROBOTS_SHOWN = 6;
+
 // Fig. 5a/5b: one panel per robot, one line per colour, with I_ina and the whole bias range
 // (bias_min .. bias_max, with a margin so that lines on the bounds stay visible), or zoomed to the
 // window's data.
 export function drawBias() {
   const canvas = $("plot-bias");
   const cfg = S.config;
-  const [robots, colours] = robotsAndColours();
+  const [everyRobot, colours] = robotsAndColours();
+  const robots = robotPage("bias-robots", everyRobot, BIAS_ROBOTS_SHOWN);
   const panelH = robots.length > 2 ? 150 : 170;
-  canvas.style.height = Math.max(250, robots.length * panelH) + "px";
+  const height = Math.max(250, robots.length * panelH) + "px";
+  if (canvas.style.height !== height) canvas.style.height = height;
   const { ctx, w, h } = Plots.setup(canvas);
   hook.draws.bias++;
   if (!cfg) {
@@ -113,7 +142,8 @@ export function drawBias() {
     lo = Infinity;
     hi = -Infinity;
     for (const row of rows) for (const r of robots) for (const c of colours) {
-      const v = row.bias[r][c];
+      const v = row.bias[r] ? row.bias[r][c] : undefined;
+      if (v === undefined) continue;
       lo = Math.min(lo, v);
       hi = Math.max(hi, v);
     }
@@ -156,7 +186,6 @@ export function drawBias() {
     ctx.setLineDash([]);
     series[r] = {};
     now[r] = {};
-    const above = [];
     for (const c of colours) {
       const start = rows.length < all.length ? [] : [[0, b.bias_init]];
       const pts = start.concat(rows.map((row) => [row.index, row.bias[r][c]]));
@@ -167,7 +196,6 @@ export function drawBias() {
       const live = S.frame && S.frame.bias[r] ? S.frame.bias[r][c] : null;
       if (live != null) {
         now[r][c] = live;
-        if (live > b.i_ina) above.push(`${c} ${live.toFixed(1)}`);
         const last = pts[pts.length - 1];
         if (last) {
           ctx.strokeStyle = Plots.colour(c);
@@ -200,15 +228,21 @@ export function drawBias() {
     ctx.fillRect(lx - 2, ly - 1, ctx.measureText(label).width + 4, 13);
     ctx.fillStyle = "#1d2330";
     ctx.fillText(label, lx, ly);
-    summary.push(`${r}: ${above.length ? "above I_ina: " + above.join(", ") : "no module above I_ina"}.`);
     ctx.restore();
   });
+  // The text summary speaks of every robot, shown or not.
+  for (const r of everyRobot) {
+    const live = S.frame && S.frame.bias[r] ? S.frame.bias[r] : {};
+    const above = colours.filter((c) => live[c] > b.i_ina).map((c) => `${c} ${live[c].toFixed(1)}`);
+    summary.push(`${r}: ${above.length ? "above I_ina: " + above.join(", ") : "no module above I_ina"}.`);
+  }
   hook.bias = { rewards: rows.map((r) => r.index), points, series, now, range: y };
   canvas.dataset.rewards = String(rows.length);
   canvas.dataset.points = String(points);
   $("bias-summary").textContent =
     `Bias of each robot's modules after ${all.length} rewards` +
     (rows.length < all.length ? ` (showing rewards ${firstIndex} to ${lastIndex})` : "") +
+    (robots.length < everyRobot.length ? ` (drawn: ${robots.join(", ")})` : "") +
     `; I_ina is ${b.i_ina}, biases range from ${b.bias_min} to ${b.bias_max}. ` +
     summary.join(" ");
 
@@ -232,23 +266,24 @@ export function drawTargets() {
     Plots.message(ctx, w, h, S.config ? "loading…" : "no session");
     return;
   }
-  const [robots, colours] = robotsAndColours();
+  const [everyRobot, colours] = robotsAndColours();
+  const robots = robotPage("targets-robots", everyRobot, TARGETS_ROBOTS_SHOWN);
   const nowTick = Math.max(1, S.frame ? S.frame.tick : 0, hist.reaches.length ? hist.reaches[hist.reaches.length - 1].tick : 0);
+  // Totals for every robot (the summary); step lines only for the robots shown.
   const counts = {};
   const series = {};
-  for (const r of robots) {
+  for (const r of everyRobot) {
     counts[r] = {};
+    for (const c of colours) counts[r][c] = 0;
+  }
+  for (const r of robots) {
     series[r] = {};
-    for (const c of colours) {
-      counts[r][c] = 0;
-      series[r][c] = [[0, 0]];
-    }
+    for (const c of colours) series[r][c] = [[0, 0]];
   }
   for (const x of hist.reaches) {
-    if (!series[x.robot] || !series[x.robot][x.colour]) continue;
-    const s = series[x.robot][x.colour];
+    if (!counts[x.robot] || counts[x.robot][x.colour] === undefined) continue;
     const n = counts[x.robot][x.colour];
-    s.push([x.tick, n], [x.tick, n + 1]);
+    if (series[x.robot]) series[x.robot][x.colour].push([x.tick, n], [x.tick, n + 1]);
     counts[x.robot][x.colour] = n + 1;
   }
   let yMax = 4;
@@ -273,7 +308,7 @@ export function drawTargets() {
       const pts = series[r][c].concat([[nowTick, counts[r][c]]]);
       Plots.line(ctx, m, pts, { colour: Plots.colour(c), width: 1.8 });
     }
-    ctx.fillStyle = ROBOT_COLOURS[i % ROBOT_COLOURS.length];
+    ctx.fillStyle = ROBOT_COLOURS[everyRobot.indexOf(r) % ROBOT_COLOURS.length];
     ctx.font = "bold 12px system-ui, sans-serif";
     ctx.textBaseline = "top";
     ctx.fillText(r, m.pad.l + 6, 2);
@@ -326,43 +361,65 @@ export function drawCycles() {
     (n >= 2 ? `; the first ${q} take ${avg(lengths.slice(0, q))} on average, the last ${q} ${avg(lengths.slice(-q))}.` : ".");
 }
 
+// The robots' table, a row per robot, updated in place: a cell is written only when what it
+// shows changed (a 64-robot swarm changes a few dozen cells a frame, not its thousand).
 export function drawRobots() {
   const [robots, colours] = robotsAndColours();
   const head = $("robots-head");
   const iina = S.config ? S.config.brain.i_ina : 14;
-  head.innerHTML =
-    "<th>robot</th><th>brain</th><th>attach</th><th>x, y (m)</th><th>heading</th><th>wheels L / R</th>" +
-    colours.map((c) => `<th>bias ${chip(c)}</th>`).join("") +
-    "<th>above I<sub>ina</sub></th><th>eligible</th><th>reached</th>";
+  const headKey = colours.join(",");
+  if (head.dataset.key !== headKey) {
+    head.dataset.key = headKey;
+    head.innerHTML =
+      "<th>robot</th><th>brain</th><th>attach</th><th>x, y (m)</th><th>heading</th><th>wheels L / R</th>" +
+      colours.map((c) => `<th>bias ${chip(c)}</th>`).join("") +
+      "<th>above I<sub>ina</sub></th><th>eligible</th><th>reached</th>";
+  }
   const body = $("robots-body");
   const elig = eligibility();
   hook.eligible = elig;
   const f = S.frame;
-  body.innerHTML = robots
-    .map((r) => {
-      const p = f ? f.world.robots.find((x) => x.id === r) : null;
-      const bias = f && f.bias[r] ? f.bias[r] : {};
-      const active = f && f.active_colours[r] ? f.active_colours[r] : [];
-      const host = brainHost(r);
-      const reached = S.history && S.history.targets_reached[r] ? colours.map((c) => S.history.targets_reached[r][c] || 0).join(" / ") : "–";
-      return (
-        `<tr data-robot="${r}"><td><b>${r}</b></td><td>${host}</td>` +
-        `<td>${attachState(r, host)}</td>` +
-        `<td class="num">${p ? p.x.toFixed(2) + ", " + p.y.toFixed(2) : "–"}</td>` +
-        `<td class="num">${p ? ((p.heading * 180) / Math.PI).toFixed(0) + "°" : "–"}</td>` +
-        `<td class="num">${p ? p.left.toFixed(2) + " / " + p.right.toFixed(2) : "–"}</td>` +
-        colours
-          .map((c) => {
-            const v = bias[c];
-            return `<td class="bias${v != null && v <= iina ? " off" : ""}" style="border-left-color:${Plots.colour(c)}">${v != null ? v.toFixed(1) : "–"}</td>`;
-          })
-          .join("") +
-        `<td>${active.map(chip).join("") || "none"}</td>` +
-        `<td>${(elig[r] || []).map(chip).join("") || "–"}</td>` +
-        `<td class="num" title="targets reached per colour, in chain order">${reached}</td></tr>`
-      );
-    })
-    .join("");
+  const poses = new Map(f ? f.world.robots.map((p) => [p.id, p]) : []);
+  const rowKey = robots.join(",") + "|" + headKey;
+  if (body.dataset.key !== rowKey) {
+    body.dataset.key = rowKey;
+    body.innerHTML = robots
+      .map((r) => `<tr data-robot="${esc(r)}"><td><b>${esc(r)}</b></td>` + "<td></td>".repeat(5 + colours.length + 3) + "</tr>")
+      .join("");
+  }
+  const set = (td, html, cls, style) => {
+    if (td.__html !== html) {
+      td.innerHTML = html;
+      td.__html = html;
+    }
+    if (cls !== undefined && td.className !== cls) td.className = cls;
+    if (style !== undefined && td.__style !== style) {
+      td.style.borderLeftColor = style;
+      td.__style = style;
+    }
+  };
+  robots.forEach((r, i) => {
+    const cells = body.rows[i].cells;
+    const p = poses.get(r);
+    const bias = f && f.bias[r] ? f.bias[r] : {};
+    const active = f && f.active_colours[r] ? f.active_colours[r] : [];
+    const host = brainHost(r);
+    const reached = S.history && S.history.targets_reached[r] ? colours.map((c) => S.history.targets_reached[r][c] || 0).join(" / ") : "–";
+    set(cells[1], host);
+    set(cells[2], attachState(r, host));
+    set(cells[3], p ? p.x.toFixed(2) + ", " + p.y.toFixed(2) : "–", "num");
+    set(cells[4], p ? ((p.heading * 180) / Math.PI).toFixed(0) + "°" : "–", "num");
+    set(cells[5], p ? p.left.toFixed(2) + " / " + p.right.toFixed(2) : "–", "num");
+    colours.forEach((c, k) => {
+      const v = bias[c];
+      set(cells[6 + k], v != null ? v.toFixed(1) : "–", "bias" + (v != null && v <= iina ? " off" : ""), Plots.colour(c));
+    });
+    const n = 6 + colours.length;
+    set(cells[n], active.map(chip).join("") || "none");
+    set(cells[n + 1], (elig[r] || []).map(chip).join("") || "–");
+    set(cells[n + 2], reached, "num");
+    if (!cells[n + 2].title) cells[n + 2].title = "targets reached per colour, in chain order";
+  });
 }
 
 // Where a robot's brain stands: in-process, or a remote brain's attach state when the session

@@ -79,7 +79,8 @@ export function drawInspector() {
   {
     const canvas = $("plot-raster");
     const rows = list ? list.neurons.length : 0;
-    canvas.style.height = Math.max(170, rows * 7 + 34) + "px";
+    const height = Math.max(170, rows * 7 + 34) + "px";
+    if (canvas.style.height !== height) canvas.style.height = height;
     const { ctx, w, h } = Plots.setup(canvas);
     hook.draws.raster++;
     if (!list) {

@@ -146,9 +146,11 @@ export function drawDownloads() {
   const id = encodeURIComponent(S.sel);
   const link = (path, name, what) =>
     `<li><a href="${esc(withToken(`v1/sessions/${id}${path}`))}" download="${esc(S.sel + "-" + name)}" title="${esc(what)}">${esc(name)}</a> <span class="hint">${esc(what)}</span></li>`;
+  // The session's own routes are named apart from the export files (the export has a
+  // config.json of its own), so that every link has its own label and saves under its own name.
   const items = [
-    link("/config", "config.json", "the session's scenario config (JSON)"),
-    link("/signals", "signals.json", "the session's signal log (JSON)"),
+    link("/config", "session-config.json", "the session's scenario config, as GET …/config answers (JSON)"),
+    link("/signals", "session-signals.json", "the session's signal log, as GET …/signals answers (JSON)"),
   ];
   for (const f of S.exports || []) {
     const ext = f.file.split(".").pop();

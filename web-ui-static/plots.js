@@ -24,11 +24,41 @@ const Plots = (() => {
     return DASHES[i % DASHES.length];
   }
 
+  // Each canvas's CSS size, kept by a ResizeObserver: reading clientWidth in a frame that has
+  // changed the DOM would force the browser to lay the page out again, once per canvas.
+  const sizes = new WeakMap();
+  const resized = new Set();
+  const observer = new ResizeObserver((entries) => {
+    for (const e of entries) {
+      const box = e.contentBoxSize && e.contentBoxSize[0];
+      const size = box ? { w: box.inlineSize, h: box.blockSize } : { w: e.contentRect.width, h: e.contentRect.height };
+      const was = sizes.get(e.target);
+      sizes.set(e.target, size);
+      if (was && (was.w !== size.w || was.h !== size.h)) for (const f of resized) f(e.target);
+    }
+  });
+
+  // Call `f(canvas)` when a canvas drawn before changes size (app.js redraws it).
+  function onResize(f) {
+    resized.add(f);
+  }
+
+  function size(canvas) {
+    let got = sizes.get(canvas);
+    if (!got) {
+      got = { w: canvas.clientWidth, h: canvas.clientHeight };
+      sizes.set(canvas, got);
+      observer.observe(canvas);
+    }
+    return got;
+  }
+
   // Size the backing store to the element's CSS size times the device pixel ratio.
   function setup(canvas) {
     const dpr = window.devicePixelRatio || 1;
-    const w = Math.max(10, canvas.clientWidth);
-    const h = Math.max(10, canvas.clientHeight);
+    const css = size(canvas);
+    const w = Math.max(10, css.w);
+    const h = Math.max(10, css.h);
     if (canvas.width !== Math.round(w * dpr) || canvas.height !== Math.round(h * dpr)) {
       canvas.width = Math.round(w * dpr);
       canvas.height = Math.round(h * dpr);
@@ -116,9 +146,39 @@ const Plots = (() => {
     return { X, Y, pad, pw, ph };
   }
 
-  // A polyline through points [[x, y], ...] with optional dots.
+  // Points in x order reduced to what one pixel column can show: its first, lowest, highest and
+  // last point (the drawn line is the same to the pixel, and costs the width, not the data).
+  function decimate(m, pts) {
+    if (pts.length <= 4 * Math.max(1, m.pw)) return pts;
+    const out = [];
+    let col = null;
+    let first, lo, hi, last;
+    const flush = () => {
+      const keep = [first, lo, hi, last].sort((a, b) => a.i - b.i);
+      let prev = -1;
+      for (const k of keep) if (k.i !== prev) (out.push(k.p), (prev = k.i));
+    };
+    pts.forEach((p, i) => {
+      const c = Math.floor(m.X(p[0]));
+      const k = { p, i };
+      if (c !== col) {
+        if (col !== null) flush();
+        col = c;
+        first = lo = hi = last = k;
+        return;
+      }
+      if (p[1] < lo.p[1]) lo = k;
+      if (p[1] > hi.p[1]) hi = k;
+      last = k;
+    });
+    flush();
+    return out;
+  }
+
+  // A polyline through points [[x, y], ...] (in x order) with optional dots.
   function line(ctx, m, pts, style) {
     if (!pts.length) return;
+    if (!style.dots) pts = decimate(m, pts);
     ctx.save();
     ctx.strokeStyle = style.colour;
     ctx.fillStyle = style.colour;
@@ -148,7 +208,7 @@ const Plots = (() => {
     ctx.restore();
   }
 
-  return { colour, dash, setup, frame, line, ticks, message, fmt };
+  return { colour, dash, setup, size, onResize, frame, line, decimate, ticks, message, fmt };
 })();
 
 export { Plots };

@@ -95,6 +95,16 @@ const RECENT_FRAMES = 16;
 export function onFrame(f) {
   const prev = S.frame;
   S.frame = f;
+  // For the arena's in-between drawing (arena.js): the frame before, when it is the tick before
+  // in a paced run, and the wall time a tick takes at that pace.
+  const pace = S.info && S.info.status === "running" ? S.info.pace : null;
+  const stepMs = S.config ? S.config.timing.step_seconds * 1000 : 0;
+  S.tween = {
+    from: pace && prev && f.tick === prev.tick + 1 ? prev : null,
+    to: f,
+    at: performance.now(),
+    ms: pace ? stepMs / pace : 0,
+  };
   hook.frameTicks.push(f.tick);
   if (hook.frameTicks.length > 400) hook.frameTicks.splice(0, 200);
   if (prev && f.tick < prev.tick) {

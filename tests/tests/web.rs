@@ -12,6 +12,8 @@ mod cdp;
 mod harness;
 #[path = "web/live.rs"]
 mod live;
+#[path = "web/scale.rs"]
+mod scale;
 
 use harness::*;
 use serde_json::{Value, json};
@@ -326,6 +328,20 @@ fn the_page_paces_a_run_attaches_a_remote_brain_edits_a_config_and_offers_the_da
         assert_eq!(*status, 200, "{href}");
         assert!(ty.starts_with(want), "{href}: {ty}, not {want}");
     }
+    // Every link its own label and its own file name.
+    let names = ui.js(
+        "JSON.stringify([...document.querySelectorAll('#downloads a')].map(a => [a.textContent, a.getAttribute('download')]))",
+    );
+    let names: Vec<(String, String)> =
+        serde_json::from_str(names.as_str().unwrap_or("[]")).expect("download names");
+    for (i, (label, file)) in names.iter().enumerate() {
+        for (other, other_file) in &names[i + 1..] {
+            assert!(
+                label != other && file != other_file,
+                "two downloads share a label or a file name: {names:?}"
+            );
+        }
+    }
     assert!(got.iter().any(|(h, ..)| h.ends_with("/config")));
     assert!(got.iter().any(|(h, ..)| h.ends_with("/signals")));
 
@@ -347,7 +363,24 @@ fn the_page_paces_a_run_attaches_a_remote_brain_edits_a_config_and_offers_the_da
     );
     ui.js("__swarmstep.frameTicks.length = 0");
     let watch = Duration::from_secs_f64((4.0 * step_seconds).clamp(2.0, 8.0));
-    std::thread::sleep(watch);
+    // Meanwhile, where the arena draws each robot, per tick of the page's frame: at 1x the
+    // robots glide between two ticks' poses, so a moving robot is drawn at more than one place
+    // during one tick (display only: the frames stay one per tick, checked below).
+    let watching = Instant::now();
+    let mut drawn: std::collections::BTreeMap<u64, std::collections::BTreeSet<String>> =
+        Default::default();
+    while watching.elapsed() < watch {
+        let at = ui.js("JSON.stringify([__swarmstep.frame.tick, __swarmstep.robotsPx])");
+        let at: Value = serde_json::from_str(at.as_str().unwrap_or("null")).unwrap_or_default();
+        if let Some(tick) = at[0].as_u64() {
+            drawn.entry(tick).or_default().insert(at[1].to_string());
+        }
+        std::thread::sleep(Duration::from_millis(40));
+    }
+    assert!(
+        drawn.values().any(|places| places.len() >= 3),
+        "at 1x the robots were drawn at one place per tick (no motion between ticks): {drawn:?}"
+    );
     let ticks: Vec<u64> =
         serde_json::from_value(ui.js("__swarmstep.frameTicks")).unwrap_or_default();
     let now = ui.num("__swarmstep.frame.tick");
@@ -493,6 +526,11 @@ fn the_page_paces_a_run_attaches_a_remote_brain_edits_a_config_and_offers_the_da
         "/remote/.test(document.getElementById('insp-facts').textContent)",
         "the inspector saying r1's brain is remote",
     );
+    // Nor did it ever, not even before the brain attached (no 502 for a robot without one).
+    let failed = ui.js(
+        "JSON.stringify(__swarmstep.failed.filter(f => f.status >= 500 || /\\/(neurons|synapses)/.test(f.path)))",
+    );
+    assert_eq!(failed, json!("[]"), "the page's failed calls");
     let shot = artifacts().join("web-remote.png");
     ui.page.screenshot(&shot);
     doc_screenshot(&mut ui, "web-remote.jpg");

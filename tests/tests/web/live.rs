@@ -58,7 +58,10 @@ fn the_header_and_figures_follow_the_stream_while_a_session_runs() {
                 assert_eq!(p["rewards"], json!(a["rewards"].to_string()), "{s}");
                 compared += 1;
             }
-            if a["dol"] == b["dol"] {
+            // Biases (and so the active colours) move only when a reward or a signal is
+            // delivered, and this run has no signal: with the rewards and the division of labour
+            // the same at both ends, it held at the page's tick too.
+            if a["dol"] == b["dol"] && a["rewards"] == b["rewards"] {
                 let want = if a["dol"] == json!(true) {
                     "yes"
                 } else {
@@ -100,10 +103,12 @@ fn the_header_and_figures_follow_the_stream_while_a_session_runs() {
         &format!(
             "__swarmstep.session.status === 'running' && __swarmstep.bias.rewards.length >= {from} \
              && __swarmstep.cycles.length >= {from} \
-             && Object.values(__swarmstep.targets).flatMap(Object.values).reduce((s, n) => s + n, 0) >= {reaches}"
+             && Object.values(__swarmstep.targets).flatMap(Object.values).reduce((s, n) => s + n, 0) >= {reaches} \
+             && __swarmstep.cycleTrails['trail-first'] > 0"
         ),
         &format!(
-            "the bias, cycle and targets figures past {from} rewards and {reaches} reaches while the run goes on"
+            "the bias, cycle and targets figures past {from} rewards and {reaches} reaches, and the first \
+             cycle's paths, while the run goes on"
         ),
     );
     close(ui, &mut server, &rt);

@@ -137,6 +137,7 @@ export function drawArena() {
   // paced run, where they are in between (display only)
   const poses = f ? displayedPoses(f) : cfg.robots.map((r) => ({ id: r.id, x: r.x, y: r.y, heading: r.heading }));
   const rad = cfg.body.radius * s;
+  const labels = rad >= 5 || poses.length <= 16;
   hook.robotsPx = [];
   for (const p of poses) {
     const [cx, cy] = P(p.x, p.y);
@@ -168,13 +169,16 @@ export function drawArena() {
     ctx.lineTo(hx, hy);
     ctx.lineWidth = 3;
     ctx.stroke();
-    ctx.fillStyle = col;
-    ctx.font = "bold 12px system-ui, sans-serif";
-    ctx.textAlign = "center";
-    // Above the robot, or below it when that would cover the wall.
-    const above = cy - rad - 16 > oy;
-    ctx.textBaseline = above ? "bottom" : "top";
-    ctx.fillText(p.id + (remote ? " · remote" : ""), cx, above ? cy - rad - 3 : cy + rad + 3);
+    // Its id above it, or below it when that would cover the wall; not where robots are too
+    // small for their ids to be read apart (a large swarm: the robots table names them).
+    if (labels) {
+      ctx.fillStyle = col;
+      ctx.font = "bold 12px system-ui, sans-serif";
+      ctx.textAlign = "center";
+      const above = cy - rad - 16 > oy;
+      ctx.textBaseline = above ? "bottom" : "top";
+      ctx.fillText(p.id + (remote ? " · remote" : ""), cx, above ? cy - rad - 3 : cy + rad + 3);
+    }
     ctx.restore();
     hook.robotsPx.push({ id: p.id, x: Math.round(cx * 10) / 10, y: Math.round(cy * 10) / 10, heading: p.heading });
   }

@@ -1,7 +1,7 @@
 // The figures and tables of a session: events, bias (Fig. 5/7), targets reached (Fig. 8), steps
 // per cycle, the robots' table.
 
-import { $, chip, esc, fmtSigned, hook, ROBOT_COLOURS, S } from "./state.js";
+import { $, chip, esc, fmtSigned, hook, mark, ROBOT_COLOURS, S } from "./state.js";
 import { Plots } from "./plots.js";
 import { brainHost } from "./arena.js";
 
@@ -361,6 +361,30 @@ export function drawCycles() {
     (n >= 2 ? `; the first ${q} take ${avg(lengths.slice(0, q))} on average, the last ${q} ${avg(lengths.slice(-q))}.` : ".");
 }
 
+// The rows of the robots' table in its scrolled view (an IntersectionObserver keeps the set);
+// a row coming into view has the table drawn again.
+let rowsSeen = null;
+let rowObserver = null;
+
+function watchRows(body) {
+  if (rowObserver) rowObserver.disconnect();
+  rowsSeen = new Set();
+  rowObserver = new IntersectionObserver(
+    (entries) => {
+      let more = false;
+      for (const e of entries) {
+        if (e.isIntersecting) {
+          more = more || !rowsSeen.has(e.target);
+          rowsSeen.add(e.target);
+        } else rowsSeen.delete(e.target);
+      }
+      if (more) mark("robots");
+    },
+    { root: $("robots-wrap"), rootMargin: "200px 0px" },
+  );
+  for (const tr of body.rows) rowObserver.observe(tr);
+}
+
 // The robots' table, a row per robot, updated in place: a cell is written only when what it
 // shows changed (a 64-robot swarm changes a few dozen cells a frame, not its thousand).
 export function drawRobots() {
@@ -386,6 +410,7 @@ export function drawRobots() {
     body.innerHTML = robots
       .map((r) => `<tr data-robot="${esc(r)}"><td><b>${esc(r)}</b></td>` + "<td></td>".repeat(5 + colours.length + 3) + "</tr>")
       .join("");
+    watchRows(body);
   }
   const set = (td, html, cls, style) => {
     if (td.__html !== html) {
@@ -399,6 +424,8 @@ export function drawRobots() {
     }
   };
   robots.forEach((r, i) => {
+    // Rows out of the table's view wait until they scroll into it (watchRows).
+    if (rowsSeen && !rowsSeen.has(body.rows[i])) return;
     const cells = body.rows[i].cells;
     const p = poses.get(r);
     const bias = f && f.bias[r] ? f.bias[r] : {};

@@ -29,7 +29,10 @@ fn the_header_and_figures_follow_the_stream_while_a_session_runs() {
         "the new session, live",
     );
     // Long enough for a division of labour to start mid-run (paper-sim1's default seed has one
-    // from about reward 31 on, and keeps it).
+    // from about reward 31 on, and keeps it), at 100x at most (100 ticks a second), so that
+    // the page's frame (every tick of a paced run) falls between two answers of the API
+    // however fast the machine; a slow machine only runs below the pace.
+    ui.set("#pace", "100");
     ui.set("#run-rewards", "150");
     ui.click("#run-rewards-btn");
     ui.wait_for(
@@ -147,6 +150,10 @@ fn reset_draws_whatever_is_selected_and_the_editor_selects_the_erring_line() {
     // Nothing chosen but the defaults.
     reset(&mut ui, "the default selections");
     // Each kind of neuron the inspector can show: a module's, a motor layer's.
+    ui.wait_for(
+        "!!document.querySelector('#insp-neuron optgroup[label^=\"module\"] option')",
+        "the inspector listed a module's neuron",
+    );
     let module = ui.js(
         "(() => { const o = document.querySelector('#insp-neuron optgroup[label^=\"module\"] option'); \
          return o ? o.value : null; })()",

@@ -32,6 +32,8 @@ pub enum Kind {
     State,
     /// Brain → server: the reply to a state query.
     StateReply,
+    /// Server → brain: the replies of a tick the server refused ([`crate::remote::Rejection`]).
+    Rejection,
 }
 
 impl Kind {
@@ -46,6 +48,7 @@ impl Kind {
             Kind::Command => "command",
             Kind::State => "state",
             Kind::StateReply => "state-reply",
+            Kind::Rejection => "rejection",
         }
     }
 }

@@ -12,7 +12,7 @@
 
 use crate::remote::{
     BrainSetup, Claim, ClaimReply, CommandBatch, DigestBatch, FrameBatch, LeaseAnswer, LeaseQuery,
-    SnapshotReply, is_brain_id,
+    Rejection, SnapshotReply, is_brain_id,
 };
 use crate::validate::{err, finite, in_range, name};
 use crate::{BrainSnapshot, ConfigError, MotorCommand, PROTOCOL_VERSION, ScenarioConfig};
@@ -515,6 +515,16 @@ pub fn snapshot_reply(bytes: &[u8]) -> Result<SnapshotReply, DecodeError> {
             )
             .into());
         }
+    }
+    Ok(r)
+}
+
+/// The server's word that it refused replies of a brain: this protocol version, robot ids.
+pub fn rejection(bytes: &[u8]) -> Result<Rejection, DecodeError> {
+    let r: Rejection = json(bytes)?;
+    version(r.protocol_version)?;
+    for (i, x) in r.rejected.iter().enumerate() {
+        name(|| format!("rejected[{i}].robot"), &x.robot, "robot id")?;
     }
     Ok(r)
 }

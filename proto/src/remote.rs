@@ -45,6 +45,12 @@ pub fn state_key(session: &str, brain: &str) -> String {
     format!("{}/state", brain_prefix(session, brain))
 }
 
+/// Where the server puts a [`Rejection`] for the brain: the replies of a tick it refused, and
+/// why (a brain subscribes to it to tell its user at once).
+pub fn rejected_key(session: &str, brain: &str) -> String {
+    format!("{}/rejected", brain_prefix(session, brain))
+}
+
 /// Liveliness token the server holds while the session exists.
 pub fn session_alive_key(session: &str) -> String {
     format!("swarmstep/{session}/session")
@@ -214,6 +220,19 @@ pub struct Refused {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub tick: Option<u64>,
     pub message: String,
+}
+
+/// Server → brain, put on [`rejected_key`] (signed as `rejection`): the server refused the
+/// brain's reply for these robots of `tick` — a refusal of its own, a missing entry, a command
+/// that breaks a rule, or a reply it cannot read — and says why in each `message`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Rejection {
+    pub protocol_version: u32,
+    pub session: String,
+    pub brain: String,
+    pub tick: u64,
+    pub rejected: Vec<Refused>,
 }
 
 /// One robot's brain digest: SHA-256 (hex) over every bit of its state.

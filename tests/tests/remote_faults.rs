@@ -92,6 +92,8 @@ enum Behaviour {
     DigestNotHex,
     /// The right commands, and an error reply to every state query.
     DigestError,
+    /// The right commands; every state query (digest, snapshot) is held open, never answered.
+    HoldState,
 }
 
 /// Wheel speeds the stand-in brain answers with while it behaves.
@@ -216,6 +218,10 @@ impl FakeBrain {
                     }
                     q = states.recv_async() => {
                         let Ok(q) = q else { break };
+                        if how == Behaviour::HoldState {
+                            held.push(q);
+                            continue;
+                        }
                         let digest = |d: &str, tick: Option<u64>| json!({
                             "protocol_version": 3, "session": session, "brain": brain,
                             "digests": [{"robot": "r1", "epoch": epoch, "tick": tick,
@@ -697,4 +703,71 @@ async fn a_digest_that_is_not_sha256_is_refused_and_the_summary_says_so() -> Res
 #[tokio::test(flavor = "multi_thread")]
 async fn a_digest_query_answered_with_an_error_leaves_the_hash_incomplete() -> Result<()> {
     a_bad_digest_leaves_the_hash_incomplete(Behaviour::DigestError, "error reply").await
+}
+
+/// A brain that holds every state query open stalls neither its session nor the readers of
+/// it: each neuron read of its robot is a 502 that says what it waited for, and meanwhile the
+/// session runs on and answers signals, summaries and a pause.
+#[tokio::test(flavor = "multi_thread")]
+async fn a_brain_holding_state_queries_stalls_nothing() -> Result<()> {
+    let server = Server::start()?;
+    let (id, key) = server.remote_session("wait").await?;
+    let brain = FakeBrain::attach(&server.zenoh, &id, &key, "r1", Behaviour::HoldState).await?;
+    server
+        .wait_for(&id, "paused", |s| status(s) == "paused")
+        .await?;
+    server.run(&id, 1_000_000).await?;
+    server
+        .wait_for(&id, "tick 5", |s| s["tick"].as_u64() >= Some(5))
+        .await?;
+    let reads: Vec<_> = (0..20)
+        .map(|_| {
+            let http = server.http.clone();
+            let url = format!("{}/v1/sessions/{id}/robots/r1/neurons", server.url);
+            tokio::spawn(async move {
+                let r = http.get(url).send().await?;
+                let code = r.status().as_u16();
+                let body: Value = r.json().await?;
+                anyhow::Ok((code, body))
+            })
+        })
+        .collect();
+    let others = async {
+        let signal = server
+            .post(
+                &format!("/v1/sessions/{id}/signals"),
+                json!({"value": 1.0, "robots": ["r2"]}),
+            )
+            .await?;
+        let summary = server.get(&format!("/v1/sessions/{id}/summary")).await?;
+        let world = server.get(&format!("/v1/sessions/{id}/world")).await?;
+        anyhow::Ok((signal, summary, world))
+    };
+    let (signal, summary, world) = others.await?;
+    assert!(signal["tick"].is_u64(), "{signal}");
+    assert!(summary["state_hash"].is_string(), "{summary}");
+    assert!(world["tick"].is_u64(), "{world}");
+    for read in reads {
+        let (code, body) = read.await??;
+        assert_eq!(
+            code, 502,
+            "every read of the held robot is the brain's 502: {body}"
+        );
+        assert_eq!(body["error"]["code"], "brain_unavailable", "{body}");
+        let m = body["error"]["message"].as_str().unwrap_or("");
+        assert!(
+            m.contains("state query"),
+            "the 502 says what it waited for: {m}"
+        );
+    }
+    let paused = server
+        .post(&format!("/v1/sessions/{id}/pause"), json!({}))
+        .await?;
+    assert_eq!(status(&paused), "paused", "{paused}");
+    assert!(
+        paused["tick"].as_u64() > Some(5),
+        "the session ran on: {paused}"
+    );
+    brain.detach().await;
+    Ok(())
 }

@@ -6,7 +6,7 @@ use super::error::ApiError;
 use super::extract::{Json, Path, Query};
 use super::responses::{LookupErrors, SessionErrors};
 use crate::export;
-use crate::hosting::{EventLog, frame_of};
+use crate::hosting::{EventLog, SessionHandle, SnapshotError, frame_of};
 use crate::session::Experiment;
 use axum::extract::State;
 use axum::http::header;
@@ -17,7 +17,6 @@ use swarmstep_proto::api::{
     NeuronList, ReachView, RewardBias, RobotView, SynapseList,
 };
 use swarmstep_proto::{NeuronSnapshot, RunSummary, WorldSnapshot};
-use swarmstep_sdk::Brain;
 
 /// Most events one `GET …/events` returns.
 const MAX_EVENTS_PAGE: usize = 10_000;
@@ -29,19 +28,25 @@ fn no_robot(exp: &Experiment, robot: &str) -> ApiError {
     ))
 }
 
-fn brain_of<'a>(exp: &'a Experiment, robot: &str) -> Result<&'a dyn Brain, ApiError> {
-    exp.brain(robot).ok_or_else(|| no_robot(exp, robot))
-}
-
-/// `robot`'s brain state; a remote brain is asked over Zenoh and one that cannot answer is a 502.
-fn snapshot_of(
-    exp: &Experiment,
+/// `robot`'s brain state; a remote brain is asked over Zenoh (awaited here, not on the
+/// session's thread) and one that cannot answer is a 502.
+async fn snapshot_of(
+    session: &SessionHandle,
     robot: &str,
     trace_of: Option<&str>,
 ) -> Result<swarmstep_proto::BrainSnapshot, ApiError> {
-    brain_of(exp, robot)?
-        .try_snapshot(trace_of)
-        .map_err(|e| ApiError::new(axum::http::StatusCode::BAD_GATEWAY, "brain_unavailable", e))
+    match session
+        .brain_snapshot(robot.to_string(), trace_of.map(str::to_string))
+        .await?
+    {
+        Ok(s) => Ok(s),
+        Err(SnapshotError::NoRobot(why)) => Err(ApiError::not_found(why)),
+        Err(SnapshotError::Unavailable(e)) => Err(ApiError::new(
+            axum::http::StatusCode::BAD_GATEWAY,
+            "brain_unavailable",
+            e,
+        )),
+    }
 }
 
 fn bias_of(colours: &[String], bias: &[f64]) -> BTreeMap<String, f64> {
@@ -159,12 +164,8 @@ pub async fn neurons(
         }
         Some(p) => neuron_list(&p.snapshot, robot, &filter)?,
         None => {
-            session
-                .query(move |exp, _| {
-                    let snap = snapshot_of(exp, &robot, None)?;
-                    neuron_list(&snap, robot, &filter)
-                })
-                .await??
+            let snap = snapshot_of(&session, &robot, None).await?;
+            neuron_list(&snap, robot, &filter)?
         }
     };
     Ok(Json(list).into_response())
@@ -238,22 +239,19 @@ pub async fn neuron(
     Path((id, robot, name)): Path<(String, String, String)>,
 ) -> Result<Json<NeuronSnapshot>, ApiError> {
     let session = app.registry.get(&id)?;
-    let neuron = session
-        .query(move |exp, _| {
-            let snap = snapshot_of(exp, &robot, Some(&name))?;
-            let names: Vec<&str> = snap.neurons.iter().map(|n| n.name.as_str()).collect();
-            let unknown = || {
-                ApiError::not_found(format!(
-                    "robot {robot:?} has no neuron {name:?}; neurons are {names:?}"
-                ))
-            };
-            snap.neurons
-                .iter()
-                .find(|n| n.name == name)
-                .cloned()
-                .ok_or_else(unknown)
-        })
-        .await??;
+    let snap = snapshot_of(&session, &robot, Some(&name)).await?;
+    let names: Vec<&str> = snap.neurons.iter().map(|n| n.name.as_str()).collect();
+    let unknown = || {
+        ApiError::not_found(format!(
+            "robot {robot:?} has no neuron {name:?}; neurons are {names:?}"
+        ))
+    };
+    let neuron = snap
+        .neurons
+        .iter()
+        .find(|n| n.name == name)
+        .cloned()
+        .ok_or_else(unknown)?;
     Ok(Json(neuron))
 }
 
@@ -281,16 +279,12 @@ pub async fn synapses(
             synapses: p.snapshot.synapses.clone(),
         },
         None => {
-            session
-                .query(move |exp, _| {
-                    let snap = snapshot_of(exp, &robot, None)?;
-                    Ok::<_, ApiError>(SynapseList {
-                        robot,
-                        tick: snap.tick,
-                        synapses: snap.synapses,
-                    })
-                })
-                .await??
+            let snap = snapshot_of(&session, &robot, None).await?;
+            SynapseList {
+                robot,
+                tick: snap.tick,
+                synapses: snap.synapses,
+            }
         }
     };
     Ok(Json(list))

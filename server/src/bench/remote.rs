@@ -342,6 +342,9 @@ fn measure(
                 round_trip.push(us(rtt));
             }
         }
+        // The remote brains' digests are taken as at a stop, as the session's thread does.
+        host.set_tick(remote.tick());
+        host.take_digests(remote.tick());
         if remote.state_hash() != local.state_hash() {
             return Err(err(
                 "remote and local brains diverged: the figure would compare different runs",

@@ -17,7 +17,7 @@ mod registry;
 pub use driver::{PublishedBrain, frame_of};
 pub(crate) use driver::{RemoteHost, RemoteSide};
 pub use events::EventLog;
-pub use registry::{Limits, Registry, SessionHandle};
+pub use registry::{Limits, Registry, SessionHandle, SnapshotError};
 // The session's wire shapes, which the threads here fill and the API answers with.
 pub use swarmstep_proto::api::{
     BrainStatus, DataDirState, Deadline, RemoteOptions, SeqEvent, SessionInfo, Status, StepOutcome,

@@ -5,7 +5,9 @@
 //! reaching a session from the API — the table that creates, restores, finds and removes sessions,
 //! and the handle a request goes through (claims, timeouts, the shutdown signal both read).
 
-use super::driver::{self, Claim, Command, Envelope, QueryFn, Reply, Shared, StopReason};
+use super::driver::{
+    self, BrainRead, Claim, Command, Envelope, QueryFn, Reply, Shared, StopReason,
+};
 use super::events::EventLog;
 use super::journal::{self, Created};
 use super::{
@@ -617,6 +619,15 @@ fn probe_writable(dir: &Path) -> std::io::Result<()> {
     written
 }
 
+/// Why a brain snapshot could not be had.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SnapshotError {
+    /// The session has no such robot (why, with its robots).
+    NoRobot(String),
+    /// The robot's brain could not give one (a remote brain that did not answer, or refused).
+    Unavailable(String),
+}
+
 /// One live session as the API holds it: a command channel to its thread, its status mirror and
 /// its live stream.
 pub struct SessionHandle {
@@ -772,6 +783,31 @@ impl SessionHandle {
             Some(self.reply_timeout),
         )
         .await
+    }
+
+    /// `robot`'s brain snapshot (with the trace of neuron `trace_of`). A remote brain is asked
+    /// by the session's thread, which does not wait for it: the answer is awaited here, within
+    /// `remote::STATE_TIMEOUT`, so a brain that holds the query stalls only this request.
+    pub async fn brain_snapshot(
+        &self,
+        robot: String,
+        trace_of: Option<String>,
+    ) -> Result<Result<swarmstep_proto::BrainSnapshot, SnapshotError>, HostError> {
+        let read = self
+            .request(
+                |reply| Command::Snapshot {
+                    robot,
+                    trace_of,
+                    reply,
+                },
+                Some(self.reply_timeout),
+            )
+            .await?;
+        Ok(match read {
+            BrainRead::NoRobot(why) => Err(SnapshotError::NoRobot(why)),
+            BrainRead::Ready(r) => r.map_err(SnapshotError::Unavailable),
+            BrainRead::Asked(ticket) => ticket.snapshot().await.map_err(SnapshotError::Unavailable),
+        })
     }
 
     /// Run `f` on the session's thread, between two ticks, and return what it returns.

@@ -142,6 +142,13 @@ impl Driver {
                 // the session itself goes on.
                 let _ = catch_unwind(AssertUnwindSafe(|| f(&self.exp, &self.log)));
             }
+            Command::Snapshot {
+                robot,
+                trace_of,
+                reply,
+            } => {
+                let _ = reply.send(Ok(self.brain_read(&robot, trace_of.as_deref())));
+            }
             Command::Stop { .. } => {}
         }
     }

@@ -79,14 +79,31 @@ pub(crate) enum Command {
         at_tick: Option<u64>,
         reply: Reply<SignalRecord>,
     },
-    /// Read the experiment on its own thread (snapshots, summaries, exports).
+    /// Read the experiment on its own thread (summaries, exports).
     Query(QueryFn),
+    /// A robot's brain snapshot (with the trace of neuron `trace_of`): a local brain's at once,
+    /// a remote brain's as a state query whose answer is awaited off the thread.
+    Snapshot {
+        robot: String,
+        trace_of: Option<String>,
+        reply: Reply<BrainRead>,
+    },
     /// End the thread after the tick in flight; with `write_to`, write the session's ground state
     /// and summary there first.
     Stop {
         reason: StopReason,
         write_to: Option<PathBuf>,
     },
+}
+
+/// What the session's thread gives for a brain snapshot.
+pub(crate) enum BrainRead {
+    /// The session has no such robot: why, with its robots.
+    NoRobot(String),
+    /// A local brain's snapshot, or why none could be had.
+    Ready(Result<swarmstep_proto::BrainSnapshot, String>),
+    /// A remote brain's snapshot, asked and not answered yet.
+    Asked(crate::remote::StateTicket),
 }
 
 /// A command as the channel carries it, with the claim of the request that sent it when that

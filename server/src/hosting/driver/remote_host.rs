@@ -17,7 +17,8 @@ use crate::hosting::journal::Entry;
 use crate::hosting::{BrainStatus, Deadline, HostError, RemoteOptions, SessionInfo, StreamItem};
 use crate::remote::{
     Batch, BatchOutcome, ClaimRead, Holder, InFlight, LeaseCheck, LeaseState, Link, LinkEvent,
-    RemoteBrain, RobotCell, Verdict, check_digest, expected_digest_tick, judge,
+    RemoteBrain, RobotCell, STATE_TIMEOUT, StateTicket, Verdict, check_digest,
+    expected_digest_tick, judge,
 };
 use crate::session::{Experiment, ExperimentError, PendingTick, robot_seed};
 use std::collections::{BTreeMap, BTreeSet, VecDeque};
@@ -87,13 +88,13 @@ struct BrainLink {
     next_query: Option<Instant>,
     /// How its tick queries are encoded: what its last accepted claim asked for.
     encoding: TickEncoding,
+    /// Its snapshot queries still open.
+    open_snapshots: Arc<std::sync::atomic::AtomicUsize>,
 }
 
 /// The remote brains of a session.
 pub(crate) struct RemoteHost {
     link: Link,
-    zenoh: zenoh::Session,
-    key: String,
     events: Receiver<LinkEvent>,
     pub(super) options: RemoteOptions,
     pub(super) robots: BTreeMap<String, RobotLink>,
@@ -147,8 +148,6 @@ impl RemoteHost {
             .map_err(|e| HostError::Internal(e.to_string()))?;
         let mut host = RemoteHost {
             link,
-            zenoh: zenoh.clone(),
-            key: side.key.clone(),
             events,
             options: side.options,
             robots: BTreeMap::new(),
@@ -203,18 +202,47 @@ impl RemoteHost {
             .get(robot)
             .map(|l| l.cell.clone())
             .unwrap_or_default();
-        RemoteBrain::new(
-            &self.zenoh,
+        RemoteBrain::new(robot, cell, self.tick.clone())
+    }
+
+    /// Ask the brain that serves `robot` for its snapshot (a trace of neuron `trace_of`): the
+    /// answer is awaited off the session's thread.
+    pub(crate) fn ask_snapshot(
+        &self,
+        robot: &str,
+        trace_of: Option<&str>,
+    ) -> Result<StateTicket, String> {
+        let holder = self
+            .robots
+            .get(robot)
+            .filter(|_| self.served(robot))
+            .and_then(|l| lock(&l.cell).holder.clone())
+            .ok_or_else(|| {
+                format!("no brain is attached to robot {robot} (docs/PROTOCOL.md, Attaching)")
+            })?;
+        let open = self
+            .brains
+            .get(&holder.brain)
+            .map(|b| b.open_snapshots.clone())
+            .unwrap_or_default();
+        StateTicket::send(
+            self.link.zenoh(),
+            self.link.key(),
             self.link.id(),
             robot,
-            &self.key,
-            cell,
-            self.tick.clone(),
+            &holder,
+            trace_of,
+            &open,
         )
     }
 
+    /// Whether `robot` is one of the session's remote robots.
+    pub(crate) fn is_remote(&self, robot: &str) -> bool {
+        self.robots.contains_key(robot)
+    }
+
     /// The session stands at `tick` now.
-    pub(super) fn set_tick(&self, tick: u64) {
+    pub(crate) fn set_tick(&self, tick: u64) {
         self.tick.store(tick, Ordering::Relaxed);
     }
 
@@ -849,8 +877,10 @@ impl RemoteHost {
     }
 
     /// Ask every attached brain for the digests of the robots it holds, as the session stands at
-    /// `tick`, and keep the good ones with the robots; the ones kept, for the journal.
-    pub(super) fn take_digests(&mut self, tick: u64) -> BTreeMap<String, String> {
+    /// `tick` (each within the session's `timeout_ms`, so that a brain that holds the query
+    /// delays a stop by at most a tick's deadline), and keep the good ones with the robots; the
+    /// ones kept, for the journal.
+    pub(crate) fn take_digests(&mut self, tick: u64) -> BTreeMap<String, String> {
         let brains: BTreeSet<String> = self
             .robots
             .keys()
@@ -858,10 +888,11 @@ impl RemoteHost {
             .filter_map(|r| self.robots[r].holder.clone())
             .collect();
         let brains: Vec<&str> = brains.iter().map(String::as_str).collect();
+        let within = Duration::from_millis(self.options.timeout_ms.max(1)).min(STATE_TIMEOUT);
         let answers = if brains.is_empty() {
             Vec::new()
         } else {
-            self.link.digests(&brains)
+            self.link.digests(&brains, within)
         };
         let mut kept = BTreeMap::new();
         for (b, answer) in answers {
@@ -869,25 +900,24 @@ impl RemoteHost {
                 if l.holder.as_deref() != Some(b.as_str()) {
                     continue;
                 }
-                let digest = match &answer {
-                    Ok(batch) => match batch.digests.iter().find(|d| d.robot == *r) {
-                        Some(d) => check_digest(d, r, l.epoch, expected_digest_tick(l.since, tick)),
-                        None => Err(batch.refused.iter().find(|x| x.robot == *r).map_or_else(
-                            || format!("brain {b} gave no digest of {r}"),
-                            |x| format!("brain {b} refused the digest of {r}: {}", x.message),
-                        )),
-                    },
-                    Err(e) => Err(e.clone()),
-                };
+                let digest = answer.as_ref().map_err(Clone::clone).and_then(|batch| {
+                    crate::remote::digest_of(batch, &b, r).and_then(|d| {
+                        check_digest(d, r, l.epoch, expected_digest_tick(l.since, tick))
+                    })
+                });
+                let mut cell = lock(&l.cell);
                 match digest {
                     Ok(d) => {
-                        lock(&l.cell).recorded = Some((tick, d.clone()));
+                        cell.recorded = Some((tick, d.clone()));
+                        cell.missing = None;
                         kept.insert(r.clone(), d);
                     }
                     Err(why) => {
                         l.status.rejects += 1;
-                        l.status.last_error = Some(format!("digest at tick {tick}: {why}"));
-                        lock(&l.cell).recorded = None;
+                        let why = format!("digest at tick {tick}: {why}");
+                        l.status.last_error = Some(why.clone());
+                        cell.recorded = None;
+                        cell.missing = Some((tick, why));
                     }
                 }
             }
@@ -932,6 +962,25 @@ impl RemoteHost {
 }
 
 impl Driver {
+    /// `robot`'s brain snapshot: a local brain's now, a remote brain's asked (never awaited on
+    /// this thread).
+    pub(super) fn brain_read(&self, robot: &str, trace_of: Option<&str>) -> super::BrainRead {
+        use super::BrainRead;
+        if let Some(host) = self.remote.as_ref().filter(|h| h.is_remote(robot)) {
+            return match host.ask_snapshot(robot, trace_of) {
+                Ok(ticket) => BrainRead::Asked(ticket),
+                Err(why) => BrainRead::Ready(Err(why)),
+            };
+        }
+        match self.exp.brain(robot) {
+            Some(b) => BrainRead::Ready(b.try_snapshot(trace_of)),
+            None => BrainRead::NoRobot(format!(
+                "no robot {robot:?} in this session; robots are {:?}",
+                self.exp.world().robot_ids()
+            )),
+        }
+    }
+
     /// Whether a tick's frames are out to remote brains.
     pub(super) fn in_flight(&self) -> bool {
         self.remote.as_ref().is_some_and(|h| h.pending.is_some())

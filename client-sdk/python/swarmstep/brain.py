@@ -22,9 +22,12 @@ from . import protocol as p
 from .errors import ClaimRefused
 from .protocol import Frame, Setup
 from .remote import (
+    MAX_REJECTIONS,
     SESSION_GRACE,
     LeaseRequest,
     Link,
+    RejectionNotice,
+    RepliesRefused,
     StateRequest,
     TickRequest,
     default_connect,
@@ -111,6 +114,9 @@ class _Host:
         self.attached = False
         self.taken_over = False
         self.failure: BaseException | None = None
+        #: Replies refused by the server since the last tick it took, and the last tick refused.
+        self.rejections = 0
+        self.rejected_tick: int | None = None
 
     def build(self, setup: Setup, epoch: int | None) -> None:
         old = self.held.pop(setup.robot, None)
@@ -183,9 +189,27 @@ class _Host:
             )
         self.attached = True
 
+    # -- rejections ----------------------------------------------------------------------------
+    def on_rejection(self, notice: RejectionNotice) -> None:
+        """Say the server's reasons at once; after :data:`MAX_REJECTIONS` in a row, give up."""
+        r = notice.rejection
+        for x in r.rejected:
+            log.error(
+                "the server refused the reply of %s for tick %d: %s", x.robot, r.tick, x.message
+            )
+        self.rejections += 1
+        self.rejected_tick = r.tick
+        if self.rejections >= MAX_REJECTIONS:
+            last = r.rejected[-1].message if r.rejected else "(no reason given)"
+            raise RepliesRefused(self.rejections, last)
+
     # -- tick ----------------------------------------------------------------------------------
     def on_tick(self, request: TickRequest) -> None:
         query = request.tick
+        if self.rejected_tick is not None and query.tick > self.rejected_tick:
+            # The server went on past the tick it refused: it took a reply since.
+            self.rejections = 0
+            self.rejected_tick = None
         commands: list[dict[str, Any]] = []
         refused: list[dict[str, Any]] = []
         stepped = False
@@ -222,8 +246,7 @@ class _Host:
             return None, f"the brain of {frame.robot} failed: {self.failure!r}"
         try:
             left, right = p.wheels(held.brain.step(frame), frame.robot)
-            biases = held.brain.biases()
-            bias = [float(b) for b in biases] if biases is not None else None
+            bias = p.biases(held.brain.biases(), len(held.setup.colours), frame.robot)
         except Exception as e:
             self.failure = e
             return None, f"the brain of {frame.robot} raised {e!r}"
@@ -327,8 +350,11 @@ def serve(
     ``session_grace`` seconds while connected.
 
     Raises :class:`~swarmstep.ClaimRefused` or :class:`~swarmstep.AttachError` when the server
-    refuses the brain, and re-raises an exception of a brain's ``step`` (after refusing that
-    frame), so a broken brain stops loudly.
+    refuses the brain, and re-raises an exception of a brain's ``step`` or ``biases`` (after
+    refusing that frame; ``biases`` must give one finite value per colour of the setup), so a
+    broken brain stops loudly. Each reply the server refuses is logged at once with the server's
+    reason (logger ``swarmstep.serve``, level ERROR); after ``MAX_REJECTIONS`` (10) in a row,
+    ``serve`` raises :class:`~swarmstep.remote.RepliesRefused`.
     """
     import os
 
@@ -383,6 +409,8 @@ def serve(
                 if ticks is not None and host.ticks >= ticks:
                     reason = "ticks"
                     break
+            elif isinstance(request, RejectionNotice):
+                host.on_rejection(request)
             else:
                 host.on_state(request)
         return ServeResult(reason, link.brain, sorted(host.held), host.ticks, host.frames)

@@ -30,6 +30,7 @@ FRAME = "frame"
 COMMAND = "command"
 STATE = "state"
 STATE_REPLY = "state-reply"
+REJECTION = "rejection"
 
 _HEX64 = re.compile(r"^[0-9a-f]{64}$")
 _BRAIN_ID = re.compile(r"^[0-9a-f]{32}$")
@@ -54,6 +55,10 @@ def state_key(session: str, brain: str) -> str:
 
 def alive_key(session: str, brain: str) -> str:
     return f"swarmstep/{session}/brain/{brain}/alive"
+
+
+def rejected_key(session: str, brain: str) -> str:
+    return f"swarmstep/{session}/brain/{brain}/rejected"
 
 
 def session_token_key(session: str) -> str:
@@ -299,6 +304,44 @@ class TickQuery:
 
 
 @dataclass(frozen=True)
+class Rejected:
+    """One robot's reply the server refused: under which epoch, for which tick, and why."""
+
+    robot: str
+    epoch: int
+    tick: int | None
+    message: str
+
+
+@dataclass(frozen=True)
+class Rejection:
+    """The server's word that it refused this brain's replies of ``tick`` (docs/PROTOCOL.md,
+    "Rejections"), each with the server's reason."""
+
+    tick: int
+    rejected: list[Rejected]
+
+    @classmethod
+    def from_json(cls, value: Any, session: str, brain: str) -> Rejection:
+        where = "rejection"
+        o = opened(value, where, session, brain)
+        tick = d.req(o, "tick", d.as_int, where)
+        items = d.req(o, "rejected", d.as_list(d.as_json_object), where)
+        rejected = []
+        for i, r in enumerate(items):
+            at = f"{where}.rejected[{i}]"
+            rejected.append(
+                Rejected(
+                    robot=d.req(r, "robot", d.as_str, at),
+                    epoch=d.req(r, "epoch", d.as_int, at),
+                    tick=d.opt(r, "tick", d.as_int, at),
+                    message=d.req(r, "message", d.as_str, at),
+                )
+            )
+        return cls(tick=tick, rejected=rejected)
+
+
+@dataclass(frozen=True)
 class StateQuery:
     """A state query: ``what`` is ``digest`` or ``snapshot`` (with ``robot`` and maybe
     ``trace``); ``text`` is its parameters exactly as sent (what the signature covers)."""
@@ -434,6 +477,28 @@ def wheels(value: Any, robot: str) -> tuple[float, float]:
     if not (math.isfinite(left) and math.isfinite(right)):
         raise ValueError(f"the brain of {robot} returned wheel speeds {left}, {right}: not finite")
     return left, right
+
+
+def biases(value: Any, colours: int, robot: str) -> list[float] | None:
+    """A brain's ``biases()`` result as one finite float per colour of its setup (or None), or a
+    TypeError/ValueError saying what is wrong with it."""
+    if value is None:
+        return None
+    try:
+        out = [float(b) for b in value]
+    except (TypeError, ValueError) as e:
+        raise TypeError(
+            f"the brain of {robot} returned {value!r} from biases(): expected one bias per colour"
+        ) from e
+    if len(out) != colours:
+        raise ValueError(
+            f"the brain of {robot} returned {len(out)} biases from biases(), but its setup has "
+            f"{colours} colours: one bias per colour, in the setup's order"
+        )
+    bad = [b for b in out if not math.isfinite(b)]
+    if bad:
+        raise ValueError(f"the brain of {robot} returned biases {out}: {bad} not finite")
+    return out
 
 
 def opened(value: Any, where: str, session: str, brain: str) -> dict[str, Any]:

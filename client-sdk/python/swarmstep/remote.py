@@ -1,6 +1,7 @@
 """One brain process's Zenoh side (docs/PROTOCOL.md, version 3): claim, queryables, token.
 
-A :class:`Link` claims robots, declares the brain's three queryables and its liveliness token,
+A :class:`Link` claims robots, declares the brain's three queryables, its subscriber to the
+server's rejections and its liveliness token,
 checks every query's signature in Zenoh's callback (an unsigned or wrongly signed query gets
 ``reply_err`` there and goes no further) and hands the valid ones to its owner as typed requests
 through a queue, in arrival order. The owner — :func:`swarmstep.serve`, or an environment of
@@ -25,7 +26,7 @@ from typing import Any, TypeVar
 import zenoh
 
 from . import protocol as p
-from .errors import AttachError, ClaimRefused, DecodeError
+from .errors import AttachError, ClaimRefused, DecodeError, SwarmstepError
 
 log = logging.getLogger("swarmstep.remote")
 T = TypeVar("T")
@@ -38,6 +39,23 @@ RETRY = 0.2
 # The error reply zenoh itself gives a query that got no final answer before its timeout (a
 # server busy for longer, a peer that has stopped): not the server's word; the claim is sent again.
 QUERY_TIMEOUT = "Timeout"
+
+
+# Replies the server may refuse in a row (each said at once, with the server's reason) before a
+# brain gives up: a brain whose every answer is refused would otherwise hold its session for ever.
+MAX_REJECTIONS = 10
+
+
+class RepliesRefused(SwarmstepError):
+    """The server refused :data:`MAX_REJECTIONS` replies of this brain in a row; ``message`` is
+    the server's reason for the last one."""
+
+    def __init__(self, count: int, message: str) -> None:
+        self.count = count
+        self.message = message
+        super().__init__(
+            f"the server refused {count} replies of this brain in a row; the last: {message}"
+        )
 
 
 def default_connect() -> str:
@@ -103,7 +121,15 @@ class StateRequest:
     state: p.StateQuery
 
 
-Request = LeaseRequest | TickRequest | StateRequest
+@dataclass
+class RejectionNotice:
+    """The server refused replies of this brain (a signed :class:`~swarmstep.protocol.Rejection`
+    on the brain's ``…/rejected`` key): nothing to answer, but its reasons are for the user."""
+
+    rejection: p.Rejection
+
+
+Request = LeaseRequest | TickRequest | StateRequest | RejectionNotice
 
 
 class Link:
@@ -219,6 +245,7 @@ class Link:
         self._declared.append(
             z.liveliness().declare_subscriber(p.session_token_key(s), self._on_session)
         )
+        self._declared.append(z.declare_subscriber(p.rejected_key(s, b), self._on_rejected))
         self._token = z.liveliness().declare_token(p.alive_key(s, b))
 
     def detach(self) -> None:
@@ -234,7 +261,8 @@ class Link:
                 r = self.requests.get_nowait()
             except queue.Empty:
                 break
-            finalise(r.query)
+            if not isinstance(r, RejectionNotice):
+                finalise(r.query)
 
     def close(self) -> None:
         self.detach()
@@ -324,6 +352,24 @@ class Link:
         if not self._signed(query, p.STATE, text.encode()):
             return
         self.requests.put(StateRequest(query, p.StateQuery.parse(text)))
+
+    def _on_rejected(self, sample: zenoh.Sample) -> None:
+        body = sample.payload.to_bytes()
+        attachment = sample.attachment
+        if not self.signer.valid(
+            p.REJECTION, body, attachment.to_bytes() if attachment else None
+        ):
+            self.foreign += 1
+            return  # not the server's word
+        try:
+            rejection = p.Rejection.from_json(
+                p.decode_json(body, "rejection"), self.session, self.brain
+            )
+        except DecodeError as e:
+            self.undecodable += 1
+            log.warning("a signed rejection this brain cannot read: %s", e)
+            return
+        self.requests.put(RejectionNotice(rejection))
 
     def _undecodable(self, query: zenoh.Query, e: DecodeError) -> None:
         # Signed, so the server's, but nothing in it can be answered: say why.

@@ -32,6 +32,11 @@ pub const SESSION_GONE_GRACE: Duration = Duration::from_secs(3);
 /// [`RECONNECT_MAX_MS`].
 const RECONNECT_INIT_MS: u64 = 200;
 const RECONNECT_MAX_MS: u64 = 1000;
+/// Replies the server may refuse in a row (each said at once, with the server's reason, at
+/// level ERROR) before the runner gives up with [`RemoteError::Rejected`]: a brain whose every
+/// answer is refused would otherwise hold its session for ever without a word.
+pub const MAX_REJECTIONS: u32 = 10;
+
 /// The error reply zenoh itself gives a query that got no final answer before its timeout (a
 /// server busy for longer, a peer that has stopped): not the server's word, so a claim is sent again.
 const QUERY_TIMEOUT: &str = "Timeout";
@@ -54,6 +59,10 @@ pub enum RemoteError {
     Version { server: u32, ours: u32 },
     #[error("building the brain: {0}")]
     Brain(String),
+    /// The server refused [`MAX_REJECTIONS`] replies in a row; `message` is its reason for the
+    /// last one.
+    #[error("the server refused {count} replies of this brain in a row; the last: {message}")]
+    Rejected { count: u32, message: String },
 }
 
 fn zerr(e: impl std::fmt::Display) -> RemoteError {
@@ -155,6 +164,9 @@ struct Server<B> {
     robots: BTreeMap<String, Robot<B>>,
     /// Set when a lease query left this brain with no robot.
     released: Option<tokio::sync::mpsc::UnboundedSender<()>>,
+    /// Replies the server refused since the last tick it took, and the last tick refused.
+    rejections: u32,
+    rejected_tick: Option<u64>,
 }
 
 impl<B: Brain> Server<B> {
@@ -219,6 +231,46 @@ impl<B: Brain> Server<B> {
                 let r = self.build(s)?;
                 self.robots.insert(s.robot.clone(), r);
             }
+        }
+        Ok(())
+    }
+
+    /// A signed rejection from the server: say its reasons at once; after [`MAX_REJECTIONS`] in a
+    /// row, give up.
+    fn rejection(&mut self, payload: &[u8], sig: Option<&[u8]>) -> Result<(), RemoteError> {
+        if let Err(e) = self.verify(Kind::Rejection, payload, sig) {
+            tracing::debug!("a rejection that is not the server's: {e}");
+            return Ok(());
+        }
+        let r = match swarmstep_proto::decode::rejection(payload) {
+            Ok(r) if r.session == self.session && r.brain == self.brain_id => r,
+            Ok(r) => {
+                tracing::debug!("a rejection for session {} brain {}", r.session, r.brain);
+                return Ok(());
+            }
+            Err(e) => {
+                tracing::warn!("a signed rejection this brain cannot read: {e}");
+                return Ok(());
+            }
+        };
+        for x in &r.rejected {
+            tracing::error!(
+                "the server refused the reply of {} for tick {}: {}",
+                x.robot,
+                r.tick,
+                x.message
+            );
+        }
+        self.rejections += 1;
+        self.rejected_tick = Some(r.tick);
+        if self.rejections >= MAX_REJECTIONS {
+            return Err(RemoteError::Rejected {
+                count: self.rejections,
+                message: r
+                    .rejected
+                    .last()
+                    .map_or_else(|| "(no reason given)".to_string(), |x| x.message.clone()),
+            });
         }
         Ok(())
     }
@@ -321,6 +373,11 @@ impl<B: Brain> Server<B> {
             }
         };
         reply.tick = batch.tick;
+        if self.rejected_tick.is_some_and(|t| batch.tick > t) {
+            // The server went on past the tick it refused: it took a reply since.
+            self.rejections = 0;
+            self.rejected_tick = None;
+        }
         if batch.session != self.session || batch.brain != self.brain_id {
             return Err(format!(
                 "the frames are for session {:?} brain {:?}; this brain is {:?} of {:?}",
@@ -695,6 +752,8 @@ where
         make,
         robots: BTreeMap::new(),
         released: Some(released_tx),
+        rejections: 0,
+        rejected_tick: None,
     }));
     lock(&server)
         .take_setups(&setups)
@@ -727,6 +786,10 @@ where
     let watch_session = z
         .liveliness()
         .declare_subscriber(keys::session_alive_key(&cfg.session))
+        .await
+        .map_err(zerr)?;
+    let rejections = z
+        .declare_subscriber(keys::rejected_key(session, &brain_id))
         .await
         .map_err(zerr)?;
     // Declared last: once the server sees it, it sends the lease query.
@@ -767,6 +830,13 @@ where
                         }
                     }
                     Err(_) => break Ended::SessionEnded,
+                }
+            }
+            r = rejections.recv_async() => {
+                if let Ok(r) = r {
+                    let payload = r.payload().to_bytes();
+                    let sig = r.attachment().map(|a| a.to_bytes().into_owned());
+                    lock(&server).rejection(&payload, sig.as_deref())?;
                 }
             }
             _ = released.recv() => break Ended::TakenOver,

@@ -11,6 +11,7 @@ use std::time::{Duration, Instant};
 use swarmstep_proto::attach::{self, Kind};
 use swarmstep_proto::remote::{
     self as keys, BrainSetup, Claim, ClaimReply, CommandBatch, DigestBatch, LeaseQuery, Refusal,
+    Refused, Rejection,
 };
 use swarmstep_proto::wire::{self, TickEncoding};
 use swarmstep_proto::{PROTOCOL_VERSION, SensorFrame};
@@ -639,6 +640,29 @@ impl Link {
                 (b.to_string(), answer)
             })
             .collect()
+    }
+
+    /// Tell `brain` that the server refused its replies of `tick` for `rejected` (each with
+    /// why), so that its user hears it at once. A message that cannot be sent is only logged.
+    pub fn reject(&self, brain: &str, tick: u64, rejected: Vec<Refused>) {
+        let notice = Rejection {
+            protocol_version: PROTOCOL_VERSION,
+            session: self.id.clone(),
+            brain: brain.to_string(),
+            tick,
+            rejected,
+        };
+        let sent = serde_json::to_vec(&notice).map_err(zerr).and_then(|body| {
+            let sig = attach::sign(&self.key, Kind::Rejection, &self.id, brain, &body);
+            self.session
+                .put(keys::rejected_key(&self.id, brain), body)
+                .attachment(sig)
+                .wait()
+                .map_err(zerr)
+        });
+        if let Err(e) = sent {
+            tracing::warn!(session = %self.id, "rejection to brain {brain}: {e}");
+        }
     }
 
     /// The session's attach key.

@@ -26,7 +26,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::Receiver;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
-use swarmstep_proto::remote::{BrainSetup, Claim, ClaimReply, Lease, Refusal};
+use swarmstep_proto::remote::{BrainSetup, Claim, ClaimReply, Lease, Refusal, Refused};
 use swarmstep_proto::wire::TickEncoding;
 use swarmstep_proto::{Event, MotorCommand, PROTOCOL_VERSION, ScenarioConfig};
 
@@ -797,10 +797,19 @@ impl RemoteHost {
                     _ => {}
                 }
             }
+            let mut rejected = Vec::new();
             for (robot, verdict) in verdicts {
                 let Some(l) = self.robots.get_mut(&robot) else {
                     continue;
                 };
+                if let Verdict::Reject(why) = &verdict {
+                    rejected.push(Refused {
+                        robot: robot.clone(),
+                        epoch: l.epoch,
+                        tick: Some(tick),
+                        message: why.clone(),
+                    });
+                }
                 match verdict {
                     Verdict::Command(cmd) => {
                         l.status.replies += 1;
@@ -820,6 +829,9 @@ impl RemoteHost {
                         l.status.last_error = Some(format!("tick {tick}: {why}"));
                     }
                 }
+            }
+            if !rejected.is_empty() {
+                self.link.reject(&x.brain, tick, rejected);
             }
         }
         let mut waiting = Vec::new();

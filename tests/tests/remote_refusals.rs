@@ -55,7 +55,9 @@ async fn a_runner_whose_replies_are_refused_says_why_and_gives_up() -> Result<()
     let (id, key) = server.r1_remote().await?;
     let cfg = AttachConfig::new(vec![server.zenoh.clone()], &id, vec!["r1".into()], &key);
     let runner =
-        tokio::spawn(async move { remote::run(&cfg, |_| Ok(OneBias), std::future::pending()).await });
+        tokio::spawn(
+            async move { remote::run(&cfg, |_| Ok(OneBias), std::future::pending()).await },
+        );
     server
         .wait_for(&id, "paused", |s| status(s) == "paused")
         .await?;

@@ -26,7 +26,6 @@ from .remote import (
     SESSION_GRACE,
     LeaseRequest,
     Link,
-    RejectionNotice,
     RepliesRefused,
     StateRequest,
     TickRequest,
@@ -190,9 +189,8 @@ class _Host:
         self.attached = True
 
     # -- rejections ----------------------------------------------------------------------------
-    def on_rejection(self, notice: RejectionNotice) -> None:
+    def on_rejection(self, r: p.Rejection) -> None:
         """Say the server's reasons at once; after :data:`MAX_REJECTIONS` in a row, give up."""
-        r = notice.rejection
         for x in r.rejected:
             log.error(
                 "the server refused the reply of %s for tick %d: %s", x.robot, r.tick, x.message
@@ -384,6 +382,8 @@ def serve(
                 if host.taken_over:
                     reason = "taken_over"
                     break
+            while not link.rejections.empty():
+                host.on_rejection(link.rejections.get_nowait())
             request = link.next(0.25)
             if request is None:
                 if link.session_ended():
@@ -409,8 +409,6 @@ def serve(
                 if ticks is not None and host.ticks >= ticks:
                     reason = "ticks"
                     break
-            elif isinstance(request, RejectionNotice):
-                host.on_rejection(request)
             else:
                 host.on_state(request)
         return ServeResult(reason, link.brain, sorted(host.held), host.ticks, host.frames)

@@ -121,15 +121,7 @@ class StateRequest:
     state: p.StateQuery
 
 
-@dataclass
-class RejectionNotice:
-    """The server refused replies of this brain (a signed :class:`~swarmstep.protocol.Rejection`
-    on the brain's ``…/rejected`` key): nothing to answer, but its reasons are for the user."""
-
-    rejection: p.Rejection
-
-
-Request = LeaseRequest | TickRequest | StateRequest | RejectionNotice
+Request = LeaseRequest | TickRequest | StateRequest
 
 
 class Link:
@@ -163,6 +155,9 @@ class Link:
         self.give_up = give_up
         self.session_grace = session_grace
         self.requests: queue.Queue[Request] = queue.Queue()
+        #: The server's rejections of this brain's replies (signed, decoded), in arrival order:
+        #: nothing to answer, but their reasons are for the user.
+        self.rejections: queue.Queue[p.Rejection] = queue.Queue()
         self._lease_handler = lease_handler
         self._z: zenoh.Session | None = None
         self._declared: list[Any] = []
@@ -261,8 +256,7 @@ class Link:
                 r = self.requests.get_nowait()
             except queue.Empty:
                 break
-            if not isinstance(r, RejectionNotice):
-                finalise(r.query)
+            finalise(r.query)
 
     def close(self) -> None:
         self.detach()
@@ -356,9 +350,7 @@ class Link:
     def _on_rejected(self, sample: zenoh.Sample) -> None:
         body = sample.payload.to_bytes()
         attachment = sample.attachment
-        if not self.signer.valid(
-            p.REJECTION, body, attachment.to_bytes() if attachment else None
-        ):
+        if not self.signer.valid(p.REJECTION, body, attachment.to_bytes() if attachment else None):
             self.foreign += 1
             return  # not the server's word
         try:
@@ -369,7 +361,7 @@ class Link:
             self.undecodable += 1
             log.warning("a signed rejection this brain cannot read: %s", e)
             return
-        self.requests.put(RejectionNotice(rejection))
+        self.rejections.put(rejection)
 
     def _undecodable(self, query: zenoh.Query, e: DecodeError) -> None:
         # Signed, so the server's, but nothing in it can be answered: say why.

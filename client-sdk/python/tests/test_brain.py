@@ -305,7 +305,9 @@ def test_biases_of_the_wrong_length_stop_serve_with_the_reason(
     s = remote_session(client, ["r1"])
     client.run(s.id, until={"ticks": 10})
     with pytest.raises(ValueError, match=r"returned 1 biases from biases\(\).* colours"):
-        swarmstep.serve(OneBias, session=s.id, robots=["r1"], key=s.attach_key, connect=server.zenoh)
+        swarmstep.serve(
+            OneBias, session=s.id, robots=["r1"], key=s.attach_key, connect=server.zenoh
+        )
     c = counters(client, s.id, "r1")
     assert c["rejects"] >= 1 and "biases()" in (c["last_error"] or ""), repr(c)
     assert client.session(s.id).tick == 0  # nothing of the broken brain was applied
@@ -317,16 +319,16 @@ def test_the_servers_rejections_are_said_and_serve_gives_up_after_max_rejections
 ) -> None:
     from swarmstep.brain import _Host
     from swarmstep.protocol import Rejected, Rejection
-    from swarmstep.remote import MAX_REJECTIONS, Link, RejectionNotice, RepliesRefused
+    from swarmstep.remote import MAX_REJECTIONS, Link, RepliesRefused
 
     link = Link("tcp/127.0.0.1:9", "s1", "0" * 32)
     host = _Host(Circler, link)
     why = "bias: 1 values for 4 colours: send one bias per colour of the frame"
-    notice = RejectionNotice(Rejection(7, [Rejected("r1", 1, 7, why)]))
+    notice = Rejection(7, [Rejected("r1", 1, 7, why)])
     with caplog.at_level("ERROR", logger="swarmstep.serve"):
         for _ in range(MAX_REJECTIONS - 1):
             host.on_rejection(notice)
-    assert [r.getMessage() for r in caplog.records][0].endswith(why)
+    assert caplog.records[0].getMessage().endswith(why)
     assert len(caplog.records) == MAX_REJECTIONS - 1  # each said at once
     with pytest.raises(RepliesRefused, match="refused 10 replies of this brain in a row"):
         host.on_rejection(notice)

@@ -358,8 +358,10 @@ impl RemoteHost {
         let tick = self.now();
         match read {
             ClaimRead::Error { robots, why } => {
+                // Counted against a robot nobody holds (most likely its own brain, given the
+                // wrong key); an owner's counters and last error are not an intruder's to touch.
                 for r in robots {
-                    if let Some(l) = self.robots.get_mut(&r) {
+                    if let Some(l) = self.robots.get_mut(&r).filter(|l| l.holder.is_none()) {
                         l.status.foreign += 1;
                         l.status.last_error = Some(why.clone());
                     }
@@ -440,11 +442,8 @@ impl RemoteHost {
             });
             if let Some((r, by, epoch, how, since)) = held {
                 if let Some(l) = self.robots.get_mut(&r) {
+                    // Counted apart; the owner's last error stays its own.
                     l.status.refused_claims += 1;
-                    l.status.last_error = Some(format!(
-                        "a claim of brain {} was refused: the robot is {how} by brain {by}",
-                        c.brain
-                    ));
                 }
                 return Err(refuse(
                     "held",
@@ -756,6 +755,24 @@ impl RemoteHost {
         for (x, frames) in answers {
             let sent: Vec<&swarmstep_proto::SensorFrame> = frames.iter().collect();
             let ms = x.rtt.as_secs_f64() * 1e3;
+            // Robots taken over while the query was out: whatever their former owner answered
+            // (or did not) is stale — the take-over counts as replaced, never as its timeout.
+            let replaced: BTreeMap<&str, u64> = sent
+                .iter()
+                .filter_map(|f| {
+                    let now = self.robots.get(&f.robot)?.epoch;
+                    (now != f.epoch).then_some((f.robot.as_str(), now))
+                })
+                .collect();
+            let fenced = |robot: &str, epoch: u64| {
+                format!(
+                    "the query went to brain {} under epoch {}, and robot {robot} was taken over (epoch {epoch}) before it answered",
+                    x.brain,
+                    sent.iter()
+                        .find(|f| f.robot == robot)
+                        .map_or(0, |f| f.epoch)
+                )
+            };
             let verdicts: Vec<(String, Verdict)> = match &x.outcome {
                 BatchOutcome::Commands(c) => judge(&sent, c),
                 BatchOutcome::Rejected(why) => sent
@@ -763,12 +780,28 @@ impl RemoteHost {
                     .map(|f| (f.robot.clone(), Verdict::Reject(why.clone())))
                     .collect(),
                 BatchOutcome::Timeout | BatchOutcome::NoBrain => Vec::new(),
-            };
+            }
+            .into_iter()
+            .map(|(r, v)| match replaced.get(r.as_str()) {
+                Some(&epoch) => {
+                    let why = fenced(&r, epoch);
+                    (r, Verdict::Stale(why))
+                }
+                None => (r, v),
+            })
+            .collect();
             for f in &sent {
                 let Some(l) = self.robots.get_mut(&f.robot) else {
                     continue;
                 };
                 l.status.foreign += x.foreign;
+                if let (BatchOutcome::Timeout | BatchOutcome::NoBrain, Some(&epoch)) =
+                    (&x.outcome, replaced.get(f.robot.as_str()))
+                {
+                    l.status.stale += 1;
+                    l.status.last_error = Some(format!("tick {tick}: {}", fenced(&f.robot, epoch)));
+                    continue;
+                }
                 match x.outcome {
                     BatchOutcome::Timeout => {
                         l.status.timeouts += 1;

@@ -575,35 +575,21 @@ impl Link {
                 Ok(sample) => {
                     let bytes = sample.payload().to_bytes();
                     let sig = signature_of(sample.attachment());
-                    if attach::verify(
+                    match judge::tick_reply(
                         &self.key,
-                        Kind::Command,
                         &self.id,
                         brain,
+                        tick,
                         &bytes,
                         sig.as_deref(),
-                    )
-                    .is_err()
-                    {
-                        q.foreign += 1;
-                        continue;
+                    ) {
+                        None => {
+                            q.foreign += 1;
+                            continue;
+                        }
+                        Some(Ok(b)) => break BatchOutcome::Commands(b),
+                        Some(Err(why)) => break BatchOutcome::Rejected(why),
                     }
-                    break match swarmstep_proto::decode::command_batch_layout(&bytes) {
-                        Ok(b) if b.protocol_version != PROTOCOL_VERSION => {
-                            BatchOutcome::Rejected(format!(
-                                "the reply speaks protocol version {}, the server {PROTOCOL_VERSION}",
-                                b.protocol_version
-                            ))
-                        }
-                        Ok(b) if b.session != self.id || b.brain != brain || b.tick != tick => {
-                            BatchOutcome::Rejected(format!(
-                                "the reply is for session {:?} brain {:?} tick {}; the query was session {:?} brain {brain:?} tick {tick}",
-                                b.session, b.brain, b.tick, self.id
-                            ))
-                        }
-                        Ok(b) => BatchOutcome::Commands(b),
-                        Err(e) => BatchOutcome::Rejected(format!("unparseable reply: {e}")),
-                    };
                 }
                 // A brain that does not reply in time (its queryable holds the query) ends in
                 // an error reply from zenoh at the deadline.

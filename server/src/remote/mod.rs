@@ -16,7 +16,10 @@ mod link;
 mod peer;
 mod state;
 
-pub use judge::{Verdict, check_digest, expected_digest_tick, judge};
+pub use judge::{
+    LeaseVerdict, Missed, Verdict, check_digest, expected_digest_tick, judge, lease_answer, missed,
+    tick_reply,
+};
 pub use link::{
     Batch, BatchAnswer, BatchOutcome, ClaimRead, InFlight, LeaseCheck, LeaseState, Link, LinkEvent,
     REBUILD_TIMEOUT, Setups,

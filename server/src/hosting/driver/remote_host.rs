@@ -14,11 +14,11 @@
 
 use super::{Driver, Job};
 use crate::hosting::journal::Entry;
-use crate::hosting::{BrainStatus, Deadline, HostError, RemoteOptions, SessionInfo, StreamItem};
+use crate::hosting::{BrainStatus, HostError, RemoteOptions, SessionInfo, StreamItem};
 use crate::remote::{
     Batch, BatchOutcome, ClaimRead, Holder, InFlight, LeaseCheck, LeaseState, Link, LinkEvent,
-    RemoteBrain, RobotCell, STATE_TIMEOUT, StateTicket, Verdict, check_digest,
-    expected_digest_tick, judge,
+    Missed, RemoteBrain, RobotCell, STATE_TIMEOUT, StateTicket, Verdict, check_digest,
+    expected_digest_tick, judge, missed,
 };
 use crate::session::{Experiment, ExperimentError, PendingTick, robot_seed};
 use std::collections::{BTreeMap, BTreeSet, VecDeque};
@@ -885,23 +885,18 @@ impl RemoteHost {
                     None => format!("no brain holds it; no brain serves tick {tick}"),
                 }
             };
-            match options.deadline {
-                Deadline::Wait => waiting.push(format!("{robot} ({why})")),
-                Deadline::Hold => {
+            match missed(options.deadline, robot, tick, l.last.as_ref(), &why) {
+                Missed::Wait(w) => waiting.push(w),
+                Missed::Hold(cmd) => {
                     l.status.holds += 1;
-                    let mut cmd = l
-                        .last
-                        .clone()
-                        .unwrap_or_else(|| MotorCommand::stopped(tick, robot));
-                    cmd.tick = tick;
                     got.insert(robot.clone(), cmd);
                 }
-                Deadline::Fail => {
+                Missed::Fail(message) => {
                     self.pending = None;
                     self.in_flight = None;
                     return Some(Err(ExperimentError::Brain {
                         robot: robot.clone(),
-                        message: format!("missed its deadline at tick {tick} (policy fail): {why}"),
+                        message,
                     }));
                 }
             }

@@ -28,7 +28,7 @@ pub use peer::{
     CONNECT_RETRY_INIT_MS, CONNECT_RETRY_MAX_MS, DEFAULT_ENDPOINT, RemoteError, new_attach_key,
     open, peer_config,
 };
-pub use state::{Holder, RemoteBrain, RobotCell, STATE_TIMEOUT, StateTicket};
+pub use state::{Holder, MAX_OPEN_SNAPSHOTS, RemoteBrain, RobotCell, STATE_TIMEOUT, StateTicket};
 
 use std::sync::mpsc;
 use swarmstep_proto::attach;

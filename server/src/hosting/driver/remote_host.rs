@@ -1,7 +1,7 @@
 //! The remote brains of a session (docs/PROTOCOL.md, version 3): who holds which robot under
 //! which epoch, the claims and lease queries that decide it, liveliness of brain processes, the
-//! tick's batched exchange of frames and commands, the deadline policy, and the digests taken
-//! when the session stops.
+//! snapshot queries of the API, and the digests taken when the session stops; the tick's batched
+//! exchange of frames and commands and the deadline policy are in [`tick`].
 //!
 //! *Invariant*: a tick closes only with one command per remote robot, each from the attached
 //! brain that holds the robot under its current epoch (or by the deadline policy); anything
@@ -9,7 +9,7 @@
 //! only by taking it over, which fences the first.
 //!
 //! *Why one file* (past 700 lines): the lease table is one state machine — a claim, a lease
-//! answer, a liveliness change, a reset and a tick each move the same `RemoteHost` fields under the
+//! answer, a liveliness change and a reset each move the same `RemoteHost` fields under the
 //! invariant above, so each transition is read beside the others.
 
 use super::{Driver, Job};

@@ -612,6 +612,25 @@ async fn a_brain_with_the_wrong_key_is_refused_and_counted_and_the_right_one_dri
         .as_str()
         .context("the holder's brain id")?
         .to_string();
+    // A claim with the wrong key now: refused, and the owner's counters and last error are
+    // not an intruder's to touch.
+    assert!(
+        FakeBrain::attach(&server.zenoh, &id, &wrong, "r1", Behaviour::Eager)
+            .await
+            .is_err()
+    );
+    let owner = server.get(&format!("/v1/sessions/{id}")).await?;
+    assert_eq!(
+        (
+            &owner["brains"]["r1"]["foreign"],
+            &owner["brains"]["r1"]["last_error"]
+        ),
+        (
+            &attached["brains"]["r1"]["foreign"],
+            &attached["brains"]["r1"]["last_error"]
+        ),
+        "{owner}"
+    );
     let intruder = FakeBrain::intrude(&server.zenoh, &id, &wrong, &victim).await?;
     tokio::time::sleep(Duration::from_millis(300)).await;
     server.run(&id, TICKS).await?;
@@ -747,6 +766,7 @@ async fn a_brain_holding_state_queries_stalls_nothing() -> Result<()> {
     assert!(signal["tick"].is_u64(), "{signal}");
     assert!(summary["state_hash"].is_string(), "{summary}");
     assert!(world["tick"].is_u64(), "{world}");
+    let mut timed_out = 0;
     for read in reads {
         let (code, body) = read.await??;
         assert_eq!(
@@ -756,10 +776,13 @@ async fn a_brain_holding_state_queries_stalls_nothing() -> Result<()> {
         assert_eq!(body["error"]["code"], "brain_unavailable", "{body}");
         let m = body["error"]["message"].as_str().unwrap_or("");
         assert!(
-            m.contains("state query"),
+            m.contains("state quer"),
             "the 502 says what it waited for: {m}"
         );
+        timed_out += usize::from(m.contains("did not answer the state query"));
     }
+    // As many as a brain may hold open waited for it; the others were answered at once.
+    assert_eq!(timed_out, swarmstep_server::remote::MAX_OPEN_SNAPSHOTS);
     let paused = server
         .post(&format!("/v1/sessions/{id}/pause"), json!({}))
         .await?;

@@ -95,6 +95,14 @@ fn verified(key: &str, session: &str, brain: &str, reply: &Reply) -> Result<Vec<
     }
 }
 
+/// Whether `reply` is the error zenoh itself gives a query that got no answer by its timeout.
+fn is_timeout(reply: &Reply) -> bool {
+    reply
+        .result()
+        .err()
+        .is_some_and(|e| e.payload().try_to_string().is_ok_and(|t| t == "Timeout"))
+}
+
 /// The first reply to a state query signed by `brain` under `key` (waits until the query ends).
 pub(crate) fn answer_of(
     key: &str,
@@ -105,6 +113,9 @@ pub(crate) fn answer_of(
 ) -> Result<Vec<u8>, String> {
     let mut why = None;
     while let Ok(reply) = replies.recv() {
+        if is_timeout(&reply) {
+            continue;
+        }
         match verified(key, session, brain, &reply) {
             Ok(bytes) => return Ok(bytes),
             Err(e) => why = Some(e),
@@ -267,6 +278,10 @@ impl StateTicket {
     pub async fn snapshot(self) -> Result<BrainSnapshot, String> {
         let mut why = None;
         while let Ok(reply) = self.replies.recv_async().await {
+            if is_timeout(&reply) {
+                // Zenoh's own word at the deadline, not the brain's: it did not answer.
+                continue;
+            }
             match verified(&self.key, &self.session, &self.brain, &reply) {
                 Ok(bytes) => {
                     return read_snapshot(

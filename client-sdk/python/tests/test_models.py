@@ -143,9 +143,12 @@ def test_the_protocol_documents_examples_decode_and_our_messages_have_their_keys
     snapshot = next(e for e in examples if "snapshot" in e)
     ours = json.loads(p.snapshot_reply(session, brain, "r1", 1, {}, None))
     assert set(ours) == set(snapshot)
+    rejection = p.Rejection.from_json(next(e for e in examples if "rejected" in e), session, brain)
+    assert rejection.tick == 42
+    assert rejection.rejected[0].message.startswith("motor command refused")
     assert (
-        len(by_shape) >= 8
-    )  # claim, claim reply, lease query and answer, tick, reply, digest, snapshot
+        len(by_shape) >= 9
+    )  # claim, claim reply, lease query and answer, tick, reply, digest, snapshot, rejection
 
 
 def test_signatures_are_hmac_sha256_over_kind_session_brain_and_body() -> None:

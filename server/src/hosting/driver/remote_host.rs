@@ -70,6 +70,26 @@ pub(super) struct RobotLink {
     cell: Arc<Mutex<RobotCell>>,
 }
 
+impl RobotLink {
+    /// Robot `index` of the session, held by nobody yet.
+    fn new(index: usize) -> RobotLink {
+        RobotLink {
+            status: BrainStatus::default(),
+            index,
+            holder: None,
+            epoch: 0,
+            issued: 0,
+            offer: None,
+            rebuild: false,
+            since: 0,
+            ever_attached: false,
+            last: None,
+            rtts: VecDeque::new(),
+            cell: Arc::new(Mutex::new(RobotCell::default())),
+        }
+    }
+}
+
 /// One brain process that claimed robots of the session.
 #[derive(Default)]
 struct BrainLink {
@@ -175,20 +195,9 @@ impl RemoteHost {
                     tick: 0,
                 },
             );
-            self.robots.entry(r.clone()).or_insert_with(|| RobotLink {
-                status: BrainStatus::default(),
-                index: *i,
-                holder: None,
-                epoch: 0,
-                issued: 0,
-                offer: None,
-                rebuild: false,
-                since: 0,
-                ever_attached: false,
-                last: None,
-                rtts: VecDeque::new(),
-                cell: Arc::new(Mutex::new(RobotCell::default())),
-            });
+            self.robots
+                .entry(r.clone())
+                .or_insert_with(|| RobotLink::new(*i));
         }
     }
 

@@ -4,9 +4,7 @@
 //! robots left without a command, and close the tick.
 
 use super::{RTT_WINDOW, RemoteHost, RobotLink};
-use crate::remote::{
-    Batch, BatchAnswer, BatchOutcome, InFlight, Link, Missed, Verdict, judge, missed,
-};
+use crate::remote::{Batch, BatchAnswer, BatchOutcome, InFlight, Missed, Verdict, judge, missed};
 use crate::session::{Experiment, ExperimentError};
 use std::collections::{BTreeMap, BTreeSet};
 use std::time::Duration;
@@ -92,9 +90,10 @@ impl RemoteHost {
                 answers
             }
         };
+        let link = &self.link;
         account(
             &mut self.robots,
-            &self.link,
+            &mut |brain, tick, rejected| link.reject(brain, tick, rejected),
             got,
             options.timeout_ms,
             tick,
@@ -152,10 +151,11 @@ impl RemoteHost {
 
 /// Take in each brain's answer to its batch of `tick`: judge every robot of it under the leases
 /// as they stand now, count the outcome against the robot, keep the good commands in `got`, and
-/// tell each brain why its rejected replies were refused.
+/// tell each brain why its rejected replies were refused (`reject`). Sans-IO: the answers in,
+/// the counters and commands out.
 fn account(
     robots: &mut BTreeMap<String, RobotLink>,
-    link: &Link,
+    reject: &mut dyn FnMut(&str, u64, Vec<Refused>),
     got: &mut BTreeMap<String, MotorCommand>,
     timeout_ms: u64,
     tick: u64,
@@ -273,7 +273,97 @@ fn account(
             }
         }
         if !rejected.is_empty() {
-            link.reject(&x.brain, tick, rejected);
+            reject(&x.brain, tick, rejected);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    //! The accounting of a tick's answers, with the answers as inputs: no socket, no sleep.
+    use super::*;
+    use swarmstep_proto::{ColourSense, PROTOCOL_VERSION};
+
+    fn frame(robot: &str, epoch: u64) -> SensorFrame {
+        SensorFrame {
+            protocol_version: PROTOCOL_VERSION,
+            tick: 7,
+            robot: robot.into(),
+            epoch,
+            contact: [false, false],
+            distance: [0.0, 0.0],
+            colours: vec![ColourSense {
+                colour: "blue".into(),
+                vision: [0.0, 0.0, 0.0],
+                touch: [false, false],
+            }],
+            signals: Vec::new(),
+        }
+    }
+
+    fn answer(outcome: BatchOutcome, epoch: u64) -> Vec<(BatchAnswer, Vec<SensorFrame>)> {
+        vec![(
+            BatchAnswer {
+                brain: "old".into(),
+                outcome,
+                rtt: Duration::from_millis(400),
+                foreign: 0,
+            },
+            vec![frame("r1", epoch)],
+        )]
+    }
+
+    /// `r1` at epoch `epoch` now, and what `account` makes of `answers` for it.
+    fn accounted(
+        epoch: u64,
+        answers: Vec<(BatchAnswer, Vec<SensorFrame>)>,
+    ) -> (RobotLink, BTreeMap<String, MotorCommand>, Vec<Vec<Refused>>) {
+        let mut robots = BTreeMap::from([("r1".to_string(), RobotLink::new(0))]);
+        robots.get_mut("r1").expect("r1").epoch = epoch;
+        let mut got = BTreeMap::new();
+        let mut told = Vec::new();
+        account(
+            &mut robots,
+            &mut |_, _, r| told.push(r),
+            &mut got,
+            400,
+            7,
+            answers,
+        );
+        let r1 = robots.remove("r1").expect("r1");
+        (r1, got, told)
+    }
+
+    #[test]
+    fn a_take_over_of_a_hung_owner_counts_its_open_query_as_stale_not_as_a_timeout() {
+        // Sent under epoch 1; robot r1 was taken over (epoch 2) before the query timed out.
+        let (r1, got, told) = accounted(2, answer(BatchOutcome::Timeout, 1));
+        assert_eq!((r1.status.stale, r1.status.timeouts), (1, 0));
+        assert!(
+            r1.status
+                .last_error
+                .is_some_and(|e| e.contains("taken over"))
+        );
+        assert!(got.is_empty() && told.is_empty());
+        // Without a take-over, the same is the owner's timeout.
+        let (r1, _, _) = accounted(1, answer(BatchOutcome::Timeout, 1));
+        assert_eq!((r1.status.stale, r1.status.timeouts), (0, 1));
+    }
+
+    #[test]
+    fn a_rejected_reply_is_counted_and_its_brain_told_why() {
+        let (r1, got, told) = accounted(1, answer(BatchOutcome::Rejected("garbage".into()), 1));
+        assert_eq!(r1.status.rejects, 1);
+        assert!(got.is_empty());
+        assert_eq!(told.len(), 1);
+        assert_eq!(told[0][0].message, "garbage");
+        assert_eq!(
+            (told[0][0].robot.as_str(), told[0][0].tick),
+            ("r1", Some(7))
+        );
+        // The same reply from an owner replaced meanwhile is stale, and nobody is told.
+        let (r1, _, told) = accounted(2, answer(BatchOutcome::Rejected("garbage".into()), 1));
+        assert_eq!((r1.status.stale, r1.status.rejects), (1, 0));
+        assert!(told.is_empty());
     }
 }

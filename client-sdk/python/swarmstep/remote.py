@@ -1,6 +1,7 @@
 """One brain process's Zenoh side (docs/PROTOCOL.md, version 3): claim, queryables, token.
 
-A :class:`Link` claims robots, declares the brain's three queryables and its liveliness token,
+A :class:`Link` claims robots, declares the brain's three queryables, its subscriber to the
+server's rejections and its liveliness token,
 checks every query's signature in Zenoh's callback (an unsigned or wrongly signed query gets
 ``reply_err`` there and goes no further) and hands the valid ones to its owner as typed requests
 through a queue, in arrival order. The owner — :func:`swarmstep.serve`, or an environment of
@@ -26,7 +27,7 @@ import zenoh
 
 from . import _process
 from . import protocol as p
-from .errors import AttachError, ClaimRefused, DecodeError
+from .errors import AttachError, ClaimRefused, DecodeError, SwarmstepError
 
 log = logging.getLogger("swarmstep.remote")
 T = TypeVar("T")
@@ -39,6 +40,23 @@ RETRY = 0.2
 # The error reply zenoh itself gives a query that got no final answer before its timeout (a
 # server busy for longer, a peer that has stopped): not the server's word; the claim is sent again.
 QUERY_TIMEOUT = "Timeout"
+
+
+# Replies the server may refuse in a row (each said at once, with the server's reason) before a
+# brain gives up: a brain whose every answer is refused would otherwise hold its session for ever.
+MAX_REJECTIONS = 10
+
+
+class RepliesRefused(SwarmstepError):
+    """The server refused :data:`MAX_REJECTIONS` replies of this brain in a row; ``message`` is
+    the server's reason for the last one."""
+
+    def __init__(self, count: int, message: str) -> None:
+        self.count = count
+        self.message = message
+        super().__init__(
+            f"the server refused {count} replies of this brain in a row; the last: {message}"
+        )
 
 
 def default_connect() -> str:
@@ -139,6 +157,9 @@ class Link:
         self.give_up = give_up
         self.session_grace = session_grace
         self.requests: queue.Queue[Request] = queue.Queue()
+        #: The server's rejections of this brain's replies (signed, decoded), in arrival order:
+        #: nothing to answer, but their reasons are for the user.
+        self.rejections: queue.Queue[p.Rejection] = queue.Queue()
         self._lease_handler = lease_handler
         self._z: zenoh.Session | None = None
         self._declared: list[Any] = []
@@ -221,6 +242,7 @@ class Link:
         self._declared.append(
             z.liveliness().declare_subscriber(p.session_token_key(s), self._on_session)
         )
+        self._declared.append(z.declare_subscriber(p.rejected_key(s, b), self._on_rejected))
         self._token = z.liveliness().declare_token(p.alive_key(s, b))
 
     def detach(self) -> None:
@@ -326,6 +348,22 @@ class Link:
         if not self._signed(query, p.STATE, text.encode()):
             return
         self.requests.put(StateRequest(query, p.StateQuery.parse(text)))
+
+    def _on_rejected(self, sample: zenoh.Sample) -> None:
+        body = sample.payload.to_bytes()
+        attachment = sample.attachment
+        if not self.signer.valid(p.REJECTION, body, attachment.to_bytes() if attachment else None):
+            self.foreign += 1
+            return  # not the server's word
+        try:
+            rejection = p.Rejection.from_json(
+                p.decode_json(body, "rejection"), self.session, self.brain
+            )
+        except DecodeError as e:
+            self.undecodable += 1
+            log.warning("a signed rejection this brain cannot read: %s", e)
+            return
+        self.rejections.put(rejection)
 
     def _undecodable(self, query: zenoh.Query, e: DecodeError) -> None:
         # Signed, so the server's, but nothing in it can be answered: say why.

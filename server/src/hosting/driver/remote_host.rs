@@ -1,7 +1,7 @@
 //! The remote brains of a session (docs/PROTOCOL.md, version 3): who holds which robot under
 //! which epoch, the claims and lease queries that decide it, liveliness of brain processes, the
-//! tick's batched exchange of frames and commands, the deadline policy, and the digests taken
-//! when the session stops.
+//! snapshot queries of the API, and the digests taken when the session stops; the tick's batched
+//! exchange of frames and commands and the deadline policy are in [`tick`].
 //!
 //! *Invariant*: a tick closes only with one command per remote robot, each from the attached
 //! brain that holds the robot under its current epoch (or by the deadline policy); anything
@@ -9,17 +9,19 @@
 //! only by taking it over, which fences the first.
 //!
 //! *Why one file* (past 700 lines): the lease table is one state machine — a claim, a lease
-//! answer, a liveliness change, a reset and a tick each move the same `RemoteHost` fields under the
+//! answer, a liveliness change and a reset each move the same `RemoteHost` fields under the
 //! invariant above, so each transition is read beside the others.
 
 use super::{Driver, Job};
+
+mod tick;
 use crate::hosting::journal::Entry;
-use crate::hosting::{BrainStatus, Deadline, HostError, RemoteOptions, SessionInfo, StreamItem};
+use crate::hosting::{BrainStatus, HostError, RemoteOptions, SessionInfo, StreamItem};
 use crate::remote::{
-    Batch, BatchOutcome, ClaimRead, Holder, InFlight, LeaseCheck, LeaseState, Link, LinkEvent,
-    RemoteBrain, RobotCell, Verdict, check_digest, expected_digest_tick, judge,
+    ClaimRead, Holder, InFlight, LeaseCheck, LeaseState, Link, LinkEvent, RemoteBrain, RobotCell,
+    STATE_TIMEOUT, StateTicket, check_digest, expected_digest_tick,
 };
-use crate::session::{Experiment, ExperimentError, PendingTick, robot_seed};
+use crate::session::{PendingTick, robot_seed};
 use std::collections::{BTreeMap, BTreeSet, VecDeque};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::Receiver;
@@ -31,10 +33,6 @@ use swarmstep_proto::{Event, MotorCommand, PROTOCOL_VERSION, ScenarioConfig};
 
 /// Pause before a failed lease query of a brain whose liveliness token is there is sent again.
 const CHECK_RETRY: Duration = Duration::from_millis(200);
-
-/// The longest the session's thread waits for a tick's answers before it looks at its requests
-/// again (a reader, a signal or a pause waits at most this for a tick whose brain takes long).
-const IN_FLIGHT_SLICE: Duration = Duration::from_millis(20);
 
 /// What a session needs to host remote brains.
 pub(crate) struct RemoteSide {
@@ -72,6 +70,26 @@ pub(super) struct RobotLink {
     cell: Arc<Mutex<RobotCell>>,
 }
 
+impl RobotLink {
+    /// Robot `index` of the session, held by nobody yet.
+    fn new(index: usize) -> RobotLink {
+        RobotLink {
+            status: BrainStatus::default(),
+            index,
+            holder: None,
+            epoch: 0,
+            issued: 0,
+            offer: None,
+            rebuild: false,
+            since: 0,
+            ever_attached: false,
+            last: None,
+            rtts: VecDeque::new(),
+            cell: Arc::new(Mutex::new(RobotCell::default())),
+        }
+    }
+}
+
 /// One brain process that claimed robots of the session.
 #[derive(Default)]
 struct BrainLink {
@@ -87,13 +105,13 @@ struct BrainLink {
     next_query: Option<Instant>,
     /// How its tick queries are encoded: what its last accepted claim asked for.
     encoding: TickEncoding,
+    /// Its snapshot queries still open.
+    open_snapshots: Arc<std::sync::atomic::AtomicUsize>,
 }
 
 /// The remote brains of a session.
 pub(crate) struct RemoteHost {
     link: Link,
-    zenoh: zenoh::Session,
-    key: String,
     events: Receiver<LinkEvent>,
     pub(super) options: RemoteOptions,
     pub(super) robots: BTreeMap<String, RobotLink>,
@@ -147,8 +165,6 @@ impl RemoteHost {
             .map_err(|e| HostError::Internal(e.to_string()))?;
         let mut host = RemoteHost {
             link,
-            zenoh: zenoh.clone(),
-            key: side.key.clone(),
             events,
             options: side.options,
             robots: BTreeMap::new(),
@@ -179,20 +195,9 @@ impl RemoteHost {
                     tick: 0,
                 },
             );
-            self.robots.entry(r.clone()).or_insert_with(|| RobotLink {
-                status: BrainStatus::default(),
-                index: *i,
-                holder: None,
-                epoch: 0,
-                issued: 0,
-                offer: None,
-                rebuild: false,
-                since: 0,
-                ever_attached: false,
-                last: None,
-                rtts: VecDeque::new(),
-                cell: Arc::new(Mutex::new(RobotCell::default())),
-            });
+            self.robots
+                .entry(r.clone())
+                .or_insert_with(|| RobotLink::new(*i));
         }
     }
 
@@ -203,18 +208,47 @@ impl RemoteHost {
             .get(robot)
             .map(|l| l.cell.clone())
             .unwrap_or_default();
-        RemoteBrain::new(
-            &self.zenoh,
+        RemoteBrain::new(robot, cell, self.tick.clone())
+    }
+
+    /// Ask the brain that serves `robot` for its snapshot (a trace of neuron `trace_of`): the
+    /// answer is awaited off the session's thread.
+    pub(crate) fn ask_snapshot(
+        &self,
+        robot: &str,
+        trace_of: Option<&str>,
+    ) -> Result<StateTicket, String> {
+        let holder = self
+            .robots
+            .get(robot)
+            .filter(|_| self.served(robot))
+            .and_then(|l| lock(&l.cell).holder.clone())
+            .ok_or_else(|| {
+                format!("no brain is attached to robot {robot} (docs/PROTOCOL.md, Attaching)")
+            })?;
+        let open = self
+            .brains
+            .get(&holder.brain)
+            .map(|b| b.open_snapshots.clone())
+            .unwrap_or_default();
+        StateTicket::send(
+            self.link.zenoh(),
+            self.link.key(),
             self.link.id(),
             robot,
-            &self.key,
-            cell,
-            self.tick.clone(),
+            &holder,
+            trace_of,
+            &open,
         )
     }
 
+    /// Whether `robot` is one of the session's remote robots.
+    pub(crate) fn is_remote(&self, robot: &str) -> bool {
+        self.robots.contains_key(robot)
+    }
+
     /// The session stands at `tick` now.
-    pub(super) fn set_tick(&self, tick: u64) {
+    pub(crate) fn set_tick(&self, tick: u64) {
         self.tick.store(tick, Ordering::Relaxed);
     }
 
@@ -330,8 +364,10 @@ impl RemoteHost {
         let tick = self.now();
         match read {
             ClaimRead::Error { robots, why } => {
+                // Counted against a robot nobody holds (most likely its own brain, given the
+                // wrong key); an owner's counters and last error are not an intruder's to touch.
                 for r in robots {
-                    if let Some(l) = self.robots.get_mut(&r) {
+                    if let Some(l) = self.robots.get_mut(&r).filter(|l| l.holder.is_none()) {
                         l.status.foreign += 1;
                         l.status.last_error = Some(why.clone());
                     }
@@ -412,11 +448,8 @@ impl RemoteHost {
             });
             if let Some((r, by, epoch, how, since)) = held {
                 if let Some(l) = self.robots.get_mut(&r) {
+                    // Counted apart; the owner's last error stays its own.
                     l.status.refused_claims += 1;
-                    l.status.last_error = Some(format!(
-                        "a claim of brain {} was refused: the robot is {how} by brain {by}",
-                        c.brain
-                    ));
                 }
                 return Err(refuse(
                     "held",
@@ -651,206 +684,11 @@ impl RemoteHost {
         news
     }
 
-    /// Try to close the tick in flight: None while it waits (`stall` says why).
-    pub(crate) fn tick(
-        &mut self,
-        exp: &mut Experiment,
-    ) -> Option<Result<Vec<swarmstep_proto::Event>, ExperimentError>> {
-        let missing = self.never_attached();
-        if !missing.is_empty() {
-            self.stall = Some(format!("waiting for the brains of {missing:?} to attach"));
-            return None;
-        }
-        let options = self.options;
-        if self.pending.is_none() {
-            self.pending = Some((exp.begin_tick(), BTreeMap::new()));
-        }
-        let served: BTreeSet<String> = self
-            .robots
-            .keys()
-            .filter(|r| self.served(r))
-            .cloned()
-            .collect();
-        let (pending, got) = self.pending.as_mut()?;
-        let tick = pending.tick;
-        // Under the robots' leases as they stand now: a take-over while the tick waits sends
-        // its frames again under the new owner's epoch.
-        for f in &mut pending.frames {
-            if let Some(l) = self.robots.get(&f.robot) {
-                f.epoch = l.epoch;
-            }
-        }
-        if self.in_flight.is_none() {
-            let mut by_brain: BTreeMap<String, Vec<&swarmstep_proto::SensorFrame>> =
-                BTreeMap::new();
-            for f in &pending.frames {
-                if got.contains_key(&f.robot) || !served.contains(&f.robot) {
-                    continue;
-                }
-                if let Some(b) = self.robots.get(&f.robot).and_then(|l| l.holder.clone()) {
-                    by_brain.entry(b).or_default().push(f);
-                }
-            }
-            let batches: Vec<Batch<'_>> = by_brain
-                .iter()
-                .map(|(brain, frames)| Batch {
-                    brain,
-                    frames: frames.clone(),
-                    encoding: self
-                        .brains
-                        .get(brain)
-                        .map(|l| l.encoding)
-                        .unwrap_or_default(),
-                })
-                .collect();
-            if !batches.is_empty() {
-                let deadline = Duration::from_millis(options.timeout_ms.max(1));
-                self.in_flight = Some(self.link.send(tick, &batches, deadline));
-            }
-        }
-        let answers = match self.in_flight.as_mut() {
-            None => Vec::new(),
-            Some(f) => {
-                // Wait a slice at a time: the session takes requests between slices. A tick
-                // that already stalled stays stalled (and says why) while it is retried.
-                if !f.wait(&self.link, Some(IN_FLIGHT_SLICE)) {
-                    return None;
-                }
-                let answers = self
-                    .in_flight
-                    .take()
-                    .map(InFlight::answers)
-                    .unwrap_or_default();
-                self.last_exchange = answers.iter().map(|(x, _)| x.rtt).max();
-                answers
-            }
-        };
-        for (x, frames) in answers {
-            let sent: Vec<&swarmstep_proto::SensorFrame> = frames.iter().collect();
-            let ms = x.rtt.as_secs_f64() * 1e3;
-            let verdicts: Vec<(String, Verdict)> = match &x.outcome {
-                BatchOutcome::Commands(c) => judge(&sent, c),
-                BatchOutcome::Rejected(why) => sent
-                    .iter()
-                    .map(|f| (f.robot.clone(), Verdict::Reject(why.clone())))
-                    .collect(),
-                BatchOutcome::Timeout | BatchOutcome::NoBrain => Vec::new(),
-            };
-            for f in &sent {
-                let Some(l) = self.robots.get_mut(&f.robot) else {
-                    continue;
-                };
-                l.status.foreign += x.foreign;
-                match x.outcome {
-                    BatchOutcome::Timeout => {
-                        l.status.timeouts += 1;
-                        l.status.last_error = Some(format!(
-                            "no command for tick {tick} from brain {} within {} ms",
-                            x.brain, options.timeout_ms
-                        ));
-                    }
-                    BatchOutcome::NoBrain => {
-                        l.status.timeouts += 1;
-                        // The brain's own word on this tick (a refusal) says more: keep it.
-                        let own = format!("tick {tick}: ");
-                        if l.status
-                            .last_error
-                            .as_ref()
-                            .is_some_and(|e| e.starts_with(&own))
-                        {
-                            continue;
-                        }
-                        l.status.last_error = Some(format!(
-                            "the query of tick {tick} ended without an answer from brain {} (it \
-                             went, or dropped the query)",
-                            x.brain
-                        ));
-                    }
-                    _ => {}
-                }
-            }
-            for (robot, verdict) in verdicts {
-                let Some(l) = self.robots.get_mut(&robot) else {
-                    continue;
-                };
-                match verdict {
-                    Verdict::Command(cmd) => {
-                        l.status.replies += 1;
-                        if l.rtts.len() == RTT_WINDOW {
-                            l.rtts.pop_front();
-                        }
-                        l.rtts.push_back(ms);
-                        l.last = Some(cmd.clone());
-                        got.insert(robot, cmd);
-                    }
-                    Verdict::Stale(why) => {
-                        l.status.stale += 1;
-                        l.status.last_error = Some(format!("tick {tick}: {why}"));
-                    }
-                    Verdict::Reject(why) => {
-                        l.status.rejects += 1;
-                        l.status.last_error = Some(format!("tick {tick}: {why}"));
-                    }
-                }
-            }
-        }
-        let mut waiting = Vec::new();
-        for (robot, l) in &mut self.robots {
-            if got.contains_key(robot) {
-                continue;
-            }
-            let why = if served.contains(robot) {
-                l.status.last_error.clone().unwrap_or_default()
-            } else {
-                match l.holder.as_deref().map(|b| (b, self.brains.get(b))) {
-                    Some((b, Some(link))) if link.present => format!(
-                        "its brain (brain {b}) has not answered its lease query yet; no brain serves tick {tick}"
-                    ),
-                    Some((b, _)) => {
-                        format!("its brain detached (brain {b}); no brain serves tick {tick}")
-                    }
-                    None => format!("no brain holds it; no brain serves tick {tick}"),
-                }
-            };
-            match options.deadline {
-                Deadline::Wait => waiting.push(format!("{robot} ({why})")),
-                Deadline::Hold => {
-                    l.status.holds += 1;
-                    let mut cmd = l
-                        .last
-                        .clone()
-                        .unwrap_or_else(|| MotorCommand::stopped(tick, robot));
-                    cmd.tick = tick;
-                    got.insert(robot.clone(), cmd);
-                }
-                Deadline::Fail => {
-                    self.pending = None;
-                    self.in_flight = None;
-                    return Some(Err(ExperimentError::Brain {
-                        robot: robot.clone(),
-                        message: format!("missed its deadline at tick {tick} (policy fail): {why}"),
-                    }));
-                }
-            }
-        }
-        if !waiting.is_empty() {
-            self.stall = Some(format!(
-                "tick {tick} waits for the brain of {}",
-                waiting.join(", ")
-            ));
-            return None;
-        }
-        self.stall = None;
-        let (pending, got) = self.pending.take()?;
-        self.applied = Some((pending.tick, got.clone()));
-        let done = exp.finish_tick(pending, got);
-        self.set_tick(exp.tick());
-        Some(done)
-    }
-
     /// Ask every attached brain for the digests of the robots it holds, as the session stands at
-    /// `tick`, and keep the good ones with the robots; the ones kept, for the journal.
-    pub(super) fn take_digests(&mut self, tick: u64) -> BTreeMap<String, String> {
+    /// `tick` (each within the session's `timeout_ms`, so that a brain that holds the query
+    /// delays a stop by at most a tick's deadline), and keep the good ones with the robots; the
+    /// ones kept, for the journal.
+    pub(crate) fn take_digests(&mut self, tick: u64) -> BTreeMap<String, String> {
         let brains: BTreeSet<String> = self
             .robots
             .keys()
@@ -858,10 +696,11 @@ impl RemoteHost {
             .filter_map(|r| self.robots[r].holder.clone())
             .collect();
         let brains: Vec<&str> = brains.iter().map(String::as_str).collect();
+        let within = Duration::from_millis(self.options.timeout_ms.max(1)).min(STATE_TIMEOUT);
         let answers = if brains.is_empty() {
             Vec::new()
         } else {
-            self.link.digests(&brains)
+            self.link.digests(&brains, within)
         };
         let mut kept = BTreeMap::new();
         for (b, answer) in answers {
@@ -869,25 +708,24 @@ impl RemoteHost {
                 if l.holder.as_deref() != Some(b.as_str()) {
                     continue;
                 }
-                let digest = match &answer {
-                    Ok(batch) => match batch.digests.iter().find(|d| d.robot == *r) {
-                        Some(d) => check_digest(d, r, l.epoch, expected_digest_tick(l.since, tick)),
-                        None => Err(batch.refused.iter().find(|x| x.robot == *r).map_or_else(
-                            || format!("brain {b} gave no digest of {r}"),
-                            |x| format!("brain {b} refused the digest of {r}: {}", x.message),
-                        )),
-                    },
-                    Err(e) => Err(e.clone()),
-                };
+                let digest = answer.as_ref().map_err(Clone::clone).and_then(|batch| {
+                    crate::remote::digest_of(batch, &b, r).and_then(|d| {
+                        check_digest(d, r, l.epoch, expected_digest_tick(l.since, tick))
+                    })
+                });
+                let mut cell = lock(&l.cell);
                 match digest {
                     Ok(d) => {
-                        lock(&l.cell).recorded = Some((tick, d.clone()));
+                        cell.recorded = Some((tick, d.clone()));
+                        cell.missing = None;
                         kept.insert(r.clone(), d);
                     }
                     Err(why) => {
                         l.status.rejects += 1;
-                        l.status.last_error = Some(format!("digest at tick {tick}: {why}"));
-                        lock(&l.cell).recorded = None;
+                        let why = format!("digest at tick {tick}: {why}");
+                        l.status.last_error = Some(why.clone());
+                        cell.recorded = None;
+                        cell.missing = Some((tick, why));
                     }
                 }
             }
@@ -932,6 +770,25 @@ impl RemoteHost {
 }
 
 impl Driver {
+    /// `robot`'s brain snapshot: a local brain's now, a remote brain's asked (never awaited on
+    /// this thread).
+    pub(super) fn brain_read(&self, robot: &str, trace_of: Option<&str>) -> super::BrainRead {
+        use super::BrainRead;
+        if let Some(host) = self.remote.as_ref().filter(|h| h.is_remote(robot)) {
+            return match host.ask_snapshot(robot, trace_of) {
+                Ok(ticket) => BrainRead::Asked(ticket),
+                Err(why) => BrainRead::Ready(Err(why)),
+            };
+        }
+        match self.exp.brain(robot) {
+            Some(b) => BrainRead::Ready(b.try_snapshot(trace_of)),
+            None => BrainRead::NoRobot(format!(
+                "no robot {robot:?} in this session; robots are {:?}",
+                self.exp.world().robot_ids()
+            )),
+        }
+    }
+
     /// Whether a tick's frames are out to remote brains.
     pub(super) fn in_flight(&self) -> bool {
         self.remote.as_ref().is_some_and(|h| h.pending.is_some())

@@ -5,8 +5,10 @@
 pub mod api;
 pub mod bench;
 pub mod cli;
+pub mod connections;
 pub mod export;
 pub mod hosting;
+pub mod metrics;
 pub mod presets;
 pub mod remote;
 pub mod server;

@@ -5,8 +5,8 @@ use clap::{Parser, Subcommand};
 use std::io::IsTerminal;
 use std::net::SocketAddr;
 use std::path::PathBuf;
-use swarmstep_server::cli;
 use swarmstep_server::hosting::Limits;
+use swarmstep_server::{cli, connections};
 
 #[derive(Debug, Parser)]
 #[command(
@@ -101,6 +101,15 @@ struct ServeArgs {
     /// the copy built into the binary.
     #[arg(long, value_name = "DIR")]
     web_dir: Option<PathBuf>,
+    /// Most connections open at once. At the cap a new connection takes the place of the one
+    /// idle the longest, or is refused (503) if every one has a request in flight. Default:
+    /// three quarters of the open-file limit (raised to its hard limit at start) less 64.
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    max_connections: Option<u64>,
+    /// Most connections open at once from one address (same rule). Default: half of
+    /// --max-connections.
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    max_connections_per_ip: Option<u64>,
     /// Zenoh endpoint remote brains attach to (the server's embedded peer listens there, multicast
     /// scouting off); `off` for no Zenoh at all. Default: tcp/127.0.0.1:7447, or no listening
     /// when --zenoh-connect is given. Without this flag a busy default port only warns.
@@ -120,6 +129,11 @@ fn serve(args: ServeArgs) -> anyhow::Result<()> {
             "--zenoh off turns Zenoh off, so there is nothing to --zenoh-connect with; drop one of them"
         );
     }
+    if args.token.as_deref().is_some_and(|t| t.trim().is_empty()) {
+        anyhow::bail!(
+            "the token is empty (--token '' or SWARMSTEP_TOKEN set to nothing): that would serve every route without authentication; give a non-empty token, or leave both out to run without one"
+        );
+    }
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
     tracing_subscriber::fmt()
@@ -127,6 +141,35 @@ fn serve(args: ServeArgs) -> anyhow::Result<()> {
         .with_writer(std::io::stderr)
         .with_ansi(std::io::stderr().is_terminal())
         .init();
+    let fds = match connections::raise_fd_limit() {
+        Ok(n) => n,
+        Err(e) => {
+            tracing::warn!("cannot raise the open-file limit to its hard limit: {e}");
+            connections::fd_limit()
+        }
+    };
+    let defaults = connections::ConnectionLimits::for_fd_limit(fds);
+    let max = args
+        .max_connections
+        .map_or(defaults.max, |n| usize::try_from(n).unwrap_or(usize::MAX));
+    let conn_limits = connections::ConnectionLimits {
+        max,
+        per_ip: args.max_connections_per_ip.map_or_else(
+            || (max / 2).max(1),
+            |n| usize::try_from(n).unwrap_or(usize::MAX),
+        ),
+    };
+    if conn_limits.max as u64 + 16 > fds {
+        tracing::warn!(
+            "--max-connections {} is not below the open-file limit, {fds}: connections may use up the descriptors the server needs",
+            conn_limits.max
+        );
+    }
+    tracing::info!(
+        "at most {} connections ({} per address), under an open-file limit of {fds}",
+        conn_limits.max,
+        conn_limits.per_ip
+    );
     swarmstep_server::hosting::priority::lower_rayon_pool(args.session_nice);
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
@@ -135,7 +178,7 @@ fn serve(args: ServeArgs) -> anyhow::Result<()> {
         let listener = tokio::net::TcpListener::bind(args.http)
             .await
             .with_context(|| format!("cannot listen on {}", args.http))?;
-        let token = args.token.filter(|t| !t.is_empty());
+        let token = args.token;
         if token.is_none() && !args.http.ip().is_loopback() {
             tracing::warn!(
                 "listening on {} without a token: anyone who reaches this address can create, drive and delete sessions; give --token (or SWARMSTEP_TOKEN)",
@@ -162,6 +205,7 @@ fn serve(args: ServeArgs) -> anyhow::Result<()> {
                 ..Limits::default()
             },
             token,
+            connections: conn_limits,
             zenoh_required: args.zenoh.is_some() || !args.zenoh_connect.is_empty(),
             zenoh: match args.zenoh.as_deref() {
                 Some("off") => None,

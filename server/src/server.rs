@@ -3,6 +3,7 @@
 //! recorded (with a data dir), and returns. `main.rs` only parses arguments and binds.
 
 use crate::api::{self, AppState, WebSource};
+use crate::connections::{ConnectionLimits, Connections};
 use crate::hosting::{Limits, Registry};
 use std::future::Future;
 use std::path::PathBuf;
@@ -29,6 +30,8 @@ pub struct ServeConfig {
     pub zenoh_required: bool,
     /// Bearer token every route but `/healthz` and the web page's files asks for.
     pub token: Option<String>,
+    /// How many connections are kept open (`crate::connections`).
+    pub connections: ConnectionLimits,
 }
 
 /// Serve the API on `listener` until `shutdown` resolves.
@@ -41,6 +44,12 @@ pub async fn run(
     config: ServeConfig,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> std::io::Result<()> {
+    if config.token.as_deref().is_some_and(|t| t.trim().is_empty()) {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            "the token is empty: that would serve every route without authentication; give a non-empty token, or none",
+        ));
+    }
     let mut registry = Registry::new(config.limits, config.data_dir);
     let mut zenoh = None;
     let mut zenoh_view = None;
@@ -67,11 +76,13 @@ pub async fn run(
     if restored > 0 {
         tracing::info!("restored {restored} sessions from the data dir");
     }
+    let connections = Connections::new(config.connections);
     let app = api::app(AppState {
         registry: registry.clone(),
         web: config.web_dir.map(WebSource::dir).unwrap_or_default(),
         token: config.token.map(Arc::from),
         zenoh: zenoh_view,
+        connections: Some(connections.clone()),
     });
     let stopping = registry.clone();
     let signal = async move {
@@ -80,7 +91,7 @@ pub async fn run(
         stopping.begin_shutdown();
     };
     let header_timeout = registry.limits().header_timeout;
-    let served = crate::transport::serve(listener, app, header_timeout, signal).await;
+    let served = crate::transport::serve(listener, app, header_timeout, connections, signal).await;
     registry.begin_shutdown();
     registry.wait_stopped().await;
     if let Some(z) = zenoh

@@ -3,10 +3,15 @@
 //! hyper writes by itself when a request cannot even be parsed (400 for a malformed request line
 //! or header, 431 for a head over [`MAX_HEAD_BYTES`], 414 for a URL hyper cannot hold).
 //!
+//! Every connection takes a place in [`Connections`] (capped in all and per peer address); one
+//! that finds no place is answered 503 `too_many_connections` and closed at once.
+//!
 //! *Invariant*: every answer the server gives has the API's error shape when it is an error,
 //! and a client that stalls in the middle of its request is dropped after the header (or body)
 //! timeout instead of holding a connection open.
 
+use crate::connections::{Connections, InFlight};
+use axum::body::{Body, HttpBody};
 use hyper::server::conn::http1;
 use hyper_util::rt::{TokioIo, TokioTimer};
 use hyper_util::server::graceful::GracefulShutdown;
@@ -14,6 +19,7 @@ use hyper_util::service::TowerToHyperService;
 use std::future::Future;
 use std::io;
 use std::pin::Pin;
+use std::sync::Arc;
 use std::task::{Context, Poll};
 use std::time::Duration;
 use tokio::io::{AsyncRead, AsyncWrite, ReadBuf};
@@ -22,11 +28,15 @@ use tokio::net::TcpListener;
 /// The largest request head (request line and headers) the server reads: a larger one gets 431.
 pub const MAX_HEAD_BYTES: usize = 64 * 1024;
 
+/// How long a shutdown waits for the connections in flight to finish.
+pub const SHUTDOWN_GRACE: Duration = Duration::from_millis(1000);
+
 /// Serve `app` on `listener` until `shutdown` resolves, then wait for the requests in flight.
 pub async fn serve(
     listener: TcpListener,
     app: axum::Router,
     header_timeout: Duration,
+    connections: Arc<Connections>,
     shutdown: impl Future<Output = ()>,
 ) -> io::Result<()> {
     let mut builder = http1::Builder::new();
@@ -41,8 +51,8 @@ pub async fn serve(
             a = listener.accept() => a,
             () = &mut shutdown => break,
         };
-        let tcp = match accepted {
-            Ok((tcp, _)) => tcp,
+        let (tcp, peer) = match accepted {
+            Ok(a) => a,
             Err(e) => {
                 // Out of file descriptors and the like: the listener itself is fine.
                 tracing::warn!("accepting a connection: {e}");
@@ -50,19 +60,104 @@ pub async fn serve(
                 continue;
             }
         };
+        let Some(slot) = connections.admit(peer.ip()) else {
+            refuse(tcp, &connections);
+            continue;
+        };
         let _ = tcp.set_nodelay(true);
-        let service = TowerToHyperService::new(app.clone());
+        let conn_state = slot.conn.clone();
+        let start = connections.start();
+        let router = app.clone();
+        let service = TowerToHyperService::new(tower::service_fn(
+            move |req: axum::http::Request<hyper::body::Incoming>| {
+                let in_flight = conn_state.begin(start);
+                let router = router.clone();
+                async move {
+                    let res = tower::ServiceExt::oneshot(router, req).await?;
+                    Ok::<_, std::convert::Infallible>(res.map(|body| {
+                        Body::new(Tracked {
+                            body,
+                            _in_flight: in_flight,
+                        })
+                    }))
+                }
+            },
+        ));
         let conn = builder.serve_connection(TokioIo::new(JsonErrors::new(tcp)), service);
         let conn = graceful.watch(conn);
         tokio::spawn(async move {
-            if let Err(e) = conn.await {
-                tracing::debug!("connection: {e}");
+            tokio::select! {
+                done = conn => {
+                    if let Err(e) = done {
+                        tracing::debug!("connection: {e}");
+                    }
+                }
+                // It gave way to a new connection (it was the idlest at the cap).
+                () = slot.conn.evicted.notified() => {}
             }
+            drop(slot);
         });
     }
     drop(listener);
-    graceful.shutdown().await;
+    // Requests in flight answer at once (sessions stop after their tick in flight); a
+    // connection that still holds on after the grace period (a client in the middle of sending
+    // its head, say) is dropped rather than keeping the server from exiting.
+    if tokio::time::timeout(SHUTDOWN_GRACE, graceful.shutdown())
+        .await
+        .is_err()
+    {
+        tracing::info!(
+            "shutting down: connections still open after {SHUTDOWN_GRACE:?} are dropped"
+        );
+    }
     Ok(())
+}
+
+/// Answer a connection that found no place 503 and close it, without waiting for it: what the
+/// socket takes at once is sent, the rest is dropped.
+fn refuse(tcp: tokio::net::TcpStream, connections: &Connections) {
+    let l = connections.limits();
+    let body = serde_json::json!({"error": {
+        "code": "too_many_connections",
+        "message": format!(
+            "the server has {} connections open (at most {} in all, {} per address: swarmstep serve --max-connections, --max-connections-per-ip), each with a request in flight; try again",
+            connections.open(), l.max, l.per_ip
+        ),
+    }})
+    .to_string();
+    let answer = format!(
+        "HTTP/1.1 503 Service Unavailable\r\ncontent-type: application/json\r\ncontent-length: {}\r\nretry-after: 1\r\nconnection: close\r\n\r\n{body}",
+        body.len()
+    );
+    let _ = tcp.try_write(answer.as_bytes());
+    tracing::debug!("refused a connection: at the cap, and none idle");
+}
+
+/// A response body that keeps its request counted as in flight on its connection until it is
+/// sent (or dropped): a live stream is in flight for as long as it streams.
+struct Tracked {
+    body: Body,
+    _in_flight: InFlight,
+}
+
+impl HttpBody for Tracked {
+    type Data = axum::body::Bytes;
+    type Error = axum::Error;
+
+    fn poll_frame(
+        self: Pin<&mut Self>,
+        cx: &mut Context<'_>,
+    ) -> Poll<Option<Result<hyper::body::Frame<Self::Data>, Self::Error>>> {
+        Pin::new(&mut self.get_mut().body).poll_frame(cx)
+    }
+
+    fn is_end_stream(&self) -> bool {
+        self.body.is_end_stream()
+    }
+
+    fn size_hint(&self) -> hyper::body::SizeHint {
+        self.body.size_hint()
+    }
 }
 
 /// A connection's stream that gives hyper's own error answers (a status line and

@@ -203,6 +203,37 @@ fn stderr_of(mut s: Serve) -> Result<String> {
     Ok(text)
 }
 
+/// An empty token (`--token ''`, or `SWARMSTEP_TOKEN` set to nothing) would mean no
+/// authentication at all: the server refuses to start, saying so.
+#[test]
+fn an_empty_token_is_refused_at_start() -> Result<()> {
+    for (args, envs) in [
+        (vec!["--token", ""], vec![]),
+        (vec!["--token", " "], vec![]),
+        (vec![], vec![("SWARMSTEP_TOKEN", "")]),
+    ] {
+        let mut cmd = swarmstep_tests::swarmstep();
+        cmd.args(["serve", "--zenoh", "off", "--http", "127.0.0.1:0"])
+            .args(&args)
+            .env_remove("SWARMSTEP_TOKEN");
+        for (k, v) in &envs {
+            cmd.env(k, v);
+        }
+        let out = cmd.stdin(Stdio::null()).output()?;
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?} {envs:?}: started");
+        assert!(
+            stderr.contains("token is empty") && stderr.contains("SWARMSTEP_TOKEN"),
+            "{args:?} {envs:?}: {stderr}"
+        );
+        assert!(
+            !String::from_utf8_lossy(&out.stdout).contains("listening on"),
+            "{args:?}: listened"
+        );
+    }
+    Ok(())
+}
+
 #[tokio::test]
 async fn a_public_address_without_a_token_warns() -> Result<()> {
     let open = serve(&["--http", "0.0.0.0:0"], &[])?;
@@ -620,6 +651,9 @@ async fn a_web_dir_serves_the_pages_own_files_only_and_names_no_path() -> Result
     std::fs::write(dir.path().join("outside.txt"), "outside")?;
     std::os::unix::fs::symlink(dir.path().join("outside.txt"), web.join("app.js"))?;
     std::fs::create_dir(web.join("style.css"))?;
+    // A hard link to a file outside: its canonical path is inside, but it is another name of
+    // a file from anywhere.
+    std::fs::hard_link(dir.path().join("outside.txt"), web.join("arena.js"))?;
     let web_dir = web.to_str().context("utf-8 dir")?;
     let s = serve(
         &[
@@ -641,6 +675,7 @@ async fn a_web_dir_serves_the_pages_own_files_only_and_names_no_path() -> Result
         "/web/app.js",
         "/web/style.css",
         "/web/plots.js",
+        "/web/arena.js",
     ] {
         let (status, body) = s.send(s.get(path)).await?;
         assert_ne!(status, StatusCode::OK, "{path}: {body}");

@@ -998,6 +998,37 @@ async fn errors_have_one_shape_and_the_right_status() {
         .await;
     assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY);
     assert!(r.message().contains("tics"), "{}", r.message());
+
+    // A body is an object: an array (which serde would read as the fields in order) or a
+    // scalar is 422 naming the body, and nothing is applied.
+    let before = s.get("/v1/sessions").await.body;
+    for (path, body) in [
+        (format!("/v1/sessions/{id}/reset"), json!([7])),
+        (format!("/v1/sessions/{id}/reset"), json!([])),
+        (format!("/v1/sessions/{id}/step"), json!([5])),
+        (format!("/v1/sessions/{id}/step"), json!(5)),
+        (format!("/v1/sessions/{id}/signals"), json!([-1])),
+        (
+            format!("/v1/sessions/{id}/run"),
+            json!("division_of_labour"),
+        ),
+        ("/v1/sessions".to_string(), json!(["paper-sim1"])),
+        ("/v1/sessions".to_string(), json!(null)),
+    ] {
+        let r = s.post(&path, body.clone()).await;
+        assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{path} {body}");
+        assert_eq!(r.error()["field"], "body", "{path} {body}: {}", r.body);
+        assert!(r.message().contains("JSON object"), "{}", r.message());
+    }
+    assert_eq!(s.get("/v1/sessions").await.body, before, "nothing changed");
+    let r = s.get(&format!("/v1/sessions/{id}/signals")).await;
+    assert_eq!(r.body, json!([]), "no signal");
+    // `null` is the optional reset body left out.
+    let r = s
+        .post(&format!("/v1/sessions/{id}/reset"), json!(null))
+        .await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.body);
+    assert_eq!(r.body["seed"], 1, "{}", r.body);
     assert_eq!(
         s.get(&format!("/v1/sessions/{id}")).await.body["tick"],
         0,

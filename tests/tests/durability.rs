@@ -333,6 +333,13 @@ fn journal_of(data: &Path, id: &str) -> std::path::PathBuf {
     data.join("sessions").join(id).join("journal.jsonl")
 }
 
+/// The entry of one journal record (`<crc32c> <json>`), if it is one.
+fn entry_of(record: &str) -> Option<Value> {
+    let (crc, json) = record.split_once(' ')?;
+    (crc.len() == 8).then_some(())?;
+    serde_json::from_str(json).ok()
+}
+
 fn reason_of(s: &Value) -> &str {
     s["reason"].as_str().unwrap_or_default()
 }
@@ -365,13 +372,23 @@ async fn a_damaged_journal_is_never_cut_and_its_session_comes_back_failed_naming
     let t = first.create(33).await?;
     first.step_to(&t, 90).await?;
     let hash_t = first.hash(&t).await?;
+    // L: three acknowledged signals, then one byte of the last record (a whole line) changes.
+    let l = first.create(34).await?;
+    for at in [100, 200, 300] {
+        first
+            .post(
+                &format!("/v1/sessions/{l}/signals"),
+                json!({"value": -1.0, "at_tick": at}),
+            )
+            .await?;
+    }
     drop(first);
 
     let path_m = journal_of(data, &m);
     let text = std::fs::read_to_string(&path_m)?;
     let lines: Vec<&str> = text.lines().collect();
     assert!(lines.len() > 12, "{} lines", lines.len());
-    // Line 6 (1-based) loses its closing brace: not JSON any more.
+    // Line 6 (1-based) loses its closing brace: it fails its checksum.
     let mut damaged_lines: Vec<String> = lines.iter().map(|l| l.to_string()).collect();
     damaged_lines[5] = damaged_lines[5].trim_end_matches('}').to_string();
     let damaged_m = damaged_lines.join("\n") + "\n";
@@ -379,7 +396,7 @@ async fn a_damaged_journal_is_never_cut_and_its_session_comes_back_failed_naming
     // The whole entries before line 6 end at this tick.
     let durable_m = lines[..5]
         .iter()
-        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+        .filter_map(|l| entry_of(l))
         .filter_map(|v| v["tick"].as_u64())
         .max()
         .unwrap_or(0);
@@ -395,6 +412,21 @@ async fn a_damaged_journal_is_never_cut_and_its_session_comes_back_failed_naming
     torn.extend_from_slice(b"{\"op\":\"advanced\",\"tic");
     std::fs::write(&path_t, &torn)?;
 
+    let path_l = journal_of(data, &l);
+    let mut damaged_l = std::fs::read(&path_l)?;
+    let last_start = damaged_l[..damaged_l.len() - 1]
+        .iter()
+        .rposition(|b| *b == b'\n')
+        .context("two lines")?
+        + 1;
+    let lines_l = damaged_l.iter().filter(|b| **b == b'\n').count();
+    let at = damaged_l[last_start..]
+        .windows(3)
+        .position(|w| w == b"300")
+        .context("the last signal's tick")?;
+    damaged_l[last_start + at] = b'4';
+    std::fs::write(&path_l, &damaged_l)?;
+
     let second = serve(data)?;
     let list = second.get("/v1/sessions").await?;
     let ids: Vec<&str> = list
@@ -403,7 +435,11 @@ async fn a_damaged_journal_is_never_cut_and_its_session_comes_back_failed_naming
         .iter()
         .filter_map(|s| s["id"].as_str())
         .collect();
-    assert_eq!(ids, vec![m.as_str(), h.as_str(), t.as_str()], "{list}");
+    assert_eq!(
+        ids,
+        vec![m.as_str(), h.as_str(), t.as_str(), l.as_str()],
+        "{list}"
+    );
     for id in &ids {
         second.wait(id, "restored", restored).await?;
     }
@@ -456,13 +492,29 @@ async fn a_damaged_journal_is_never_cut_and_its_session_comes_back_failed_naming
     assert!(
         now_t[whole_t.len()..]
             .lines()
-            .all(|l| serde_json::from_str::<Value>(l).is_ok()),
+            .all(|l| entry_of(l).is_some()),
         "{now_t}"
     );
     assert_eq!(
         std::fs::read(data.join("sessions").join(&t).join("journal.torn"))?,
         b"{\"op\":\"advanced\",\"tic"
     );
+
+    // A whole last record that fails its checksum is damage, not a torn line: the session is
+    // failed, naming the line, and the file is as it was (no signal is dropped silently).
+    let sl = second.session(&l).await?;
+    assert_eq!(sl["status"], "failed", "{sl}");
+    assert!(
+        sl["error"].as_str().unwrap_or_default().contains(&format!(
+            "sessions/{l}/journal.jsonl line {lines_l}: its checksum"
+        )),
+        "{sl}"
+    );
+    assert!(
+        std::fs::read(&path_l)? == damaged_l,
+        "the damaged journal was changed"
+    );
+    assert!(!data.join("sessions").join(&l).join("journal.torn").exists());
 
     // A reset keeps the damaged journal beside a new one; the session is durable again.
     let reset = second

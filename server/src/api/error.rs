@@ -57,9 +57,20 @@ impl IntoResponse for ApiError {
                 field: self.field,
             },
         };
-        (self.status, axum::Json(body)).into_response()
+        let mut res = (self.status, axum::Json(body)).into_response();
+        if self.code == "busy" {
+            // The session answers once its tick in flight (or its restore) is done.
+            res.headers_mut().insert(
+                axum::http::header::RETRY_AFTER,
+                axum::http::HeaderValue::from(BUSY_RETRY_AFTER_SECONDS),
+            );
+        }
+        res
     }
 }
+
+/// The `Retry-After` of a `busy` answer, in seconds.
+pub const BUSY_RETRY_AFTER_SECONDS: u32 = 1;
 
 impl From<HostError> for ApiError {
     fn from(e: HostError) -> ApiError {

@@ -3,7 +3,10 @@
 //!
 //! *Invariant*: a body that is not JSON is 400 `invalid_json`; a JSON body of the wrong shape
 //! (a wrong type, a missing, unknown or duplicate field, a number out of range) is 422
-//! `invalid_field` naming the field by its path (`until.ticks`, `config.targets[0].x`).
+//! `invalid_field` naming the field by its path (`until.ticks`, `config.targets[0].x`). Every
+//! request body is a JSON object: an array, a string, a number, `true`/`false` (or `null`, but
+//! where the body is optional) is 422 naming the field `body` — serde would otherwise read
+//! `[7]` as the fields of a struct in order.
 
 use super::error::ApiError;
 use axum::extract::rejection::BytesRejection;
@@ -98,15 +101,42 @@ fn body_error(rejection: BytesRejection) -> ApiError {
     ))
 }
 
-/// Parse `bytes` as a `T`: 400 if it is not JSON at all, 422 naming the field otherwise.
+fn not_json(e: serde_json::Error) -> ApiError {
+    ApiError::new(
+        StatusCode::BAD_REQUEST,
+        "invalid_json",
+        format!("request body is not valid JSON: {e}"),
+    )
+}
+
+/// What kind of JSON value `bytes` starts with, in words, unless it is an object.
+fn not_an_object(bytes: &[u8]) -> Option<&'static str> {
+    let first = bytes.iter().find(|b| !b.is_ascii_whitespace())?;
+    Some(match first {
+        b'{' => return None,
+        b'[' => "an array",
+        b'"' => "a string",
+        b't' | b'f' => "a boolean",
+        b'n' => "null",
+        _ => "a number",
+    })
+}
+
+/// Whether `bytes` is the JSON `null` (and nothing else but whitespace).
+fn is_null(bytes: &[u8]) -> bool {
+    bytes.trim_ascii() == b"null"
+}
+
+/// Parse `bytes` as a `T`, a JSON object: 400 if it is not JSON at all, 422 naming the field
+/// otherwise (`body` if it is not an object).
 pub fn parse<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> {
-    let not_json = |e: serde_json::Error| {
-        ApiError::new(
-            StatusCode::BAD_REQUEST,
-            "invalid_json",
-            format!("request body is not valid JSON: {e}"),
-        )
-    };
+    if let Some(kind) = not_an_object(bytes) {
+        serde_json::from_slice::<serde::de::IgnoredAny>(bytes).map_err(not_json)?;
+        return Err(ApiError::invalid(
+            "body",
+            format!("the request body must be a JSON object ({{…}}), not {kind}"),
+        ));
+    }
     let mut de = serde_json::Deserializer::from_slice(bytes);
     let e = match serde_path_to_error::deserialize::<_, T>(&mut de) {
         Ok(v) => return de.end().map(|()| v).map_err(not_json),
@@ -127,10 +157,11 @@ pub fn parse<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> {
     Err(ApiError::invalid(field, detail))
 }
 
-impl<S: Send + Sync, T: DeserializeOwned> FromRequest<S> for Json<T> {
-    type Rejection = ApiError;
+/// A body sent as JSON, not parsed yet.
+struct JsonBytes(axum::body::Bytes);
 
-    async fn from_request(req: Request, state: &S) -> Result<Self, ApiError> {
+impl JsonBytes {
+    async fn read<S: Send + Sync>(req: Request, state: &S) -> Result<JsonBytes, ApiError> {
         if !is_json(req.headers()) {
             return Err(ApiError::new(
                 StatusCode::UNSUPPORTED_MEDIA_TYPE,
@@ -138,10 +169,19 @@ impl<S: Send + Sync, T: DeserializeOwned> FromRequest<S> for Json<T> {
                 "send the request body as JSON with the header `Content-Type: application/json`",
             ));
         }
-        let bytes = axum::body::Bytes::from_request(req, state)
+        axum::body::Bytes::from_request(req, state)
             .await
-            .map_err(body_error)?;
-        parse(&bytes).map(Json)
+            .map(JsonBytes)
+            .map_err(body_error)
+    }
+}
+
+impl<S: Send + Sync, T: DeserializeOwned> FromRequest<S> for Json<T> {
+    type Rejection = ApiError;
+
+    async fn from_request(req: Request, state: &S) -> Result<Self, ApiError> {
+        let bytes = JsonBytes::read(req, state).await?;
+        parse(&bytes.0).map(Json)
     }
 }
 
@@ -152,7 +192,8 @@ impl<T: Serialize> IntoResponse for Json<T> {
 }
 
 /// A JSON body that may be left out: a request without a body (no `content-length`, or 0, and
-/// no `content-type`) is `None`; any other body is read as [`Json`] is.
+/// no `content-type`) or with the body `null` is `None`; any other body is read as [`Json`]
+/// is.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct OptionalJson<T>(pub Option<T>);
 
@@ -170,8 +211,11 @@ impl<S: Send + Sync, T: DeserializeOwned> FromRequest<S> for OptionalJson<T> {
         if length == Some("0") || (length.is_none() && !chunked && !typed) {
             return Ok(OptionalJson(None));
         }
-        let Json(value) = Json::<T>::from_request(req, state).await?;
-        Ok(OptionalJson(Some(value)))
+        let bytes = JsonBytes::read(req, state).await?;
+        if is_null(&bytes.0) {
+            return Ok(OptionalJson(None));
+        }
+        parse(&bytes.0).map(|v| OptionalJson(Some(v)))
     }
 }
 
@@ -254,6 +298,12 @@ mod tests {
             ),
             (r#"{"max_ticks": 3}"#, "until"),
             (r#"[]"#, "body"),
+            (r#"["division_of_labour"]"#, "body"),
+            (r#" [7]"#, "body"),
+            (r#"7"#, "body"),
+            (r#""x""#, "body"),
+            (r#"true"#, "body"),
+            (r#"null"#, "body"),
         ] {
             let e = refused::<Run>(body);
             assert_eq!(

@@ -145,6 +145,11 @@ pub async fn neurons(
     Path((id, robot)): Path<(String, String)>,
     Query(filter): Query<NeuronFilter>,
 ) -> Result<Response, ApiError> {
+    // `?role=` (an empty value, as a form sends it) filters nothing, like no `role` at all.
+    let filter = NeuronFilter {
+        module: filter.module.filter(|m| !m.is_empty()),
+        role: filter.role.filter(|r| !r.is_empty()),
+    };
     let session = app.registry.get(&id)?;
     let list = match session.published_brain(&robot) {
         // The whole list, as most readers ask for it, is rendered once per publication.

@@ -1,4 +1,4 @@
-//! `GET /healthz`, `GET /v1/server` and `GET /openapi.json`.
+//! `GET /healthz`, `GET /v1/server`, `GET /metrics` and `GET /openapi.json`.
 
 use super::AppState;
 use super::extract::Json;
@@ -48,6 +48,64 @@ pub async fn server(State(app): State<AppState>) -> Json<ServerView> {
             max_body_bytes: l.max_body_bytes,
         },
     })
+}
+
+/// The server's metrics in the Prometheus text format (docs/API.md, "Metrics"): sessions by
+/// status, ticks and their duration, remote brains' replies, timeouts, rejects and stale
+/// answers, journal write and fsync latency, HTTP requests by route and status, connections.
+#[utoipa::path(
+    get,
+    path = "/metrics",
+    tag = "meta",
+    responses(
+        (status = 200, description = "The metrics in the OpenMetrics text format (Prometheus scrapes it as it is)", content_type = "application/openmetrics-text", body = String),
+        (status = 401, description = "The server has a token and the request did not present it (`unauthorized`)", body = swarmstep_proto::api::ErrorBody),
+    )
+)]
+pub async fn metrics(State(app): State<AppState>) -> axum::response::Response {
+    use crate::hosting::Status;
+    use crate::metrics::{BrainLabels, Scrape};
+    use axum::response::IntoResponse;
+    let sessions = app.registry.list();
+    let mut scrape = Scrape::default();
+    for status in [
+        Status::Paused,
+        Status::Running,
+        Status::Finished,
+        Status::Failed,
+        Status::WaitingForBrains,
+    ] {
+        let n = sessions.iter().filter(|s| s.status == status).count();
+        let word = serde_json::to_value(status)
+            .ok()
+            .and_then(|v| v.as_str().map(str::to_string))
+            .unwrap_or_default();
+        scrape.sessions.push((word, n as i64));
+    }
+    for s in &sessions {
+        for (robot, b) in &s.brains {
+            scrape.brains.push((
+                BrainLabels {
+                    session: s.id.clone(),
+                    robot: robot.clone(),
+                },
+                [b.replies, b.timeouts, b.rejects, b.stale],
+            ));
+        }
+    }
+    if let Some(c) = &app.connections {
+        scrape.open_connections = c.open() as i64;
+        scrape.refused_connections = c.refused.load(std::sync::atomic::Ordering::Relaxed);
+        scrape.evicted_connections = c.evicted.load(std::sync::atomic::Ordering::Relaxed);
+    }
+    (
+        [(
+            axum::http::header::CONTENT_TYPE,
+            "application/openmetrics-text; version=1.0.0; charset=utf-8",
+        )],
+        crate::metrics::render(scrape),
+    )
+        .into_response()
 }
 
 /// This server's OpenAPI 3.1 document: every route, its parameters and bodies, with this

@@ -41,6 +41,8 @@ pub struct AppState {
     pub token: Option<Arc<str>>,
     /// The Zenoh side remote brains attach to, as it was opened (`None`: no Zenoh).
     pub zenoh: Option<Arc<swarmstep_proto::api::ZenohView>>,
+    /// The server's open connections (`None`: served without [`crate::transport`], in tests).
+    pub connections: Option<Arc<crate::connections::Connections>>,
 }
 
 #[derive(utoipa::OpenApi)]
@@ -68,6 +70,7 @@ fn routes() -> OpenApiRouter<AppState> {
         .routes(routes!(meta::healthz))
         .routes(routes!(meta::server))
         .routes(routes!(meta::openapi_json))
+        .routes(routes!(meta::metrics))
         .routes(routes!(presets::list_presets))
         .routes(routes!(presets::get_preset))
         .routes(routes!(sessions::list_sessions, sessions::create_session))
@@ -140,7 +143,21 @@ pub fn app(state: AppState) -> Router {
             limits::upfront,
         ))
         .layer(tower_http::trace::TraceLayer::new_for_http())
+        .layer(axum::middleware::from_fn(count_request))
         .with_state(state)
+}
+
+/// Count every answer by route template, method and status (`GET /metrics`).
+async fn count_request(
+    matched: Option<axum::extract::MatchedPath>,
+    req: axum::extract::Request,
+    next: axum::middleware::Next,
+) -> axum::response::Response {
+    let route = matched.map_or_else(|| "unmatched".to_string(), |m| m.as_str().to_string());
+    let method = req.method().clone();
+    let res = next.run(req).await;
+    crate::metrics::global().http(&route, method.as_str(), res.status().as_u16());
+    res
 }
 
 async fn no_route(method: Method, uri: Uri) -> ApiError {
@@ -176,6 +193,7 @@ mod tests {
             web: WebSource::default(),
             token: None,
             zenoh: None,
+            connections: None,
         })
     }
 
@@ -321,6 +339,7 @@ mod tests {
             web: WebSource::dir(dir.path()),
             token: None,
             zenoh: None,
+            connections: None,
         });
         let (status, _, body) = get_raw(with_dir.clone(), "/").await;
         assert_eq!((status, body.as_str()), (StatusCode::OK, "<p>edited</p>"));

@@ -3,7 +3,8 @@
 //! every request with `--web-dir DIR`, so the page can be edited and reloaded without a rebuild.
 //!
 //! *Invariant*: only the page's own files are served, by name; from a `--web-dir`, only a
-//! regular file inside the directory (no symlink out of it), and no error names a path.
+//! regular file whose real path is inside the directory (no symlink out of it) and that has no
+//! other name (no hard link, which could be a file from anywhere), and no error names a path.
 
 use super::AppState;
 use super::error::ApiError;
@@ -92,8 +93,14 @@ impl WebSource {
                     .await
                     .map_err(|e| ApiError::internal(format!("reading the --web-dir: {e}")))?;
                 match read {
-                    Ok(Some(bytes)) => Ok(bytes),
-                    Ok(None) => Err(missing()),
+                    Ok(Inside::File(bytes)) => Ok(bytes),
+                    Ok(Inside::Missing) => Err(missing()),
+                    Ok(Inside::Refused(why)) => {
+                        tracing::warn!(file, "not serving {file} from the --web-dir: {why}");
+                        Err(ApiError::not_found(format!(
+                            "the web page's {file} is not served from the --web-dir: {why}"
+                        )))
+                    }
                     // No path in the message: a client has no business knowing the server's.
                     Err(e) => Err(ApiError::internal(format!(
                         "cannot read {file} from the --web-dir: {}",
@@ -105,19 +112,46 @@ impl WebSource {
     }
 }
 
-/// `dir/name` if it is a regular file inside `dir` once every symlink is resolved; `None` if
-/// there is no such file there (missing, a directory, or a link that leads out of `dir`).
-fn read_inside(dir: &std::path::Path, name: &str) -> std::io::Result<Option<Vec<u8>>> {
+/// What a `--web-dir` holds under a name.
+enum Inside {
+    File(Vec<u8>),
+    /// No such file there (missing, or a directory).
+    Missing,
+    /// A file that is not served, and why (without a path).
+    Refused(&'static str),
+}
+
+/// `dir/name` if it is a regular file inside `dir` once every symlink is resolved, with one
+/// link only; checked on the file opened, so that what is read is what was checked.
+fn read_inside(dir: &std::path::Path, name: &str) -> std::io::Result<Inside> {
+    use std::io::Read;
+    use std::os::unix::fs::MetadataExt;
     let root = dir.canonicalize()?;
     let path = match root.join(name).canonicalize() {
         Ok(p) => p,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Inside::Missing),
         Err(e) => return Err(e),
     };
-    if !path.starts_with(&root) || !std::fs::metadata(&path)?.is_file() {
-        return Ok(None);
+    if !path.starts_with(&root) {
+        return Ok(Inside::Refused("its real path is outside the --web-dir"));
     }
-    std::fs::read(&path).map(Some)
+    let mut file = match std::fs::File::open(&path) {
+        Ok(f) => f,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Inside::Missing),
+        Err(e) => return Err(e),
+    };
+    let meta = file.metadata()?;
+    if !meta.is_file() {
+        return Ok(Inside::Missing);
+    }
+    if meta.nlink() > 1 {
+        return Ok(Inside::Refused(
+            "it is a hard link (a file with more than one name), which may be a file from outside the --web-dir",
+        ));
+    }
+    let mut bytes = Vec::new();
+    file.read_to_end(&mut bytes)?;
+    Ok(Inside::File(bytes))
 }
 
 fn content_type(file: &str) -> &'static str {

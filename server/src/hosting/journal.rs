@@ -8,13 +8,20 @@
 //! the disk (`fsync`), so they survive a power cut too; the ticks of a
 //! free-running session are written at every reward and at least every [`ADVANCE_EVERY`] ticks.
 //!
-//! *Invariant*: the file holds whole entries up to [`Journal`]'s known length. A write that
+//! A line is a *record*: the CRC32C of the entry's JSON in eight lowercase hex digits, a space,
+//! the JSON, a newline (`1c2d3e4f {"op":"advanced","tick":10}`). Journals written before records
+//! had checksums (lines that start with `{`) are still read; what is appended to them is
+//! checksummed.
+//!
+//! *Invariant*: the file holds whole records up to [`Journal`]'s known length. A write that
 //! fails (a full or read-only disk) is cut back off, so that the next write that succeeds
-//! continues whole lines; only a last line torn by a crash is ever cut when a journal is read
-//! back ([`read`]), and what is cut is kept aside in `journal.torn`. A damaged line anywhere
-//! else leaves the file exactly as it is: the session comes back `failed`, naming the line.
+//! continues whole lines. Only an incomplete last record — one with no newline, as a crash in
+//! the middle of a `write` leaves it — is ever cut when a journal is read back ([`read`]), and
+//! what is cut is kept aside in `journal.torn`. Any complete record that fails its checksum or
+//! does not parse, last or not, leaves the file exactly as it is: the session comes back
+//! `failed`, naming the line.
 
-use super::{RemoteOptions, SeqEvent, Until};
+use super::{MAX_TICK, RemoteOptions, SeqEvent, Until};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::fs::{File, OpenOptions};
@@ -105,6 +112,19 @@ pub enum Entry {
 }
 
 impl Entry {
+    /// The tick an entry brings the session to, if it names one.
+    pub fn tick(&self) -> Option<u64> {
+        match self {
+            Entry::Signal { at, .. } => Some(*at),
+            Entry::Advanced { tick }
+            | Entry::Commands { tick, .. }
+            | Entry::Failed { tick, .. }
+            | Entry::Digests { tick, .. } => Some(*tick),
+            Entry::Event { event } => Some(event.tick()),
+            _ => None,
+        }
+    }
+
     /// Entries flushed to the disk before they are acknowledged.
     fn synced(&self) -> bool {
         matches!(
@@ -136,6 +156,110 @@ fn line_of<T: Serialize>(value: &T) -> io::Result<Vec<u8>> {
     Ok(line)
 }
 
+/// The record of `entry`: its checksum, a space, its JSON, a newline.
+fn record_of(entry: &Entry) -> io::Result<Vec<u8>> {
+    let json = serde_json::to_vec(entry).map_err(io::Error::other)?;
+    let mut line = format!("{:08x} ", crc32c::crc32c(&json)).into_bytes();
+    line.extend_from_slice(&json);
+    line.push(b'\n');
+    Ok(line)
+}
+
+/// Bytes of a record before its JSON: eight hex digits and a space.
+const CHECKSUM_LEN: usize = 9;
+
+/// The JSON a record holds, once its checksum is checked; `legacy`: a line without a checksum
+/// (written before records had one) is taken as it is.
+fn checked(record: &[u8], legacy: bool) -> Result<&[u8], String> {
+    if record.first() == Some(&b'{') {
+        return if legacy {
+            Ok(record)
+        } else {
+            Err("a line without a checksum, where every line has one".into())
+        };
+    }
+    let hex = record.get(..8).filter(|h| {
+        h.iter()
+            .all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(b))
+    });
+    let (Some(hex), Some(b' ')) = (hex, record.get(8)) else {
+        return Err(
+            "not a record: it does not start with a checksum (eight lowercase hex digits and a space)"
+                .into(),
+        );
+    };
+    let want = std::str::from_utf8(hex)
+        .ok()
+        .and_then(|h| u32::from_str_radix(h, 16).ok())
+        .unwrap_or_default();
+    let json = &record[CHECKSUM_LEN..];
+    let got = crc32c::crc32c(json);
+    if got != want {
+        return Err(format!(
+            "its checksum does not match its contents (recorded {want:08x}, computed {got:08x}): the line was changed after it was written"
+        ));
+    }
+    Ok(json)
+}
+
+/// The entry a complete record (without its newline) holds, or why it holds none: also an
+/// entry no request could have caused, past the API's own limits.
+fn entry_of(record: &[u8], legacy: bool) -> Result<Entry, String> {
+    let entry = checked(record, legacy).and_then(damage_of)?;
+    within_limits(&entry)
+        .map_err(|why| format!("an entry no request could have written: {why}"))?;
+    Ok(entry)
+}
+
+/// Check `entry` against the limits the API puts on what it records: every tick at most
+/// [`MAX_TICK`], a signal's value in [−1, 1] and not before the tick it was sent at.
+fn within_limits(entry: &Entry) -> Result<(), String> {
+    let tick = |what: &str, t: u64| {
+        if t > MAX_TICK {
+            Err(format!(
+                "{what} {t} is past the last tick a session may reach, {MAX_TICK}"
+            ))
+        } else {
+            Ok(())
+        }
+    };
+    match entry {
+        Entry::Signal { at, record } => {
+            tick("signal at tick", *at)?;
+            tick("signal for tick", record.tick)?;
+            if record.tick < *at {
+                return Err(format!(
+                    "a signal for tick {}, before the tick {at} it was sent at",
+                    record.tick
+                ));
+            }
+            if !(-1.0..=1.0).contains(&record.value) {
+                return Err(format!(
+                    "a signal of value {}, outside [-1, 1]",
+                    record.value
+                ));
+            }
+            Ok(())
+        }
+        Entry::Advanced { tick: t } => tick("advanced to tick", *t),
+        Entry::Commands { tick: t, .. } => tick("commands of tick", *t),
+        Entry::Event { event } => tick("an event at tick", event.tick()),
+        Entry::Run { until, max_ticks } => {
+            if let Until::Ticks(t) = until {
+                tick("a run until tick", *t)?;
+            }
+            max_ticks.map_or(Ok(()), |t| tick("a run of at most", t))
+        }
+        Entry::Failed { tick: t, .. } => tick("failed at tick", *t),
+        Entry::Digests { tick: t, .. } => tick("digests at tick", *t),
+        Entry::Created(_)
+        | Entry::Paused { .. }
+        | Entry::Finished { .. }
+        | Entry::Reset { .. }
+        | Entry::Deleted => Ok(()),
+    }
+}
+
 /// Make a new entry of a directory durable (its name, not only its contents).
 pub fn sync_dir(dir: &Path) -> io::Result<()> {
     File::open(dir)?.sync_all()
@@ -150,7 +274,7 @@ impl Journal {
             .create_new(true)
             .append(true)
             .open(&path)?;
-        let line = line_of(&Entry::Created(Box::new(created)))?;
+        let line = record_of(&Entry::Created(Box::new(created)))?;
         file.write_all(&line)?;
         file.sync_data()?;
         sync_dir(dir)?;
@@ -196,10 +320,20 @@ impl Journal {
             self.file.set_len(self.len)?;
             self.dirty = false;
         }
-        let line = line_of(entry)?;
+        let line = record_of(entry)?;
+        let metrics = crate::metrics::global();
+        let began = std::time::Instant::now();
         let written = self.file.write_all(&line).and_then(|()| {
+            let wrote = std::time::Instant::now();
+            metrics
+                .journal_write_seconds
+                .observe((wrote - began).as_secs_f64());
             if entry.synced() {
-                self.file.sync_data()
+                let synced = self.file.sync_data();
+                metrics
+                    .journal_fsync_seconds
+                    .observe(wrote.elapsed().as_secs_f64());
+                synced
             } else {
                 Ok(())
             }
@@ -338,6 +472,9 @@ pub fn read(dir: &Path) -> Result<Option<Recovered>, ReadError> {
     let mut damage = None;
     let mut buf = Vec::new();
     let mut line = 0usize;
+    // Lines without a checksum are read only from the start of a journal whose first line has
+    // none (written before records had checksums), up to the first line with one.
+    let mut legacy = false;
     loop {
         buf.clear();
         let n = reader.read_until(b'\n', &mut buf)?;
@@ -345,28 +482,34 @@ pub fn read(dir: &Path) -> Result<Option<Recovered>, ReadError> {
             break;
         }
         line += 1;
+        if line == 1 {
+            legacy = buf.first() == Some(&b'{');
+        }
         let whole = buf.last() == Some(&b'\n');
         let parsed = if whole {
-            damage_of(&buf)
+            entry_of(&buf[..n - 1], legacy)
+        } else if line > 1 && entry_of(&buf[..n - 1], legacy).is_ok() {
+            // A whole record whose newline was changed into something else: not a crash, which
+            // leaves a record short of its end.
+            Err("a complete record whose end of line is damaged".into())
+        } else if line > 1 {
+            // A crash while writing leaves a last record that is cut short (or, after a power
+            // cut, a run of zeros): that record was never acknowledged.
+            torn = Some(n as u64);
+            break;
         } else {
             Err("the line has no end".into())
         };
         match parsed {
             Ok(e) => {
+                if buf.first() != Some(&b'{') {
+                    legacy = false;
+                }
                 entries.push(e);
                 good += n as u64;
             }
             Err(why) => {
-                let last = reader.fill_buf()?.is_empty();
-                // A crash while writing leaves a last line that is cut short (or, after a power
-                // cut, not JSON at all): that line was never acknowledged. Anything else is
-                // damage the file must keep for whoever investigates it.
-                let is_json = whole && serde_json::from_slice::<serde_json::Value>(&buf).is_ok();
-                if last && !is_json && line > 1 {
-                    torn = Some(n as u64);
-                } else {
-                    damage = Some(Damage { line, message: why });
-                }
+                damage = Some(Damage { line, message: why });
                 break;
             }
         }
@@ -480,7 +623,9 @@ mod tests {
         journal_with(&dir.path().join("s2"), &[Entry::Advanced { tick: 5 }]);
         let p2 = dir.path().join("s2").join(JOURNAL);
         let mut f = append_to(&p2).expect("open");
-        f.write_all(b"{\"op\":\"digest\",\"tick\":5}\n")
+        let json = b"{\"op\":\"digest\",\"tick\":5}";
+        let record = format!("{:08x} ", crc32c::crc32c(json));
+        f.write_all(&[record.as_bytes(), json, b"\n"].concat())
             .expect("write");
         drop(f);
         let r = read(&dir.path().join("s2"))
@@ -531,5 +676,169 @@ mod tests {
             r.entries[..],
             [Entry::Advanced { tick: 1 }, Entry::Advanced { tick: 2 }]
         ));
+    }
+
+    /// The bytes of each line of a journal, with their newlines.
+    fn lines_of(bytes: &[u8]) -> Vec<std::ops::Range<usize>> {
+        let mut out = Vec::new();
+        let mut start = 0;
+        for (i, b) in bytes.iter().enumerate() {
+            if *b == b'\n' {
+                out.push(start..i + 1);
+                start = i + 1;
+            }
+        }
+        out
+    }
+
+    /// Every byte of the last three records changed, one at a time and in several ways (a bit,
+    /// a case, all bits, into a newline, into a zero): never an acknowledged entry lost without
+    /// a word. Each change is damage at the line that holds the byte (a changed newline: at
+    /// that line too, the two lines it joins failing as one), the entries before it come back,
+    /// and nothing is torn, so nothing is cut from the file.
+    #[test]
+    fn any_changed_byte_of_the_last_records_is_damage_never_a_torn_line() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let d = dir.path().join("s1");
+        journal_with(
+            &d,
+            &[
+                Entry::Advanced { tick: 10 },
+                signal(10),
+                Entry::Paused {
+                    reason: "step".into(),
+                },
+                signal(12),
+            ],
+        );
+        let path = d.join(JOURNAL);
+        let whole = std::fs::read(&path).expect("read");
+        let lines = lines_of(&whole);
+        assert_eq!(lines.len(), 5);
+        let mut cases = 0;
+        for (at, range) in lines.iter().enumerate().skip(lines.len() - 3) {
+            for i in range.clone() {
+                for change in [
+                    |b: u8| b ^ 0x01,
+                    |b: u8| b ^ 0x20,
+                    |b: u8| !b,
+                    |_| b'\n',
+                    |_| 0,
+                ] {
+                    let mut bytes = whole.clone();
+                    bytes[i] = change(bytes[i]);
+                    if bytes[i] == whole[i] {
+                        continue;
+                    }
+                    std::fs::write(&path, &bytes).expect("write");
+                    let r = read(&d).expect("read").expect("journal");
+                    let damage = r.damage.as_ref();
+                    assert!(
+                        r.torn.is_none(),
+                        "byte {i} of line {}: read as torn",
+                        at + 1
+                    );
+                    assert_eq!(
+                        damage.map(|d| d.line),
+                        Some(at + 1),
+                        "byte {i} of line {}: {damage:?}",
+                        at + 1
+                    );
+                    assert_eq!(r.entries.len(), at - 1, "the whole entries before it");
+                    assert_eq!(r.good_len, range.start as u64);
+                    cases += 1;
+                }
+            }
+        }
+        assert!(cases > 300, "{cases}");
+        // Unchanged, it reads back whole.
+        std::fs::write(&path, &whole).expect("write");
+        let r = read(&d).expect("read").expect("journal");
+        assert!(r.torn.is_none() && r.damage.is_none() && r.entries.len() == 4);
+    }
+
+    /// A journal written before records had checksums still reads back, and what is appended to
+    /// it has them; a line without one after a line with one is damage.
+    #[test]
+    fn a_journal_without_checksums_still_reads_and_goes_on_with_them() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let d = dir.path().join("s1");
+        std::fs::create_dir_all(&d).expect("mkdir");
+        let mut old = Vec::new();
+        for e in [
+            Entry::Created(Box::new(created())),
+            Entry::Advanced { tick: 10 },
+            signal(10),
+        ] {
+            old.extend_from_slice(&line_of(&e).expect("json"));
+        }
+        std::fs::write(d.join(JOURNAL), &old).expect("write");
+        let r = read(&d).expect("read").expect("journal");
+        assert!(r.torn.is_none() && r.damage.is_none(), "{:?}", r.damage);
+        assert_eq!(r.entries.len(), 2);
+        let mut j = Journal::reopen(&d, r.good_len).expect("reopen");
+        j.append(&Entry::Advanced { tick: 20 }).expect("append");
+        let bytes = std::fs::read(d.join(JOURNAL)).expect("read");
+        assert!(bytes.starts_with(&old));
+        assert_ne!(bytes[old.len()], b'{', "appended with a checksum");
+        let r = read(&d).expect("read").expect("journal");
+        assert!(r.torn.is_none() && r.damage.is_none(), "{:?}", r.damage);
+        assert!(matches!(r.entries[2], Entry::Advanced { tick: 20 }));
+
+        // After a checksummed record, a line without one is damage.
+        let mut more = bytes.clone();
+        more.extend_from_slice(&line_of(&Entry::Advanced { tick: 30 }).expect("json"));
+        std::fs::write(d.join(JOURNAL), &more).expect("write");
+        let r = read(&d).expect("read").expect("journal");
+        assert_eq!(r.damage.map(|d| d.line), Some(5));
+        assert!(r.torn.is_none());
+    }
+
+    /// A well-formed entry past the API's limits (a tick no request may reach) is damage at its
+    /// line, never replayed.
+    #[test]
+    fn an_entry_past_the_apis_limits_is_damage() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        for (n, entry) in [
+            Entry::Advanced { tick: MAX_TICK + 1 },
+            Entry::Commands {
+                tick: u64::MAX,
+                commands: BTreeMap::new(),
+            },
+            Entry::Run {
+                until: Until::Ticks(1_000_000_000_000),
+                max_ticks: None,
+            },
+            Entry::Signal {
+                at: 10,
+                record: SignalRecord {
+                    tick: 5,
+                    value: 1.0,
+                    robots: vec![],
+                },
+            },
+            Entry::Signal {
+                at: 10,
+                record: SignalRecord {
+                    tick: 12,
+                    value: 2.0,
+                    robots: vec![],
+                },
+            },
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let d = dir.path().join(format!("s{n}"));
+            journal_with(&d, &[Entry::Advanced { tick: 3 }, entry, signal(20)]);
+            let r = read(&d).expect("read").expect("journal");
+            let damage = r.damage.expect("damage");
+            assert_eq!(damage.line, 3, "{damage}");
+            assert!(damage.message.contains("no request"), "{damage}");
+            assert_eq!(r.entries.len(), 1);
+        }
+        let d = dir.path().join("ok");
+        journal_with(&d, &[Entry::Advanced { tick: MAX_TICK }]);
+        assert!(read(&d).expect("read").expect("journal").damage.is_none());
     }
 }

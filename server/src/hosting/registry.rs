@@ -672,9 +672,18 @@ impl SessionHandle {
 
     /// Tell the session's thread to stop after its tick in flight.
     fn stop(&self, reason: StopReason, write_to: Option<PathBuf>) {
+        // A replay in progress looks at this between two ticks: it stops at once.
+        self.shared
+            .stopping
+            .store(true, std::sync::atomic::Ordering::Relaxed);
         if let Some(c) = &self.commands {
             let _ = c.send(Command::Stop { reason, write_to }.into());
         }
+    }
+
+    /// Whether the session's thread is replaying its journal.
+    pub fn restoring(&self) -> bool {
+        self.commands.is_some() && self.shared.info().reason.starts_with(driver::RESTORING)
     }
 
     /// Current status, without asking the session's thread.
@@ -707,6 +716,11 @@ impl SessionHandle {
 
     /// Advance `ticks` ticks; resolves when they are done (or the step is interrupted).
     pub async fn step(&self, ticks: u64) -> Result<StepOutcome, HostError> {
+        // A step has no time limit (it answers when its ticks are done), so one sent while the
+        // journal is replayed would wait for the whole replay: refuse it now, unapplied.
+        if self.restoring() {
+            return Err(HostError::Busy(self.id.clone()));
+        }
         self.request(|reply| Command::Step { ticks, reply }, None)
             .await
     }

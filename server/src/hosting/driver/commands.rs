@@ -307,6 +307,7 @@ impl Driver {
             Some(Job::Step { .. }) => {}
         }
         let stalled = self.stalled();
+        let began = std::time::Instant::now();
         let stepped = catch_unwind(AssertUnwindSafe(|| match &mut self.remote {
             None => Some(self.exp.step()),
             Some(host) => host.tick(&mut self.exp),
@@ -325,6 +326,7 @@ impl Driver {
         };
         match stepped {
             Ok(Ok(events)) => {
+                crate::metrics::global().tick(began.elapsed());
                 if let Some((tick, commands)) = self.remote.as_mut().and_then(|h| h.applied.take())
                     && !self.note(Entry::Commands { tick, commands })
                 {

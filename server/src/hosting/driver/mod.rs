@@ -187,6 +187,12 @@ struct Driver {
     durable: Option<replay::Durable>,
     /// Ticks run since the journal last recorded how far the session is.
     since_advance: u64,
+    /// While a journal is replayed: what the status says (`restoring…`, and how far it is).
+    replaying: Option<String>,
+    /// The last tick the journal being replayed names, and when the replay last showed its
+    /// progress.
+    replay_last: u64,
+    replay_shown: Instant,
 }
 
 /// Start the thread of a new session. It builds the experiment (reported on `ready`), then serves
@@ -243,6 +249,9 @@ pub(crate) fn spawn(
             let mut driver = Driver {
                 durable,
                 since_advance: 0,
+                replaying: recovered.as_ref().map(|_| replay::RESTORING.to_string()),
+                replay_last: 0,
+                replay_shown: Instant::now(),
                 exp,
                 shared,
                 log: EventLog::new(EVENT_LOG_CAP),
@@ -263,8 +272,12 @@ pub(crate) fn spawn(
             };
             driver.mirror();
             let _ = ready.send(Ok(()));
-            if let Some(r) = recovered {
-                driver.replay(r);
+            if let Some(r) = recovered
+                && !driver.replay(r)
+            {
+                // Stopped in the middle of its replay: nothing was written, so the next start
+                // replays the same journal.
+                return;
             }
             driver.serve(commands);
         })

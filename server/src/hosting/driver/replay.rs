@@ -12,7 +12,12 @@ use super::{Driver, HostError, Rest, build, panic_message};
 use crate::session::ExperimentError;
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::PathBuf;
+use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
 use swarmstep_proto::Event;
+
+/// How often a replay shows how far it is in the session's `reason`.
+const PROGRESS_EVERY: Duration = Duration::from_millis(200);
 
 /// A restored session's reason while its journal is replayed (and before: from the moment the
 /// registry lists it), so that nobody reads it as ready before the replay is done.
@@ -289,9 +294,20 @@ impl Driver {
     /// remote robots, the same commands) give the same world, brains, history and numbered
     /// events, bit for bit. Ends paused at the last durable tick, or finished or failed as the
     /// journal says; failed, naming the line, if the journal is damaged.
-    pub(super) fn replay(&mut self, recovered: Recovered) {
+    ///
+    /// `false`: told to stop (shutdown, delete) in the middle of it; nothing was written, and
+    /// the thread is to end at once.
+    pub(super) fn replay(&mut self, recovered: Recovered) -> bool {
         self.rest = Rest::Paused(RESTORING.into());
+        self.replaying = Some(RESTORING.into());
         self.mirror();
+        self.replay_last = recovered
+            .entries
+            .iter()
+            .filter_map(Entry::tick)
+            .max()
+            .unwrap_or(0);
+        self.replay_shown = Instant::now();
         let mut running = None;
         let outcome = catch_unwind(AssertUnwindSafe(|| -> Result<(), String> {
             for entry in recovered.entries {
@@ -366,6 +382,11 @@ impl Driver {
             }
             Ok(())
         }));
+        if self.shared.stopping.load(Ordering::Relaxed) && !matches!(outcome, Ok(Ok(()))) {
+            tracing::info!(session = %self.id, tick = self.exp.tick(), "stopped in the middle of its replay; it replays again on the next start");
+            return false;
+        }
+        self.replaying = None;
         let tick = self.exp.tick();
         let damaged = self.durable.as_ref().and_then(|d| d.damaged.clone());
         match outcome {
@@ -416,6 +437,7 @@ impl Driver {
             let _ = self.note_first(Entry::Advanced { tick });
         }
         self.changed();
+        true
     }
 
     /// Run ticks with the in-process brains up to `tick`. A session with remote brains replays
@@ -425,6 +447,18 @@ impl Driver {
             return Ok(());
         }
         while self.exp.tick() < tick {
+            if self.shared.stopping.load(Ordering::Relaxed) {
+                return Err("stopped".into());
+            }
+            if self.replay_shown.elapsed() >= PROGRESS_EVERY {
+                self.replay_shown = Instant::now();
+                self.replaying = Some(format!(
+                    "{RESTORING}, at tick {} of {}",
+                    self.exp.tick(),
+                    self.replay_last
+                ));
+                self.mirror();
+            }
             let events = self
                 .exp
                 .step()

@@ -31,6 +31,9 @@ pub(crate) struct Shared {
     pub world_watched: Mutex<Option<Instant>>,
     /// Snapshots of the watched brains and world at the last tick boundary.
     pub published: Mutex<Published>,
+    /// The session is told to stop (shutdown or delete): a journal's replay stops between two
+    /// ticks, without reading the command channel.
+    pub stopping: std::sync::atomic::AtomicBool,
 }
 
 /// Snapshots taken by the session's thread at the end of tick `tick - 1` (the state in which
@@ -70,6 +73,7 @@ impl Shared {
             watched: Mutex::new(BTreeMap::new()),
             world_watched: Mutex::new(None),
             published: Mutex::new(Published::default()),
+            stopping: std::sync::atomic::AtomicBool::new(false),
         }
     }
 

@@ -6,6 +6,9 @@ use crate::hosting::{SessionInfo, Status, Until};
 
 impl Driver {
     pub(super) fn status(&self) -> Status {
+        if self.replaying.is_some() {
+            return Status::Paused;
+        }
         if self.waiting().is_some() {
             return Status::WaitingForBrains;
         }
@@ -18,6 +21,9 @@ impl Driver {
     }
 
     pub(super) fn reason(&self) -> String {
+        if let Some(progress) = &self.replaying {
+            return progress.clone();
+        }
         if let Some(why) = self.waiting() {
             return why;
         }
@@ -75,10 +81,12 @@ impl Driver {
             _ => None,
         };
         info.stopped_by = match &self.rest {
+            _ if self.replaying.is_some() => None,
             Rest::Finished(by, _) if self.job.is_none() => Some(*by),
             _ => None,
         };
         info.error = match &self.rest {
+            _ if self.replaying.is_some() => None,
             Rest::Failed(why) if self.job.is_none() => Some(why.clone()),
             _ => None,
         };

@@ -1,0 +1,169 @@
+//! `GET /metrics` of the real `swarmstep serve`: behind the token, read by a real Prometheus
+//! text-format parser, with every family the server promises, and counters that move with
+//! what the server does (ticks, journal writes and fsyncs, HTTP requests by route and status).
+
+use anyhow::{Context, Result, bail};
+use prometheus_parse::{Sample, Scrape, Value};
+use reqwest::StatusCode;
+use serde_json::json;
+use swarmstep_tests::Kill;
+
+struct Serve {
+    _child: Kill,
+    url: String,
+    http: reqwest::Client,
+}
+
+fn serve(data_dir: &std::path::Path) -> Result<Serve> {
+    let mut cmd = swarmstep_tests::swarmstep();
+    cmd.args([
+        "serve",
+        "--http",
+        "127.0.0.1:0",
+        "--zenoh",
+        "off",
+        "--token",
+        "t",
+        "--data-dir",
+    ])
+    .arg(data_dir)
+    .env_remove("SWARMSTEP_TOKEN")
+    .env("RUST_LOG", "warn");
+    let (child, url) = swarmstep_tests::spawn_announced(cmd);
+    Ok(Serve {
+        _child: Kill(child),
+        url,
+        http: reqwest::Client::builder().no_proxy().build()?,
+    })
+}
+
+impl Serve {
+    async fn post(&self, path: &str, body: serde_json::Value) -> Result<serde_json::Value> {
+        let res = self
+            .http
+            .post(format!("{}{path}", self.url))
+            .bearer_auth("t")
+            .json(&body)
+            .send()
+            .await?;
+        let status = res.status();
+        let body: serde_json::Value = res.json().await?;
+        if !status.is_success() {
+            bail!("POST {path}: {status} {body}");
+        }
+        Ok(body)
+    }
+
+    async fn scrape(&self) -> Result<Scrape> {
+        let res = self
+            .http
+            .get(format!("{}/metrics", self.url))
+            .bearer_auth("t")
+            .send()
+            .await?;
+        assert_eq!(res.status(), StatusCode::OK);
+        let ty = res
+            .headers()
+            .get("content-type")
+            .and_then(|v| v.to_str().ok())
+            .unwrap_or_default()
+            .to_string();
+        assert!(ty.starts_with("application/openmetrics-text"), "{ty}");
+        let text = res.text().await?;
+        Ok(Scrape::parse(text.lines().map(|l| Ok(l.to_string())))?)
+    }
+}
+
+/// The value of the sample `name` whose labels include `labels` (summed over the others).
+fn value(s: &Scrape, name: &str, labels: &[(&str, &str)]) -> f64 {
+    s.samples
+        .iter()
+        .filter(|x| x.metric == name)
+        .filter(|x| labels.iter().all(|(k, v)| x.labels.get(k) == Some(v)))
+        .map(|x| match &x.value {
+            Value::Counter(v) | Value::Gauge(v) | Value::Untyped(v) => *v,
+            Value::Histogram(buckets) => buckets
+                .iter()
+                .find(|b| b.less_than.is_infinite())
+                .map_or(0.0, |b| b.count),
+            Value::Summary(_) => 0.0,
+        })
+        .sum()
+}
+
+fn families(s: &Scrape) -> std::collections::BTreeSet<&str> {
+    s.samples
+        .iter()
+        .map(|x: &Sample| x.metric.as_str())
+        .collect()
+}
+
+#[tokio::test]
+async fn metrics_are_behind_the_token_parse_and_move_with_activity() -> Result<()> {
+    let dir = tempfile::tempdir()?;
+    let s = serve(dir.path())?;
+    let res = s.http.get(format!("{}/metrics", s.url)).send().await?;
+    assert_eq!(res.status(), StatusCode::UNAUTHORIZED, "behind the token");
+
+    let before = s.scrape().await?;
+    let created = s
+        .post("/v1/sessions", json!({"preset": "paper-sim1", "seed": 4}))
+        .await?;
+    let id = created["id"].as_str().context("id")?;
+    s.post(&format!("/v1/sessions/{id}/step"), json!({"ticks": 40}))
+        .await?;
+    s.post(&format!("/v1/sessions/{id}/signals"), json!({"value": 1.0}))
+        .await?;
+    let refused = s
+        .post(&format!("/v1/sessions/{id}/step"), json!({"ticks": 0}))
+        .await;
+    assert!(refused.is_err(), "a step of 0 ticks is refused");
+    let after = s.scrape().await?;
+
+    let names = families(&after);
+    for family in [
+        "swarmstep_sessions",
+        "swarmstep_ticks_total",
+        "swarmstep_tick_duration_seconds",
+        "swarmstep_journal_write_duration_seconds",
+        "swarmstep_journal_fsync_duration_seconds",
+        "swarmstep_http_requests_total",
+        "swarmstep_open_connections",
+        "swarmstep_refused_connections_total",
+        "swarmstep_evicted_connections_total",
+    ] {
+        assert!(names.contains(family), "no {family} in {names:?}");
+    }
+    assert!(names.len() >= 8, "{names:?}");
+    let moved = |name: &str, labels: &[(&str, &str)]| {
+        value(&after, name, labels) - value(&before, name, labels)
+    };
+    assert!(moved("swarmstep_ticks_total", &[]) >= 40.0);
+    assert!(moved("swarmstep_tick_duration_seconds", &[]) >= 40.0);
+    // The creation, the step's ticks and the signal were written; creation and signal synced.
+    assert!(moved("swarmstep_journal_write_duration_seconds", &[]) >= 3.0);
+    assert!(moved("swarmstep_journal_fsync_duration_seconds", &[]) >= 2.0);
+    let step = [
+        ("route", "/v1/sessions/{id}/step"),
+        ("method", "POST"),
+        ("status", "200"),
+    ];
+    assert_eq!(moved("swarmstep_http_requests_total", &step), 1.0);
+    let refused = [("route", "/v1/sessions/{id}/step"), ("status", "422")];
+    assert_eq!(moved("swarmstep_http_requests_total", &refused), 1.0);
+    let unauthorized = [("route", "/metrics"), ("status", "401")];
+    assert_eq!(
+        value(&after, "swarmstep_http_requests_total", &unauthorized),
+        1.0
+    );
+    assert_eq!(
+        value(&after, "swarmstep_sessions", &[("status", "paused")]),
+        1.0
+    );
+    assert_eq!(
+        value(&after, "swarmstep_sessions", &[("status", "running")]),
+        0.0
+    );
+    assert!(value(&after, "swarmstep_open_connections", &[]) >= 1.0);
+    Ok(())
+}

@@ -1,0 +1,249 @@
+//! A server that cannot be wedged: SIGTERM or SIGINT stops the real `swarmstep serve` in any
+//! state — sessions paused, running, waiting for their remote brains, or a journal in the middle
+//! of its replay — and a replay that was stopped writes nothing, so the next start replays the
+//! same journal. While a journal is replayed the session shows how far it is, and a step is
+//! refused at once with 503 `busy` and `Retry-After` instead of waiting for the whole replay.
+
+mod common;
+
+use anyhow::{Context, Result, bail};
+use reqwest::StatusCode;
+use serde_json::{Value, json};
+use std::path::Path;
+use std::process::Child;
+use std::time::{Duration, Instant};
+use swarmstep_tests::Kill;
+
+/// A `swarmstep serve` child; killed (SIGKILL) when dropped.
+struct Serve {
+    child: Kill,
+    url: String,
+    http: reqwest::Client,
+}
+
+fn serve(data_dir: &Path, zenoh: Option<&str>) -> Result<Serve> {
+    let mut cmd = swarmstep_tests::swarmstep();
+    cmd.args(["serve", "--http", "127.0.0.1:0", "--zenoh"])
+        .arg(zenoh.unwrap_or("off"))
+        .arg("--data-dir")
+        .arg(data_dir)
+        .env("RUST_LOG", "warn");
+    let (child, url) = swarmstep_tests::spawn_announced(cmd);
+    Ok(Serve {
+        child: Kill(child),
+        url,
+        http: reqwest::Client::builder().no_proxy().build()?,
+    })
+}
+
+impl Serve {
+    async fn send(
+        &self,
+        req: reqwest::RequestBuilder,
+    ) -> Result<(StatusCode, Value, Option<String>)> {
+        let res = req.send().await?;
+        let status = res.status();
+        let retry = res
+            .headers()
+            .get("retry-after")
+            .and_then(|v| v.to_str().ok())
+            .map(str::to_string);
+        let text = res.text().await?;
+        Ok((
+            status,
+            serde_json::from_str(&text).unwrap_or(Value::String(text)),
+            retry,
+        ))
+    }
+
+    async fn post(&self, path: &str, body: Value) -> Result<Value> {
+        let (status, body, _) = self
+            .send(self.http.post(format!("{}{path}", self.url)).json(&body))
+            .await?;
+        if !status.is_success() {
+            bail!("POST {path}: {status} {body}");
+        }
+        Ok(body)
+    }
+
+    async fn get(&self, path: &str) -> Result<Value> {
+        let (status, body, _) = self
+            .send(self.http.get(format!("{}{path}", self.url)))
+            .await?;
+        if !status.is_success() {
+            bail!("GET {path}: {status} {body}");
+        }
+        Ok(body)
+    }
+
+    /// Poll the session until `done` holds (for at most a minute, then fail naming `what`).
+    async fn wait(&self, id: &str, what: &str, done: impl Fn(&Value) -> bool) -> Result<Value> {
+        let deadline = Instant::now() + Duration::from_secs(60);
+        loop {
+            let s = self.get(&format!("/v1/sessions/{id}")).await?;
+            if done(&s) {
+                return Ok(s);
+            }
+            if Instant::now() > deadline {
+                bail!("session {id} never was {what}: {s}");
+            }
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+    }
+
+    /// Send `signal` (TERM or INT) and wait for the process to exit; returns how long it took.
+    async fn stop_with(mut self, signal: &str, state: &str) -> Result<Duration> {
+        let child: &mut Child = &mut self.child.0;
+        let sent = Instant::now();
+        let ok = std::process::Command::new("kill")
+            .args([&format!("-{signal}"), &child.id().to_string()])
+            .status()?
+            .success();
+        if !ok {
+            bail!("kill -{signal} failed");
+        }
+        // A bound on waiting, not on speed: a server that never exits fails here.
+        let limit = Duration::from_secs(30);
+        loop {
+            if let Some(status) = child.try_wait()? {
+                let took = sent.elapsed();
+                eprintln!("SIG{signal} while {state}: exited ({status}) after {took:?}");
+                return Ok(took);
+            }
+            if sent.elapsed() > limit {
+                bail!("SIG{signal} while {state}: the server did not exit in {limit:?}");
+            }
+            tokio::time::sleep(Duration::from_millis(10)).await;
+        }
+    }
+}
+
+fn reason(s: &Value) -> &str {
+    s["reason"].as_str().unwrap_or_default()
+}
+
+#[tokio::test]
+async fn sigterm_stops_a_server_whose_sessions_are_paused_running_or_waiting_for_brains()
+-> Result<()> {
+    let dir = tempfile::tempdir()?;
+    let zenoh = format!("tcp/127.0.0.1:{}", common::free_port()?);
+    let s = serve(dir.path(), Some(&zenoh))?;
+    let paused = s
+        .post("/v1/sessions", json!({"preset": "paper-sim1", "seed": 1}))
+        .await?;
+    s.post(
+        &format!("/v1/sessions/{}/step", paused["id"].as_str().context("id")?),
+        json!({"ticks": 5}),
+    )
+    .await?;
+    let running = s
+        .post("/v1/sessions", json!({"preset": "paper-sim1", "seed": 2}))
+        .await?;
+    let running = running["id"].as_str().context("id")?.to_string();
+    s.post(
+        &format!("/v1/sessions/{running}/run"),
+        json!({"until": {"ticks": 1_000_000_000u64}}),
+    )
+    .await?;
+    let waiting = s
+        .post(
+            "/v1/sessions",
+            json!({"preset": "paper-sim1", "seed": 3, "brains": {"r1": "remote"}}),
+        )
+        .await?;
+    let waiting = waiting["id"].as_str().context("id")?.to_string();
+    s.post(
+        &format!("/v1/sessions/{waiting}/run"),
+        json!({"until": {"ticks": 1000}}),
+    )
+    .await?;
+    s.wait(&running, "running past tick 0", |v| {
+        v["status"] == "running" && v["tick"].as_u64().unwrap_or(0) > 0
+    })
+    .await?;
+    s.wait(&waiting, "waiting for brains", |v| {
+        v["status"] == "waiting for brains"
+    })
+    .await?;
+    s.stop_with("TERM", "paused, running and waiting for brains")
+        .await?;
+
+    // Everything comes back: the running session paused at its last durable tick.
+    let again = serve(dir.path(), None)?;
+    let r = again
+        .wait(&running, "restored", |v| {
+            !reason(v).starts_with("restoring")
+        })
+        .await?;
+    assert_eq!(r["status"], "paused", "{r}");
+    assert!(r["tick"].as_u64().unwrap_or(0) > 0, "{r}");
+    again.stop_with("INT", "paused").await?;
+    Ok(())
+}
+
+/// Turn a journal of checksummed records into one written before records had checksums (each
+/// line's JSON alone), then append a valid entry that takes the replay a very long time.
+fn long_replay(journal: &Path) -> Result<Vec<u8>> {
+    let text = std::fs::read_to_string(journal)?;
+    let mut out = String::new();
+    for line in text.lines() {
+        let (_, json) = line.split_once(' ').context("a record")?;
+        out.push_str(json);
+        out.push('\n');
+    }
+    out.push_str("{\"op\":\"advanced\",\"tick\":1000000000}\n");
+    std::fs::write(journal, &out)?;
+    Ok(out.into_bytes())
+}
+
+#[tokio::test]
+async fn a_long_restore_shows_its_progress_refuses_steps_as_busy_and_stops_at_once() -> Result<()> {
+    let dir = tempfile::tempdir()?;
+    let first = serve(dir.path(), None)?;
+    let created = first
+        .post("/v1/sessions", json!({"preset": "paper-sim1", "seed": 5}))
+        .await?;
+    let id = created["id"].as_str().context("id")?.to_string();
+    first
+        .post(&format!("/v1/sessions/{id}/step"), json!({"ticks": 3}))
+        .await?;
+    first.stop_with("TERM", "paused").await?;
+    let journal = dir.path().join("sessions").join(&id).join("journal.jsonl");
+    let bytes = long_replay(&journal)?;
+
+    let second = serve(dir.path(), None)?;
+    let s = second
+        .wait(&id, "showing its restore's progress", |v| {
+            reason(v).starts_with("restoring") && reason(v).contains("at tick")
+        })
+        .await?;
+    assert_eq!(s["status"], "paused", "{s}");
+    assert!(reason(&s).ends_with("of 1000000000"), "{s}");
+    let (status, body, retry) = second
+        .send(
+            second
+                .http
+                .post(format!("{}/v1/sessions/{id}/step", second.url))
+                .json(&json!({"ticks": 1})),
+        )
+        .await?;
+    assert_eq!(status, StatusCode::SERVICE_UNAVAILABLE, "{body}");
+    assert_eq!(body["error"]["code"], "busy", "{body}");
+    assert_eq!(retry.as_deref(), Some("1"), "Retry-After");
+    second.stop_with("TERM", "restoring").await?;
+    assert!(
+        std::fs::read(&journal)? == bytes,
+        "a replay that was stopped wrote to its journal"
+    );
+
+    // The next start replays the same journal again (and SIGINT stops it too).
+    let third = serve(dir.path(), None)?;
+    third
+        .wait(&id, "restoring again", |v| {
+            reason(v).starts_with("restoring")
+        })
+        .await?;
+    third.stop_with("INT", "restoring").await?;
+    assert!(std::fs::read(&journal)? == bytes);
+    Ok(())
+}

@@ -1,6 +1,7 @@
 //! The HTTP API against its own OpenAPI document: schemathesis (PyPI) fuzzes every route of a
-//! real `swarmstep serve` and this test fails on any 5xx, and on any answer whose status, content
-//! type or body the document does not give.
+//! real `swarmstep serve` with all of its checks, and this test fails on any disagreement: a
+//! 5xx, an answer whose status, content type, headers or body the document does not give, a
+//! request the document allows that is refused, one it forbids that is accepted.
 //!
 //! Schemathesis generates requests from `/openapi.json` (valid and invalid ones), follows the
 //! `Location` of created sessions, and checks every answer. So that most requests reach real
@@ -26,8 +27,8 @@ fn pinned() -> &'static str {
 const EXAMPLES: u32 = 100;
 /// Seed of the generated requests.
 const SEED: u64 = 1;
-/// The checks of the issue: no 5xx, and status, content type and body as documented.
-const CHECKS: &str = "not_a_server_error,status_code_conformance,content_type_conformance,response_schema_conformance";
+/// Every check schemathesis has.
+const CHECKS: &str = "all";
 /// Most ticks one step may ask for on the fuzzed server (a step of that many takes about a second).
 const MAX_STEP_TICKS: u64 = 1000;
 
@@ -224,6 +225,23 @@ parameters = { "path.id" = { dictionary = "doomed", probability = 0.5 } }
 [[operations]]
 include-name = "GET /web/{file}"
 parameters = { "path.file" = { dictionary = "web", probability = 0.7 } }
+
+# What JSON Schema cannot say, a request the document allows may still be refused with 422
+# for: a scenario config's rules across fields (a target inside the arena, a chain of colours
+# that have targets), the robots and the tick of a signal (names of this session's robots, a
+# tick not in its past), the modules and roles of this robot's brain. Every other refusal of
+# an allowed request is a disagreement.
+[[operations]]
+include-name = "POST /v1/sessions"
+checks = { positive_data_acceptance = { expected-statuses = [201, 401, 404, 409, 413, 422, 429] } }
+
+[[operations]]
+include-name = "POST /v1/sessions/{id}/signals"
+checks = { positive_data_acceptance = { expected-statuses = [201, 401, 404, 409, 422, 429, 503] } }
+
+[[operations]]
+include-name = "GET /v1/sessions/{id}/robots/{robot}/neurons"
+checks = { positive_data_acceptance = { expected-statuses = [200, 401, 404, 409, 422, 429, 502, 503] } }
 
 # A stream never ends by itself: read its first two events (the session and a tick frame).
 [[operations]]

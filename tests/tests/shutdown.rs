@@ -162,7 +162,7 @@ async fn sigterm_stops_a_server_whose_sessions_are_paused_running_or_waiting_for
     })
     .await?;
     s.wait(&waiting, "waiting for brains", |v| {
-        v["status"] == "waiting for brains"
+        v["status"] == "waiting_for_brains"
     })
     .await?;
     s.stop_with("TERM", "paused, running and waiting for brains")

@@ -127,8 +127,110 @@ fn is_null(bytes: &[u8]) -> bool {
     bytes.trim_ascii() == b"null"
 }
 
+/// `bytes` with every number that is an integer written as a float (`1050.0`, `2e3`) written
+/// as that integer: JSON Schema's `integer` is any number with no fractional part, so the
+/// document allows `{"ticks": 1050.0}`, and serde reads a `u64` only from digits. A float
+/// field reads the integer as the same value. Strings are left as they are; a number that is
+/// not an integer, or too large for 64 bits, too.
+fn integral_floats(bytes: &[u8]) -> std::borrow::Cow<'_, [u8]> {
+    let mut out: Option<Vec<u8>> = None;
+    let mut copied = 0;
+    let mut i = 0;
+    let mut in_string = false;
+    while i < bytes.len() {
+        let b = bytes[i];
+        if in_string {
+            match b {
+                b'\\' => i += 1,
+                b'"' => in_string = false,
+                _ => {}
+            }
+            i += 1;
+            continue;
+        }
+        if b == b'"' {
+            in_string = true;
+            i += 1;
+            continue;
+        }
+        if b == b'-' || b.is_ascii_digit() {
+            let start = i;
+            while i < bytes.len()
+                && matches!(bytes[i], b'0'..=b'9' | b'-' | b'+' | b'.' | b'e' | b'E')
+            {
+                i += 1;
+            }
+            let token = &bytes[start..i];
+            if token.iter().any(|c| matches!(c, b'.' | b'e' | b'E'))
+                && let Some(int) = integer_of(token)
+            {
+                let o = out.get_or_insert_with(|| Vec::with_capacity(bytes.len()));
+                o.extend_from_slice(&bytes[copied..start]);
+                o.extend_from_slice(int.as_bytes());
+                copied = i;
+            }
+            continue;
+        }
+        i += 1;
+    }
+    match out {
+        None => std::borrow::Cow::Borrowed(bytes),
+        Some(mut o) => {
+            o.extend_from_slice(&bytes[copied..]);
+            std::borrow::Cow::Owned(o)
+        }
+    }
+}
+
+/// The integer a float token stands for exactly, if it is one that fits 64 bits.
+fn integer_of(token: &[u8]) -> Option<String> {
+    let text = std::str::from_utf8(token).ok()?;
+    let (mantissa, exp) = match text.find(['e', 'E']) {
+        Some(at) => (&text[..at], text[at + 1..].parse::<i32>().ok()?),
+        None => (text, 0),
+    };
+    let (negative, mantissa) = match mantissa.strip_prefix('-') {
+        Some(m) => (true, m),
+        None => (false, mantissa),
+    };
+    let (int, frac) = mantissa.split_once('.').unwrap_or((mantissa, ""));
+    if int.is_empty() || !int.bytes().chain(frac.bytes()).all(|c| c.is_ascii_digit()) {
+        return None;
+    }
+    // The digits, and where the decimal point stands among them.
+    let digits = format!("{int}{frac}");
+    let point = i64::try_from(int.len()).ok()? + i64::from(exp);
+    let (whole, rest) = if point <= 0 {
+        ("", digits.as_str())
+    } else if point as usize >= digits.len() {
+        (digits.as_str(), "")
+    } else {
+        digits.split_at(point as usize)
+    };
+    if rest.bytes().any(|c| c != b'0') {
+        return None;
+    }
+    let zeros = (point as usize).saturating_sub(digits.len());
+    if zeros > 20 {
+        return None;
+    }
+    let whole = format!("{whole}{}", "0".repeat(zeros));
+    let magnitude: u64 = if whole.is_empty() {
+        0
+    } else {
+        whole.parse().ok()?
+    };
+    if negative {
+        let value = i64::try_from(magnitude).ok()?;
+        Some((-value).to_string())
+    } else {
+        Some(magnitude.to_string())
+    }
+}
+
 /// Parse `bytes` as a `T`, a JSON object: 400 if it is not JSON at all, 422 naming the field
-/// otherwise (`body` if it is not an object).
+/// otherwise (`body` if it is not an object). A number with no fractional part is read as an
+/// integer however it is written (`1050.0`).
 pub fn parse<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> {
     if let Some(kind) = not_an_object(bytes) {
         serde_json::from_slice::<serde::de::IgnoredAny>(bytes).map_err(not_json)?;
@@ -137,6 +239,10 @@ pub fn parse<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> {
             format!("the request body must be a JSON object ({{…}}), not {kind}"),
         ));
     }
+    if let Err(syntax) = serde_json::from_slice::<serde::de::IgnoredAny>(bytes) {
+        return Err(not_json(syntax));
+    }
+    let bytes = &*integral_floats(bytes);
     let mut de = serde_json::Deserializer::from_slice(bytes);
     let e = match serde_path_to_error::deserialize::<_, T>(&mut de) {
         Ok(v) => return de.end().map(|()| v).map_err(not_json),
@@ -269,6 +375,32 @@ mod tests {
 
     fn refused<T: DeserializeOwned + std::fmt::Debug>(body: &str) -> ApiError {
         parse::<T>(body.as_bytes()).expect_err(body)
+    }
+
+    #[test]
+    fn integers_written_as_floats_are_integers() {
+        for (body, want) in [
+            (r#"{"until": {"ticks": 1050.0}}"#, Some(1050)),
+            (r#"{"until": {"ticks": 1.05e3}}"#, Some(1050)),
+            (r#"{"until": {"ticks": 2E+1}}"#, Some(20)),
+            (r#"{"until": {"ticks": 0.0}, "max_ticks": 3.000}"#, Some(0)),
+            (r#"{"until": {"ticks": 1050.5}}"#, None),
+            (r#"{"until": {"ticks": 1e30}}"#, None),
+            (r#"{"until": {"ticks": -1.0}}"#, None),
+        ] {
+            let got = parse::<Run>(body.as_bytes()).ok().map(|r| match r.until {
+                crate::hosting::Until::Ticks(t) => t,
+                other => panic!("{other:?}"),
+            });
+            assert_eq!(got, want, "{body}");
+        }
+        // Inside strings nothing changes; floats stay floats where they are not integers.
+        assert_eq!(
+            &*integral_floats(br#"{"a": "1.0", "b": 2.5, "c": [3.0, -4e0], "d": "x\"5.0"}"#),
+            br#"{"a": "1.0", "b": 2.5, "c": [3, -4], "d": "x\"5.0"}"#
+        );
+        let s = parse::<Signal>(br#"{"value": 1.0}"#).expect("signal");
+        assert_eq!(s.value.to_bits(), 1.0f32.to_bits());
     }
 
     #[test]

@@ -66,6 +66,19 @@ pub fn exact(doc: &mut Value, limits: &Limits) {
             json!([{"required": ["preset"]}, {"required": ["config"]}]),
         );
         s.insert("not".into(), json!({"required": ["preset", "config"]}));
+        // Either is given as a value: `"config": null` is no config.
+        if let Some(Value::Object(p)) = s.get_mut("properties") {
+            if let Some(config) = p.get_mut("config") {
+                *config = json!({"$ref": "#/components/schemas/ScenarioConfig"});
+            }
+            if let Some(Value::Object(preset)) = p.get_mut("preset") {
+                preset.insert("type".into(), json!("string"));
+            }
+        }
+    }
+    // `PATCH /v1/sessions/{id}`: `pace` must be given (a number, or `null` for unpaced).
+    if let Some(Value::Object(s)) = doc.pointer_mut(&format!("{schemas}/SessionPatch")) {
+        s.insert("required".into(), json!(["pace"]));
     }
     // The scenario config: names as the validation takes them, a chain of two colours at
     // least, and a shipped scenario as the example (a valid custom config to start from).
@@ -102,14 +115,18 @@ pub fn exact(doc: &mut Value, limits: &Limits) {
     }
 }
 
-/// utoipa writes a `u64` as `int64` with `minimum: 0`, whose maximum is 2⁶³−1; the server
-/// takes every `u64`, so say so.
+/// utoipa writes a `u64` as `int64` with `minimum: 0`, whose maximum is 2⁶³−1 (and a `u32`
+/// as `int32`, 2³¹−1); the server takes every `u64` (`u32`), so say so.
 fn unsigned(v: &mut Value) {
     match v {
         Value::Object(m) => {
             if m.get("format") == Some(&json!("int64")) && m.get("minimum") == Some(&json!(0)) {
                 m.insert("format".into(), json!("uint64"));
                 m.entry("maximum").or_insert(json!(u64::MAX));
+            }
+            if m.get("format") == Some(&json!("int32")) && m.get("minimum") == Some(&json!(0)) {
+                m.insert("format".into(), json!("uint32"));
+                m.entry("maximum").or_insert(json!(u32::MAX));
             }
             m.values_mut().for_each(unsigned);
         }

@@ -92,6 +92,8 @@ pub struct Conn {
     last_active: AtomicU64,
     /// Told to close (it gave way to a new connection).
     pub evicted: Notify,
+    /// Closed: its socket is gone (told when its slot is dropped).
+    pub closed: Notify,
 }
 
 /// The open connections.
@@ -116,6 +118,7 @@ pub struct Slot {
 impl Drop for Slot {
     fn drop(&mut self) {
         lock(&self.table.open).remove(&self.conn.id);
+        self.conn.closed.notify_one();
     }
 }
 
@@ -184,9 +187,11 @@ impl Connections {
     }
 
     /// A place for a new connection from `ip`: at a cap, the longest-idle connection (of `ip`
-    /// first, if `ip` is at its own cap) is told to close and the new one takes its place;
-    /// `None` if every candidate has a request in flight (refuse the new one).
-    pub fn admit(self: &Arc<Self>, ip: IpAddr) -> Option<Slot> {
+    /// first, if `ip` is at its own cap) is told to close and the new one takes its place (the
+    /// one told is returned too: wait for its `closed` before accepting more, so that closing
+    /// sockets do not pile up past the cap); `None` if every candidate has a request in flight
+    /// (refuse the new one).
+    pub fn admit(self: &Arc<Self>, ip: IpAddr) -> Option<(Slot, Option<Arc<Conn>>)> {
         let mut open = lock(&self.open);
         let from_ip = open.values().filter(|c| c.ip == ip).count();
         let idlest = |only_ip: bool| {
@@ -203,7 +208,7 @@ impl Connections {
         } else {
             None
         };
-        match give_way {
+        let gave_way = match give_way {
             Some(None) => {
                 self.refused.fetch_add(1, Ordering::Relaxed);
                 return None;
@@ -213,9 +218,10 @@ impl Connections {
                 open.remove(&old.id);
                 old.evicted.notify_one();
                 self.evicted.fetch_add(1, Ordering::Relaxed);
+                Some(old)
             }
-            None => {}
-        }
+            None => None,
+        };
         let id = self.next.fetch_add(1, Ordering::Relaxed);
         let conn = Arc::new(Conn {
             id,
@@ -223,12 +229,16 @@ impl Connections {
             in_flight: AtomicUsize::new(0),
             last_active: AtomicU64::new(self.start.elapsed().as_millis() as u64),
             evicted: Notify::new(),
+            closed: Notify::new(),
         });
         open.insert(id, conn.clone());
-        Some(Slot {
-            table: self.clone(),
-            conn,
-        })
+        Some((
+            Slot {
+                table: self.clone(),
+                conn,
+            },
+            gave_way,
+        ))
     }
 }
 
@@ -241,11 +251,13 @@ mod tests {
         let t = Connections::new(ConnectionLimits { max: 3, per_ip: 2 });
         let a: IpAddr = "10.0.0.1".parse().expect("ip");
         let b: IpAddr = "10.0.0.2".parse().expect("ip");
-        let a1 = t.admit(a).expect("room");
-        let a2 = t.admit(a).expect("room");
+        let (a1, none) = t.admit(a).expect("room");
+        assert!(none.is_none());
+        let (a2, _) = t.admit(a).expect("room");
         let busy = a2.conn.begin(t.start());
         // a is at its own cap: its idle a1 gives way.
-        let a3 = t.admit(a).expect("a1 gives way");
+        let (a3, gave_way) = t.admit(a).expect("a1 gives way");
+        assert_eq!(gave_way.map(|c| c.id), Some(a1.conn.id));
         assert_eq!(t.open(), 2);
         assert!(!lock(&t.open).contains_key(&a1.conn.id));
         drop(a1);
@@ -253,11 +265,12 @@ mod tests {
         let _busy3 = a3.conn.begin(t.start());
         // Both of a's connections are busy: another from a is refused, b still gets in.
         assert!(t.admit(a).is_none());
-        let b1 = t.admit(b).expect("room");
+        let (b1, _) = t.admit(b).expect("room");
         assert_eq!(t.open(), 3);
         // At the cap, the idle one (b1) gives way to a new peer.
         let c: IpAddr = "10.0.0.3".parse().expect("ip");
-        let _c1 = t.admit(c).expect("b1 gives way");
+        let c1 = t.admit(c).expect("b1 gives way");
+        assert_eq!(c1.1.map(|c| c.id), Some(b1.conn.id));
         assert!(!lock(&t.open).contains_key(&b1.conn.id));
         drop(busy);
         assert_eq!(t.refused.load(Ordering::Relaxed), 1);

@@ -60,7 +60,7 @@ pub async fn serve(
                 continue;
             }
         };
-        let Some(slot) = connections.admit(peer.ip()) else {
+        let Some((slot, gave_way)) = connections.admit(peer.ip()) else {
             refuse(tcp, &connections);
             continue;
         };
@@ -97,6 +97,11 @@ pub async fn serve(
             }
             drop(slot);
         });
+        // The connection that gave way closes before the next is accepted: closing sockets
+        // never pile up past the cap (a bound on the wait, should its task be slow to run).
+        if let Some(old) = gave_way {
+            let _ = tokio::time::timeout(Duration::from_millis(200), old.closed.notified()).await;
+        }
     }
     drop(listener);
     // Requests in flight answer at once (sessions stop after their tick in flight); a

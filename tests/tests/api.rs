@@ -1183,6 +1183,7 @@ async fn the_openapi_document_lists_every_route() {
         ("get", "/healthz"),
         ("get", "/v1/server"),
         ("get", "/openapi.json"),
+        ("get", "/metrics"),
         ("get", "/v1/presets"),
         ("get", "/v1/presets/{name}"),
         ("get", "/v1/sessions"),

@@ -124,9 +124,13 @@ fn tick_of(s: &Value) -> u64 {
     s["tick"].as_u64().unwrap_or_default()
 }
 
-/// The replay is over (the reason of a session being restored is exactly this until then).
+/// The replay is over (the reason of a session being restored starts with this until then,
+/// and says how far the replay is).
 fn restored(s: &Value) -> bool {
-    s["reason"] != "restoring: replaying its journal"
+    !s["reason"]
+        .as_str()
+        .unwrap_or_default()
+        .starts_with("restoring: replaying its journal")
 }
 
 #[tokio::test]

@@ -133,7 +133,9 @@ fn read_inside(dir: &std::path::Path, name: &str) -> std::io::Result<Inside> {
         Err(e) => return Err(e),
     };
     if !path.starts_with(&root) {
-        return Ok(Inside::Refused("its real path is outside the --web-dir"));
+        return Ok(Inside::Refused(
+            "its real path (symlinks resolved) is not inside the --web-dir",
+        ));
     }
     let mut file = match std::fs::File::open(&path) {
         Ok(f) => f,
@@ -146,7 +148,7 @@ fn read_inside(dir: &std::path::Path, name: &str) -> std::io::Result<Inside> {
     }
     if meta.nlink() > 1 {
         return Ok(Inside::Refused(
-            "it is a hard link (a file with more than one name), which may be a file from outside the --web-dir",
+            "it is a hard link (a file with more than one name), which may be any file of the machine",
         ));
     }
     let mut bytes = Vec::new();

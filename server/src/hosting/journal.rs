@@ -275,8 +275,17 @@ impl Journal {
             .append(true)
             .open(&path)?;
         let line = record_of(&Entry::Created(Box::new(created)))?;
+        let metrics = crate::metrics::global();
+        let began = std::time::Instant::now();
         file.write_all(&line)?;
+        let wrote = std::time::Instant::now();
+        metrics
+            .journal_write_seconds
+            .observe((wrote - began).as_secs_f64());
         file.sync_data()?;
+        metrics
+            .journal_fsync_seconds
+            .observe(wrote.elapsed().as_secs_f64());
         sync_dir(dir)?;
         if let Some(parent) = dir.parent() {
             sync_dir(parent)?;

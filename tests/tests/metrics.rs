@@ -1,12 +1,54 @@
-//! `GET /metrics` of the real `swarmstep serve`: behind the token, read by a real Prometheus
-//! text-format parser, with every family the server promises, and counters that move with
+//! `GET /metrics` of the real `swarmstep serve`: behind the token, read by the Prometheus
+//! project's own OpenMetrics parser (`prometheus_client`, PyPI, pinned in
+//! tests/requirements.txt), with every family the server promises, and counters that move with
 //! what the server does (ticks, journal writes and fsyncs, HTTP requests by route and status).
 
 use anyhow::{Context, Result, bail};
-use prometheus_parse::{Sample, Scrape, Value};
 use reqwest::StatusCode;
-use serde_json::json;
+use serde_json::{Value, json};
+use std::io::Write;
+use std::process::{Command, Stdio};
 use swarmstep_tests::Kill;
+
+/// Every sample of an OpenMetrics text, as `prometheus_client`'s parser reads it: `[name,
+/// labels, value]` (the parser fails on anything that is not OpenMetrics).
+const PARSE: &str = r#"
+import json, sys
+from prometheus_client.openmetrics.parser import text_string_to_metric_families
+out = []
+for family in text_string_to_metric_families(sys.stdin.read()):
+    for s in family.samples:
+        out.append([s.name, s.labels, s.value])
+print(json.dumps(out))
+"#;
+
+/// The samples of one scrape.
+struct Scrape(Vec<(String, serde_json::Map<String, Value>, f64)>);
+
+fn parse(text: &str) -> Result<Scrape> {
+    let mut child = Command::new("python3")
+        .args(["-c", PARSE])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .context("python3 (tests/run installs prometheus_client from tests/requirements.txt)")?;
+    child
+        .stdin
+        .take()
+        .context("stdin")?
+        .write_all(text.as_bytes())?;
+    let out = child.wait_with_output()?;
+    if !out.status.success() {
+        bail!(
+            "the OpenMetrics parser refused the scrape: {}\n{text}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    let samples: Vec<(String, serde_json::Map<String, Value>, f64)> =
+        serde_json::from_slice(&out.stdout)?;
+    Ok(Scrape(samples))
+}
 
 struct Serve {
     _child: Kill,
@@ -70,7 +112,7 @@ impl Serve {
             .to_string();
         assert!(ty.starts_with("application/openmetrics-text"), "{ty}");
         let text = res.text().await?;
-        Ok(Scrape::parse(text.lines().map(|l| Ok(l.to_string())))?)
+        parse(&text)
     }
 }
 
@@ -139,10 +181,10 @@ async fn metrics_are_behind_the_token_parse_and_move_with_activity() -> Result<(
         value(&after, name, labels) - value(&before, name, labels)
     };
     assert!(moved("swarmstep_ticks_total", &[]) >= 40.0);
-    assert!(moved("swarmstep_tick_duration_seconds", &[]) >= 40.0);
+    assert!(moved("swarmstep_tick_duration_seconds_count", &[]) >= 40.0);
     // The creation, the step's ticks and the signal were written; creation and signal synced.
-    assert!(moved("swarmstep_journal_write_duration_seconds", &[]) >= 3.0);
-    assert!(moved("swarmstep_journal_fsync_duration_seconds", &[]) >= 2.0);
+    assert!(moved("swarmstep_journal_write_duration_seconds_count", &[]) >= 3.0);
+    assert!(moved("swarmstep_journal_fsync_duration_seconds_count", &[]) >= 2.0);
     let step = [
         ("route", "/v1/sessions/{id}/step"),
         ("method", "POST"),

@@ -144,6 +144,10 @@ class Client(Closing):
         """``GET /openapi.json``: the OpenAPI document of every route."""
         return self._get("openapi_json", d.as_json_object)
 
+    def metrics(self) -> str:
+        """``GET /metrics``: the server's metrics in the OpenMetrics text format."""
+        return self.request("metrics").text
+
     def server(self) -> ServerView:
         """``GET /v1/server``: the server's version, durability, limits and Zenoh endpoints (the
         ``brain_endpoint`` a remote brain connects to)."""

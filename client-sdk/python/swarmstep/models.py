@@ -2197,7 +2197,7 @@ class SessionPatch:
 
     # The pace of the run in progress (as in `POST …/run`); `null`: unpaced from now on.
     # Required.
-    pace: float | None = None
+    pace: float | None
     raw: dict[str, Any] = dataclasses.field(default_factory=dict, repr=False, compare=False)
 
     @classmethod
@@ -2641,6 +2641,7 @@ class Route(NamedTuple):
 ROUTES: dict[str, Route] = {
     "index": Route("GET", "/", 200, "text/html"),
     "healthz": Route("GET", "/healthz", 200, "Health"),
+    "metrics": Route("GET", "/metrics", 200, "application/openmetrics-text"),
     "openapi_json": Route("GET", "/openapi.json", 200, "dict[str, Any]"),
     "list_presets": Route("GET", "/v1/presets", 200, "list[PresetInfo]"),
     "get_preset": Route("GET", "/v1/presets/{name}", 200, "dict[str, Any]"),

@@ -22,6 +22,7 @@ PROTOCOL_MD = PACKAGE.parents[1] / "docs" / "PROTOCOL.md"
 METHODS = {
     "healthz": "health",
     "openapi_json": "openapi",
+    "metrics": "metrics",
     "server": "server",
     "patch_session": "set_pace",
     "list_presets": "presets",
@@ -87,8 +88,8 @@ def test_every_route_has_a_client_method_returning_its_schema(client: Client) ->
         elif route.response.startswith("list["):
             inner = typing.get_args(returned)
             assert inner and inner[0].__name__ == route.response[5:-1], (operation, returned)
-        elif operation == "export_file":
-            assert returned is str  # CSV, SVG or JSON, as text
+        elif operation in ("export_file", "metrics"):
+            assert returned is str  # CSV, SVG or JSON; OpenMetrics: as text
         else:
             expected = "dict" if route.response == "dict[str, Any]" else route.response
             assert name == expected, (operation, name, route.response)

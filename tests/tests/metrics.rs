@@ -118,25 +118,27 @@ impl Serve {
 
 /// The value of the sample `name` whose labels include `labels` (summed over the others).
 fn value(s: &Scrape, name: &str, labels: &[(&str, &str)]) -> f64 {
-    s.samples
-        .iter()
-        .filter(|x| x.metric == name)
-        .filter(|x| labels.iter().all(|(k, v)| x.labels.get(k) == Some(v)))
-        .map(|x| match &x.value {
-            Value::Counter(v) | Value::Gauge(v) | Value::Untyped(v) => *v,
-            Value::Histogram(buckets) => buckets
+    s.0.iter()
+        .filter(|(n, _, _)| n == name)
+        .filter(|(_, l, _)| {
+            labels
                 .iter()
-                .find(|b| b.less_than.is_infinite())
-                .map_or(0.0, |b| b.count),
-            Value::Summary(_) => 0.0,
+                .all(|(k, v)| l.get(*k).and_then(Value::as_str) == Some(*v))
         })
+        .map(|(_, _, v)| *v)
         .sum()
 }
 
-fn families(s: &Scrape) -> std::collections::BTreeSet<&str> {
-    s.samples
-        .iter()
-        .map(|x: &Sample| x.metric.as_str())
+/// The metric families (a histogram's samples are `_bucket`, `_count`, `_sum`).
+fn families(s: &Scrape) -> std::collections::BTreeSet<String> {
+    s.0.iter()
+        .map(|(n, _, _)| {
+            ["_bucket", "_count", "_sum", "_created"]
+                .iter()
+                .find_map(|suffix| n.strip_suffix(suffix))
+                .unwrap_or(n)
+                .to_string()
+        })
         .collect()
 }
 

@@ -244,12 +244,21 @@ pub struct StepOutcome {
 #[serde(deny_unknown_fields)]
 #[cfg_attr(feature = "openapi", schema(example = json!({"preset": "paper-sim1", "seed": 7})))]
 pub struct CreateSession {
-    /// A shipped scenario (`GET /v1/presets`).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// A shipped scenario (`GET /v1/presets`). Left out or a name: `null` is refused.
+    #[serde(
+        default,
+        deserialize_with = "given",
+        skip_serializing_if = "Option::is_none"
+    )]
     #[cfg_attr(feature = "openapi", schema(example = "paper-sim1"))]
     pub preset: Option<String>,
-    /// A full scenario config (start from `GET /v1/presets/{name}`).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// A full scenario config (start from `GET /v1/presets/{name}`). Left out or a config:
+    /// `null` is refused.
+    #[serde(
+        default,
+        deserialize_with = "given",
+        skip_serializing_if = "Option::is_none"
+    )]
     pub config: Option<Box<ScenarioConfig>>,
     /// Seed of the run; default: the scenario's own.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -350,6 +359,15 @@ pub struct SessionPatch {
     )]
     #[cfg_attr(feature = "openapi", schema(value_type = Option<f64>, exclusive_minimum = 0.0))]
     pub pace: Option<Option<f64>>,
+}
+
+/// A field that may be left out but not given as `null`.
+fn given<'de, D, T>(d: D) -> Result<Option<T>, D::Error>
+where
+    D: serde::Deserializer<'de>,
+    T: Deserialize<'de>,
+{
+    T::deserialize(d).map(Some)
 }
 
 /// A field that may be `null`: `Some(None)` when given as `null`, `None` when left out.

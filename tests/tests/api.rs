@@ -1020,6 +1020,15 @@ async fn errors_have_one_shape_and_the_right_status() {
         assert_eq!(r.error()["field"], "body", "{path} {body}: {}", r.body);
         assert!(r.message().contains("JSON object"), "{}", r.message());
     }
+    // `config` and `preset` may be left out, never `null`; integers may be written as floats.
+    let r = s
+        .post(
+            "/v1/sessions",
+            json!({"preset": "paper-sim1", "config": null}),
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", r.body);
+    assert_eq!(r.error()["field"], "config", "{}", r.body);
     assert_eq!(s.get("/v1/sessions").await.body, before, "nothing changed");
     let r = s.get(&format!("/v1/sessions/{id}/signals")).await;
     assert_eq!(r.body, json!([]), "no signal");

@@ -565,7 +565,7 @@ class CreateSession:
     # makes r1's brain attach over Zenoh (docs/PROTOCOL.md).
     brains: dict[str, Any] | None = None
     config: ScenarioConfig | None = None
-    # A shipped scenario (`GET /v1/presets`).
+    # A shipped scenario (`GET /v1/presets`). Left out or a name: `null` is refused.
     preset: str | None = None
     remote: RemoteOptions | None = None
     # Seed of the run; default: the scenario's own.

@@ -2666,7 +2666,7 @@ ROUTES: dict[str, Route] = {
     "get_config": Route("GET", "/v1/sessions/{id}/config", 200, "dict[str, Any]"),
     "events": Route("GET", "/v1/sessions/{id}/events", 200, "EventsPage"),
     "export_list": Route("GET", "/v1/sessions/{id}/export", 200, "list[ExportFile]"),
-    "export_file": Route("GET", "/v1/sessions/{id}/export/{file}", 200, "dict[str, Any]"),
+    "export_file": Route("GET", "/v1/sessions/{id}/export/{file}", 200, "Any"),
     "history": Route("GET", "/v1/sessions/{id}/history", 200, "HistoryView"),
     "pause": Route("POST", "/v1/sessions/{id}/pause", 200, "SessionInfo"),
     "reset": Route("POST", "/v1/sessions/{id}/reset", 200, "SessionInfo"),

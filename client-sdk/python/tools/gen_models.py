@@ -359,6 +359,9 @@ class Generator:
                     response = f"list[{_ref_name(schema['items']['$ref'])}]"
                 elif schema:
                     response = "dict[str, Any]"
+                elif schema == {}:
+                    # Any JSON value (an export's `.json` file: an object or a list).
+                    response = "Any"
                 elif content:
                     response = next(iter(content))
                 resp = f'"{response}"' if response else "None"

@@ -456,11 +456,11 @@ pub async fn export_list(
     tag = "inspect",
     params(("id" = String, Path, description = "Session id"), ("file" = String, Path, description = "File name, e.g. `bias.csv`")),
     responses(
-        (status = 200, description = "The file, typed by its extension: `.csv` as CSV, `.svg` as SVG, `.json` as JSON",
+        (status = 200, description = "The file, typed by its extension: `.csv` as CSV, `.svg` as SVG, `.json` as JSON (an object; `signals.json` is a list)",
             content(
                 (String = "text/csv"),
                 (String = "image/svg+xml"),
-                (Object = "application/json"),
+                (serde_json::Value = "application/json"),
             )
         ),
         SessionErrors,

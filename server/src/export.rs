@@ -229,6 +229,8 @@ fn plot_bias(exp: &Experiment) -> PlotResult {
                 ("sans-serif", 16),
             )
             .margin(10)
+            // Room on the right for the legend, which would cover curves inside the plot.
+            .margin_right(LEGEND_WIDTH)
             .x_label_area_size(30)
             .y_label_area_size(40)
             .build_cartesian_2d(0u32..max_x, 0f64..23f64)?;
@@ -237,32 +239,44 @@ fn plot_bias(exp: &Experiment) -> PlotResult {
             .x_desc("reward e_r")
             .y_desc("g_A V_thresh")
             .draw()?;
-        chart
-            .draw_series(LineSeries::new(
-                [(0, i_ina), (max_x, i_ina)],
-                BLACK.stroke_width(1),
-            ))?
-            .label("I_ina")
-            .legend(|(x, y)| PathElement::new([(x, y), (x + 15, y)], BLACK));
+        chart.draw_series(LineSeries::new(
+            [(0, i_ina), (max_x, i_ina)],
+            BLACK.stroke_width(1),
+        ))?;
         for (k, c) in h.colours().iter().enumerate() {
             let col = colour_of(c, k);
             let start = std::iter::once((0u32, exp.config().brain.bias_init));
             let pts = start.chain(h.rewards().iter().map(|row| (row.index, row.bias[r][k])));
-            chart
-                .draw_series(LineSeries::new(pts, col.stroke_width(2)))?
-                .label(c.as_str())
-                .legend(move |(x, y)| PathElement::new([(x, y), (x + 15, y)], col.stroke_width(2)));
+            chart.draw_series(LineSeries::new(pts, col.stroke_width(2)))?;
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()?;
+        // The legend right of the plot, in the panel's margin: inside, it covered curves.
+        let (xs, ys) = chart.plotting_area().get_pixel_range();
+        let entries = std::iter::once(("I_ina".to_string(), BLACK.stroke_width(1))).chain(
+            h.colours()
+                .iter()
+                .enumerate()
+                .map(|(k, c)| (c.clone(), colour_of(c, k).stroke_width(2))),
+        );
+        for (i, (label, style)) in entries.enumerate() {
+            let y = ys.start + 8 + 16 * i as i32;
+            root.draw(&PathElement::new(
+                [(xs.end + 8, y), (xs.end + 23, y)],
+                style,
+            ))?;
+            root.draw(&Text::new(
+                label,
+                (xs.end + 28, y - 6),
+                ("sans-serif", 12).into_font(),
+            ))?;
+        }
     }
     root.present()?;
     drop(root);
     Ok(svg)
 }
+
+/// Pixels right of a bias panel's plot for its legend.
+const LEGEND_WIDTH: u32 = 90;
 
 fn plot_targets(exp: &Experiment) -> PlotResult {
     let h = exp.history();
@@ -308,10 +322,7 @@ fn plot_targets(exp: &Experiment) -> PlotResult {
                 pts.push((reach.tick, n));
             }
             pts.push((max_x, h.reached(r, k)));
-            chart
-                .draw_series(LineSeries::new(pts, col.stroke_width(2)))?
-                .label(c.as_str())
-                .legend(move |(x, y)| PathElement::new([(x, y), (x + 15, y)], col.stroke_width(2)));
+            chart.draw_series(LineSeries::new(pts, col.stroke_width(2)))?;
         }
         chart
             .configure_series_labels()

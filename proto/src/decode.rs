@@ -314,6 +314,15 @@ pub fn check_claim(c: &Claim) -> Result<(), ConfigError> {
             format!("{:?} is not a brain id (32 lowercase hex digits)", c.brain),
         ));
     }
+    if !crate::lease::is_key_share(&c.key_share) {
+        return Err(err(
+            "key_share",
+            format!(
+                "{:?} is not an X25519 key share (64 lowercase hex digits; protocol version 4, docs/PROTOCOL.md \"Lease keys\")",
+                c.key_share
+            ),
+        ));
+    }
     match (c.all, c.robots.is_empty()) {
         (true, false) => {
             return Err(err(
@@ -342,6 +351,16 @@ pub fn claim(bytes: &[u8]) -> Result<Claim, DecodeError> {
 /// The rules of a claim's reply: this protocol version, and every setup valid.
 pub fn check_claim_reply(r: &ClaimReply) -> Result<(), ConfigError> {
     version(r.protocol_version)?;
+    if let Some(k) = r
+        .key_share
+        .as_deref()
+        .filter(|k| !crate::lease::is_key_share(k))
+    {
+        return Err(err(
+            "key_share",
+            format!("{k:?} is not an X25519 key share (64 lowercase hex digits)"),
+        ));
+    }
     for (i, s) in r.setups.iter().enumerate() {
         check_brain_setup(s).map_err(|e| err(format!("setups[{i}].{}", e.field), e.message))?;
     }
@@ -717,6 +736,7 @@ mod tests {
             all,
             take_over: false,
             tick_encoding: crate::wire::TickEncoding::Binary,
+            key_share: "8520f0098930a754748b7ddcb43ef75a0dbf3a0d26381af4eba4a98eaa9b4e6a".into(),
         };
         let c = claim_of(&["r1", "r2"], false);
         assert_eq!(claim(&bytes(&c)), Ok(c.clone()));
@@ -733,6 +753,17 @@ mod tests {
         let mut bad = c.clone();
         bad.session = "s/1".into();
         assert_eq!(field_of(claim(&bytes(&bad))), "session");
+        for share in ["", "8520F009", &"ab".repeat(33)] {
+            let mut bad = c.clone();
+            bad.key_share = share.into();
+            assert_eq!(field_of(claim(&bytes(&bad))), "key_share");
+        }
+        // A version 3 claim has no key share (the server names the versions before it decodes).
+        let old = claim(
+            br#"{"protocol_version": 3, "session": "s1", "brain": "5d41402abc4b2a76b9719d911017c592", "robots": ["r1"]}"#,
+        )
+        .unwrap_err();
+        assert!(old.to_string().contains("key_share"), "{old}");
         let mut bad = c;
         bad.protocol_version = 2;
         assert_eq!(field_of(claim(&bytes(&bad))), "protocol_version");
@@ -759,8 +790,14 @@ mod tests {
             setups: vec![setup.clone()],
             refused: None,
             tick_encoding: crate::wire::TickEncoding::Json,
+            key_share: Some(
+                "de9edb7d7b7dc1b4d35b61c2ece435373f8343c85b78674dadfc7e146f882b4f".into(),
+            ),
         };
         assert_eq!(claim_reply(&bytes(&reply)), Ok(reply.clone()));
+        let mut r = reply.clone();
+        r.key_share = Some("not a share".into());
+        assert_eq!(field_of(claim_reply(&bytes(&r))), "key_share");
         let mut r = reply.clone();
         r.setups[0].colours.pop();
         assert_eq!(field_of(claim_reply(&bytes(&r))), "setups[0].colours");

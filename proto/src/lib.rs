@@ -11,6 +11,7 @@ pub mod config;
 pub mod decode;
 pub mod event;
 pub mod frame;
+pub mod lease;
 pub mod remote;
 pub mod replay;
 pub mod snapshot;
@@ -29,5 +30,6 @@ pub use validate::{ConfigError, validate};
 /// Version of the wire protocol. Every frame and command carries it; a peer of another version
 /// is refused. Version 2: every remote-brain message is signed with the session's attach key.
 /// Version 3: brain processes by id, leases (epochs), one batched tick query per brain, reset and
-/// take-over as lease queries (docs/PROTOCOL.md).
-pub const PROTOCOL_VERSION: u32 = 3;
+/// take-over as lease queries. Version 4: every message after the claim signed with the brain's
+/// lease key, agreed in the claim ([`lease`]; docs/PROTOCOL.md).
+pub const PROTOCOL_VERSION: u32 = 4;

@@ -1,7 +1,8 @@
-//! Zenoh key expressions and the messages of remote brains (docs/PROTOCOL.md, version 3): a brain
+//! Zenoh key expressions and the messages of remote brains (docs/PROTOCOL.md, version 4): a brain
 //! process (named by its brain id) claims robots, holds each by a lease (an epoch), gets one
 //! batched query per tick with the frames of every robot it holds, and answers lease and state
-//! queries. Every message is signed with the session's attach key ([`crate::attach`]) over
+//! queries. A claim and its reply are signed with the session's attach key ([`crate::attach`]),
+//! every other message with the brain's lease key ([`crate::lease`]), over
 //! `<session>/<brain>`.
 
 use crate::brain::BrainParams;
@@ -100,6 +101,9 @@ pub struct Claim {
     /// How this brain wants its tick queries and replies encoded (absent: JSON).
     #[serde(default, skip_serializing_if = "TickEncoding::is_json")]
     pub tick_encoding: TickEncoding,
+    /// The brain's X25519 public key for this claim, 64 lowercase hex digits
+    /// ([`crate::lease`]).
+    pub key_share: String,
 }
 
 /// The server's answer to a [`Claim`] (signed as [`crate::attach::Kind::ClaimReply`]): one setup
@@ -118,6 +122,10 @@ pub struct ClaimReply {
     /// the encoding of each query.
     #[serde(default, skip_serializing_if = "TickEncoding::is_json")]
     pub tick_encoding: TickEncoding,
+    /// The server's X25519 public key when this reply agrees a new lease key with the brain
+    /// ([`crate::lease`]); absent when the brain keeps the one it has, or the claim is refused.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub key_share: Option<String>,
 }
 
 /// Why a claim was refused.
@@ -322,6 +330,7 @@ mod tests {
             setups: vec![setup],
             refused: None,
             tick_encoding: TickEncoding::Binary,
+            key_share: None,
         };
         let text = serde_json::to_string(&reply).expect("serialise");
         let back: ClaimReply = serde_json::from_str(&text).expect("parse");

@@ -284,9 +284,10 @@ pub fn claim() -> impl Strategy<Value = Claim> {
         any::<bool>(),
         any::<bool>(),
         prop_oneof![Just(TickEncoding::Json), Just(TickEncoding::Binary)],
+        text(),
     )
         .prop_map(
-            |(protocol_version, session, brain, robots, all, take_over, tick_encoding)| Claim {
+            |(
                 protocol_version,
                 session,
                 brain,
@@ -294,6 +295,18 @@ pub fn claim() -> impl Strategy<Value = Claim> {
                 all,
                 take_over,
                 tick_encoding,
+                key_share,
+            )| {
+                Claim {
+                    protocol_version,
+                    session,
+                    brain,
+                    robots,
+                    all,
+                    take_over,
+                    tick_encoding,
+                    key_share,
+                }
             },
         )
 }

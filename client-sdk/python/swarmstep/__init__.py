@@ -1,7 +1,7 @@
 """swarmstep: the Python client of the swarmstep co-simulation server.
 
 - :class:`Client` — every route of the HTTP API (docs/API.md), typed answers, :class:`ApiError`.
-- :class:`Brain` and :func:`serve` — a remote brain over Zenoh (docs/PROTOCOL.md, version 3).
+- :class:`Brain` and :func:`serve` — a remote brain over Zenoh (docs/PROTOCOL.md, version 4).
 - :class:`LocalServer` — a ``swarmstep serve`` process of your own, on free loopback ports.
 - ``swarmstep.gym`` — Gymnasium and PettingZoo environments (``pip install swarmstep[gym]``).
 - :func:`sweep` — a ``swarmstep sweep`` as Ray tasks, merged (``pip install swarmstep[ray]``).

@@ -1,6 +1,6 @@
 """Remote brains in Python: subclass :class:`Brain`, hand a factory to :func:`serve`.
 
-``serve`` speaks docs/PROTOCOL.md (version 3) for every robot it is given, in one process: it
+``serve`` speaks docs/PROTOCOL.md (version 4) for every robot it is given, in one process: it
 claims them, builds one brain per setup, answers the lease queries (attach check, reset,
 take-over), steps each brain once per tick and answers a frame sent again with the command it
 already sent, answers digest and snapshot queries, and stops when the session ends or its robots

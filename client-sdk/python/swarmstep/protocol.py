@@ -1,4 +1,5 @@
-"""The remote-brain wire of docs/PROTOCOL.md (version 3): messages, key expressions, signatures.
+"""The remote-brain wire of docs/PROTOCOL.md (version 4): messages, key expressions, signatures,
+lease keys.
 
 Pure: no Zenoh, no IO. Every message a brain receives is decoded here into a typed value that
 keeps its JSON as ``raw``; every message a brain sends is built here. Invariant: the bytes that
@@ -16,10 +17,14 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from cryptography.hazmat.primitives import hashes
+from cryptography.hazmat.primitives.asymmetric.x25519 import X25519PrivateKey, X25519PublicKey
+from cryptography.hazmat.primitives.kdf.hkdf import HKDF
+
 from . import _decode as d
 from .errors import DecodeError
 
-PROTOCOL_VERSION = 3
+PROTOCOL_VERSION = 4
 
 # The kinds of signed messages (the first word of the signed text).
 CLAIM = "claim"
@@ -75,10 +80,18 @@ def is_digest(text: str) -> bool:
     return bool(_HEX64.match(text))
 
 
+def is_key_share(text: str) -> bool:
+    """Whether `text` has the form of a key share: 64 lowercase hex digits."""
+    return bool(_HEX64.match(text))
+
+
 # -- signatures --------------------------------------------------------------------------------
 class Signer:
-    """HMAC-SHA256 signatures under a session's attach key, for one brain id:
-    ``hex(HMAC(key, "<kind> <session>/<brain>\\n" + body))``."""
+    """HMAC-SHA256 signatures under one key, for one brain id:
+    ``hex(HMAC(key, "<kind> <session>/<brain>\\n" + body))``.
+
+    The key is the session's attach key for a claim and its reply, the brain's lease key (see
+    :func:`derive_lease_key`) for every other message; either is used as its UTF-8 bytes."""
 
     def __init__(self, key: str, session: str, brain: str) -> None:
         self._key = key.encode()
@@ -97,6 +110,58 @@ class Signer:
         if isinstance(signature, str):
             signature = signature.encode()
         return hmac.compare_digest(self.sign(kind, body).encode(), signature.strip().lower())
+
+
+# -- lease keys --------------------------------------------------------------------------------
+class KeyShare:
+    """One claim's X25519 key pair (RFC 7748): the public half goes in the claim as its
+    ``key_share``; the secret half never leaves this object.
+
+    Made fresh for each claim (``secret`` is for check values only) and kept for every retry of
+    that claim, so that the server's share in whichever reply comes combines with it."""
+
+    def __init__(self, secret: bytes | None = None) -> None:
+        self._secret = (
+            X25519PrivateKey.generate()
+            if secret is None
+            else X25519PrivateKey.from_private_bytes(secret)
+        )
+        #: The public key as 64 lowercase hex digits (the claim's ``key_share``).
+        self.public = self._secret.public_key().public_bytes_raw().hex()
+
+    def shared(self, other: str) -> bytes:
+        """``X25519(own secret, other)``, 32 bytes, for the other side's key share `other`.
+
+        Raises ValueError when `other` is not 64 lowercase hex digits, or the shared secret is
+        all zero (`other` is a point of small order: it would make a key anybody can compute).
+        """
+        if not is_key_share(other):
+            raise ValueError(f"key share {other!r} is not 64 lowercase hex digits")
+        try:
+            shared = self._secret.exchange(X25519PublicKey.from_public_bytes(bytes.fromhex(other)))
+        except ValueError as e:  # the library's own refusal of a zero result
+            raise ValueError(f"key share {other}: the shared secret is all zero") from e
+        if not any(shared):
+            raise ValueError(f"key share {other}: the shared secret is all zero")
+        return shared
+
+    def lease_key(self, attach_key: str, session: str, brain: str, server_share: str) -> str:
+        """A brain's lease key from this, its claim's share, and the server's share in the reply
+        (ValueError as :meth:`shared` for a share that cannot be used)."""
+        shared = self.shared(server_share)
+        return derive_lease_key(attach_key, session, brain, shared, self.public, server_share)
+
+
+def derive_lease_key(
+    attach_key: str, session: str, brain: str, shared: bytes, brain_share: str, server_share: str
+) -> str:
+    """A brain's lease key, 64 lowercase hex digits (docs/PROTOCOL.md, "Lease keys"):
+    ``hex(HKDF-SHA256(salt = attach key, ikm = shared, info = "swarmstep lease key
+    <session>/<brain>\\n" + brain_share + "\\n" + server_share, length = 32))``, where `shared`
+    is the X25519 secret of the two shares (:meth:`KeyShare.shared`, computed by either side)."""
+    info = f"swarmstep lease key {session}/{brain}\n{brain_share}\n{server_share}".encode()
+    hkdf = HKDF(algorithm=hashes.SHA256(), length=32, salt=attach_key.encode(), info=info)
+    return hkdf.derive(shared).hex()
 
 
 def encode(message: Mapping[str, Any]) -> bytes:
@@ -363,14 +428,18 @@ class StateQuery:
 
 
 # -- what a brain sends ------------------------------------------------------------------------
-def claim(session: str, brain: str, robots: Sequence[str] | None, take_over: bool) -> bytes:
-    """A claim of ``robots`` (``None``: every remote robot of the session)."""
+def claim(
+    session: str, brain: str, robots: Sequence[str] | None, take_over: bool, key_share: str
+) -> bytes:
+    """A claim of ``robots`` (``None``: every remote robot of the session) with the brain's
+    ``key_share`` (:attr:`KeyShare.public`, fresh for the claim)."""
     message: dict[str, Any] = {
         "protocol_version": PROTOCOL_VERSION,
         "session": session,
         "brain": brain,
         "robots": list(robots) if robots is not None else [],
         "take_over": take_over,
+        "key_share": key_share,
     }
     if robots is None:
         message["all"] = True
@@ -379,21 +448,29 @@ def claim(session: str, brain: str, robots: Sequence[str] | None, take_over: boo
 
 @dataclass(frozen=True)
 class ClaimReply:
-    """The server's answer to a claim: setups, or a refusal (``refused_code``)."""
+    """The server's answer to a claim: setups, or a refusal (``refused_code``).
+
+    ``key_share`` is the server's X25519 public key when it agreed a new lease key with this
+    claim, ``None`` when it keeps the brain's current one."""
 
     setups: list[Setup]
     refused_code: str | None
     refused_message: str | None
+    key_share: str | None = None
 
     @classmethod
     def from_json(cls, value: Any, session: str, brain: str) -> ClaimReply:
         where = "claim reply"
         o = opened(value, where, session, brain)
         refused = d.opt(o, "refused", d.as_json_object, where)
+        share = d.opt(o, "key_share", d.as_str, where)
+        if share is not None and not is_key_share(share):
+            raise DecodeError(f"{where}.key_share", f"{share!r} is not 64 lowercase hex digits")
         return cls(
             setups=d.opt(o, "setups", d.as_list(Setup.from_json), where) or [],
             refused_code=str(refused.get("code", "refused")) if refused else None,
             refused_message=str(refused.get("message", "")) if refused else None,
+            key_share=share,
         )
 
 

@@ -1,13 +1,14 @@
-"""One brain process's Zenoh side (docs/PROTOCOL.md, version 3): claim, queryables, token.
+"""One brain process's Zenoh side (docs/PROTOCOL.md, version 4): claim, queryables, token.
 
-A :class:`Link` claims robots, declares the brain's three queryables, its subscriber to the
-server's rejections and its liveliness token,
-checks every query's signature in Zenoh's callback (an unsigned or wrongly signed query gets
-``reply_err`` there and goes no further) and hands the valid ones to its owner as typed requests
-through a queue, in arrival order. The owner — :func:`swarmstep.serve`, or an environment of
-``swarmstep.gym`` — answers them with :meth:`Link.answer_lease`, :meth:`Link.answer_tick` and
-:meth:`Link.answer_state`. Invariant: every reply is signed over the exact bytes sent, and each
-query is answered at most once and then dropped (finalised).
+A :class:`Link` claims robots (signed with the session's attach key, agreeing the brain's lease
+key with the server), declares the brain's three queryables, its subscriber to the server's
+rejections and its liveliness token, checks every query's signature under the lease key in
+Zenoh's callback (an unsigned or wrongly signed query gets ``reply_err`` there and goes no
+further) and hands the valid ones to its owner as typed requests through a queue, in arrival
+order. The owner — :func:`swarmstep.serve`, or an environment of ``swarmstep.gym`` — answers
+them with :meth:`Link.answer_lease`, :meth:`Link.answer_tick` and :meth:`Link.answer_state`.
+Invariants: every reply is signed over the exact bytes sent, with the lease key; each query is
+answered at most once and then dropped (finalised).
 """
 
 from __future__ import annotations
@@ -129,6 +130,11 @@ Request = LeaseRequest | TickRequest | StateRequest
 class Link:
     """A brain's presence in one session: one brain id, one Zenoh session, its queryables.
 
+    ``key`` is the session's attach key: it signs the claims and checks the claim replies. The
+    first accepted claim agrees the brain's lease key with the server (:attr:`lease_signer`),
+    which signs and checks every other message from then on and is kept for as long as the link
+    lives (a server that restarted agrees a new one when the brain claims again).
+
     ``lease_handler``, when given, answers lease queries inside Zenoh's callback instead of
     queueing them (for an owner that may be blocked in an HTTP call while the server asks).
     """
@@ -153,7 +159,13 @@ class Link:
         self.brain = brain_id or secrets.token_hex(16)
         if not p.is_brain_id(self.brain):
             raise ValueError(f"brain id {self.brain!r} is not 32 lowercase hex digits")
-        self.signer = p.Signer(key, session, self.brain)
+        self._attach_key = key
+        #: Signs claims and checks claim replies: the session's attach key.
+        self.attach_signer = p.Signer(key, session, self.brain)
+        #: Signs and checks every other message: the lease key, from the first accepted claim
+        #: on (``None`` before). Replaced as a whole, never changed in place, so Zenoh's
+        #: callbacks read one key or the other, not a mix.
+        self.lease_signer: p.Signer | None = None
         self.give_up = give_up
         self.session_grace = session_grace
         self.requests: queue.Queue[Request] = queue.Queue()
@@ -188,10 +200,20 @@ class Link:
 
     def claim(self, robots: Sequence[str] | None, take_over: bool = False) -> list[p.Setup]:
         """Claim ``robots`` (``None``: every remote robot) until the session answers: the setups,
-        or ClaimRefused / AttachError with the server's words."""
+        or ClaimRefused / AttachError with the server's words.
+
+        The claim is built once, with a fresh key share, and sent again as it is until an answer
+        comes. A brain that holds a lease key signs it with both keys (the attach key's
+        signature, one space, the lease key's). An accepted reply with the server's key share
+        gives the brain its new lease key; one without keeps the current key, and is an
+        AttachError for a brain that has none yet."""
         self.open()
-        payload = p.claim(self.session, self.brain, robots, take_over)
-        signature = self.signer.sign(p.CLAIM, payload)
+        share = p.KeyShare()
+        payload = p.claim(self.session, self.brain, robots, take_over, share.public)
+        signature = self.attach_signer.sign(p.CLAIM, payload)
+        held = self.lease_signer
+        if held is not None:
+            signature += " " + held.sign(p.CLAIM, payload)
         start = time.monotonic()
         while True:
             replies = self.z.get(
@@ -211,7 +233,7 @@ class Link:
                     continue
                 body = reply.ok.payload.to_bytes()
                 attachment = reply.ok.attachment
-                if not self.signer.valid(
+                if not self.attach_signer.valid(
                     p.CLAIM_REPLY, body, attachment.to_bytes() if attachment else None
                 ):
                     continue  # not the server's
@@ -220,6 +242,7 @@ class Link:
                 )
                 if answer.refused_code is not None:
                     raise ClaimRefused(answer.refused_code, answer.refused_message or "")
+                self._agree(share, answer.key_share)
                 return answer.setups
             if error is not None:
                 # "wrong attach key for session …", or another protocol version.
@@ -230,6 +253,26 @@ class Link:
                     f"{', '.join(self.endpoints)}"
                 )
             time.sleep(RETRY)
+
+    def _agree(self, share: p.KeyShare, server_share: str | None) -> None:
+        """Take the lease key an accepted claim agreed: from ``share`` (the claim's) and the
+        reply's ``server_share``; no server share keeps the current key."""
+        if server_share is None:
+            if self.lease_signer is None:
+                raise AttachError(
+                    f"session {self.session} accepted the claim of brain {self.brain} without a "
+                    "key_share: the reply to a first claim must carry the server's key share "
+                    f"(protocol version {p.PROTOCOL_VERSION}), so this brain has no lease key"
+                )
+            return
+        try:
+            key = share.lease_key(self._attach_key, self.session, self.brain, server_share)
+        except ValueError as e:
+            raise AttachError(
+                f"session {self.session} accepted the claim of brain {self.brain} with a key "
+                f"share this brain cannot use: {e}"
+            ) from e
+        self.lease_signer = p.Signer(key, self.session, self.brain)
 
     def start(self) -> None:
         """Declare the queryables, then the liveliness token (the server then sends a lease
@@ -304,11 +347,16 @@ class Link:
 
     # -- queries in ----------------------------------------------------------------------------
     def _signed(self, query: zenoh.Query, kind: str, body: bytes) -> bool:
+        """Whether the query is signed as ``kind`` with the lease key; else it is refused with
+        ``reply_err`` and counted in :attr:`foreign`."""
         attachment = query.attachment
-        if self.signer.valid(kind, body, attachment.to_bytes() if attachment else None):
+        signer = self.lease_signer
+        if signer is not None and signer.valid(
+            kind, body, attachment.to_bytes() if attachment else None
+        ):
             return True
         self.foreign += 1
-        _reply_err(query, f"refused: the {kind} query is not signed with this brain's attach key")
+        _reply_err(query, f"refused: the {kind} query is not signed with this brain's lease key")
         return False
 
     def _read(
@@ -352,7 +400,10 @@ class Link:
     def _on_rejected(self, sample: zenoh.Sample) -> None:
         body = sample.payload.to_bytes()
         attachment = sample.attachment
-        if not self.signer.valid(p.REJECTION, body, attachment.to_bytes() if attachment else None):
+        signer = self.lease_signer
+        if signer is None or not signer.valid(
+            p.REJECTION, body, attachment.to_bytes() if attachment else None
+        ):
             self.foreign += 1
             return  # not the server's word
         try:
@@ -389,8 +440,12 @@ class Link:
         self._reply(request.query, p.state_key(self.session, self.brain), p.STATE_REPLY, body)
 
     def _reply(self, query: zenoh.Query, key: str, kind: str, body: bytes) -> None:
+        signer = self.lease_signer
+        if signer is None:  # only a query signed with the lease key is ever handed out
+            finalise(query)
+            raise RuntimeError("no lease key: this brain has no accepted claim")
         try:
-            query.reply(key, body, attachment=self.signer.sign(kind, body))
+            query.reply(key, body, attachment=signer.sign(kind, body))
         except zenoh.ZError as e:
             # The query timed out on the server's side meanwhile; it asks again.
             log.debug("reply not sent: %s", e)

@@ -99,7 +99,7 @@ def test_every_route_has_a_client_method_returning_its_schema(client: Client) ->
 
 
 def _doc_examples() -> list[dict[str, Any]]:
-    """The JSON examples of docs/PROTOCOL.md that are whole messages of version 3."""
+    """The JSON examples of docs/PROTOCOL.md that are whole messages of this version."""
     out = []
     for block in re.findall(r"```json\n(.*?)```", PROTOCOL_MD.read_text(), re.S):
         text = block.replace("…", "")
@@ -120,11 +120,14 @@ def test_the_protocol_documents_examples_decode_and_our_messages_have_their_keys
     by_shape = {frozenset(e): e for e in examples}
     claim = next(e for e in examples if "take_over" in e)
     session, brain = claim["session"], claim["brain"]
-    assert json.loads(p.claim(session, brain, claim["robots"], False)) == claim
+    ours = p.claim(session, brain, claim["robots"], False, claim["key_share"])
+    assert json.loads(ours) == claim
 
     reply = next(e for e in examples if "setups" in e)
-    setups = p.ClaimReply.from_json(reply, session, brain).setups
+    accepted = p.ClaimReply.from_json(reply, session, brain)
+    setups = accepted.setups
     assert setups[0].robot == "r1" and setups[0].colours == ["blue", "yellow", "red", "violet"]
+    assert accepted.key_share is not None and p.is_key_share(accepted.key_share)
 
     lease = next(e for e in examples if "challenge" in e)
     query = p.LeaseQuery.from_json(lease, session, brain)

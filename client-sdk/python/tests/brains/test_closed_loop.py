@@ -1,6 +1,6 @@
 """The Brian2 and the NEST brain in closed loop: each drives paper-sim1 (seed 1) to REWARDS
 rewards as the remote brains of both robots against a real `swarmstep serve` over Zenoh on
-loopback (protocol 3, through `swarmstep.serve`), with no rejected, stale, foreign or timed-out
+loopback (protocol 4, through `swarmstep.serve`), with no rejected, stale, foreign or timed-out
 message, and the server's neuron routes answer from the simulator's brain. Brian2 is the Rust
 brain bit for bit, so its run is the all-local run: the same ticks, the same `state_hash`."""
 

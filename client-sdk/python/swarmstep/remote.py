@@ -41,6 +41,10 @@ RETRY = 0.2
 # The error reply zenoh itself gives a query that got no final answer before its timeout (a
 # server busy for longer, a peer that has stopped): not the server's word; the claim is sent again.
 QUERY_TIMEOUT = "Timeout"
+# How long a query that does not verify under the lease key waits, while a claim is in flight,
+# for that claim's reply to bring a new key (a server that restarted agrees one and may send its
+# lease query before this brain has read the reply).
+CLAIM_SETTLE = 0.5
 
 
 # Replies the server may refuse in a row (each said at once, with the server's reason) before a
@@ -166,6 +170,9 @@ class Link:
         #: on (``None`` before). Replaced as a whole, never changed in place, so Zenoh's
         #: callbacks read one key or the other, not a mix.
         self.lease_signer: p.Signer | None = None
+        # Clear while a claim is in flight.
+        self._claim_settled = threading.Event()
+        self._claim_settled.set()
         self.give_up = give_up
         self.session_grace = session_grace
         self.requests: queue.Queue[Request] = queue.Queue()
@@ -214,6 +221,14 @@ class Link:
         held = self.lease_signer
         if held is not None:
             signature += " " + held.sign(p.CLAIM, payload)
+        self._claim_settled.clear()
+        try:
+            return self._claim(payload, signature, share)
+        finally:
+            self._claim_settled.set()
+
+    def _claim(self, payload: bytes, signature: str, share: p.KeyShare) -> list[p.Setup]:
+        """Send the claim until the session answers (:meth:`claim`)."""
         start = time.monotonic()
         while True:
             replies = self.z.get(
@@ -350,11 +365,14 @@ class Link:
         """Whether the query is signed as ``kind`` with the lease key; else it is refused with
         ``reply_err`` and counted in :attr:`foreign`."""
         attachment = query.attachment
+        signature = attachment.to_bytes() if attachment else None
         signer = self.lease_signer
-        if signer is not None and signer.valid(
-            kind, body, attachment.to_bytes() if attachment else None
-        ):
+        if signer is not None and signer.valid(kind, body, signature):
             return True
+        if not self._claim_settled.is_set() and self._claim_settled.wait(CLAIM_SETTLE):
+            signer = self.lease_signer  # the claim's reply may have brought a new key
+            if signer is not None and signer.valid(kind, body, signature):
+                return True
         self.foreign += 1
         _reply_err(query, f"refused: the {kind} query is not signed with this brain's lease key")
         return False

@@ -146,7 +146,11 @@ class StandIn:
     ``answer`` decides what a claim gets: ``"accept"`` (as the protocol says), ``"timeout"``
     (zenoh's error reply ``Timeout``: the brain sends the same claim again), ``"no-share"`` (an
     accepted reply without ``key_share`` even to a first claim), ``"zero-share"`` (a share of
-    small order)."""
+    small order).
+
+    ``lease_first``, when set, is sent as a lease query signed with a newly agreed key before the
+    claim's reply goes out (a server that restarted and sees the brain's token at once); its
+    replies land in ``early``."""
 
     z: zenoh.Session
     endpoint: str
@@ -154,6 +158,8 @@ class StandIn:
     brains: dict[str, Known] = field(default_factory=dict)
     answers: list[str] = field(default_factory=list)
     lock: threading.Lock = field(default_factory=threading.Lock)
+    lease_first: bytes | None = None
+    early: list[zenoh.Reply] = field(default_factory=list)
 
     def on_claim(self, query: zenoh.Query) -> None:
         body = query.payload.to_bytes() if query.payload is not None else b""
@@ -196,6 +202,15 @@ class StandIn:
                 )
                 self.brains[brain] = Known(key, claim["key_share"], server.public)
                 reply["key_share"] = server.public
+                if self.lease_first is not None:
+                    body, self.lease_first = self.lease_first, None
+                    early = threading.Thread(
+                        target=lambda: self.early.extend(
+                            self.ask(p.lease_key(SESSION, brain), p.LEASE, brain, key, body)
+                        )
+                    )
+                    early.start()
+                    time.sleep(0.1)  # the query goes out first
             payload = p.encode(reply)
             query.reply(
                 query.key_expr, payload, attachment=sign(ATTACH, p.CLAIM_REPLY, brain, payload)
@@ -252,6 +267,14 @@ def link(stand_in: StandIn) -> Iterator[Link]:
         made.close()
 
 
+def lease_query(brain: str, challenge: str) -> bytes:
+    """A lease query of r1 (epoch 1) for ``brain``."""
+    return p.encode(
+        {"protocol_version": 4, "session": SESSION, "brain": brain, "challenge": challenge,
+         "reason": "attach", "leases": [{"robot": "r1", "epoch": 1, "setup": None}]}
+    )  # fmt: skip
+
+
 def wait_for(what: Callable[[], bool], timeout: float = 10.0) -> None:
     deadline = time.monotonic() + timeout
     while not what():
@@ -298,6 +321,23 @@ def test_a_claim_made_again_is_signed_with_both_keys(stand_in: StandIn, link: Li
     assert link.lease_signer.sign(p.LEASE, b"x") == sign(renewed, p.LEASE, link.brain, b"x")
 
 
+def test_a_lease_query_under_the_key_a_claim_is_agreeing_waits_for_its_reply(
+    stand_in: StandIn, link: Link
+) -> None:
+    link.claim(["r1"])
+    link.start()
+    stand_in.restart()
+    b = link.brain
+    stand_in.lease_first = lease_query(b, "c2")
+    link.claim(["r1"])
+    request = link.next(5)
+    assert isinstance(request, LeaseRequest) and request.lease.challenge == "c2"
+    link.answer_lease(request, ["r1"])
+    wait_for(lambda: bool(stand_in.early))
+    (answer,) = stand_in.early
+    assert answer.ok is not None and link.foreign == 0
+
+
 def test_a_first_claims_reply_without_a_key_share_is_an_attach_error(
     stand_in: StandIn, link: Link
 ) -> None:
@@ -323,10 +363,7 @@ def test_queries_and_rejections_count_only_under_the_lease_key(
     agreed = stand_in.brains[link.brain].lease_key
     link.start()
     b = link.brain
-    lease = p.encode(
-        {"protocol_version": 4, "session": SESSION, "brain": b, "challenge": "c1",
-         "reason": "attach", "leases": [{"robot": "r1", "epoch": 1, "setup": None}]}
-    )  # fmt: skip
+    lease = lease_query(b, "c1")
     # Signed with the attach key (a peer that holds it, not the lease): refused, nothing queued.
     (refused,) = stand_in.ask(p.lease_key(SESSION, b), p.LEASE, b, ATTACH, lease)
     assert refused.err is not None

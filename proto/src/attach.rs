@@ -1,10 +1,12 @@
-//! Attach keys (docs/PROTOCOL.md, "Attach keys"): every message between the server and a remote
-//! brain carries an HMAC-SHA256 signature under its session's attach key, so that a Zenoh peer
-//! without the key can neither drive a robot nor feed a brain frames.
+//! Signatures (docs/PROTOCOL.md, "Attach keys and signatures"): every message between the server
+//! and a remote brain carries an HMAC-SHA256 signature — a claim and its reply under the
+//! session's attach key, every other message under the brain's lease key ([`crate::lease`]) —
+//! so that a Zenoh peer without the attach key can neither drive a robot nor feed a brain
+//! frames, and one with only the attach key cannot answer as another brain.
 //!
 //! The signature of a message is `HMAC-SHA256(key, "<kind> <session>/<brain>\n" + body)` in
-//! lowercase hex, sent as the Zenoh attachment of the query or reply. `key` is the attach key's
-//! text as UTF-8, `kind` names the message and its direction ([`Kind`]), `brain` is the brain
+//! lowercase hex, sent as the Zenoh attachment of the query or reply. `key` is the key's text
+//! as UTF-8, `kind` names the message and its direction ([`Kind`]), `brain` is the brain
 //! process's id, and `body` is the payload's bytes exactly as sent (for a state query: its
 //! parameters, e.g. `what=digest`). The kind and the brain are signed along with the body so that
 //! a signed message cannot be replayed as another kind of message, in the other direction or for
@@ -58,7 +60,7 @@ impl Kind {
 pub enum SignatureError {
     #[error("it carries no signature (no attachment)")]
     Missing,
-    #[error("its signature does not match the session's attach key")]
+    #[error("its signature does not match the key it must be signed with")]
     Wrong,
 }
 

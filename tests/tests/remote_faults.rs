@@ -17,6 +17,7 @@ mod common;
 use common::{Server, id_and_key, status};
 use std::time::{Duration, Instant};
 use swarmstep_proto::attach::{self, Kind};
+use swarmstep_proto::lease::KeyShare;
 
 /// Deadline of the sessions here: short, so that stalls show within a test's few seconds.
 const TIMEOUT_MS: u64 = 400;
@@ -134,6 +135,48 @@ fn brain_id() -> String {
     format!("{:016x}{:016x}", h(1), h(2))
 }
 
+/// A fresh key share (its secret from the standard library's random hasher keys: enough for a
+/// test peer).
+fn key_share() -> KeyShare {
+    let mut secret = [0u8; 32];
+    for chunk in secret.chunks_mut(16) {
+        chunk.copy_from_slice(
+            &u128::from_str_radix(&brain_id(), 16)
+                .unwrap_or(7)
+                .to_le_bytes(),
+        );
+    }
+    KeyShare::from_secret(secret)
+}
+
+/// Send claim `claim` of brain `id` signed with `attachment`; the reply's JSON, or the error
+/// reply's text as an error.
+async fn send_claim(
+    z: &zenoh::Session,
+    session: &str,
+    claim: &str,
+    attachment: String,
+) -> Result<Value> {
+    let replies = z
+        .get(format!("swarmstep/{session}/claim"))
+        .payload(claim.to_string())
+        .attachment(attachment)
+        .timeout(Duration::from_secs(5))
+        .await
+        .map_err(|e| anyhow::anyhow!("claim: {e}"))?;
+    let answer = replies
+        .recv_async()
+        .await
+        .map_err(|e| anyhow::anyhow!("claim: no answer: {e}"))?;
+    match answer.result() {
+        Ok(sample) => Ok(serde_json::from_slice(&sample.payload().to_bytes())?),
+        Err(e) => bail!(
+            "claim refused: {}",
+            e.payload().try_to_string().unwrap_or_default()
+        ),
+    }
+}
+
 impl FakeBrain {
     /// A stand-in brain holding attach key `key` for `robot`: it claims the robot, answers its
     /// lease queries, and answers frames as `how` says, signing everything with `key`.
@@ -146,30 +189,22 @@ impl FakeBrain {
     ) -> Result<Self> {
         let z = client(endpoint).await?;
         let id = brain_id();
+        let share = key_share();
+        let claim = json!({"protocol_version": 4, "session": session, "brain": id,
+                           "robots": [robot], "take_over": false,
+                           "key_share": share.public()})
+        .to_string();
+        let signed = attach::sign(key, Kind::Claim, session, &id, claim.as_bytes());
+        let reply = send_claim(&z, session, &claim, signed).await?;
+        let theirs = reply["key_share"]
+            .as_str()
+            .with_context(|| format!("the claim reply has no key_share: {reply}"))?;
+        let lease_key = share.agree(theirs, key, session, &id, share.public(), theirs)?;
+        // Everything after the claim is signed with the lease key.
         let sign = {
-            let (key, session, id) = (key.to_string(), session.to_string(), id.clone());
+            let (key, session, id) = (lease_key, session.to_string(), id.clone());
             move |kind: Kind, text: &str| attach::sign(&key, kind, &session, &id, text.as_bytes())
         };
-        let claim = json!({"protocol_version": 3, "session": session, "brain": id,
-                           "robots": [robot], "take_over": false})
-        .to_string();
-        let replies = z
-            .get(format!("swarmstep/{session}/claim"))
-            .payload(claim.clone())
-            .attachment(sign(Kind::Claim, &claim))
-            .timeout(Duration::from_secs(5))
-            .await
-            .map_err(|e| anyhow::anyhow!("claim: {e}"))?;
-        let answer = replies
-            .recv_async()
-            .await
-            .map_err(|e| anyhow::anyhow!("claim: no answer: {e}"))?;
-        if let Err(e) = answer.result() {
-            bail!(
-                "claim refused: {}",
-                e.payload().try_to_string().unwrap_or_default()
-            );
-        }
         let prefix = format!("swarmstep/{session}/brain/{id}");
         let ticks = z
             .declare_queryable(format!("{prefix}/tick"))
@@ -209,7 +244,7 @@ impl FakeBrain {
                             .as_array()
                             .map(|a| a.iter().map(|l| l["robot"].clone()).collect())
                             .unwrap_or_default();
-                        let answer = json!({"protocol_version": 3, "session": session,
+                        let answer = json!({"protocol_version": 4, "session": session,
                             "brain": brain, "answer": query["challenge"], "robots": robots})
                         .to_string();
                         let sig = sign(Kind::LeaseReply, &answer);
@@ -223,7 +258,7 @@ impl FakeBrain {
                             continue;
                         }
                         let digest = |d: &str, tick: Option<u64>| json!({
-                            "protocol_version": 3, "session": session, "brain": brain,
+                            "protocol_version": 4, "session": session, "brain": brain,
                             "digests": [{"robot": "r1", "epoch": epoch, "tick": tick,
                                          "digest": d}]}).to_string();
                         let text = match how {
@@ -250,7 +285,7 @@ impl FakeBrain {
                 let frame = &batch["frames"][0];
                 let tick = batch["tick"].as_u64().unwrap_or(0);
                 let reply = |commands: Value, refused: Value| {
-                    json!({"protocol_version": 3, "session": session, "brain": brain,
+                    json!({"protocol_version": 4, "session": session, "brain": brain,
                            "tick": tick, "commands": commands, "refused": refused})
                     .to_string()
                 };
@@ -267,8 +302,8 @@ impl FakeBrain {
                 let payload = match how {
                     Behaviour::WrongTick => reply(json!([command(tick + 1)]), json!([])),
                     Behaviour::Garbage => "{\"tick\": 0, \"commands\": [{\"left\": ".to_string(),
-                    // The mark, protocol version 3, then a session name of 2 bytes with 1 sent.
-                    Behaviour::BinaryCutShort => "SSC1\u{3}\0\0\0\u{2}\0\0\0s".to_string(),
+                    // The mark, protocol version 4, then a session name of 2 bytes with 1 sent.
+                    Behaviour::BinaryCutShort => "SSC1\u{4}\0\0\0\u{2}\0\0\0s".to_string(),
                     Behaviour::WrongRobot => with(&|c| c["robot"] = json!("r2")),
                     Behaviour::OtherVersion => with(&|c| c["protocol_version"] = json!(99)),
                     Behaviour::OldEpoch => with(&|c| {
@@ -325,8 +360,8 @@ impl FakeBrain {
                     .and_then(|p| serde_json::from_slice(&p.to_bytes()).ok())
                     .unwrap_or(Value::Null);
                 let f = &batch["frames"][0];
-                let text = json!({"protocol_version": 3, "session": session, "brain": victim,
-                    "tick": batch["tick"], "commands": [{"protocol_version": 3,
+                let text = json!({"protocol_version": 4, "session": session, "brain": victim,
+                    "tick": batch["tick"], "commands": [{"protocol_version": 4,
                     "tick": batch["tick"], "robot": f["robot"], "epoch": f["epoch"],
                     "left": -0.2, "right": 0.2}]})
                 .to_string();
@@ -683,6 +718,90 @@ async fn a_brain_with_the_wrong_key_is_refused_and_counted_and_the_right_one_dri
             schemas["BrainStatus"]
         );
     }
+    Ok(())
+}
+
+/// Protocol 4's lease keys: a peer that holds the session's attach key (a fenced former owner,
+/// a second process given the key) but not the brain's lease sees every tick query of the brain
+/// and answers each at once, signed with the attach key. None of it is applied — every answer is
+/// `foreign`, the run's hash is the all-local one — and it cannot take the brain's key over by
+/// claiming under the brain's id either: that claim is refused, and names why.
+#[tokio::test(flavor = "multi_thread")]
+async fn a_peer_holding_the_attach_key_cannot_answer_for_a_brain() -> Result<()> {
+    const TICKS: u64 = 1000;
+    let server = Server::start()?;
+    let (id, key) = server.remote_session("wait").await?;
+    let _brain = server.brain(&id, &key, "r1")?;
+    let attached = server
+        .wait_for(&id, "attached", |s| s["brains"]["r1"]["attached"] == true)
+        .await?;
+    let victim = attached["brains"]["r1"]["brain"]
+        .as_str()
+        .context("the holder's brain id")?
+        .to_string();
+
+    // A claim under the victim's id, signed with the attach key alone: refused, signed.
+    let z = client(&server.zenoh).await?;
+    let share = key_share();
+    let claim = json!({"protocol_version": 4, "session": id, "brain": victim,
+                       "robots": ["r1"], "take_over": true, "key_share": share.public()})
+    .to_string();
+    let signed = attach::sign(&key, Kind::Claim, &id, &victim, claim.as_bytes());
+    let refused = send_claim(&z, &id, &claim, signed).await?;
+    assert_eq!(refused["refused"]["code"], "bad_claim", "{refused}");
+    assert!(
+        refused["refused"]["message"]
+            .as_str()
+            .is_some_and(|m| m.contains("already holds a lease key")),
+        "{refused}"
+    );
+    assert!(refused.get("key_share").is_none(), "{refused}");
+    // With a second signature that is not the lease key's: refused the same way.
+    let forged = format!(
+        "{} {}",
+        attach::sign(&key, Kind::Claim, &id, &victim, claim.as_bytes()),
+        attach::sign(&key, Kind::Claim, &id, &victim, claim.as_bytes())
+    );
+    let refused = send_claim(&z, &id, &claim, forged).await?;
+    assert_eq!(refused["refused"]["code"], "bad_claim", "{refused}");
+    let _ = z.close().await;
+
+    let intruder = FakeBrain::intrude(&server.zenoh, &id, &key, &victim).await?;
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    server.run(&id, TICKS).await?;
+    let done = server
+        .wait_for(&id, "finished", |s| status(s) == "finished")
+        .await?;
+    let b = &done["brains"]["r1"];
+    assert_eq!(
+        (&b["attached"], &b["brain"]),
+        (&json!(true), &json!(victim)),
+        "{done}"
+    );
+    assert_eq!(counter(&done, "r1", "replies"), TICKS, "{done}");
+    for owner_fault in ["rejects", "stale", "timeouts", "replaced"] {
+        assert_eq!(
+            counter(&done, "r1", owner_fault),
+            0,
+            "{owner_fault}: {done}"
+        );
+    }
+    assert!(
+        counter(&done, "r1", "foreign") > counter(&attached, "r1", "foreign"),
+        "the key holder's answers were refused and counted as foreign: {done}"
+    );
+    let events = server.get(&format!("/v1/sessions/{id}/events")).await?;
+    assert!(
+        !events.to_string().contains("brain_replaced"),
+        "nobody took the robot over: {events}"
+    );
+    let remote = server.get(&format!("/v1/sessions/{id}/summary")).await?;
+    let local = server.run_local(json!({ "ticks": TICKS })).await?;
+    assert_eq!(
+        remote["state_hash"], local["state_hash"],
+        "nothing of the key holder was applied\nremote {remote}\nlocal {local}"
+    );
+    intruder.detach().await;
     Ok(())
 }
 

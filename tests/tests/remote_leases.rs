@@ -1,4 +1,4 @@
-//! Leases of remote brains (docs/PROTOCOL.md, version 3) against a real `swarmstep serve --zenoh`
+//! Leases of remote brains (docs/PROTOCOL.md, version 4) against a real `swarmstep serve --zenoh`
 //! on loopback and real `swarmstep-brain` processes: one owner per robot (a second brain is
 //! refused, a take-over fences the first), reset as a protocol event, the summary of a stopped
 //! session that never changes when its brains go, one process serving every robot in one
@@ -254,7 +254,7 @@ async fn a_second_brain_is_refused_and_a_take_over_fences_the_first() -> Result<
 }
 
 /// A brain of protocol version 2 asks for its setup on the old key: it gets an error that names
-/// version 3 instead of waiting for ever.
+/// the current version instead of waiting for ever.
 #[tokio::test(flavor = "multi_thread")]
 async fn a_version_2_brain_is_told_to_upgrade() -> Result<()> {
     let server = Server::start()?;
@@ -286,7 +286,7 @@ async fn a_version_2_brain_is_told_to_upgrade() -> Result<()> {
         Ok(_) => anyhow::bail!("a version 2 setup query was answered"),
         Err(e) => e.payload().try_to_string().unwrap_or_default().into_owned(),
     };
-    assert!(why.contains("protocol version 3"), "{why}");
+    assert!(why.contains("protocol version 4"), "{why}");
     let _ = z.close().await;
     Ok(())
 }

@@ -1,8 +1,9 @@
-//! Remote attach over Zenoh (feature `remote`, docs/PROTOCOL.md, version 3): a runner that serves
+//! Remote attach over Zenoh (feature `remote`, docs/PROTOCOL.md, version 4): a runner that serves
 //! [`Brain`]s to one or more robots of a session from one process — connect with retry, claim
 //! the robots (or take them over), answer lease queries (attach checks, resets, revocations),
 //! each tick's batch of frames in one exchange (the robots stepped in parallel), and digest and
-//! snapshot queries, every message signed with the session's attach key; ride out a dropped
+//! snapshot queries — the claim signed with the session's attach key, every message after it
+//! with the lease key the claim agreed; ride out a dropped
 //! connection or a restarted server, and detach cleanly.
 //!
 //! *Why one file* (past 700 lines): the brain's half of docs/PROTOCOL.md as one walk — connect,
@@ -15,6 +16,7 @@ use std::collections::BTreeMap;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use swarmstep_proto::attach::{self, Kind};
+use swarmstep_proto::lease::KeyShare;
 use swarmstep_proto::remote::{
     self as keys, BrainSetup, Claim, CommandBatch, DigestBatch, FrameBatch, LeaseAnswer,
     LeaseQuery, Refused, SnapshotReply, StateDigest, parameter,
@@ -159,6 +161,8 @@ type Make<B> = dyn Fn(&BrainSetup) -> Result<B, String> + Send + Sync;
 struct Server<B> {
     brain_id: String,
     session: String,
+    /// The brain's lease key (docs/PROTOCOL.md, "Lease keys"): what signs every message after
+    /// the claim.
     key: String,
     make: Arc<Make<B>>,
     robots: BTreeMap<String, Robot<B>>,
@@ -170,12 +174,12 @@ struct Server<B> {
 }
 
 impl<B: Brain> Server<B> {
-    /// Whether a message from the server is signed with the session's key.
+    /// Whether a message from the server is signed with this brain's lease key.
     fn verify(&self, kind: Kind, body: &[u8], sig: Option<&[u8]>) -> Result<(), String> {
         attach::verify(&self.key, kind, &self.session, &self.brain_id, body, sig).map_err(|e| {
             format!(
-                "refused: {e}; this brain holds another attach key for session {}",
-                self.session
+                "refused: {e}; the query is not signed with the lease key of brain {} in session {} (docs/PROTOCOL.md, \"Lease keys\")",
+                self.brain_id, self.session
             )
         })
     }
@@ -538,14 +542,37 @@ pub async fn connect(cfg: &AttachConfig) -> Result<zenoh::Session, RemoteError> 
     }
 }
 
+/// A fresh key share for one claim, its secret from the operating system's random source.
+fn fresh_share() -> Result<KeyShare, RemoteError> {
+    use rand_core::TryRngCore;
+    let mut secret = [0u8; 32];
+    rand_core::OsRng
+        .try_fill_bytes(&mut secret)
+        .map_err(|e| RemoteError::Zenoh(format!("no random source for a key share: {e}")))?;
+    let share = KeyShare::from_secret(secret);
+    secret.fill(0);
+    Ok(share)
+}
+
+/// What an accepted claim gives: the robots' setups, and the brain's lease key.
+#[derive(Debug)]
+pub struct Claimed {
+    pub setups: Vec<BrainSetup>,
+    pub lease_key: String,
+}
+
 /// Claim the robots of `cfg` as brain `brain` (a signed query; only a signed reply counts),
-/// retrying until the session exists. Returns the robots' setups.
+/// retrying until the session exists. `lease_key`: the key of this brain's earlier claim, when
+/// it claims again (the claim is signed with it too, docs/PROTOCOL.md "Lease keys"). Returns
+/// the robots' setups and the lease key from now on (the same one, if the server kept it).
 pub async fn claim(
     z: &zenoh::Session,
     cfg: &AttachConfig,
     brain: &str,
-) -> Result<Vec<BrainSetup>, RemoteError> {
+    lease_key: Option<&str>,
+) -> Result<Claimed, RemoteError> {
     let key = keys::claim_key(&cfg.session);
+    let share = fresh_share()?;
     let request = serde_json::to_string(&Claim {
         protocol_version: PROTOCOL_VERSION,
         session: cfg.session.clone(),
@@ -558,15 +585,26 @@ pub async fn claim(
         all: cfg.all,
         take_over: cfg.take_over,
         tick_encoding: cfg.tick_encoding,
+        key_share: share.public().to_string(),
     })
     .map_err(zerr)?;
-    let sig = attach::sign(
+    let mut sig = attach::sign(
         &cfg.key,
         Kind::Claim,
         &cfg.session,
         brain,
         request.as_bytes(),
     );
+    if let Some(lease) = lease_key {
+        sig.push(' ');
+        sig.push_str(&attach::sign(
+            lease,
+            Kind::Claim,
+            &cfg.session,
+            brain,
+            request.as_bytes(),
+        ));
+    }
     loop {
         let replies = z
             .get(&key)
@@ -615,7 +653,30 @@ pub async fn claim(
                         "claim accepted; tick queries come as {}",
                         r.tick_encoding.name()
                     );
-                    return Ok(r.setups);
+                    let lease_key = match (&r.key_share, lease_key) {
+                        (Some(theirs), _) => share
+                            .agree(
+                                theirs,
+                                &cfg.key,
+                                &cfg.session,
+                                brain,
+                                share.public(),
+                                theirs,
+                            )
+                            .map_err(|e| {
+                                RemoteError::Zenoh(format!("the claim reply's lease key: {e}"))
+                            })?,
+                        (None, Some(kept)) => kept.to_string(),
+                        (None, None) => {
+                            return Err(RemoteError::Zenoh(
+                                "the claim reply carries no key_share for a first claim (docs/PROTOCOL.md, \"Lease keys\")".into(),
+                            ));
+                        }
+                    };
+                    return Ok(Claimed {
+                        setups: r.setups,
+                        lease_key,
+                    });
                 }
                 Err(e) => {
                     let message = e.payload().try_to_string().unwrap_or_default().into_owned();
@@ -743,12 +804,12 @@ where
     B: Brain + 'static,
 {
     let brain_id = new_brain_id()?;
-    let setups = claim(z, cfg, &brain_id).await?;
+    let Claimed { setups, lease_key } = claim(z, cfg, &brain_id, None).await?;
     let (released_tx, mut released) = tokio::sync::mpsc::unbounded_channel();
     let server = Arc::new(Mutex::new(Server {
         brain_id: brain_id.clone(),
         session: cfg.session.clone(),
-        key: cfg.key.clone(),
+        key: lease_key,
         make,
         robots: BTreeMap::new(),
         released: Some(released_tx),
@@ -825,8 +886,11 @@ where
                             // no longer knows this brain (a server that does, says so).
                             gone = false;
                             missing_since = None;
-                            let setups = claim(z, cfg, &brain_id).await?;
-                            lock(&server).take_setups(&setups).map_err(RemoteError::Brain)?;
+                            let held = lock(&server).key.clone();
+                            let again = claim(z, cfg, &brain_id, Some(&held)).await?;
+                            let mut s = lock(&server);
+                            s.key = again.lease_key;
+                            s.take_setups(&again.setups).map_err(RemoteError::Brain)?;
                         }
                     }
                     Err(_) => break Ended::SessionEnded,

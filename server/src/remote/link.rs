@@ -1,14 +1,19 @@
 //! A session's [`Link`] to its brains: the claim queryable and its answers, liveliness of brain
 //! processes, lease queries, the tick's batched queries of frames and the collection of their
-//! answers, and the digest queries of a stop boundary.
+//! answers, and the digest queries of a stop boundary. It keeps each brain's lease key
+//! (docs/PROTOCOL.md, "Lease keys"): claims are signed with the attach key, everything after
+//! them with the brain's lease key.
 
 use super::judge::{self, LeaseVerdict};
 use super::peer::{new_attach_key, zerr};
-use super::{RemoteError, Replies, replies, signature_of, state, wrong_key_message};
+use super::{
+    RemoteError, Replies, replies, signature_of, state, wrong_key_message, wrong_lease_key_message,
+};
 use std::collections::BTreeMap;
 use std::sync::{Arc, mpsc};
 use std::time::{Duration, Instant};
 use swarmstep_proto::attach::{self, Kind};
+use swarmstep_proto::lease;
 use swarmstep_proto::remote::{
     self as keys, BrainSetup, Claim, ClaimReply, CommandBatch, DigestBatch, LeaseQuery, Refusal,
     Refused, Rejection,
@@ -94,14 +99,63 @@ pub enum LinkEvent {
 /// What a claim query says, once its signature and shape are checked.
 #[derive(Debug)]
 pub enum ClaimRead {
-    /// Signed with the session's key and well-formed.
-    Claim(Claim),
+    /// Signed with the session's key and well-formed; what to do with the brain's lease key.
+    Claim(Claim, KeyPlan),
     /// Signed with the session's key, but it breaks a rule: answered with a signed refusal.
     Refused { brain: String, refusal: Refusal },
     /// Not signed with the session's key, or not a claim of this protocol version: answered
     /// with an error reply (the brain may not hold the key to check a signed one). `robots` are
     /// the robots it names, whose `foreign` counters it counts against.
     Error { robots: Vec<String>, why: String },
+}
+
+/// What an accepted claim does to its brain's lease key (docs/PROTOCOL.md, "Lease keys").
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum KeyPlan {
+    /// The brain has none in this server's run: agree one with the claim's `key_share`.
+    New,
+    /// The claim is also signed with the brain's lease key: it stays (the reply has no share).
+    Keep,
+    /// The very claim that agreed the key, sent again (its reply was lost): the same server
+    /// share answers it.
+    Repeat(String),
+}
+
+/// A brain's lease key and the two shares it was agreed from.
+#[derive(Debug, Clone)]
+pub struct LeaseKey {
+    pub key: Arc<str>,
+    pub brain_share: String,
+    pub server_share: String,
+}
+
+/// Agree a lease key for `claim` under `attach_key`: the server's fresh share (from the
+/// operating system's random source) and the key, or why not.
+pub fn agree(attach_key: &str, claim: &Claim) -> Result<LeaseKey, String> {
+    let mut secret = zeroize::Zeroizing::new([0u8; 32]);
+    {
+        use rand_core::TryRngCore;
+        rand_core::OsRng
+            .try_fill_bytes(secret.as_mut())
+            .map_err(|e| format!("no random source for a key share: {e}"))?;
+    }
+    let share = lease::KeyShare::from_secret(*secret);
+    let server_share = share.public().to_string();
+    let key = share
+        .agree(
+            &claim.key_share,
+            attach_key,
+            &claim.session,
+            &claim.brain,
+            &claim.key_share,
+            &server_share,
+        )
+        .map_err(|e| e.to_string())?;
+    Ok(LeaseKey {
+        key: Arc::from(key),
+        brain_share: claim.key_share.clone(),
+        server_share,
+    })
 }
 
 /// What came back from one brain for its batch of frames.
@@ -224,6 +278,8 @@ pub struct Link {
     session: zenoh::Session,
     id: String,
     key: Arc<str>,
+    /// Each brain's lease key, from its first accepted claim in this server's run.
+    lease_keys: BTreeMap<String, LeaseKey>,
     _claim: zenoh::query::Queryable<()>,
     _old_setup: zenoh::query::Queryable<()>,
     _alive: zenoh::liveliness::LivelinessToken,
@@ -282,6 +338,7 @@ impl Link {
             session: session.clone(),
             id: id.to_string(),
             key: Arc::from(key),
+            lease_keys: BTreeMap::new(),
             _claim: claim,
             _old_setup: old_setup,
             _alive: alive,
@@ -336,15 +393,9 @@ impl Link {
                 why: format!("brain: {brain:?} is not a brain id (32 lowercase hex digits)"),
             };
         }
-        let sig = signature_of(query.attachment());
-        if let Err(e) = attach::verify(
-            &self.key,
-            Kind::Claim,
-            &self.id,
-            &brain,
-            &body,
-            sig.as_deref(),
-        ) {
+        let attachment = signature_of(query.attachment());
+        let (sig, lease_sig) = lease::claim_signatures(attachment.as_deref());
+        if let Err(e) = attach::verify(&self.key, Kind::Claim, &self.id, &brain, &body, sig) {
             return ClaimRead::Error {
                 robots,
                 why: wrong_key_message(&self.id, &brain, "the claim", e),
@@ -357,14 +408,50 @@ impl Link {
                 message,
             },
         };
-        match swarmstep_proto::decode::claim(&body) {
-            Ok(c) if c.session != self.id => refused(format!(
-                "session: the claim names session {:?} on the key of session {:?}",
-                c.session, self.id
-            )),
-            Ok(c) => ClaimRead::Claim(c),
-            Err(e) => refused(format!("the claim is refused: {e}")),
+        let c = match swarmstep_proto::decode::claim(&body) {
+            Ok(c) if c.session != self.id => {
+                return refused(format!(
+                    "session: the claim names session {:?} on the key of session {:?}",
+                    c.session, self.id
+                ));
+            }
+            Ok(c) => c,
+            Err(e) => return refused(format!("the claim is refused: {e}")),
+        };
+        let Some(known) = self.lease_keys.get(&brain) else {
+            return ClaimRead::Claim(c, KeyPlan::New);
+        };
+        if attach::verify(&known.key, Kind::Claim, &self.id, &brain, &body, lease_sig).is_ok() {
+            return ClaimRead::Claim(c, KeyPlan::Keep);
         }
+        if c.key_share == known.brain_share {
+            let share = known.server_share.clone();
+            return ClaimRead::Claim(c, KeyPlan::Repeat(share));
+        }
+        refused(format!(
+            "brain {brain} already holds a lease key in session {}: a claim under its id must be signed with that key too (docs/PROTOCOL.md, \"Lease keys\"); a new brain process takes a new brain id",
+            self.id
+        ))
+    }
+
+    /// Keep `key` as brain `brain`'s lease key (its claim was accepted).
+    pub fn set_lease_key(&mut self, brain: &str, key: LeaseKey) {
+        self.lease_keys.insert(brain.to_string(), key);
+    }
+
+    /// Brain `brain`'s lease key, if it has claimed in this server's run.
+    pub fn lease_key(&self, brain: &str) -> Option<&Arc<str>> {
+        self.lease_keys.get(brain).map(|k| &k.key)
+    }
+
+    /// Brain `brain`'s lease key, or the error of a message that cannot be signed without it.
+    fn key_of(&self, brain: &str) -> Result<&Arc<str>, RemoteError> {
+        self.lease_key(brain).ok_or_else(|| {
+            RemoteError::Zenoh(format!(
+                "brain {brain} has no lease key in session {}: it has not claimed since this server started",
+                self.id
+            ))
+        })
     }
 
     /// Answer a claim: a signed reply (setups, or a refusal), or an error reply.
@@ -415,7 +502,13 @@ impl Link {
             leases,
         };
         let text = serde_json::to_string(&query).map_err(zerr)?;
-        let sig = attach::sign(&self.key, Kind::Lease, &self.id, brain, text.as_bytes());
+        let sig = attach::sign(
+            self.key_of(brain)?,
+            Kind::Lease,
+            &self.id,
+            brain,
+            text.as_bytes(),
+        );
         let (callback, replies) = replies();
         self.session
             .get(keys::lease_key(&self.id, brain))
@@ -468,16 +561,21 @@ impl Link {
             };
             let bytes = sample.payload().to_bytes();
             let sig = signature_of(sample.attachment());
-            if let Err(e) = attach::verify(
-                &self.key,
-                Kind::LeaseReply,
-                &self.id,
-                &check.brain,
-                &bytes,
-                sig.as_deref(),
-            ) {
+            // No key, no answer: nothing verifies (an empty key is not a key).
+            let verdict = match self.lease_key(&check.brain) {
+                Some(key) => attach::verify(
+                    key,
+                    Kind::LeaseReply,
+                    &self.id,
+                    &check.brain,
+                    &bytes,
+                    sig.as_deref(),
+                ),
+                None => Err(attach::SignatureError::Wrong),
+            };
+            if let Err(e) = verdict {
                 check.foreign += 1;
-                check.why = Some(wrong_key_message(
+                check.why = Some(wrong_lease_key_message(
                     &self.id,
                     &check.brain,
                     "an answer to a lease query",
@@ -506,7 +604,8 @@ impl Link {
             .map(|b| {
                 let start = Instant::now();
                 let handler = encode_batch(&self.id, tick, b).and_then(|body| {
-                    let sig = attach::sign(&self.key, Kind::Frame, &self.id, b.brain, &body);
+                    let key = self.key_of(b.brain)?;
+                    let sig = attach::sign(key, Kind::Frame, &self.id, b.brain, &body);
                     let (callback, replies) = replies();
                     self.session
                         .get(keys::tick_key(&self.id, b.brain))
@@ -575,14 +674,10 @@ impl Link {
                 Ok(sample) => {
                     let bytes = sample.payload().to_bytes();
                     let sig = signature_of(sample.attachment());
-                    match judge::tick_reply(
-                        &self.key,
-                        &self.id,
-                        brain,
-                        tick,
-                        &bytes,
-                        sig.as_deref(),
-                    ) {
+                    let verdict = self.lease_key(brain).and_then(|key| {
+                        judge::tick_reply(key, &self.id, brain, tick, &bytes, sig.as_deref())
+                    });
+                    match verdict {
                         None => {
                             q.foreign += 1;
                             continue;
@@ -613,15 +708,21 @@ impl Link {
         let sent: Vec<_> = brains
             .iter()
             .map(|b| {
-                let asked =
-                    state::ask(&self.session, &self.key, &self.id, b, "what=digest", within);
+                let asked = self
+                    .lease_key(b)
+                    .cloned()
+                    .ok_or_else(|| format!("brain {b} has no lease key in this server's run"))
+                    .and_then(|key| {
+                        state::ask(&self.session, &key, &self.id, b, "what=digest", within)
+                            .map(|r| (key, r))
+                    });
                 (*b, asked)
             })
             .collect();
         sent.into_iter()
             .map(|(b, asked)| {
                 let answer = asked
-                    .and_then(|r| state::answer_of(&self.key, &self.id, b, &r, within))
+                    .and_then(|(key, r)| state::answer_of(&key, &self.id, b, &r, within))
                     .and_then(|bytes| state::read_digests(&self.id, b, &bytes));
                 (b.to_string(), answer)
             })
@@ -639,7 +740,7 @@ impl Link {
             rejected,
         };
         let sent = serde_json::to_vec(&notice).map_err(zerr).and_then(|body| {
-            let sig = attach::sign(&self.key, Kind::Rejection, &self.id, brain, &body);
+            let sig = attach::sign(self.key_of(brain)?, Kind::Rejection, &self.id, brain, &body);
             self.session
                 .put(keys::rejected_key(&self.id, brain), body)
                 .attachment(sig)
@@ -651,7 +752,7 @@ impl Link {
         }
     }
 
-    /// The session's attach key.
+    /// The session's attach key (it signs claims and their replies only).
     pub fn key(&self) -> &Arc<str> {
         &self.key
     }

@@ -1,8 +1,8 @@
-//! The Zenoh side of the server (docs/PROTOCOL.md, version 3), by concern: [`peer`] the embedded
+//! The Zenoh side of the server (docs/PROTOCOL.md, version 4), by concern: [`peer`] the embedded
 //! peer session (listening, and connected to routers) and attach keys; [`link`] each session's
 //! [`Link`] to its brains (the claim queryable, liveliness of brain processes, lease queries, one
-//! batched tick query per brain, digest queries, every message signed with the session's attach
-//! key); [`judge`] the rules that decide whether a brain's command is applied, stale or
+//! batched tick query per brain, digest queries; claims signed with the session's attach key,
+//! everything after them with the brain's lease key); [`judge`] the rules that decide whether a brain's command is applied, stale or
 //! rejected; [`state`] the state queries of a remote brain (digests, snapshots) and the stand-in
 //! [`RemoteBrain`] inside an `Experiment`.
 //!
@@ -21,8 +21,8 @@ pub use judge::{
     tick_reply,
 };
 pub use link::{
-    Batch, BatchAnswer, BatchOutcome, ClaimRead, InFlight, LeaseCheck, LeaseState, Link, LinkEvent,
-    REBUILD_TIMEOUT, Setups,
+    Batch, BatchAnswer, BatchOutcome, ClaimRead, InFlight, KeyPlan, LeaseCheck, LeaseKey,
+    LeaseState, Link, LinkEvent, REBUILD_TIMEOUT, Setups, agree,
 };
 pub use peer::{
     CONNECT_RETRY_INIT_MS, CONNECT_RETRY_MAX_MS, DEFAULT_ENDPOINT, RemoteError, new_attach_key,
@@ -64,5 +64,17 @@ pub fn wrong_key_message(
 ) -> String {
     format!(
         "wrong attach key for session {session}: {what} of brain {brain} was refused: {e} (give the session's attach_key, from POST /v1/sessions)"
+    )
+}
+
+/// The message naming a message not signed with a brain's lease key.
+pub fn wrong_lease_key_message(
+    session: &str,
+    brain: &str,
+    what: &str,
+    e: attach::SignatureError,
+) -> String {
+    format!(
+        "{what} of brain {brain} in session {session} was refused: {e} (under the brain's lease key, docs/PROTOCOL.md \"Lease keys\"; a peer that holds only the attach key cannot answer for a brain)"
     )
 }

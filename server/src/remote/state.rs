@@ -7,7 +7,7 @@
 //! the session's `timeout_ms` ([`super::Link::digests`]); the stand-in answers only from what the
 //! session recorded, never asks.
 
-use super::{Replies, replies, signature_of, wrong_key_message};
+use super::{Replies, replies, signature_of, wrong_lease_key_message};
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
@@ -86,7 +86,7 @@ fn verified(key: &str, session: &str, brain: &str, reply: &Reply) -> Result<Vec<
                 sig.as_deref(),
             )
             .map(|()| bytes.into_owned())
-            .map_err(|e| wrong_key_message(session, brain, "a state reply", e))
+            .map_err(|e| wrong_lease_key_message(session, brain, "a state reply", e))
         }
         Err(e) => Err(format!(
             "an error reply to the state query of brain {brain}: {}",

@@ -1,4 +1,4 @@
-//! The remote brains of a session (docs/PROTOCOL.md, version 3): who holds which robot under
+//! The remote brains of a session (docs/PROTOCOL.md, version 4): who holds which robot under
 //! which epoch, the claims and lease queries that decide it, liveliness of brain processes, the
 //! snapshot queries of the API, and the digests taken when the session stops; the tick's batched
 //! exchange of frames and commands and the deadline policy are in [`tick`].
@@ -18,8 +18,8 @@ mod tick;
 use crate::hosting::journal::Entry;
 use crate::hosting::{BrainStatus, HostError, RemoteOptions, SessionInfo, StreamItem};
 use crate::remote::{
-    ClaimRead, Holder, InFlight, LeaseCheck, LeaseState, Link, LinkEvent, RemoteBrain, RobotCell,
-    STATE_TIMEOUT, StateTicket, check_digest, expected_digest_tick,
+    ClaimRead, Holder, InFlight, KeyPlan, LeaseCheck, LeaseState, Link, LinkEvent, RemoteBrain,
+    RobotCell, STATE_TIMEOUT, StateTicket, check_digest, expected_digest_tick,
 };
 use crate::session::{PendingTick, robot_seed};
 use std::collections::{BTreeMap, BTreeSet, VecDeque};
@@ -231,9 +231,15 @@ impl RemoteHost {
             .get(&holder.brain)
             .map(|b| b.open_snapshots.clone())
             .unwrap_or_default();
+        let key = self.link.lease_key(&holder.brain).ok_or_else(|| {
+            format!(
+                "brain {} holds robot {robot} but has no lease key in this server's run",
+                holder.brain
+            )
+        })?;
         StateTicket::send(
             self.link.zenoh(),
-            self.link.key(),
+            key,
             self.link.id(),
             robot,
             &holder,
@@ -378,18 +384,47 @@ impl RemoteHost {
                 self.link
                     .answer_claim(query, Ok(self.refusal(&brain, refusal)));
             }
-            ClaimRead::Claim(c) => {
-                let reply = match self.accept(&c, tick) {
-                    Ok(setups) => ClaimReply {
-                        protocol_version: PROTOCOL_VERSION,
-                        session: self.link.id().to_string(),
-                        brain: c.brain.clone(),
-                        setups,
-                        refused: None,
-                        // The server reads and writes both encodings: the brain gets what it
-                        // asked for.
-                        tick_encoding: c.tick_encoding,
+            ClaimRead::Claim(c, plan) => {
+                // A new lease key is agreed before the claim is judged (a share that cannot be
+                // one refuses it whole), and kept only if the claim is accepted.
+                let new_key = match &plan {
+                    KeyPlan::New => match crate::remote::agree(self.link.key(), &c) {
+                        Ok(k) => Some(k),
+                        Err(why) => {
+                            let refusal = Refusal {
+                                code: "bad_claim".into(),
+                                message: why,
+                            };
+                            self.link
+                                .answer_claim(query, Ok(self.refusal(&c.brain, refusal)));
+                            return;
+                        }
                     },
+                    KeyPlan::Keep | KeyPlan::Repeat(_) => None,
+                };
+                let reply = match self.accept(&c, tick) {
+                    Ok(setups) => {
+                        let key_share = match (plan, new_key) {
+                            (_, Some(k)) => {
+                                let share = k.server_share.clone();
+                                self.link.set_lease_key(&c.brain, k);
+                                Some(share)
+                            }
+                            (KeyPlan::Repeat(share), None) => Some(share),
+                            _ => None,
+                        };
+                        ClaimReply {
+                            protocol_version: PROTOCOL_VERSION,
+                            session: self.link.id().to_string(),
+                            brain: c.brain.clone(),
+                            setups,
+                            refused: None,
+                            // The server reads and writes both encodings: the brain gets what
+                            // it asked for.
+                            tick_encoding: c.tick_encoding,
+                            key_share,
+                        }
+                    }
                     Err(refusal) => self.refusal(&c.brain, refusal),
                 };
                 self.link.answer_claim(query, Ok(reply));
@@ -405,6 +440,7 @@ impl RemoteHost {
             setups: Vec::new(),
             refused: Some(refusal),
             tick_encoding: TickEncoding::Json,
+            key_share: None,
         }
     }
 

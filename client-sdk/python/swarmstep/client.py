@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import logging
 import math
 import os
 import time
@@ -47,6 +48,17 @@ from .models import (
     WorldSnapshot,
 )
 from .stream import EventStream
+
+_log = logging.getLogger("swarmstep")
+
+
+def _retry_after(r: httpx.Response) -> float | None:
+    """The pause a ``Retry-After`` header asks for, in seconds (its number form), if any."""
+    try:
+        pause = float(r.headers.get("retry-after", ""))
+    except ValueError:
+        return None
+    return pause if math.isfinite(pause) and 0 <= pause <= 3600 else None
 
 T = TypeVar("T")
 
@@ -99,7 +111,10 @@ class Client(Closing):
     ``base_url`` defaults to ``$SWARMSTEP_URL`` or ``http://127.0.0.1:8080``; ``token`` (default
     ``$SWARMSTEP_TOKEN``) is sent as ``Authorization: Bearer`` to a server started with
     ``--token``. ``timeout`` bounds every request but ``step`` (which takes as long as its ticks)
-    and the live stream. Use it as a context manager, or call :meth:`close`.
+    and the live stream. A ``busy`` answer (503: the session is inside a long tick, or restoring
+    its journal after a restart; the request was not applied) is sent again after the server's
+    ``Retry-After`` for up to ``busy_wait`` seconds, then raised. Use it as a context manager, or
+    call :meth:`close`.
 
     >>> c = Client()
     >>> s = c.create_session(preset="paper-sim1", seed=7)
@@ -113,12 +128,16 @@ class Client(Closing):
         token: str | None = None,
         *,
         timeout: float = 60.0,
+        busy_wait: float = 60.0,
     ) -> None:
         self.base_url = (base_url or os.environ.get("SWARMSTEP_URL") or DEFAULT_URL).rstrip("/")
         token = token if token is not None else os.environ.get("SWARMSTEP_TOKEN")
         self.token = token or None
         headers = {"Authorization": f"Bearer {self.token}"} if self.token else {}
         self.timeout = timeout
+        if not busy_wait >= 0:
+            raise UsageError(f"busy_wait: {busy_wait!r} seconds; give 0 or more")
+        self.busy_wait = busy_wait
         self._headers = headers
         self._pid = _process.pid()
         self._pool = self._open_pool()
@@ -176,13 +195,21 @@ class Client(Closing):
             kwargs["headers"] = {"Content-Type": "application/json"}
         if timeout is not None:
             kwargs["timeout"] = timeout
-        try:
-            r = self._http.request(route.method, path, **kwargs)
-        except httpx.HTTPError as e:
-            raise TransportError(f"{route.method} {self.base_url}{path}: {e}") from e
-        if r.status_code >= 400:
-            raise ApiError.from_body(r.status_code, r.content, route.method, path)
-        return r
+        give_up = time.monotonic() + self.busy_wait
+        while True:
+            try:
+                r = self._http.request(route.method, path, **kwargs)
+            except httpx.HTTPError as e:
+                raise TransportError(f"{route.method} {self.base_url}{path}: {e}") from e
+            if r.status_code < 400:
+                return r
+            err = ApiError.from_body(r.status_code, r.content, route.method, path)
+            pause = _retry_after(r)
+            if err.code != "busy" or pause is None or time.monotonic() + pause > give_up:
+                raise err
+            # Not applied: the same request again once the session can take it.
+            _log.info("%s %s: %s; again in %.1f s", route.method, path, err.message, pause)
+            time.sleep(pause)
 
     def _json(self, r: httpx.Response) -> Any:
         try:

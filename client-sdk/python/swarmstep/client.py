@@ -60,6 +60,7 @@ def _retry_after(r: httpx.Response) -> float | None:
         return None
     return pause if math.isfinite(pause) and 0 <= pause <= 3600 else None
 
+
 T = TypeVar("T")
 
 #: What ``create_session`` returns: the session, with ``.id`` and ``.attach_key``.

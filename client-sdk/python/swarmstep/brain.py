@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from . import protocol as p
-from .errors import ClaimRefused
+from .errors import AttachError, ClaimRefused
 from .protocol import Frame, Setup
 from .remote import (
     MAX_REJECTIONS,
@@ -141,8 +141,17 @@ class _Host:
             self.taken_over = True
             return
         for setup in setups:
-            if setup.robot not in self.held:
+            held = self.held.get(setup.robot)
+            if held is None:
                 self.build(setup, None)
+            elif held.last_tick is not None and setup.tick - held.last_tick not in (0, 1):
+                # Starting it afresh would change the run without a word.
+                raise AttachError(
+                    f"robot {setup.robot}: session {self.link.session} came back at tick "
+                    f"{setup.tick}, but this brain has processed tick {held.last_tick} and cannot "
+                    "go back; start a new brain process (take_over=True) to serve it from a "
+                    "fresh brain"
+                )
         log.info("brain %s claimed its robots of %s again", self.link.brain, self.link.session)
 
     def drop(self, robot: str) -> None:
@@ -237,7 +246,9 @@ class _Host:
             )
         if held.last_tick is not None:
             if frame.tick == held.last_tick and held.last_command is not None:
-                return held.last_command, "again"
+                # The same frame again (the reply was not taken, or a restarted server restored
+                # the tick before it): the same command, under the lease it has now.
+                return {**held.last_command, "epoch": frame.epoch}, "again"
             if frame.tick < held.last_tick:
                 return None, f"tick {frame.tick} is before this brain's last tick {held.last_tick}"
         if self.failure is not None:

@@ -189,6 +189,8 @@ class Link:
         #: brain accepts with the same leases.
         self.returned = threading.Event()
         self._missing_since: float | None = None
+        #: Whom this client was connected to when last looked at.
+        self._linked: list[str] = []
         #: Signed queries refused because they did not decode (wrong session, version, shape).
         self.undecodable = 0
         #: Queries refused for a missing or wrong signature.
@@ -302,6 +304,7 @@ class Link:
         )
         self._declared.append(z.declare_subscriber(p.rejected_key(s, b), self._on_rejected))
         self._token = z.liveliness().declare_token(p.alive_key(s, b))
+        self._linked = self._links()
 
     def detach(self) -> None:
         """Undeclare the token (the server sees the brain go) and the queryables."""
@@ -333,19 +336,33 @@ class Link:
 
     # -- the session's token -----------------------------------------------------------------
     def connected(self) -> bool:
+        return bool(self._links())
+
+    def _links(self) -> list[str]:
+        """The Zenoh ids of the routers and peers this client is connected to, sorted (a
+        restarted server is a new Zenoh process with a new id)."""
         info = self.z.info
-        return bool(list(info.routers_zid()) or list(info.peers_zid()))
+        return sorted(str(z) for z in [*info.routers_zid(), *info.peers_zid()])
 
     def session_ended(self) -> bool:
         """Whether the session has ended: its token missing for ``session_grace`` seconds while
-        this brain is connected (a dropped connection alone does not end it)."""
-        if not self._gone.is_set() or not self.connected():
+        this brain is connected (a dropped connection alone does not end it). A change of whom
+        this client is connected to is looked into as if the token had gone, and a token found
+        again sets :attr:`returned`: a server killed and started again may leave no sample of
+        its token behind."""
+        links = self._links()
+        if links != self._linked:
+            log.debug("connected to %s (was %s)", links, self._linked)
+            self._linked = links
+            self._gone.set()
+        if not self._gone.is_set() or not links:
             self._missing_since = None
             return False
         replies = self.z.liveliness().get(p.session_token_key(self.session), timeout=1.0)
         if any(r.ok is not None for r in replies):
             self._gone.clear()
             self._missing_since = None
+            self.returned.set()
             return False
         now = time.monotonic()
         if self._missing_since is None:

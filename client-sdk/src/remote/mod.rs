@@ -217,14 +217,24 @@ impl<B: Brain> Server<B> {
 
     /// Take a claim's setups: build the brains this process does not have, and keep the ones it
     /// has if they are where the session is (the setup's tick is the one after their last, or
-    /// the one they last answered); else build them afresh.
-    fn take_setups(&mut self, setups: &[BrainSetup]) -> Result<(), String> {
+    /// the one they last answered); else build them afresh — except when `resume` (a claim made
+    /// again after the session's token came back), where a brain that cannot go on from the
+    /// session's tick is an error that says so: starting it afresh would change the run.
+    fn take_setups(&mut self, setups: &[BrainSetup], resume: bool) -> Result<(), String> {
         for s in setups {
             let keep = self.robots.get(&s.robot).is_some_and(|r| match &r.last {
                 Some(c) => c.tick + 1 == s.tick || c.tick == s.tick,
                 None => r.built_at <= s.tick,
             });
             if !keep {
+                if let Some(r) = self.robots.get(&s.robot).filter(|_| resume) {
+                    return Err(format!(
+                        "robot {}: the session came back at tick {}, but this brain has processed tick {:?} and cannot go back; start a new brain process (swarmstep-brain --take-over) to serve it from a fresh brain",
+                        s.robot,
+                        s.tick,
+                        r.last.as_ref().map(|c| c.tick)
+                    ));
+                }
                 if self.robots.contains_key(&s.robot) {
                     tracing::warn!(
                         "robot {}: the session stands at tick {}, this brain elsewhere; it starts afresh",
@@ -414,7 +424,12 @@ impl<B: Brain> Server<B> {
                 continue;
             }
             match &r.last {
-                Some(last) if last.tick == f.tick => reply.commands.push(last.clone()),
+                // The same frame again (the server did not take the reply, or restarted and
+                // restored the tick before it): the same command, under the lease it has now.
+                Some(last) if last.tick == f.tick => reply.commands.push(MotorCommand {
+                    epoch: f.epoch,
+                    ..last.clone()
+                }),
                 Some(last) if last.tick > f.tick => refuse(
                     f,
                     format!(
@@ -696,10 +711,40 @@ pub async fn claim(
     }
 }
 
-/// Whether this client has a live connection (to the server's peer or to a router).
-async fn connected(z: &zenoh::Session) -> bool {
+/// The session's token is back: claim the robots again (signed with this brain's lease key
+/// too), in case the server restarted and no longer knows this brain; a server that does keeps
+/// the lease key and the leases. The brains are kept if they stand where the restored session
+/// does ([`Server::take_setups`]).
+async fn claim_again<B: Brain>(
+    z: &zenoh::Session,
+    cfg: &AttachConfig,
+    server: &Arc<Mutex<Server<B>>>,
+) -> Result<(), RemoteError> {
+    let (brain_id, held) = {
+        let s = lock(server);
+        (s.brain_id.clone(), s.key.clone())
+    };
+    let again = claim(z, cfg, &brain_id, Some(&held)).await?;
+    let mut s = lock(server);
+    if s.key != again.lease_key {
+        tracing::info!(
+            "brain {brain_id}: the server no longer knew this brain (it restarted); a new lease key is agreed, and the session goes on at tick {}",
+            again.setups.first().map_or(0, |x| x.tick)
+        );
+    }
+    s.key = again.lease_key;
+    s.take_setups(&again.setups, true)
+        .map_err(RemoteError::Brain)
+}
+
+/// The Zenoh ids of the routers and peers this client is connected to now, sorted. A restarted
+/// server is a new Zenoh process with a new id.
+async fn links(z: &zenoh::Session) -> Vec<String> {
     let info = z.info();
-    info.routers_zid().await.next().is_some() || info.peers_zid().await.next().is_some()
+    let mut ids: Vec<String> = info.routers_zid().await.map(|id| id.to_string()).collect();
+    ids.extend(info.peers_zid().await.map(|id| id.to_string()));
+    ids.sort();
+    ids
 }
 
 /// Whether the session's liveliness token is there now.
@@ -817,7 +862,7 @@ where
         rejected_tick: None,
     }));
     lock(&server)
-        .take_setups(&setups)
+        .take_setups(&setups, false)
         .map_err(RemoteError::Brain)?;
     let session = &cfg.session;
     let ticks = answer_queries(
@@ -870,6 +915,11 @@ where
     let mut gone = false;
     let mut missing_since: Option<Instant> = None;
     let mut watch = tokio::time::interval(Duration::from_millis(250));
+    // Who this client is connected to: a change (the link dropped, or came back to a restarted
+    // server) is looked into even when no sample of the session's token says so — a server
+    // killed with `kill -9` and started again within zenoh's reconnection may leave no trace in
+    // the token's samples.
+    let mut linked = links(z).await;
     let ended = loop {
         tokio::select! {
             s = watch_session.recv_async() => {
@@ -882,15 +932,9 @@ where
                     }
                     Ok(_) => {
                         if gone {
-                            // Back: claim the robots again, in case the server restarted and
-                            // no longer knows this brain (a server that does, says so).
                             gone = false;
                             missing_since = None;
-                            let held = lock(&server).key.clone();
-                            let again = claim(z, cfg, &brain_id, Some(&held)).await?;
-                            let mut s = lock(&server);
-                            s.key = again.lease_key;
-                            s.take_setups(&again.setups).map_err(RemoteError::Brain)?;
+                            claim_again(z, cfg, &server).await?;
                         }
                     }
                     Err(_) => break Ended::SessionEnded,
@@ -904,12 +948,28 @@ where
                 }
             }
             _ = released.recv() => break Ended::TakenOver,
-            _ = watch.tick(), if gone => {
-                if !connected(z).await {
+            _ = watch.tick() => {
+                let now = links(z).await;
+                if now != linked {
+                    tracing::debug!("connected to {now:?} (was {linked:?}); looking for session {}", cfg.session);
+                    linked = now;
+                    if !gone {
+                        gone = true;
+                        missing_since = None;
+                    }
+                }
+                if !gone {
+                    continue;
+                }
+                if linked.is_empty() {
                     missing_since = None;
                 } else if session_alive(z, &cfg.session).await {
-                    // Seen again without a put: the watch's sample will follow, or did.
+                    // Back, seen by asking: a server that restarted may have declared the
+                    // session's token before this client's subscriber reached it, and then no
+                    // sample of it ever comes.
+                    gone = false;
                     missing_since = None;
+                    claim_again(z, cfg, &server).await?;
                 } else if missing_since.get_or_insert_with(Instant::now).elapsed() >= cfg.session_grace {
                     tracing::info!("session {} ended", cfg.session);
                     break Ended::SessionEnded;

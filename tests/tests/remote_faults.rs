@@ -882,6 +882,34 @@ async fn a_brain_holding_state_queries_stalls_nothing() -> Result<()> {
         anyhow::Ok((signal, summary, world))
     };
     let (signal, summary, world) = others.await?;
+    // While the reads wait: how long the session's other routes take (printed, not judged: a
+    // slow machine must not fail the test; docs in the note come from this line).
+    let mut took = Vec::new();
+    let since = Instant::now();
+    while since.elapsed() < Duration::from_secs(3) {
+        for route in ["summary", "world"] {
+            let t = Instant::now();
+            server.get(&format!("/v1/sessions/{id}/{route}")).await?;
+            took.push(t.elapsed());
+        }
+        let t = Instant::now();
+        server
+            .post(
+                &format!("/v1/sessions/{id}/signals"),
+                json!({"value": 0.5, "robots": ["r2"]}),
+            )
+            .await?;
+        took.push(t.elapsed());
+    }
+    took.sort();
+    let at = |q: f64| took[((took.len() - 1) as f64 * q) as usize];
+    eprintln!(
+        "signal/summary/world while the held robot's reads wait: {} calls, p50 {:?}, p99 {:?}, max {:?}",
+        took.len(),
+        at(0.5),
+        at(0.99),
+        at(1.0)
+    );
     assert!(signal["tick"].is_u64(), "{signal}");
     assert!(summary["state_hash"].is_string(), "{summary}");
     assert!(world["tick"].is_u64(), "{world}");

@@ -1,5 +1,5 @@
 //! Extractors that wrap axum's own so that their rejections come back as [`ApiError`]s, in the
-//! API's JSON error shape (STACK.md: axum's default rejections are plain text).
+//! API's JSON error shape (axum's default rejections are plain text).
 //!
 //! *Invariant*: a body that is not JSON is 400 `invalid_json`; a JSON body of the wrong shape
 //! (a wrong type, a missing, unknown or duplicate field, a number out of range) is 422

@@ -1,4 +1,5 @@
-//! One tick of the lockstep (DESIGN.md): frames out, commands in, physics, chain, recording.
+//! One tick of the lockstep (ARCHITECTURE.md, `session`): frames out, commands in, physics,
+//! chain, recording.
 
 use super::history::History;
 use crate::sim::{SimError, World};

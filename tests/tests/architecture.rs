@@ -1,7 +1,7 @@
 //! ARCHITECTURE.md held by the tree (rust-analyzer's tidy tests are the model): every file it
 //! names exists, the crate edges it forbids are absent from the manifests, `proto` depends on
-//! none of the runtime crates it says it does not, and every Rust source file starts with the
-//! `//!` line that says what it owns. No server, no network: files only.
+//! none of the runtime crates it says it does not, every Rust source file starts with the `//!`
+//! line that says what it owns, and none of the server's or the SDK's is past 900 lines. No server, no network: files only.
 
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
@@ -156,6 +156,31 @@ fn every_rust_source_file_says_what_it_owns() {
     assert!(
         missing.is_empty(),
         "these files do not start with a `//!` line: {missing:?}"
+    );
+}
+
+/// Past this many lines a source file of `server/src` or `client-sdk/src` is split by concern.
+const MAX_LINES: usize = 900;
+
+#[test]
+fn no_source_file_of_the_server_or_the_sdk_is_past_900_lines() {
+    let long: Vec<(String, usize)> = all_files()
+        .into_iter()
+        .filter(|f| {
+            f.ends_with(".rs") && (f.starts_with("server/src/") || f.starts_with("client-sdk/src/"))
+        })
+        .map(|f| {
+            let n = std::fs::read_to_string(root().join(&f))
+                .unwrap_or_default()
+                .lines()
+                .count();
+            (f, n)
+        })
+        .filter(|(_, n)| *n > MAX_LINES)
+        .collect();
+    assert!(
+        long.is_empty(),
+        "split these by concern (at most {MAX_LINES} lines): {long:?}"
     );
 }
 

@@ -3,10 +3,10 @@
 //!
 //! *Why one file* (past 700 lines): the registry and [`SessionHandle`] are the two ends of
 //! reaching a session from the API — the table that creates, restores, finds and removes sessions,
-//! and the handle a request goes through (claims, timeouts, the shutdown signal both read).
+//! and the handle a request goes through (handoffs, timeouts, the shutdown signal both read).
 
 use super::driver::{
-    self, BrainRead, Claim, Command, Envelope, QueryFn, Reply, Shared, StopReason,
+    self, BrainRead, Command, Envelope, Handoff, QueryFn, Reply, Shared, StopReason,
 };
 use super::events::EventLog;
 use super::journal::{self, Created};
@@ -852,20 +852,20 @@ impl SessionHandle {
             )));
         };
         let (tx, mut rx) = oneshot::channel();
-        let claim = timeout.map(|_| Claim::default());
+        let handoff = timeout.map(|_| Handoff::default());
         let envelope = Envelope {
-            claim: claim.clone(),
+            handoff: handoff.clone(),
             command: make(tx),
         };
         if commands.send(envelope).is_err() {
             return Err(self.gone());
         }
-        let answer = match (timeout, claim) {
-            (Some(d), Some(claim)) => match tokio::time::timeout(d, &mut rx).await {
+        let answer = match (timeout, handoff) {
+            (Some(d), Some(handoff)) => match tokio::time::timeout(d, &mut rx).await {
                 Ok(answer) => answer,
                 // Given up before the thread took it: it never will, so the request is refused
                 // for real. Taken meanwhile: the thread is at it, wait for its answer.
-                Err(_) if claim.cancel() => return Err(HostError::Busy(self.id.clone())),
+                Err(_) if handoff.cancel() => return Err(HostError::Busy(self.id.clone())),
                 Err(_) => rx.await,
             },
             _ => rx.await,

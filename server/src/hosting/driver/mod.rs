@@ -106,33 +106,34 @@ pub(crate) enum BrainRead {
     Asked(crate::remote::StateTicket),
 }
 
-/// A command as the channel carries it, with the claim of the request that sent it when that
+/// A command as the channel carries it, with the handoff of the request that sent it when that
 /// request may give up waiting.
 pub(crate) struct Envelope {
-    pub claim: Option<Claim>,
+    pub handoff: Option<Handoff>,
     pub command: Command,
 }
 
 impl From<Command> for Envelope {
     fn from(command: Command) -> Envelope {
         Envelope {
-            claim: None,
+            handoff: None,
             command,
         }
     }
 }
 
-/// A request's claim on its command: the session's thread takes it before it acts on the
-/// command, and the request cancels it when it gives up waiting. Whichever comes first wins, so
-/// a request answered `busy` was never applied and never will be.
+/// A request's command handed off to the session's thread: the thread takes it before it acts
+/// on the command, and the request cancels it when it gives up waiting. Whichever comes first
+/// wins, so a request answered `busy` was never applied and never will be. (Not a brain's claim
+/// of robots: that is `proto::remote::Claim`.)
 #[derive(Debug, Clone, Default)]
-pub(crate) struct Claim(Arc<AtomicU8>);
+pub(crate) struct Handoff(Arc<AtomicU8>);
 
 const PENDING: u8 = 0;
 const TAKEN: u8 = 1;
 const CANCELLED: u8 = 2;
 
-impl Claim {
+impl Handoff {
     /// The thread's side: `false` if the request gave up (drop the command).
     pub fn take(&self) -> bool {
         self.0
@@ -368,7 +369,9 @@ impl Driver {
             };
             // A request that gave up waiting (answered `busy`) is dropped here, unapplied.
             let command = match command {
-                Some(Envelope { claim: Some(c), .. }) if !c.take() => continue,
+                Some(Envelope {
+                    handoff: Some(h), ..
+                }) if !h.take() => continue,
                 Some(e) => Some(e.command),
                 None => None,
             };

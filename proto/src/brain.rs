@@ -385,9 +385,10 @@ impl BrainParams {
         (self.trace_dt_ms / self.dt_ms).round() as usize
     }
 
-    /// Check every field; errors name the field as `brain.<field>`.
-    pub fn validate(&self) -> Result<(), ConfigError> {
-        let finite: [(&str, f64); 48] = [
+    /// Every number of the parameters that must be finite, by field name (and the derived
+    /// rheobase). A test holds it to the struct: every `f64` field is in it.
+    fn finite_fields(&self) -> [(&'static str, f64); 49] {
+        [
             ("window_ms", self.window_ms),
             ("dt_ms", self.dt_ms),
             ("trace_dt_ms", self.trace_dt_ms),
@@ -435,9 +436,14 @@ impl BrainParams {
             ("wheel_base_speed", self.wheel_base_speed),
             ("wheel_gain", self.wheel_gain),
             ("wheel_max_speed", self.wheel_max_speed),
+            ("scan_speed", self.scan_speed),
             ("rheobase", self.rheobase()),
-        ];
-        for (field, x) in finite {
+        ]
+    }
+
+    /// Check every field; errors name the field as `brain.<field>`.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        for (field, x) in self.finite_fields() {
             if !x.is_finite() {
                 return Err(err(field, format!("must be a finite number, got {x}")));
             }
@@ -696,6 +702,28 @@ impl BrainParams {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A new `f64` field cannot be left out of the finite check: the check's names are the
+    /// struct's floating-point fields, as serde writes them (and the derived rheobase).
+    #[test]
+    fn every_float_field_is_checked_finite() {
+        let value = serde_json::to_value(BrainParams::default()).expect("serialise");
+        let floats: std::collections::BTreeSet<&str> = value
+            .as_object()
+            .expect("an object")
+            .iter()
+            .filter(|(_, v)| v.is_f64())
+            .map(|(k, _)| k.as_str())
+            .collect();
+        let checked: std::collections::BTreeSet<&str> = BrainParams::default()
+            .finite_fields()
+            .iter()
+            .map(|(k, _)| *k)
+            .filter(|k| *k != "rheobase")
+            .collect();
+        assert!(floats.len() > 40, "{floats:?}");
+        assert_eq!(floats, checked);
+    }
 
     #[test]
     fn defaults_are_valid_and_rheobase_is_the_papers() {

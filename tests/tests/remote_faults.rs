@@ -384,6 +384,39 @@ impl FakeBrain {
     }
 }
 
+/// Wait until the server's peer routes queries on brain `victim`'s tick key to an intruder's
+/// queryable: a probe from another client gets an answer that is not an error (the real brain
+/// refuses the unsigned probe with one; the intruder answers everything).
+async fn routed_to_intruder(endpoint: &str, session: &str, victim: &str) -> Result<()> {
+    let z = client(endpoint).await?;
+    let key = format!("swarmstep/{session}/brain/{victim}/tick");
+    let start = Instant::now();
+    let routed = loop {
+        let replies = z
+            .get(&key)
+            .payload("{}")
+            .timeout(Duration::from_secs(1))
+            .await
+            .map_err(|e| anyhow::anyhow!("probe: {e}"))?;
+        let mut answered = false;
+        while let Ok(r) = replies.recv_async().await {
+            answered |= r.result().is_ok();
+        }
+        if answered {
+            break true;
+        }
+        if start.elapsed() > Duration::from_secs(20) {
+            break false;
+        }
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    };
+    let _ = z.close().await;
+    if !routed {
+        bail!("the intruder's queryable on {key} was never routed to within 20 s");
+    }
+    Ok(())
+}
+
 /// Under `wait`, a brain whose every reply is refused (or missing) keeps the session at its
 /// tick: the misdeed is counted under `counted`, nothing is applied, and the server with a
 /// local session next to it goes on.
@@ -667,7 +700,7 @@ async fn a_brain_with_the_wrong_key_is_refused_and_counted_and_the_right_one_dri
         "{owner}"
     );
     let intruder = FakeBrain::intrude(&server.zenoh, &id, &wrong, &victim).await?;
-    tokio::time::sleep(Duration::from_millis(300)).await;
+    routed_to_intruder(&server.zenoh, &id, &victim).await?;
     server.run(&id, TICKS).await?;
     let done = server
         .wait_for(&id, "finished", |s| status(s) == "finished")
@@ -767,7 +800,7 @@ async fn a_peer_holding_the_attach_key_cannot_answer_for_a_brain() -> Result<()>
     let _ = z.close().await;
 
     let intruder = FakeBrain::intrude(&server.zenoh, &id, &key, &victim).await?;
-    tokio::time::sleep(Duration::from_millis(300)).await;
+    routed_to_intruder(&server.zenoh, &id, &victim).await?;
     server.run(&id, TICKS).await?;
     let done = server
         .wait_for(&id, "finished", |s| status(s) == "finished")

@@ -45,6 +45,7 @@ fn quick_bench_prints_every_figure() {
             "remote_tick_overhead_us",
             "remote",
             "zenoh_exchange_us",
+            "zenoh_transport",
             "http_neuron_query_ms",
             "peak_rss_mb",
         ],
@@ -75,6 +76,7 @@ fn quick_bench_prints_every_figure() {
     percentiles(&r["http_neuron_query_ms"], "http_neuron_query_ms");
     percentiles(&r["remote_tick_overhead_us"], "remote_tick_overhead_us");
     percentiles(&r["zenoh_exchange_us"], "zenoh_exchange_us");
+    transport_table(&r["zenoh_transport"]);
     // 2 and 32 robots: one runner in the bench's process (2 only), one swarmstep-brain process for
     // all, one process each (built with the workspace, so none is skipped here). The full bench
     // adds 256 robots in one process.
@@ -117,7 +119,12 @@ fn only_prints_one_group_of_figures() {
         ("http", &["http_neuron_query_ms"]),
         (
             "remote",
-            &["remote", "remote_tick_overhead_us", "zenoh_exchange_us"],
+            &[
+                "remote",
+                "remote_tick_overhead_us",
+                "zenoh_exchange_us",
+                "zenoh_transport",
+            ],
         ),
     ];
     for (group, figures) in groups {
@@ -133,4 +140,31 @@ fn only_prints_one_group_of_figures() {
     for k in ["1", "1000_one_core", "1000_all_cores"] {
         assert!(number(&r["neuron_updates_per_s"][k], k) > 0.0);
     }
+}
+
+/// The transport table: each of the eight combinations (query or put, express off or on, the
+/// lowlatency transport off or on) once, each with its round trip.
+fn transport_table(t: &serde_json::Value) {
+    let rows = t.as_array().expect("zenoh_transport is a list");
+    let mut seen: Vec<(String, bool, bool)> = rows
+        .iter()
+        .map(|row| {
+            percentiles(&row["round_trip_us"], "zenoh_transport[].round_trip_us");
+            (
+                row["exchange"].as_str().expect("exchange").to_string(),
+                row["express"].as_bool().expect("express"),
+                row["lowlatency"].as_bool().expect("lowlatency"),
+            )
+        })
+        .collect();
+    seen.sort();
+    let mut want = Vec::new();
+    for exchange in ["put", "query"] {
+        for express in [false, true] {
+            for lowlatency in [false, true] {
+                want.push((exchange.to_string(), express, lowlatency));
+            }
+        }
+    }
+    assert_eq!(seen, want, "{t}");
 }

@@ -229,6 +229,9 @@ pub struct Report {
     /// Zenoh's own query and reply on loopback, nothing else (µs): the floor under
     /// `remote_tick_overhead_us` on this machine ([`remote::zenoh_floor`]).
     pub zenoh_exchange_us: Option<Percentiles>,
+    /// Zenoh's raw round trip of a tick-sized message under each of its latency settings, in
+    /// the same run ([`remote::transport`]).
+    pub zenoh_transport: Vec<remote::TransportFigure>,
     pub http_neuron_query_ms: Option<Percentiles>,
     pub peak_rss_mb: f64,
 }
@@ -269,6 +272,7 @@ pub fn run(plan: &BenchPlan, note: &mut dyn FnMut(String)) -> Result<Report, Ben
     let load = http_figure(plan, note)?;
     let remote = remote_figures(plan, note)?;
     let zenoh_exchange_us = zenoh_floor(plan, note);
+    let zenoh_transport = transport_table(plan, note);
     let peak_rss_mb = peak_rss(note);
     Ok(Report {
         neuron_updates_per_s,
@@ -278,6 +282,7 @@ pub fn run(plan: &BenchPlan, note: &mut dyn FnMut(String)) -> Result<Report, Ben
         remote_tick_overhead_us: headline(&remote),
         remote,
         zenoh_exchange_us,
+        zenoh_transport,
         http_neuron_query_ms: load.latency,
         peak_rss_mb,
     })
@@ -380,6 +385,41 @@ fn zenoh_floor(plan: &BenchPlan, note: &mut dyn FnMut(String)) -> Option<Percent
             None
         }
     }
+}
+
+/// Zenoh's raw round trip under each combination of its latency settings: a query and its
+/// reply, and a publication and one back, each with and without `express`, with the
+/// `lowlatency` transport off and on. A combination that cannot run is said, and left out.
+fn transport_table(plan: &BenchPlan, note: &mut dyn FnMut(String)) -> Vec<remote::TransportFigure> {
+    let mut out = Vec::new();
+    for exchange in [remote::Exchange::Query, remote::Exchange::Put] {
+        for lowlatency in [false, true] {
+            for express in [false, true] {
+                let what = format!(
+                    "{:?}{}{}",
+                    exchange,
+                    if express { ", express" } else { "" },
+                    if lowlatency {
+                        ", lowlatency transport"
+                    } else {
+                        ""
+                    }
+                )
+                .to_lowercase();
+                match remote::transport(exchange, express, lowlatency, plan.zenoh_exchanges) {
+                    Ok(f) => {
+                        note(format!(
+                            "Zenoh round trip, 256 B each way ({what}): p50 {:.0} µs, p99 {:.0} µs",
+                            f.round_trip_us.p50, f.round_trip_us.p99
+                        ));
+                        out.push(f);
+                    }
+                    Err(e) => note(format!("Zenoh round trip ({what}): not measured: {e}")),
+                }
+            }
+        }
+    }
+    out
 }
 
 /// Remote brains over Zenoh (figure 4). A case that cannot run (e.g. `swarmstep-brain` not
@@ -507,6 +547,7 @@ pub fn command(args: &BenchArgs) -> Result<Option<Report>, BenchError> {
                 "remote_tick_overhead_us": headline(&figures),
                 "remote": figures,
                 "zenoh_exchange_us": zenoh_floor(&plan, &mut note),
+                "zenoh_transport": transport_table(&plan, &mut note),
             })
         }
     };

@@ -164,6 +164,162 @@ pub fn zenoh_floor(exchanges: u64) -> Result<Percentiles, BenchError> {
     measured
 }
 
+/// How a raw exchange of the transport table goes: a query and its reply, or a publication and
+/// a publication back.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Exchange {
+    Query,
+    Put,
+}
+
+/// One line of the transport table: a raw round trip of a tick-sized message (256 bytes each
+/// way) between a peer session like the server's and a client session like a brain's, on
+/// loopback TCP in this process, under one combination of Zenoh's latency settings.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct TransportFigure {
+    pub exchange: Exchange,
+    /// Zenoh's `express` on every message: sent at once, not batched.
+    pub express: bool,
+    /// `transport/unicast/lowlatency` on both ends (QoS off, as it requires).
+    pub lowlatency: bool,
+    pub round_trip_us: Percentiles,
+}
+
+/// The payload of a transport-table exchange: about a 2-robot tick's binary frames.
+const TICK_SIZED: [u8; 256] = [0x5a; 256];
+
+/// Measure the round trip of `exchange` under `express` and `lowlatency`, `exchanges` times.
+pub fn transport(
+    exchange: Exchange,
+    express: bool,
+    lowlatency: bool,
+    exchanges: u64,
+) -> Result<TransportFigure, BenchError> {
+    use zenoh::Wait;
+    let (runtime, endpoint) = loopback()?;
+    let tune = |c: &mut zenoh::Config| -> Result<(), BenchError> {
+        if lowlatency {
+            c.insert_json5("transport/unicast/lowlatency", "true")
+                .map_err(err)?;
+            c.insert_json5("transport/unicast/qos/enabled", "false")
+                .map_err(err)?;
+        }
+        Ok(())
+    };
+    let (peer, client) = runtime.block_on(async {
+        let mut pc =
+            crate::remote::peer_config(std::slice::from_ref(&endpoint), &[]).map_err(err)?;
+        tune(&mut pc)?;
+        let peer = zenoh::open(pc).await.map_err(err)?;
+        let mut cc =
+            swarmstep_sdk::remote::client_config(std::slice::from_ref(&endpoint)).map_err(err)?;
+        tune(&mut cc)?;
+        let client = zenoh::open(cc).await.map_err(err)?;
+        Ok::<_, BenchError>((peer, client))
+    })?;
+    let measured = (|| {
+        let mut rtts = Vec::with_capacity(exchanges as usize);
+        let start = Instant::now();
+        let mut t = 0;
+        match exchange {
+            Exchange::Query => {
+                let key = "swarmstep/bench-transport/query";
+                let _queryable = client
+                    .declare_queryable(key)
+                    .callback(move |q| {
+                        let _ = q
+                            .reply(q.key_expr().clone(), TICK_SIZED.as_slice())
+                            .express(express)
+                            .wait();
+                    })
+                    .wait()
+                    .map_err(err)?;
+                while t < WARM_UP + exchanges {
+                    let began = Instant::now();
+                    let replies = peer
+                        .get(key)
+                        .payload(TICK_SIZED.as_slice())
+                        .express(express)
+                        .wait()
+                        .map_err(err)?;
+                    match replies.recv() {
+                        Ok(r) if r.result().is_ok() => {}
+                        _ if t == 0 && start.elapsed() < PATIENCE => {
+                            std::thread::sleep(Duration::from_millis(10));
+                            continue;
+                        }
+                        _ => return Err(err("no reply from the bench's own queryable")),
+                    }
+                    if t >= WARM_UP {
+                        rtts.push(began.elapsed().as_secs_f64() * 1e6);
+                    }
+                    t += 1;
+                }
+            }
+            Exchange::Put => {
+                let (out, back) = (
+                    "swarmstep/bench-transport/out",
+                    "swarmstep/bench-transport/back",
+                );
+                let (tx, rx) = std::sync::mpsc::channel::<()>();
+                let echo = client.clone();
+                let _echo = client
+                    .declare_subscriber(out)
+                    .callback(move |_| {
+                        let _ = echo
+                            .put(back, TICK_SIZED.as_slice())
+                            .express(express)
+                            .wait();
+                    })
+                    .wait()
+                    .map_err(err)?;
+                let _back = peer
+                    .declare_subscriber(back)
+                    .callback(move |_| {
+                        let _ = tx.send(());
+                    })
+                    .wait()
+                    .map_err(err)?;
+                while t < WARM_UP + exchanges {
+                    let began = Instant::now();
+                    peer.put(out, TICK_SIZED.as_slice())
+                        .express(express)
+                        .wait()
+                        .map_err(err)?;
+                    match rx.recv_timeout(Duration::from_millis(200)) {
+                        Ok(()) => {}
+                        // The subscribers are not known to both sides yet: publish again.
+                        Err(_) if t == 0 && start.elapsed() < PATIENCE => {
+                            while rx.try_recv().is_ok() {}
+                            continue;
+                        }
+                        Err(_) => return Err(err("no publication back from the bench's echo")),
+                    }
+                    if t >= WARM_UP {
+                        rtts.push(began.elapsed().as_secs_f64() * 1e6);
+                    }
+                    t += 1;
+                }
+            }
+        }
+        Percentiles::of(&mut rtts).ok_or_else(|| err("no exchanges"))
+    })();
+    runtime.block_on(async {
+        for z in [client, peer] {
+            if let Err(e) = z.close().await {
+                tracing::warn!("closing a bench zenoh session: {e}");
+            }
+        }
+    });
+    Ok(TransportFigure {
+        exchange,
+        express,
+        lowlatency,
+        round_trip_us: measured?,
+    })
+}
+
 /// The brains of a measurement, stopped when dropped.
 enum Brains {
     InProcess {

@@ -384,6 +384,53 @@ impl FakeBrain {
     }
 }
 
+/// Run session `id` for `ticks` beside an intruder on brain `victim`'s tick key and check the
+/// outcome: the owner stayed attached and answered every tick with no fault of its own, nobody
+/// took the robot over, the intruder's answers were counted as foreign (more than `before`
+/// had), and nothing of them was applied: the run's hash is the all-local one.
+async fn the_owner_ran_clean_beside_an_intruder(
+    server: &Server,
+    id: &str,
+    victim: &str,
+    ticks: u64,
+    before: &Value,
+) -> Result<()> {
+    server.run(id, ticks).await?;
+    let done = server
+        .wait_for(id, "finished", |s| status(s) == "finished")
+        .await?;
+    let b = &done["brains"]["r1"];
+    assert_eq!(
+        (&b["attached"], &b["brain"]),
+        (&json!(true), &json!(victim)),
+        "{done}"
+    );
+    assert_eq!(counter(&done, "r1", "replies"), ticks, "{done}");
+    for owner_fault in ["rejects", "stale", "timeouts", "replaced"] {
+        assert_eq!(
+            counter(&done, "r1", owner_fault),
+            0,
+            "{owner_fault}: {done}"
+        );
+    }
+    assert!(
+        counter(&done, "r1", "foreign") > counter(before, "r1", "foreign"),
+        "the intruder's answers were refused and counted as foreign: {done}"
+    );
+    let events = server.get(&format!("/v1/sessions/{id}/events")).await?;
+    assert!(
+        !events.to_string().contains("brain_replaced"),
+        "nobody took the robot over: {events}"
+    );
+    let remote = server.get(&format!("/v1/sessions/{id}/summary")).await?;
+    let local = server.run_local(json!({ "ticks": ticks })).await?;
+    assert_eq!(
+        remote["state_hash"], local["state_hash"],
+        "nothing of the intruder was applied\nremote {remote}\nlocal {local}"
+    );
+    Ok(())
+}
+
 /// Wait until the server's peer routes queries on brain `victim`'s tick key to an intruder's
 /// queryable: a probe from another client gets an answer that is not an error (the real brain
 /// refuses the unsigned probe with one; the intruder answers everything).
@@ -701,30 +748,7 @@ async fn a_brain_with_the_wrong_key_is_refused_and_counted_and_the_right_one_dri
     );
     let intruder = FakeBrain::intrude(&server.zenoh, &id, &wrong, &victim).await?;
     routed_to_intruder(&server.zenoh, &id, &victim).await?;
-    server.run(&id, TICKS).await?;
-    let done = server
-        .wait_for(&id, "finished", |s| status(s) == "finished")
-        .await?;
-    let b = &done["brains"]["r1"];
-    assert_eq!(b["attached"], true, "{done}");
-    assert_eq!(counter(&done, "r1", "replies"), TICKS, "{done}");
-    for owner_fault in ["rejects", "stale", "timeouts"] {
-        assert_eq!(
-            counter(&done, "r1", owner_fault),
-            0,
-            "{owner_fault}: {done}"
-        );
-    }
-    assert!(
-        counter(&done, "r1", "foreign") > counter(&after_claim, "r1", "foreign"),
-        "the intruder's commands were refused and counted as foreign: {done}"
-    );
-    let remote = server.get(&format!("/v1/sessions/{id}/summary")).await?;
-    let local = server.run_local(json!({ "ticks": TICKS })).await?;
-    assert_eq!(
-        remote["state_hash"], local["state_hash"],
-        "nothing of the intruder was applied\nremote {remote}\nlocal {local}"
-    );
+    the_owner_ran_clean_beside_an_intruder(&server, &id, &victim, TICKS, &after_claim).await?;
     assert_eq!(intruder.id, victim);
     intruder.detach().await;
 
@@ -801,39 +825,7 @@ async fn a_peer_holding_the_attach_key_cannot_answer_for_a_brain() -> Result<()>
 
     let intruder = FakeBrain::intrude(&server.zenoh, &id, &key, &victim).await?;
     routed_to_intruder(&server.zenoh, &id, &victim).await?;
-    server.run(&id, TICKS).await?;
-    let done = server
-        .wait_for(&id, "finished", |s| status(s) == "finished")
-        .await?;
-    let b = &done["brains"]["r1"];
-    assert_eq!(
-        (&b["attached"], &b["brain"]),
-        (&json!(true), &json!(victim)),
-        "{done}"
-    );
-    assert_eq!(counter(&done, "r1", "replies"), TICKS, "{done}");
-    for owner_fault in ["rejects", "stale", "timeouts", "replaced"] {
-        assert_eq!(
-            counter(&done, "r1", owner_fault),
-            0,
-            "{owner_fault}: {done}"
-        );
-    }
-    assert!(
-        counter(&done, "r1", "foreign") > counter(&attached, "r1", "foreign"),
-        "the key holder's answers were refused and counted as foreign: {done}"
-    );
-    let events = server.get(&format!("/v1/sessions/{id}/events")).await?;
-    assert!(
-        !events.to_string().contains("brain_replaced"),
-        "nobody took the robot over: {events}"
-    );
-    let remote = server.get(&format!("/v1/sessions/{id}/summary")).await?;
-    let local = server.run_local(json!({ "ticks": TICKS })).await?;
-    assert_eq!(
-        remote["state_hash"], local["state_hash"],
-        "nothing of the key holder was applied\nremote {remote}\nlocal {local}"
-    );
+    the_owner_ran_clean_beside_an_intruder(&server, &id, &victim, TICKS, &attached).await?;
     intruder.detach().await;
     Ok(())
 }

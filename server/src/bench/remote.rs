@@ -112,56 +112,100 @@ pub fn tick_overhead(case: Case) -> Result<RemoteFigure, BenchError> {
 /// this process, each answered at once from the queryable's callback with a small payload (no
 /// signature, no JSON, no brain). Round trip per exchange (µs), after [`WARM_UP`] exchanges.
 pub fn zenoh_floor(exchanges: u64) -> Result<Percentiles, BenchError> {
-    use zenoh::Wait;
     let (runtime, endpoint) = loopback()?;
-    let (peer, client) = runtime.block_on(async {
-        let peer = crate::remote::open(std::slice::from_ref(&endpoint), &[])
-            .await
-            .map_err(err)?;
-        let config =
-            swarmstep_sdk::remote::client_config(std::slice::from_ref(&endpoint)).map_err(err)?;
-        let client = zenoh::open(config).await.map_err(err)?;
-        Ok::<_, BenchError>((peer, client))
-    })?;
-    let key = "swarmstep/bench-floor/tick";
-    let measured = (|| {
-        let _queryable = client
-            .declare_queryable(key)
-            .callback(|q| {
-                let _ = q.reply(q.key_expr().clone(), b"{}".as_slice()).wait();
-            })
+    let (peer, client) = open_pair(&runtime, &endpoint, false)?;
+    let measured = query_round_trips(&peer, &client, b"{}", false, exchanges);
+    close_all(&runtime, [client, peer]);
+    measured
+}
+
+/// A peer session like the server's listening on `endpoint`, and a client session like a
+/// brain's connected to it; with `lowlatency`, both on Zenoh's `lowlatency` transport (QoS off,
+/// as it requires).
+fn open_pair(
+    runtime: &tokio::runtime::Runtime,
+    endpoint: &str,
+    lowlatency: bool,
+) -> Result<(zenoh::Session, zenoh::Session), BenchError> {
+    let tune = |c: &mut zenoh::Config| -> Result<(), BenchError> {
+        if lowlatency {
+            c.insert_json5("transport/unicast/lowlatency", "true")
+                .map_err(err)?;
+            c.insert_json5("transport/unicast/qos/enabled", "false")
+                .map_err(err)?;
+        }
+        Ok(())
+    };
+    let endpoint = [endpoint.to_string()];
+    runtime.block_on(async {
+        let mut pc = crate::remote::peer_config(&endpoint, &[]).map_err(err)?;
+        tune(&mut pc)?;
+        let peer = zenoh::open(pc).await.map_err(err)?;
+        let mut cc = swarmstep_sdk::remote::client_config(&endpoint).map_err(err)?;
+        tune(&mut cc)?;
+        let client = zenoh::open(cc).await.map_err(err)?;
+        Ok((peer, client))
+    })
+}
+
+/// Round trips (µs) of `exchanges` queries from `peer` to a queryable of `client` that answers
+/// each at once with `payload`, after [`WARM_UP`] exchanges, `express` on both messages or not.
+fn query_round_trips(
+    peer: &zenoh::Session,
+    client: &zenoh::Session,
+    payload: &'static [u8],
+    express: bool,
+    exchanges: u64,
+) -> Result<Percentiles, BenchError> {
+    use zenoh::Wait;
+    let key = "swarmstep/bench/query";
+    let _queryable = client
+        .declare_queryable(key)
+        .callback(move |q| {
+            let _ = q
+                .reply(q.key_expr().clone(), payload)
+                .express(express)
+                .wait();
+        })
+        .wait()
+        .map_err(err)?;
+    let mut rtts = Vec::with_capacity(exchanges as usize);
+    let start = Instant::now();
+    let mut t = 0;
+    while t < WARM_UP + exchanges {
+        let began = Instant::now();
+        let replies = peer
+            .get(key)
+            .payload(payload)
+            .express(express)
             .wait()
             .map_err(err)?;
-        let mut rtts = Vec::with_capacity(exchanges as usize);
-        let start = Instant::now();
-        let mut t = 0;
-        while t < WARM_UP + exchanges {
-            let began = Instant::now();
-            let replies = peer.get(key).payload("{}").wait().map_err(err)?;
-            match replies.recv() {
-                Ok(r) if r.result().is_ok() => {}
-                // The client's queryable is not known to the peer yet: ask again.
-                _ if t == 0 && start.elapsed() < PATIENCE => {
-                    std::thread::sleep(Duration::from_millis(10));
-                    continue;
-                }
-                _ => return Err(err("no reply from the bench's own queryable")),
+        match replies.recv() {
+            Ok(r) if r.result().is_ok() => {}
+            // The client's queryable is not known to the peer yet: ask again.
+            _ if t == 0 && start.elapsed() < PATIENCE => {
+                std::thread::sleep(Duration::from_millis(10));
+                continue;
             }
-            if t >= WARM_UP {
-                rtts.push(began.elapsed().as_secs_f64() * 1e6);
-            }
-            t += 1;
+            _ => return Err(err("no reply from the bench's own queryable")),
         }
-        Percentiles::of(&mut rtts).ok_or_else(|| err("no exchanges"))
-    })();
+        if t >= WARM_UP {
+            rtts.push(began.elapsed().as_secs_f64() * 1e6);
+        }
+        t += 1;
+    }
+    Percentiles::of(&mut rtts).ok_or_else(|| err("no exchanges"))
+}
+
+/// Close a measurement's Zenoh sessions (a failure is only logged).
+fn close_all<const N: usize>(runtime: &tokio::runtime::Runtime, sessions: [zenoh::Session; N]) {
     runtime.block_on(async {
-        for z in [client, peer] {
+        for z in sessions {
             if let Err(e) = z.close().await {
                 tracing::warn!("closing a bench zenoh session: {e}");
             }
         }
     });
-    measured
 }
 
 /// How a raw exchange of the transport table goes: a query and its reply, or a publication and
@@ -196,128 +240,77 @@ pub fn transport(
     lowlatency: bool,
     exchanges: u64,
 ) -> Result<TransportFigure, BenchError> {
-    use zenoh::Wait;
     let (runtime, endpoint) = loopback()?;
-    let tune = |c: &mut zenoh::Config| -> Result<(), BenchError> {
-        if lowlatency {
-            c.insert_json5("transport/unicast/lowlatency", "true")
-                .map_err(err)?;
-            c.insert_json5("transport/unicast/qos/enabled", "false")
-                .map_err(err)?;
-        }
-        Ok(())
+    let (peer, client) = open_pair(&runtime, &endpoint, lowlatency)?;
+    let measured = match exchange {
+        Exchange::Query => query_round_trips(&peer, &client, &TICK_SIZED, express, exchanges),
+        Exchange::Put => put_round_trips(&peer, &client, express, exchanges),
     };
-    let (peer, client) = runtime.block_on(async {
-        let mut pc =
-            crate::remote::peer_config(std::slice::from_ref(&endpoint), &[]).map_err(err)?;
-        tune(&mut pc)?;
-        let peer = zenoh::open(pc).await.map_err(err)?;
-        let mut cc =
-            swarmstep_sdk::remote::client_config(std::slice::from_ref(&endpoint)).map_err(err)?;
-        tune(&mut cc)?;
-        let client = zenoh::open(cc).await.map_err(err)?;
-        Ok::<_, BenchError>((peer, client))
-    })?;
-    let measured = (|| {
-        let mut rtts = Vec::with_capacity(exchanges as usize);
-        let start = Instant::now();
-        let mut t = 0;
-        match exchange {
-            Exchange::Query => {
-                let key = "swarmstep/bench-transport/query";
-                let _queryable = client
-                    .declare_queryable(key)
-                    .callback(move |q| {
-                        let _ = q
-                            .reply(q.key_expr().clone(), TICK_SIZED.as_slice())
-                            .express(express)
-                            .wait();
-                    })
-                    .wait()
-                    .map_err(err)?;
-                while t < WARM_UP + exchanges {
-                    let began = Instant::now();
-                    let replies = peer
-                        .get(key)
-                        .payload(TICK_SIZED.as_slice())
-                        .express(express)
-                        .wait()
-                        .map_err(err)?;
-                    match replies.recv() {
-                        Ok(r) if r.result().is_ok() => {}
-                        _ if t == 0 && start.elapsed() < PATIENCE => {
-                            std::thread::sleep(Duration::from_millis(10));
-                            continue;
-                        }
-                        _ => return Err(err("no reply from the bench's own queryable")),
-                    }
-                    if t >= WARM_UP {
-                        rtts.push(began.elapsed().as_secs_f64() * 1e6);
-                    }
-                    t += 1;
-                }
-            }
-            Exchange::Put => {
-                let (out, back) = (
-                    "swarmstep/bench-transport/out",
-                    "swarmstep/bench-transport/back",
-                );
-                let (tx, rx) = std::sync::mpsc::channel::<()>();
-                let echo = client.clone();
-                let _echo = client
-                    .declare_subscriber(out)
-                    .callback(move |_| {
-                        let _ = echo
-                            .put(back, TICK_SIZED.as_slice())
-                            .express(express)
-                            .wait();
-                    })
-                    .wait()
-                    .map_err(err)?;
-                let _back = peer
-                    .declare_subscriber(back)
-                    .callback(move |_| {
-                        let _ = tx.send(());
-                    })
-                    .wait()
-                    .map_err(err)?;
-                while t < WARM_UP + exchanges {
-                    let began = Instant::now();
-                    peer.put(out, TICK_SIZED.as_slice())
-                        .express(express)
-                        .wait()
-                        .map_err(err)?;
-                    match rx.recv_timeout(Duration::from_millis(200)) {
-                        Ok(()) => {}
-                        // The subscribers are not known to both sides yet: publish again.
-                        Err(_) if t == 0 && start.elapsed() < PATIENCE => {
-                            while rx.try_recv().is_ok() {}
-                            continue;
-                        }
-                        Err(_) => return Err(err("no publication back from the bench's echo")),
-                    }
-                    if t >= WARM_UP {
-                        rtts.push(began.elapsed().as_secs_f64() * 1e6);
-                    }
-                    t += 1;
-                }
-            }
-        }
-        Percentiles::of(&mut rtts).ok_or_else(|| err("no exchanges"))
-    })();
-    runtime.block_on(async {
-        for z in [client, peer] {
-            if let Err(e) = z.close().await {
-                tracing::warn!("closing a bench zenoh session: {e}");
-            }
-        }
-    });
+    close_all(&runtime, [client, peer]);
     Ok(TransportFigure {
         exchange,
         express,
         lowlatency,
         round_trip_us: measured?,
     })
+}
+
+/// Round trips (µs) of `exchanges` publications from `peer` that `client` publishes back at
+/// once, after [`WARM_UP`] exchanges, `express` on both or not.
+fn put_round_trips(
+    peer: &zenoh::Session,
+    client: &zenoh::Session,
+    express: bool,
+    exchanges: u64,
+) -> Result<Percentiles, BenchError> {
+    use zenoh::Wait;
+    let mut rtts = Vec::with_capacity(exchanges as usize);
+    let start = Instant::now();
+    let mut t = 0;
+    let (out, back) = (
+        "swarmstep/bench-transport/out",
+        "swarmstep/bench-transport/back",
+    );
+    let (tx, rx) = std::sync::mpsc::channel::<()>();
+    let echo = client.clone();
+    let _echo = client
+        .declare_subscriber(out)
+        .callback(move |_| {
+            let _ = echo
+                .put(back, TICK_SIZED.as_slice())
+                .express(express)
+                .wait();
+        })
+        .wait()
+        .map_err(err)?;
+    let _back = peer
+        .declare_subscriber(back)
+        .callback(move |_| {
+            let _ = tx.send(());
+        })
+        .wait()
+        .map_err(err)?;
+    while t < WARM_UP + exchanges {
+        let began = Instant::now();
+        peer.put(out, TICK_SIZED.as_slice())
+            .express(express)
+            .wait()
+            .map_err(err)?;
+        match rx.recv_timeout(Duration::from_millis(200)) {
+            Ok(()) => {}
+            // The subscribers are not known to both sides yet: publish again.
+            Err(_) if t == 0 && start.elapsed() < PATIENCE => {
+                while rx.try_recv().is_ok() {}
+                continue;
+            }
+            Err(_) => return Err(err("no publication back from the bench's echo")),
+        }
+        if t >= WARM_UP {
+            rtts.push(began.elapsed().as_secs_f64() * 1e6);
+        }
+        t += 1;
+    }
+    Percentiles::of(&mut rtts).ok_or_else(|| err("no exchanges"))
 }
 
 /// The brains of a measurement, stopped when dropped.

@@ -121,11 +121,13 @@ pub enum KeyPlan {
     Repeat(String),
 }
 
-/// A brain's lease key and the two shares it was agreed from.
+/// A brain's lease key, the claim that agreed it and the server's share of the agreement.
 #[derive(Debug, Clone)]
 pub struct LeaseKey {
     pub key: Arc<str>,
-    pub brain_share: String,
+    /// The claim as it was accepted: only the very same claim, sent again, is answered with
+    /// the same share.
+    pub claim: Claim,
     pub server_share: String,
 }
 
@@ -153,7 +155,7 @@ pub fn agree(attach_key: &str, claim: &Claim) -> Result<LeaseKey, String> {
         .map_err(|e| e.to_string())?;
     Ok(LeaseKey {
         key: Arc::from(key),
-        brain_share: claim.key_share.clone(),
+        claim: claim.clone(),
         server_share,
     })
 }
@@ -424,7 +426,7 @@ impl Link {
         if attach::verify(&known.key, Kind::Claim, &self.id, &brain, &body, lease_sig).is_ok() {
             return ClaimRead::Claim(c, KeyPlan::Keep);
         }
-        if c.key_share == known.brain_share {
+        if c == known.claim {
             let share = known.server_share.clone();
             return ClaimRead::Claim(c, KeyPlan::Repeat(share));
         }

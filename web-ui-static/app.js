@@ -8,7 +8,8 @@
 // plots.js; this one runs the drawing loop and starts the page.
 
 import { hook, mark, S, SESSIONS_POLL_MS } from "./state.js";
-import { drawConn, drawControls, drawSessions, loadPresets, refreshSessions, wireControls } from "./controls.js";
+import { drawConn, drawControls, loadPresets, wireControls } from "./controls.js";
+import { drawSessions, refreshSessions } from "./sessions.js";
 import { drawArena, drawCycleTrails } from "./arena.js";
 import { drawBias, drawCycles, drawEvents, drawRobots, drawTargets } from "./figures.js";
 import { drawInspector } from "./inspector.js";

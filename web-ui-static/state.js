@@ -1,5 +1,5 @@
 // The page's state and small helpers: `S` (everything the page knows), `hook` (what it has
-// drawn, `window.__swarmstep`), `mark` (what must be redrawn), formatting. Imports nothing.
+// drawn, `window.__swarmstep`), `mark` (what must be redrawn), formatting. Imports only plots.js (for a colour's value), which imports nothing.
 
 import { Plots } from "./plots.js";
 

@@ -3,18 +3,14 @@
 
 import { $, EVENTS_KEPT, EXACT_TRAIL_MAX_TICKS, fmtSigned, HISTORY_MIN_MS, hook, mark, S } from "./state.js";
 import { api, ApiError, sessionPath, throttled, withToken } from "./http.js";
-import { refreshSessions, setupSessionControls } from "./controls.js";
+import { setupSessionControls } from "./selectors.js";
 import { fetchInspector } from "./inspector.js";
 import { fetchExports } from "./panels.js";
 import { effectText } from "./figures.js";
 
-let reopenTimer = null;
-
 export function openStream() {
   if (!S.sel) return;
   if (S.es) S.es.close();
-  clearTimeout(reopenTimer);
-  const id = S.sel;
   const es = new EventSource(withToken(sessionPath("/stream")));
   S.es = es;
   S.stream = "reconnecting";
@@ -45,12 +41,9 @@ export function openStream() {
   es.onerror = () => {
     if (S.es !== es) return;
     if (es.readyState === EventSource.CLOSED) {
-      // The browser gave up (for example a 404 after a restart): retry ourselves.
+      // The browser gave up (for example a 404 after a restart): the next poll of the sessions
+      // (sessions.js) opens it again if the session is still there.
       S.stream = "closed";
-      reopenTimer = setTimeout(async () => {
-        await refreshSessions();
-        if (S.sel === id && S.sessions.some((s) => s.id === id)) openStream();
-      }, 1500);
     } else {
       S.stream = "reconnecting";
     }

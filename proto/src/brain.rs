@@ -8,7 +8,7 @@
 //! The values marked *tuned* were chosen by running the network (see `swarmstep-sdk`'s
 //! `examples/wheels.rs`) so that the robot wanders, approaches and avoids as MODEL.md §3 asks.
 
-use crate::ConfigError;
+use crate::error::ConfigError;
 use serde::{Deserialize, Serialize};
 
 /// Which weights the plastic CS synapses (vision → VISLN/VISRN) start from.

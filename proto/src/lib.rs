@@ -9,6 +9,7 @@ pub mod attach;
 pub mod brain;
 pub mod config;
 pub mod decode;
+pub mod error;
 pub mod event;
 pub mod frame;
 pub mod lease;
@@ -21,11 +22,12 @@ pub mod wire;
 
 pub use brain::BrainParams;
 pub use config::ScenarioConfig;
+pub use error::{ConfigError, DecodeError};
 pub use event::Event;
 pub use frame::{ColourSense, MotorCommand, SensorFrame, SignalRecord};
 pub use snapshot::{BrainSnapshot, NeuronSnapshot, SynapseSnapshot, WorldSnapshot};
 pub use summary::{RobotSummary, RunSummary};
-pub use validate::{ConfigError, validate};
+pub use validate::validate;
 
 /// Version of the wire protocol. Every frame and command carries it; a peer of another version
 /// is refused. Version 2: every remote-brain message is signed with the session's attach key.

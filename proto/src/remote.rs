@@ -6,7 +6,6 @@
 //! `<session>/<brain>`.
 
 use crate::brain::BrainParams;
-use crate::wire::TickEncoding;
 use crate::{BrainSnapshot, MotorCommand, SensorFrame};
 use serde::{Deserialize, Serialize};
 
@@ -290,6 +289,34 @@ pub fn parameter<'a>(parameters: &'a str, name: &str) -> Option<&'a str> {
         .filter_map(|kv| kv.split_once('='))
         .find(|(k, _)| *k == name)
         .map(|(_, v)| v)
+}
+
+/// How a brain process's tick queries and their replies are encoded. A brain asks for one in its
+/// claim; the server's claim reply says which it will send. Every other message is JSON.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
+#[serde(rename_all = "snake_case")]
+pub enum TickEncoding {
+    /// JSON text, as every other message: what a brain that does not ask gets.
+    #[default]
+    Json,
+    /// The layout of [`crate::wire`].
+    Binary,
+}
+
+impl TickEncoding {
+    /// Whether this is the default (for `skip_serializing_if`).
+    pub fn is_json(&self) -> bool {
+        *self == TickEncoding::Json
+    }
+
+    /// The name used on the wire and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            TickEncoding::Json => "json",
+            TickEncoding::Binary => "binary",
+        }
+    }
 }
 
 #[cfg(test)]

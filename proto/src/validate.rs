@@ -15,13 +15,7 @@ use crate::config::Obstacle;
 use std::collections::{BTreeMap, BTreeSet};
 use std::f32::consts::{FRAC_PI_2, PI, TAU};
 
-/// A config rule that was broken: `field` is a JSON path such as `targets[2].x`.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{field}: {message}")]
-pub struct ConfigError {
-    pub field: String,
-    pub message: String,
-}
+pub use crate::error::ConfigError;
 
 /// Longest robot id or colour name.
 pub const MAX_NAME_LEN: usize = 64;

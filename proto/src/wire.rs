@@ -7,39 +7,12 @@
 //! [`crate::decode::command_batch`] read either encoding (told apart by the first bytes) and
 //! then check the message's rules.
 
-use crate::decode::DecodeError;
+use crate::error::DecodeError;
 use crate::frame::ColourSense;
 use crate::remote::{CommandBatch, FrameBatch, Refused};
 use crate::{MotorCommand, SensorFrame};
-use serde::{Deserialize, Serialize};
 
-/// How a brain process's tick queries and their replies are encoded. A brain asks for one in its
-/// claim; the server's claim reply says which it will send. Every other message is JSON.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
-#[serde(rename_all = "snake_case")]
-pub enum TickEncoding {
-    /// JSON text, as every other message: what a brain that does not ask gets.
-    #[default]
-    Json,
-    /// This module's layout.
-    Binary,
-}
-
-impl TickEncoding {
-    /// Whether this is the default (for `skip_serializing_if`).
-    pub fn is_json(&self) -> bool {
-        *self == TickEncoding::Json
-    }
-
-    /// The name used on the wire and on the command line.
-    pub fn name(self) -> &'static str {
-        match self {
-            TickEncoding::Json => "json",
-            TickEncoding::Binary => "binary",
-        }
-    }
-}
+pub use crate::remote::TickEncoding;
 
 /// The first four bytes of a binary batch of frames (a JSON message starts with `{` or a space).
 pub const FRAME_MAGIC: [u8; 4] = *b"SSF1";

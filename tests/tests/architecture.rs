@@ -198,3 +198,72 @@ fn the_file_finder_sees_what_it_must() {
     assert!(files.iter().any(|f| f == "ARCHITECTURE.md"));
     assert!(!files.iter().any(|f| f.starts_with("target/")));
 }
+
+#[path = "architecture/imports.rs"]
+mod imports;
+
+/// The circles of each crate's module graph and of the page's modules, one line per edge.
+fn all_circles() -> Vec<String> {
+    let root = root();
+    let mut out = Vec::new();
+    for src in ["proto/src", "client-sdk/src", "server/src", "tests/src"] {
+        for c in imports::circles(&imports::rust_edges(&root, src)) {
+            out.push(c.join("\n  "));
+        }
+    }
+    for c in imports::circles(&imports::js_edges(&root, "web-ui-static")) {
+        out.push(c.join("\n  "));
+    }
+    out
+}
+
+#[test]
+fn no_import_circle_in_the_crates_or_the_page() {
+    let circles = all_circles();
+    assert!(
+        circles.is_empty(),
+        "import circles (move the shared part down to a module both use):\n  {}",
+        circles.join("\n\n  ")
+    );
+}
+
+#[test]
+fn the_import_reader_sees_what_it_must() {
+    // A test that cannot fail is a defect: the reader is checked on edges it must find.
+    let root = root();
+    let proto = imports::rust_edges(&root, "proto/src");
+    let uses = |from: &str, to: &str| proto.get(from).is_some_and(|t| t.contains_key(to));
+    // `use crate::remote::{…}` in decode.rs, and `crate::validate(&config)` through lib.rs's
+    // re-export.
+    assert!(
+        uses("proto/src/decode.rs", "proto/src/remote.rs"),
+        "{proto:#?}"
+    );
+    assert!(
+        uses("proto/src/decode.rs", "proto/src/validate.rs"),
+        "{proto:#?}"
+    );
+    let server = imports::rust_edges(&root, "server/src");
+    assert!(
+        server
+            .get("server/src/hosting/driver/remote_host.rs")
+            .is_some_and(|t| t.keys().any(|k| k.starts_with("server/src/remote/"))),
+        "{server:#?}"
+    );
+    let js = imports::js_edges(&root, "web-ui-static");
+    assert!(
+        js.get("web-ui-static/app.js")
+            .is_some_and(|t| !t.is_empty()),
+        "{js:#?}"
+    );
+    let mut circle = imports::Edges::new();
+    for (a, b) in [("a", "b"), ("b", "c"), ("c", "a"), ("c", "d")] {
+        circle
+            .entry(a.into())
+            .or_default()
+            .insert(b.into(), "here".into());
+    }
+    let found = imports::circles(&circle);
+    assert_eq!(found.len(), 1, "{found:?}");
+    assert_eq!(found[0].len(), 3, "{found:?}");
+}

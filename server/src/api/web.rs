@@ -33,6 +33,14 @@ const EMBEDDED: &[(&str, &str)] = &[
         "controls.js",
         include_str!("../../../web-ui-static/controls.js"),
     ),
+    (
+        "sessions.js",
+        include_str!("../../../web-ui-static/sessions.js"),
+    ),
+    (
+        "selectors.js",
+        include_str!("../../../web-ui-static/selectors.js"),
+    ),
     ("arena.js", include_str!("../../../web-ui-static/arena.js")),
     (
         "figures.js",

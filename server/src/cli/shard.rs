@@ -10,8 +10,10 @@
 //! in the unsharded order, from 0) belongs to part (I mod N) + 1.
 
 use super::sweep::{
-    self, CellPlan, FORMAT, PartTiming, RunTiming, SweepArgs, SweepIdentity, SweepRun, Timing,
+    self, CellPlan, FORMAT, PartTiming, RunTiming, SweepIdentity, SweepRun, Timing,
 };
+use super::sweep_args::{MergeArgs, SweepArgs};
+use super::sweep_out;
 use anyhow::{Context, bail};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
@@ -20,21 +22,6 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use swarmstep_proto::RunSummary;
-
-#[derive(Debug, Clone, clap::Args)]
-pub struct MergeArgs {
-    /// The parts' files (`swarmstep sweep --shard K/N` output), every part exactly once, in any
-    /// order.
-    #[arg(required = true, value_name = "FILES")]
-    pub files: Vec<PathBuf>,
-    /// Print the whole merged sweep as one JSON object on the last line of stdout instead of the
-    /// table (the same JSON as the unsharded `swarmstep sweep --json`, apart from `timing`).
-    #[arg(long)]
-    pub json: bool,
-    /// Write `cells.csv`, the plots and `sweep.json` to this folder, as the unsharded sweep does.
-    #[arg(long)]
-    pub out: Option<PathBuf>,
-}
 
 /// Which part: `k` of `n`, `k` from 1.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -410,7 +397,7 @@ pub fn merge_files(files: &[PathBuf]) -> anyhow::Result<sweep::SweepReport> {
 /// `swarmstep sweep merge FILES… [--json] [--out DIR]`.
 pub fn merge_command(args: &MergeArgs) -> anyhow::Result<()> {
     let report = merge_files(&args.files)?;
-    sweep::emit(&report, args.json, args.out.as_deref())
+    sweep_out::emit(&report, args.json, args.out.as_deref())
 }
 
 #[cfg(test)]

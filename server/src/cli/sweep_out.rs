@@ -1,6 +1,7 @@
 //! What a sweep shows: the printed table, `cells.csv` and one SVG plot per metric (the cells
-//! along x, the value with its 95 % interval as an error bar), plus `sweep.json`. Rendering only:
-//! every figure comes from `sweep::CellStats`.
+//! along x, the value with its 95 % interval as an error bar), plus `sweep.json`, and `emit`,
+//! which prints and writes them for a sweep run whole and for one merged from its parts.
+//! Rendering only: every figure comes from `sweep::CellStats`.
 
 use super::stats::{Mean, Proportion};
 use super::sweep::{CellStats, SweepReport};
@@ -9,6 +10,24 @@ use plotters::prelude::*;
 use serde_json::Value;
 use std::fmt::Write as _;
 use std::path::Path;
+
+/// Print a sweep's report as the table (or `--json`'s one line) and write `--out DIR`: the
+/// same for a sweep run whole and for one merged from its parts.
+pub fn emit(report: &SweepReport, json: bool, out: Option<&Path>) -> anyhow::Result<()> {
+    if let Some(dir) = out {
+        write_all(report, dir)
+            .with_context(|| format!("writing the sweep to {}", dir.display()))?;
+    }
+    if json {
+        println!("{}", serde_json::to_string(report)?);
+    } else {
+        print!("{}", table(report));
+        if let Some(dir) = out {
+            println!("table, plots and sweep.json written to {}", dir.display());
+        }
+    }
+    Ok(())
+}
 
 /// A grid value as a person writes it (strings unquoted).
 fn value_text(v: &Value) -> String {

@@ -57,50 +57,8 @@ struct ServeArgs {
     /// trusted network.
     #[arg(long, env = "SWARMSTEP_TOKEN", hide_env_values = true)]
     token: Option<String>,
-    /// Most sessions hosted at once.
-    #[arg(long, default_value_t = Limits::default().max_sessions)]
-    max_sessions: usize,
-    /// Most robots in one session.
-    #[arg(long, default_value_t = Limits::default().max_robots)]
-    max_robots: usize,
-    /// Most neurons in one robot's brain (it grows with the number of colours).
-    #[arg(long = "max-neurons", default_value_t = Limits::default().max_neurons_per_brain)]
-    max_neurons_per_brain: usize,
-    /// Most remote brains across every session at once.
-    #[arg(long, default_value_t = Limits::default().max_remote_brains)]
-    max_remote_brains: usize,
-    /// Most live streams open at once on one session.
-    #[arg(long, default_value_t = Limits::default().max_subscribers)]
-    max_subscribers: usize,
-    /// Most ticks one step request may ask for (longer runs use `run`).
-    #[arg(long, default_value_t = Limits::default().max_step_ticks)]
-    max_step_ticks: u64,
-    /// Largest request body, in bytes.
-    #[arg(long, default_value_t = Limits::default().max_body_bytes)]
-    max_body_bytes: usize,
-    /// Values each recorded series of a session keeps at most (biases per reward, reaches,
-    /// cycle lengths, pose points): past it the series are decimated and the poses keep the
-    /// first half and the latest, so a session left running for days stays within bounded
-    /// memory (docs/API.md, Limits).
-    #[arg(long, default_value_t = Limits::default().history_limit as u64,
-          value_parser = clap::value_parser!(u64).range(16..))]
-    history_limit: u64,
-    /// Milliseconds a client may take to send a request's line and headers (also how long an
-    /// idle keep-alive connection stays open) before the server drops the connection.
-    #[arg(long, default_value_t = Limits::default().header_timeout.as_millis() as u64,
-          value_parser = clap::value_parser!(u64).range(1..))]
-    header_timeout_ms: u64,
-    /// Milliseconds a request body may pause before the server answers 408 and drops the
-    /// connection.
-    #[arg(long, default_value_t = Limits::default().body_timeout.as_millis() as u64,
-          value_parser = clap::value_parser!(u64).range(1..))]
-    body_timeout_ms: u64,
-    /// Nice levels (Linux) the threads that step sessions sit below the server, 0 to 19: above 0
-    /// the HTTP API answers first when sessions keep every core busy (other busy processes on
-    /// the machine then come first too); 0 leaves them at the server's priority.
-    #[arg(long, default_value_t = Limits::default().session_nice,
-          value_parser = clap::value_parser!(i32).range(0..=19))]
-    session_nice: i32,
+    #[command(flatten)]
+    limits: Limits,
     /// Serve the web page from DIR (e.g. web-ui-static/, to edit it without rebuilding) instead of
     /// the copy built into the binary.
     #[arg(long, value_name = "DIR")]
@@ -174,7 +132,7 @@ fn serve(args: ServeArgs) -> anyhow::Result<()> {
         conn_limits.max,
         conn_limits.per_ip
     );
-    swarmstep_server::hosting::priority::lower_rayon_pool(args.session_nice);
+    swarmstep_server::hosting::priority::lower_rayon_pool(args.limits.session_nice);
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()?;
@@ -194,20 +152,7 @@ fn serve(args: ServeArgs) -> anyhow::Result<()> {
         let config = swarmstep_server::ServeConfig {
             data_dir: args.data_dir,
             web_dir: args.web_dir,
-            limits: Limits {
-                max_sessions: args.max_sessions,
-                max_robots: args.max_robots,
-                max_neurons_per_brain: args.max_neurons_per_brain,
-                max_remote_brains: args.max_remote_brains,
-                max_subscribers: args.max_subscribers,
-                max_step_ticks: args.max_step_ticks,
-                max_body_bytes: args.max_body_bytes,
-                session_nice: args.session_nice,
-                history_limit: usize::try_from(args.history_limit).unwrap_or(usize::MAX),
-                header_timeout: std::time::Duration::from_millis(args.header_timeout_ms),
-                body_timeout: std::time::Duration::from_millis(args.body_timeout_ms),
-                ..Limits::default()
-            },
+            limits: args.limits,
             token,
             connections: conn_limits,
             zenoh_required: args.zenoh.is_some() || !args.zenoh_connect.is_empty(),

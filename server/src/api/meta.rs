@@ -4,7 +4,7 @@ use super::AppState;
 use super::extract::Json;
 use axum::extract::State;
 use std::sync::Arc;
-use swarmstep_proto::api::{Health, LimitsView, ServerView};
+use swarmstep_proto::api::{Health, ServerView};
 
 /// Liveness, the version, how many sessions are hosted, and whether the data dir takes writes.
 #[utoipa::path(get, path = "/healthz", tag = "meta", responses((status = 200, body = Health)))]
@@ -38,15 +38,7 @@ pub async fn server(State(app): State<AppState>) -> Json<ServerView> {
         sessions: app.registry.len(),
         durable: app.registry.is_durable(),
         zenoh: app.zenoh.as_deref().cloned(),
-        limits: LimitsView {
-            max_sessions: l.max_sessions,
-            max_robots: l.max_robots,
-            max_neurons_per_brain: l.max_neurons_per_brain,
-            max_remote_brains: l.max_remote_brains,
-            max_subscribers: l.max_subscribers,
-            max_step_ticks: l.max_step_ticks,
-            max_body_bytes: l.max_body_bytes,
-        },
+        limits: l.view(),
     })
 }
 

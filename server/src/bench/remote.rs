@@ -440,7 +440,7 @@ fn measure(
     let mut host = RemoteHost::start(SESSION, &cfg, seed, &side)
         .map_err(err)?
         .ok_or_else(|| err("no remote robots"))?;
-    let mut remote = Experiment::with_remote(cfg, seed, |robot, _| Box::new(host.stand_in(robot)))?;
+    let mut remote = Experiment::with_remote(cfg, seed, |robot| host.record_of(robot))?;
     let brains = Brains::start(runtime, case, &robots, endpoint, &key)?;
 
     let measured = (|| {

@@ -11,13 +11,15 @@
 mod driver;
 mod events;
 mod journal;
+mod limits;
 pub mod priority;
 mod registry;
 
 pub use driver::{PublishedBrain, frame_of};
 pub(crate) use driver::{RemoteHost, RemoteSide};
 pub use events::EventLog;
-pub use registry::{Limits, Registry, SessionHandle, SnapshotError};
+pub use limits::Limits;
+pub use registry::{Registry, SessionHandle, SnapshotError};
 // The session's wire shapes, which the threads here fill and the API answers with.
 pub use swarmstep_proto::api::{
     BrainStatus, DataDirState, Deadline, RemoteOptions, SeqEvent, SessionInfo, Status, StepOutcome,

@@ -10,6 +10,7 @@ use super::driver::{
 };
 use super::events::EventLog;
 use super::journal::{self, Created};
+use super::limits::Limits;
 use super::{
     DataDirState, HostError, RemoteOptions, SessionInfo, Status, StepOutcome, StreamItem, Until,
 };
@@ -23,60 +24,6 @@ use std::thread::JoinHandle;
 use std::time::Duration;
 use swarmstep_proto::{ScenarioConfig, SignalRecord};
 use tokio::sync::{broadcast, oneshot, watch};
-
-/// Limits of one server, each with a clear error when reached.
-#[derive(Debug, Clone)]
-pub struct Limits {
-    /// Sessions hosted at once.
-    pub max_sessions: usize,
-    /// Robots in one session.
-    pub max_robots: usize,
-    /// Neurons in one robot's brain (the network grows with the number of colours).
-    pub max_neurons_per_brain: usize,
-    /// Remote brains across every session at once (robots whose config says `"remote"`).
-    pub max_remote_brains: usize,
-    /// Live streams open at once on one session.
-    pub max_subscribers: usize,
-    /// Ticks one `step` request may ask for (longer runs use `run`).
-    pub max_step_ticks: u64,
-    /// Largest request body.
-    pub max_body_bytes: usize,
-    /// How long a request waits for a session's thread to answer between two ticks before it
-    /// gives up with 503 (a tick normally takes milliseconds).
-    pub reply_timeout: Duration,
-    /// Nice levels the threads that step sessions sit below the server (Linux; 0: equal): above
-    /// 0, the HTTP workers run first whenever sessions keep every core busy, so the API answers
-    /// within milliseconds under any load. Results never depend on it.
-    pub session_nice: i32,
-    /// Values each recorded series of a session keeps at most (`session::History`): a session
-    /// left running for days must not grow the server's memory without bound.
-    pub history_limit: usize,
-    /// How long a client may take to send a request's line and headers (and an idle
-    /// keep-alive connection may wait for its next request) before the server drops it.
-    pub header_timeout: Duration,
-    /// How long a request body may pause between two pieces before the server answers 408 and
-    /// drops the connection.
-    pub body_timeout: Duration,
-}
-
-impl Default for Limits {
-    fn default() -> Self {
-        Limits {
-            max_sessions: 64,
-            max_robots: 4096,
-            max_neurons_per_brain: 4096,
-            max_remote_brains: 256,
-            max_subscribers: 64,
-            max_step_ticks: 100_000,
-            max_body_bytes: 1 << 20,
-            reply_timeout: Duration::from_secs(10),
-            session_nice: super::priority::DEFAULT_SESSION_NICE,
-            history_limit: crate::session::DEFAULT_HISTORY_LIMIT,
-            header_timeout: Duration::from_secs(30),
-            body_timeout: Duration::from_secs(30),
-        }
-    }
-}
 
 /// Live-stream messages buffered per session; a listener further behind is told how many it
 /// missed.

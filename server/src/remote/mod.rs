@@ -3,8 +3,8 @@
 //! [`Link`] to its brains (the claim queryable, liveliness of brain processes, lease queries, one
 //! batched tick query per brain, digest queries; claims signed with the session's attach key,
 //! everything after them with the brain's lease key); [`judge`] the rules that decide whether a brain's command is applied, stale or
-//! rejected; [`state`] the state queries of a remote brain (digests, snapshots) and the stand-in
-//! [`RemoteBrain`] inside an `Experiment`.
+//! rejected; [`state`] the state queries of a remote brain (digests, snapshots) and the
+//! [`RecordedDigest`] an `Experiment` keeps of a remote robot.
 //!
 //! Everything here is called from a session's own thread with zenoh's blocking API (`wait`),
 //! never from a tokio worker, except a snapshot's answer, which the HTTP side awaits
@@ -28,7 +28,9 @@ pub use peer::{
     CONNECT_RETRY_INIT_MS, CONNECT_RETRY_MAX_MS, DEFAULT_ENDPOINT, RemoteError, new_attach_key,
     open, peer_config,
 };
-pub use state::{Holder, MAX_OPEN_SNAPSHOTS, RemoteBrain, RobotCell, STATE_TIMEOUT, StateTicket};
+pub use state::{
+    Holder, MAX_OPEN_SNAPSHOTS, RecordedDigest, RobotCell, STATE_TIMEOUT, StateTicket,
+};
 
 use std::sync::mpsc;
 use swarmstep_proto::attach;

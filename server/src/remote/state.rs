@@ -1,20 +1,19 @@
-//! The state queries of a remote brain (digests, snapshots) and the stand-in [`RemoteBrain`]
+//! The state queries of a remote brain (digests, snapshots) and the [`RecordedDigest`]
 //! that takes a remote robot's place in an `Experiment`.
 //!
 //! *Invariant*: nothing here makes a session's thread wait on a brain beyond a bound. A
 //! snapshot query is sent from the thread and its answer awaited off it ([`StateTicket`], on
 //! the HTTP side, within [`STATE_TIMEOUT`]); the digests of a stop boundary are awaited at most
-//! the session's `timeout_ms` ([`super::Link::digests`]); the stand-in answers only from what the
-//! session recorded, never asks.
+//! the session's `timeout_ms` ([`super::Link::digests`]); a [`RecordedDigest`] answers only from what
+//! the session recorded, never asks.
 
 use super::{Replies, replies, signature_of, wrong_lease_key_message};
-use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
+use swarmstep_proto::BrainSnapshot;
 use swarmstep_proto::attach::{self, Kind};
 use swarmstep_proto::remote::{self as keys, DigestBatch, StateDigest};
-use swarmstep_proto::{BrainSnapshot, MotorCommand, SensorFrame};
-use swarmstep_sdk::{Brain, StateHasher};
 use zenoh::Wait;
 use zenoh::query::{ConsolidationMode, QueryTarget, Reply};
 
@@ -306,61 +305,26 @@ impl StateTicket {
     }
 }
 
-/// The stand-in for a remote brain inside an `Experiment`: it never steps (the hosting layer
-/// supplies the commands) and never asks the brain anything. Its digest is the one recorded
-/// when the session last stopped, if it is for the session's tick; its snapshots are asked by
-/// the session's remote host ([`StateTicket`]).
-pub struct RemoteBrain {
+/// What the session knows of a remote robot's brain between stops: the digest its remote host
+/// recorded when the session last stopped (the experiment's [`RemoteRecord`] of the robot,
+/// `crate::session::RemoteRecord`, implemented in the hosting layer). Its snapshots are asked
+/// by the session's remote host ([`StateTicket`]), never through it.
+pub struct RecordedDigest {
     robot: String,
     cell: Arc<Mutex<RobotCell>>,
-    tick: Arc<AtomicU64>,
 }
 
-impl RemoteBrain {
-    /// The stand-in for `robot`; `cell` is kept up to date by the session's remote host, `tick`
-    /// is the session's tick.
-    pub fn new(robot: &str, cell: Arc<Mutex<RobotCell>>, tick: Arc<AtomicU64>) -> RemoteBrain {
-        RemoteBrain {
+impl RecordedDigest {
+    /// The record of `robot`; `cell` is kept up to date by the session's remote host.
+    pub fn new(robot: &str, cell: Arc<Mutex<RobotCell>>) -> RecordedDigest {
+        RecordedDigest {
             robot: robot.to_string(),
             cell,
-            tick,
-        }
-    }
-}
-
-fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
-    m.lock().unwrap_or_else(|e| e.into_inner())
-}
-
-impl Brain for RemoteBrain {
-    fn step(&mut self, frame: &SensorFrame) -> MotorCommand {
-        // Never called: remote commands come through the session's link.
-        MotorCommand::stopped(frame.tick, &self.robot)
-    }
-
-    fn biases(&self) -> Vec<f64> {
-        Vec::new()
-    }
-
-    fn snapshot(&self, trace_of: Option<&str>) -> BrainSnapshot {
-        self.try_snapshot(trace_of).unwrap_or(BrainSnapshot {
-            tick: None,
-            colours: Vec::new(),
-            bias: Vec::new(),
-            neurons: Vec::new(),
-            synapses: Vec::new(),
-        })
-    }
-
-    fn hash_state(&self, h: &mut StateHasher) {
-        match self.state_digest() {
-            Ok(d) => h.str(&d),
-            Err(e) => h.str(&e),
         }
     }
 
-    fn state_digest(&self) -> Result<String, String> {
-        let tick = self.tick.load(Ordering::Relaxed);
+    /// The digest recorded at `tick`, or why there is none.
+    pub fn digest_at(&self, tick: u64) -> Result<String, String> {
         let cell = lock(&self.cell);
         match (&cell.recorded, &cell.missing) {
             (Some((at, d)), _) if *at == tick => Ok(d.clone()),
@@ -371,11 +335,8 @@ impl Brain for RemoteBrain {
             )),
         }
     }
+}
 
-    fn try_snapshot(&self, _trace_of: Option<&str>) -> Result<BrainSnapshot, String> {
-        Err(format!(
-            "the brain of remote robot {} is asked for its snapshot by the session's remote host, not through its stand-in",
-            self.robot
-        ))
-    }
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|e| e.into_inner())
 }

@@ -2,6 +2,7 @@
 //! chain, recording.
 
 use super::history::History;
+use super::slot::{BrainSlot, RemoteRecord};
 use crate::sim::{SimError, World};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
@@ -61,7 +62,8 @@ pub struct Experiment {
     config: ScenarioConfig,
     seed: u64,
     world: World,
-    brains: Vec<Box<dyn Brain>>,
+    /// One per robot, in robot order: where its brain runs.
+    brains: Vec<BrainSlot>,
     /// Injected signals, ordered by tick (stable for equal ticks): part of the ground state.
     signals: Vec<SignalRecord>,
     /// Tick at which the automatic end-of-chain reward is delivered, with its reward index.
@@ -73,10 +75,6 @@ pub struct Experiment {
     /// reward one tick later).
     rewards_delivered: u32,
     history: History,
-    /// Per robot: its brain runs outside the server (`brains[i]` is then a proxy that asks it).
-    remote: Vec<bool>,
-    /// Biases of remote robots as their last command reported them.
-    remote_bias: Vec<Vec<f64>>,
     /// Module biases of every robot after the last tick, `[robot][colour]`.
     biases: Vec<Vec<f64>>,
     i_ina: f64,
@@ -92,7 +90,7 @@ impl Experiment {
     pub fn new(config: ScenarioConfig, seed: u64) -> Result<Experiment, ExperimentError> {
         let world = World::new(&config)?;
         let colours = world.colours().to_vec();
-        let mut brains: Vec<Box<dyn Brain>> = Vec::with_capacity(config.robots.len());
+        let mut brains: Vec<BrainSlot> = Vec::with_capacity(config.robots.len());
         let params = config.brain_params();
         for (i, robot) in config.robots.iter().enumerate() {
             let brain = SpikingBrain::new(&params, &colours, &robot.id, robot_seed(seed, i))
@@ -100,25 +98,26 @@ impl Experiment {
                     robot: robot.id.clone(),
                     message: e.to_string(),
                 })?;
-            brains.push(Box::new(brain));
+            brains.push(BrainSlot::Local(Box::new(brain)));
         }
         Self::with_brains(config, seed, world, brains)
     }
 
-    /// Build the experiment; `proxy(robot, index)` gives the stand-in of every robot whose
-    /// brain the config marks `remote` (its state is asked of the brain).
+    /// Build the experiment; `record(robot)` gives the record of every robot whose brain the
+    /// config marks `remote` (its biases start where the same brain in-process would).
     pub fn with_remote(
         config: ScenarioConfig,
         seed: u64,
-        mut proxy: impl FnMut(&str, usize) -> Box<dyn Brain>,
+        mut record: impl FnMut(&str) -> Box<dyn RemoteRecord>,
     ) -> Result<Experiment, ExperimentError> {
         let mut exp = Self::new(config, seed)?;
         for i in 0..exp.brains.len() {
             let id = exp.config.robots[i].id.clone();
             if exp.config.brain_host(&id) == BrainHost::Remote {
-                exp.remote[i] = true;
-                exp.remote_bias[i] = exp.brains[i].biases();
-                exp.brains[i] = proxy(&id, i);
+                exp.brains[i] = BrainSlot::Remote {
+                    bias: exp.brains[i].biases(),
+                    record: record(&id),
+                };
             }
         }
         Ok(exp)
@@ -128,14 +127,13 @@ impl Experiment {
         mut config: ScenarioConfig,
         seed: u64,
         world: World,
-        brains: Vec<Box<dyn Brain>>,
+        brains: Vec<BrainSlot>,
     ) -> Result<Experiment, ExperimentError> {
         // The config an experiment holds is the one that reproduces it: its `seed` is the seed
         // the run uses, whatever the scenario's own was (a download of it replays this run).
         config.seed = seed;
         let biases = brains.iter().map(|b| b.biases()).collect();
         let history = History::new(&config, &world);
-        let n = brains.len();
         let i_ina = config.brain.i_ina;
         let mut exp = Experiment {
             config,
@@ -147,8 +145,6 @@ impl Experiment {
             due_cycle_ticks: 0,
             rewards_delivered: 0,
             history,
-            remote: vec![false; n],
-            remote_bias: vec![Vec::new(); n],
             biases,
             i_ina,
             division_first_at: None,
@@ -186,9 +182,10 @@ impl Experiment {
     pub fn signals(&self) -> &[SignalRecord] {
         &self.signals
     }
+    /// The in-process brain of `robot`: `None` if there is no such robot or its brain is remote.
     pub fn brain(&self, robot: &str) -> Option<&dyn Brain> {
         let i = self.world.robot_ids().iter().position(|r| r == robot)?;
-        Some(self.brains[i].as_ref())
+        self.brains[i].local()
     }
     /// Current module biases, `[robot][colour]` in robot and colour order.
     pub fn biases(&self) -> &[Vec<f64>] {
@@ -251,7 +248,7 @@ impl Experiment {
             .robot_ids()
             .iter()
             .position(|r| r == robot)
-            .is_some_and(|i| self.remote[i])
+            .is_some_and(|i| self.brains[i].is_remote())
     }
 
     /// Robots whose brains run outside the server, in robot order.
@@ -259,8 +256,8 @@ impl Experiment {
         self.world
             .robot_ids()
             .iter()
-            .zip(&self.remote)
-            .filter(|(_, r)| **r)
+            .zip(&self.brains)
+            .filter(|(_, b)| b.is_remote())
             .map(|(id, _)| id.clone())
             .collect()
     }
@@ -340,36 +337,36 @@ impl Experiment {
         // Local brains are independent (own state, own seeded RNG): stepping them in parallel
         // gives the same commands, bit for bit, whatever rayon's thread count. A single brain
         // is stepped here: handing it to the pool and waiting for it costs a thread wake-up.
-        let step = |((brain, frame), &remote): ((&mut Box<dyn Brain>, &_), &bool)| {
-            (!remote).then(|| brain.step(frame))
+        let step = |(slot, frame): (&mut BrainSlot, &_)| match slot {
+            BrainSlot::Local(brain) => Some(brain.step(frame)),
+            BrainSlot::Remote { .. } => None,
         };
         let mut local: Vec<Option<MotorCommand>> = if self.brains.len() > 1 {
             self.brains
                 .par_iter_mut()
                 .zip(frames.par_iter())
-                .zip(self.remote.par_iter())
                 .map(step)
                 .collect()
         } else {
             self.brains
                 .iter_mut()
                 .zip(frames.iter())
-                .zip(self.remote.iter())
                 .map(step)
                 .collect()
         };
         let mut commands: Vec<MotorCommand> = Vec::with_capacity(frames.len());
         for (i, frame) in frames.iter().enumerate() {
-            let cmd = if self.remote[i] {
-                let cmd = remote
-                    .remove(&frame.robot)
-                    .unwrap_or_else(|| MotorCommand::stopped(tick, &frame.robot));
-                self.remote_bias[i] = cmd.bias.clone().unwrap_or_default();
-                cmd
-            } else {
-                local[i]
+            let cmd = match &mut self.brains[i] {
+                BrainSlot::Remote { bias, .. } => {
+                    let cmd = remote
+                        .remove(&frame.robot)
+                        .unwrap_or_else(|| MotorCommand::stopped(tick, &frame.robot));
+                    *bias = cmd.bias.clone().unwrap_or_default();
+                    cmd
+                }
+                BrainSlot::Local(_) => local[i]
                     .take()
-                    .unwrap_or_else(|| unreachable!("every local brain answered above"))
+                    .unwrap_or_else(|| unreachable!("every local brain answered above")),
             };
             if cmd.tick != tick || cmd.robot != frame.robot {
                 return Err(ExperimentError::Brain {
@@ -454,11 +451,7 @@ impl Experiment {
         let colours = self.world.colours();
         let mut changed = false;
         for (r, brain) in self.brains.iter().enumerate() {
-            let now = if self.remote[r] {
-                self.remote_bias[r].clone()
-            } else {
-                brain.biases()
-            };
+            let now = brain.biases();
             changed |= now.len() != self.biases[r].len()
                 || now
                     .iter()
@@ -526,8 +519,9 @@ impl Experiment {
         self.world.hash_state(&mut h);
         // One digest per brain, so a remote brain (which sends its digest) contributes the same
         // bits as the same brain in-process.
+        let tick = self.tick();
         for (b, id) in self.brains.iter().zip(self.world.robot_ids()) {
-            match b.state_digest() {
+            match b.state_digest(tick) {
                 Ok(d) => h.str(&d),
                 Err(e) => {
                     tracing::debug!("state hash without the brain of {id}: {e}");

@@ -6,8 +6,10 @@
 
 mod experiment;
 pub mod history;
+mod slot;
 #[cfg(test)]
 mod tests;
 
 pub use experiment::{Experiment, ExperimentError, PendingTick, StopCondition, robot_seed};
 pub use history::{DEFAULT_HISTORY_LIMIT, History};
+pub use slot::{BrainSlot, RemoteRecord};

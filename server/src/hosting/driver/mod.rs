@@ -180,9 +180,7 @@ pub(super) fn build(
     seed: u64,
 ) -> Result<Experiment, ExperimentError> {
     let mut exp = match remote {
-        Some(host) => {
-            Experiment::with_remote(config, seed, |robot, _| Box::new(host.stand_in(robot)))?
-        }
+        Some(host) => Experiment::with_remote(config, seed, |robot| host.record_of(robot))?,
         None => Experiment::new(config, seed)?,
     };
     exp.limit_history(history_limit);

@@ -18,7 +18,7 @@ mod tick;
 use crate::hosting::journal::Entry;
 use crate::hosting::{BrainStatus, HostError, RemoteOptions, SessionInfo, StreamItem};
 use crate::remote::{
-    ClaimRead, Holder, InFlight, KeyPlan, LeaseCheck, LeaseState, Link, LinkEvent, RemoteBrain,
+    ClaimRead, Holder, InFlight, KeyPlan, LeaseCheck, LeaseState, Link, LinkEvent, RecordedDigest,
     RobotCell, STATE_TIMEOUT, StateTicket, check_digest, expected_digest_tick,
 };
 use crate::session::{PendingTick, robot_seed};
@@ -128,7 +128,7 @@ pub(crate) struct RemoteHost {
     pub(crate) stall: Option<String>,
     /// How long the last exchange of frames and commands took (sent to the last reply in).
     pub(crate) last_exchange: Option<Duration>,
-    /// The session's tick, for the stand-ins.
+    /// The session's tick.
     tick: Arc<AtomicU64>,
 }
 
@@ -201,14 +201,15 @@ impl RemoteHost {
         }
     }
 
-    /// The stand-in of `robot` in an experiment of this session.
-    pub(crate) fn stand_in(&self, robot: &str) -> RemoteBrain {
+    /// What an experiment of this session keeps of remote `robot` (its
+    /// [`crate::session::BrainSlot::Remote`]).
+    pub(crate) fn record_of(&self, robot: &str) -> Box<dyn crate::session::RemoteRecord> {
         let cell = self
             .robots
             .get(robot)
             .map(|l| l.cell.clone())
             .unwrap_or_default();
-        RemoteBrain::new(robot, cell, self.tick.clone())
+        Box::new(RecordedDigest::new(robot, cell))
     }
 
     /// Ask the brain that serves `robot` for its snapshot (a trace of neuron `trace_of`): the
@@ -802,6 +803,13 @@ impl RemoteHost {
                 (r.clone(), s)
             })
             .collect();
+    }
+}
+
+/// The hosting layer joins the two: the remote side records the digest, the session asks it.
+impl crate::session::RemoteRecord for RecordedDigest {
+    fn digest_at(&self, tick: u64) -> Result<String, String> {
+        RecordedDigest::digest_at(self, tick)
     }
 }
 

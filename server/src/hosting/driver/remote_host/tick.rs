@@ -1,7 +1,7 @@
-//! A tick of the remote brains, as named steps: send the frames of the robots still missing
-//! to their brains ([`RemoteHost::tick`]), collect the answers in slices, [`account`] for each
-//! (judge, count, tell a brain why its replies were refused), then the deadline policy for the
-//! robots left without a command, and close the tick.
+//! A tick of the remote brains, as named steps of [`RemoteHost::tick`]: begin it, send the
+//! frames of the robots still missing to their brains, collect the answers in slices,
+//! [`account`] for each (judge, count, tell a brain why its replies were refused), apply the
+//! deadline policy to the robots left without a command, and close the tick.
 
 use super::{RTT_WINDOW, RemoteHost, RobotLink};
 use crate::remote::{Batch, BatchAnswer, BatchOutcome, InFlight, Missed, Verdict, judge, missed};
@@ -16,7 +16,9 @@ use swarmstep_proto::{MotorCommand, SensorFrame};
 const IN_FLIGHT_SLICE: Duration = Duration::from_millis(20);
 
 impl RemoteHost {
-    /// Try to close the tick in flight: None while it waits (`stall` says why).
+    /// Try to close the tick in flight: None while it waits (`stall` says why). The steps, in
+    /// order: begin the tick, send the frames still missing, collect the answers of a slice,
+    /// account for them, apply the deadline policy to the robots left without a command, close.
     pub(crate) fn tick(
         &mut self,
         exp: &mut Experiment,
@@ -26,79 +28,130 @@ impl RemoteHost {
             self.stall = Some(format!("waiting for the brains of {missing:?} to attach"));
             return None;
         }
-        let options = self.options;
-        if self.pending.is_none() {
-            self.pending = Some((exp.begin_tick(), BTreeMap::new()));
+        let tick = self.begin(exp);
+        let served = self.served_robots();
+        if self.in_flight.is_none() {
+            self.send_missing(tick, &served);
         }
-        let served: BTreeSet<String> = self
-            .robots
-            .keys()
-            .filter(|r| self.served(r))
-            .cloned()
-            .collect();
-        let (pending, got) = self.pending.as_mut()?;
-        let tick = pending.tick;
-        // Under the robots' leases as they stand now: a take-over while the tick waits sends
-        // its frames again under the new owner's epoch.
+        let answers = self.collect()?;
+        self.account_answers(tick, answers);
+        match self.apply_deadline(tick, &served) {
+            Err(e) => return Some(Err(e)),
+            Ok(waiting) if !waiting.is_empty() => {
+                self.stall = Some(format!(
+                    "tick {tick} waits for the brain of {}",
+                    waiting.join(", ")
+                ));
+                return None;
+            }
+            Ok(_) => {}
+        }
+        self.stall = None;
+        Some(self.close(exp))
+    }
+
+    /// The tick in flight (begun now if none is), its frames under the robots' leases as they
+    /// stand now: a take-over while the tick waits sends its frames again under the new owner's
+    /// epoch. Returns its tick.
+    fn begin(&mut self, exp: &Experiment) -> u64 {
+        let (pending, _) = self
+            .pending
+            .get_or_insert_with(|| (exp.begin_tick(), BTreeMap::new()));
         for f in &mut pending.frames {
             if let Some(l) = self.robots.get(&f.robot) {
                 f.epoch = l.epoch;
             }
         }
-        if self.in_flight.is_none() {
-            let mut by_brain: BTreeMap<String, Vec<&swarmstep_proto::SensorFrame>> =
-                BTreeMap::new();
-            for f in &pending.frames {
-                if got.contains_key(&f.robot) || !served.contains(&f.robot) {
-                    continue;
-                }
-                if let Some(b) = self.robots.get(&f.robot).and_then(|l| l.holder.clone()) {
-                    by_brain.entry(b).or_default().push(f);
-                }
+        pending.tick
+    }
+
+    /// The robots whose holder is there and has answered its lease query.
+    fn served_robots(&self) -> BTreeSet<String> {
+        self.robots
+            .keys()
+            .filter(|r| self.served(r))
+            .cloned()
+            .collect()
+    }
+
+    /// Send each brain process one query with the frames of its served robots that have no
+    /// command yet.
+    fn send_missing(&mut self, tick: u64, served: &BTreeSet<String>) {
+        let Some((pending, got)) = self.pending.as_ref() else {
+            return;
+        };
+        let mut by_brain: BTreeMap<String, Vec<&SensorFrame>> = BTreeMap::new();
+        for f in &pending.frames {
+            if got.contains_key(&f.robot) || !served.contains(&f.robot) {
+                continue;
             }
-            let batches: Vec<Batch<'_>> = by_brain
-                .iter()
-                .map(|(brain, frames)| Batch {
-                    brain,
-                    frames: frames.clone(),
-                    encoding: self
-                        .brains
-                        .get(brain)
-                        .map(|l| l.encoding)
-                        .unwrap_or_default(),
-                })
-                .collect();
-            if !batches.is_empty() {
-                let deadline = Duration::from_millis(options.timeout_ms.max(1));
-                self.in_flight = Some(self.link.send(tick, &batches, deadline));
+            if let Some(b) = self.robots.get(&f.robot).and_then(|l| l.holder.clone()) {
+                by_brain.entry(b).or_default().push(f);
             }
         }
-        let answers = match self.in_flight.as_mut() {
-            None => Vec::new(),
-            Some(f) => {
-                // Wait a slice at a time: the session takes requests between slices. A tick
-                // that already stalled stays stalled (and says why) while it is retried.
-                if !f.wait(&self.link, Some(IN_FLIGHT_SLICE)) {
-                    return None;
-                }
-                let answers = self
-                    .in_flight
-                    .take()
-                    .map(InFlight::answers)
-                    .unwrap_or_default();
-                self.last_exchange = answers.iter().map(|(x, _)| x.rtt).max();
-                answers
-            }
+        let batches: Vec<Batch<'_>> = by_brain
+            .iter()
+            .map(|(brain, frames)| Batch {
+                brain,
+                frames: frames.clone(),
+                encoding: self
+                    .brains
+                    .get(brain)
+                    .map(|l| l.encoding)
+                    .unwrap_or_default(),
+            })
+            .collect();
+        if !batches.is_empty() {
+            let deadline = Duration::from_millis(self.options.timeout_ms.max(1));
+            self.in_flight = Some(self.link.send(tick, &batches, deadline));
+        }
+    }
+
+    /// The answers to the queries out, once every one is in or timed out: waited a slice at a
+    /// time (the session takes requests between slices), `None` while they are not. A tick that
+    /// already stalled stays stalled (and says why) while it is retried.
+    fn collect(&mut self) -> Option<Vec<(BatchAnswer, Vec<SensorFrame>)>> {
+        let Some(f) = self.in_flight.as_mut() else {
+            return Some(Vec::new());
+        };
+        if !f.wait(&self.link, Some(IN_FLIGHT_SLICE)) {
+            return None;
+        }
+        let answers = self
+            .in_flight
+            .take()
+            .map(InFlight::answers)
+            .unwrap_or_default();
+        self.last_exchange = answers.iter().map(|(x, _)| x.rtt).max();
+        Some(answers)
+    }
+
+    /// [`account`] for the answers of the tick in flight.
+    fn account_answers(&mut self, tick: u64, answers: Vec<(BatchAnswer, Vec<SensorFrame>)>) {
+        let Some((_, got)) = self.pending.as_mut() else {
+            return;
         };
         let link = &self.link;
         account(
             &mut self.robots,
             &mut |brain, tick, rejected| link.reject(brain, tick, rejected),
             got,
-            options.timeout_ms,
+            self.options.timeout_ms,
             tick,
             answers,
         );
+    }
+
+    /// The deadline policy for every robot still without a command: hold its last command,
+    /// wait (the robots waited for are returned), or fail the tick (which is dropped).
+    fn apply_deadline(
+        &mut self,
+        tick: u64,
+        served: &BTreeSet<String>,
+    ) -> Result<Vec<String>, ExperimentError> {
+        let Some((_, got)) = self.pending.as_mut() else {
+            return Ok(Vec::new());
+        };
         let mut waiting = Vec::new();
         for (robot, l) in &mut self.robots {
             if got.contains_key(robot) {
@@ -117,7 +170,7 @@ impl RemoteHost {
                     None => format!("no brain holds it; no brain serves tick {tick}"),
                 }
             };
-            match missed(options.deadline, robot, tick, l.last.as_ref(), &why) {
+            match missed(self.options.deadline, robot, tick, l.last.as_ref(), &why) {
                 Missed::Wait(w) => waiting.push(w),
                 Missed::Hold(cmd) => {
                     l.status.holds += 1;
@@ -126,26 +179,29 @@ impl RemoteHost {
                 Missed::Fail(message) => {
                     self.pending = None;
                     self.in_flight = None;
-                    return Some(Err(ExperimentError::Brain {
+                    return Err(ExperimentError::Brain {
                         robot: robot.clone(),
                         message,
-                    }));
+                    });
                 }
             }
         }
-        if !waiting.is_empty() {
-            self.stall = Some(format!(
-                "tick {tick} waits for the brain of {}",
-                waiting.join(", ")
-            ));
-            return None;
-        }
-        self.stall = None;
-        let (pending, got) = self.pending.take()?;
+        Ok(waiting)
+    }
+
+    /// Every robot has its command: finish the tick in the experiment and keep what it applied
+    /// (for the journal).
+    fn close(
+        &mut self,
+        exp: &mut Experiment,
+    ) -> Result<Vec<swarmstep_proto::Event>, ExperimentError> {
+        let Some((pending, got)) = self.pending.take() else {
+            return Ok(Vec::new());
+        };
         self.applied = Some((pending.tick, got.clone()));
         let done = exp.finish_tick(pending, got);
         self.set_tick(exp.tick());
-        Some(done)
+        done
     }
 }
 

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 import swarmstep
-from swarmstep.brains import common
+from swarmstep.brains import params
 
 ROOT = Path(__file__).resolve().parents[3]
 SOURCES = ROOT / "client-sdk" / "python" / "swarmstep"
@@ -38,6 +38,8 @@ def test_the_wheel_ships_every_module_and_data_file() -> None:
             assert z.read(packaged) == repo.read_bytes(), packaged
     modules = {str(p.relative_to(SOURCES.parent)) for p in SOURCES.rglob("*.py")}
     assert modules - names == set(), "modules missing from the wheel"
+    # Nor one the sources no longer have (packed from a stale build/, say a module split up).
+    assert {n for n in names if n.endswith(".py")} - modules == set(), "stale modules"
     assert "swarmstep/py.typed" in names
 
 
@@ -59,8 +61,8 @@ def test_the_package_under_test_is_the_installed_wheel() -> None:
 
 def test_the_pretrained_weights_come_from_the_package(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.delenv("SWARMSTEP_PRETRAINED_WEIGHTS", raising=False)
-    path = common.pretrained_weights_path()
-    assert path == Path(common.__file__).resolve().parents[1] / "data" / "pretrained_weights.json"
+    path = params.pretrained_weights_path()
+    assert path == Path(params.__file__).resolve().parents[1] / "data" / "pretrained_weights.json"
     assert path.read_bytes() == DATA["swarmstep/data/pretrained_weights.json"].read_bytes()
 
 

@@ -64,7 +64,10 @@ def _generator() -> ModuleType:
 
 
 def test_the_models_are_generated_from_the_servers_openapi_document(client: Client) -> None:
-    text = _generator().render(client.openapi())
+    gen = _generator()
+    # The OpenAPI document lists properties alphabetically: BrainParams' serde order comes from
+    # a preset as the server writes it.
+    text = gen.render(client.openapi(), gen.serde_orders(client.preset(client.presets()[0].name)))
     committed = (PACKAGE / "swarmstep" / "models.py").read_text()
     assert text == committed, (
         "swarmstep/models.py differs from the server's /openapi.json: run "

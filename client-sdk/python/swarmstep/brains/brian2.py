@@ -55,7 +55,9 @@ try:
 except ImportError as e:  # without the [brian2] extra
     raise MissingExtra("swarmstep.brains.brian2", "brian2", e.name or "brian2") from e
 
-from .common import Params, SimulatorBrain, decay_factor, resting_state
+from .network import decay_factor, resting_state
+from .params import Params
+from .simulator import SimulatorBrain
 
 #: Versions this module was written and measured against (pyproject pins the same).
 BRIAN2_VERSION = "2.9.0"

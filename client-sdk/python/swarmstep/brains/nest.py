@@ -47,7 +47,7 @@ and the synaptic currents the inspector shows are computed from NEST's recorded 
 **One NEST kernel per brain.** NEST has one kernel per process and `Simulate` advances every
 node in it, so each robot's network lives in a worker process of its own
 (`python -m swarmstep.brains.nest --worker`, spoken to over pipes); the brain shell
-(`common.SimulatorBrain`) stays in the caller's process.
+(`simulator.SimulatorBrain`) stays in the caller's process.
 """
 
 from __future__ import annotations
@@ -69,14 +69,9 @@ try:
 except ImportError as e:  # without the [nest] extra
     raise MissingExtra("swarmstep.brains.nest", "nest", e.name or "numpy") from e
 
-from .common import (
-    Layout,
-    Params,
-    SimulatorBrain,
-    decay_factor,
-    parse_params,
-    resting_state,
-)
+from .network import Layout, decay_factor, resting_state
+from .params import Params, parse_params
+from .simulator import SimulatorBrain
 
 #: Version this module was written and measured against (pyproject pins the same).
 NEST_VERSION = "3.10.0"

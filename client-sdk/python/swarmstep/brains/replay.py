@@ -23,7 +23,7 @@ import time
 from typing import Any
 
 from ..errors import UsageError
-from .common import SimulatorBrain
+from .simulator import SimulatorBrain
 
 SIMULATORS = {
     "brian2": ("swarmstep.brains.brian2", "Brian2Brain"),

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import copy
 import json
 import shutil
 import subprocess
@@ -72,3 +73,9 @@ def setup_r1(recording: dict[str, Any]) -> dict[str, Any]:
     s: dict[str, Any] = recording["setups"][0]
     assert s["robot"] == "r1"
     return s
+
+
+@pytest.fixture
+def brain(setup_r1: dict[str, Any]) -> dict[str, Any]:
+    """The session's BrainParams JSON (paper-sim1), a fresh copy per test."""
+    return copy.deepcopy(setup_r1["brain"])

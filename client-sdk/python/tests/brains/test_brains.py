@@ -14,8 +14,9 @@ from typing import Any
 import numpy as np
 import pytest
 
-from swarmstep.brains.common import FrameRejected, SimulatorBrain, parse_params
+from swarmstep.brains.params import parse_params
 from swarmstep.brains.replay import brain_class, replay
+from swarmstep.brains.simulator import FrameRejected, SimulatorBrain
 
 SIMULATORS = ["brian2", "nest"]
 #: MODEL.md §2: (bias, input, spikes in 300 ms from the bias's resting point).

@@ -24,7 +24,7 @@ pub const STATE_TIMEOUT: Duration = Duration::from_secs(5);
 /// brain that holds them cannot make a reader pile up queries.
 pub const MAX_OPEN_SNAPSHOTS: usize = 8;
 
-/// A remote robot's state as the stand-in in the `Experiment` needs it: who holds it now, and
+/// A remote robot's state as its [`RecordedDigest`] in the `Experiment` needs it: who holds it now, and
 /// the digest recorded when the session last stopped.
 #[derive(Debug, Default)]
 pub struct RobotCell {
@@ -339,4 +339,30 @@ impl RecordedDigest {
 
 fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
     m.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_recorded_digest_answers_only_for_the_tick_it_was_recorded_at() {
+        let cell = Arc::new(Mutex::new(RobotCell::default()));
+        let record = RecordedDigest::new("r1", cell.clone());
+        let none = record.digest_at(5).expect_err("nothing recorded");
+        assert!(
+            none.contains("remote robot r1") && none.contains("tick 5"),
+            "{none}"
+        );
+        lock(&cell).recorded = Some((5, "d5".into()));
+        assert_eq!(record.digest_at(5), Ok("d5".into()));
+        assert!(
+            record.digest_at(6).is_err(),
+            "a digest of tick 5 is not tick 6's"
+        );
+        // A stop at tick 6 that recorded no digest says why, for that tick only.
+        lock(&cell).missing = Some((6, "brain b1 did not answer".into()));
+        assert_eq!(record.digest_at(6), Err("brain b1 did not answer".into()));
+        assert_eq!(record.digest_at(5), Ok("d5".into()));
+    }
 }

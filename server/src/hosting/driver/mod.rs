@@ -171,7 +171,7 @@ enum Rest {
     Failed(String),
 }
 
-/// Build the experiment: remote robots get the stand-in of `remote`; the history keeps at most
+/// Build the experiment: remote robots get their record from `remote` (a `BrainSlot::Remote`); the history keeps at most
 /// `history_limit` values per series (`swarmstep serve --history-limit`).
 pub(super) fn build(
     remote: Option<&RemoteHost>,

@@ -66,7 +66,7 @@ pub(super) struct RobotLink {
     ever_attached: bool,
     last: Option<MotorCommand>,
     rtts: VecDeque<f64>,
-    /// What the robot's stand-in in the experiment reads.
+    /// What the robot's record in the experiment (its `RecordedDigest`) reads.
     cell: Arc<Mutex<RobotCell>>,
 }
 

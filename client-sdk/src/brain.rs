@@ -347,23 +347,25 @@ impl SpikingBrain {
         {
             return Err(BrainError::StaleTick { last, got: f.tick });
         }
-        let unit = |field: String, x: f32| {
+        // The field's name is written only for a value out of range: a step allocates nothing
+        // but its command.
+        let unit = |field: &dyn Fn() -> String, x: f32| {
             if (0.0..=1.0).contains(&x) {
                 Ok(())
             } else {
                 Err(BrainError::OutOfRange {
-                    field,
+                    field: field(),
                     value: x,
                     range: "[0, 1]",
                 })
             }
         };
         for (i, &d) in f.distance.iter().enumerate() {
-            unit(format!("distance[{i}]"), d)?;
+            unit(&|| format!("distance[{i}]"), d)?;
         }
         for (k, s) in f.colours.iter().enumerate() {
             for (j, &x) in s.vision.iter().enumerate() {
-                unit(format!("colours[{k}].vision[{j}]"), x)?;
+                unit(&|| format!("colours[{k}].vision[{j}]"), x)?;
             }
         }
         for (i, &r) in f.signals.iter().enumerate() {

@@ -454,3 +454,25 @@ fn same_seed_same_bits_other_seed_other_state() {
     d.step(&script(60));
     assert_eq!(hash(&a), hash(&d));
 }
+
+#[test]
+fn every_robot_draws_its_own_seeded_noise() {
+    // The same seed and the same frames: a brain's noise (and so its wheels) is its robot's own
+    // ChaCha8 stream, the same for the same robot and seed, another for another robot.
+    let p = BrainParams::default();
+    let wheels = |robot: &str, seed: u64| {
+        let mut b = SpikingBrain::new(&p, &colours(), robot, seed).expect("valid brain");
+        (0..60)
+            .map(|t| {
+                let mut f = script(t);
+                f.robot = robot.to_string();
+                let c = b.step(&f);
+                assert!(c.bias.is_some(), "frame rejected: {:?}", b.last_error());
+                (c.left.to_bits(), c.right.to_bits())
+            })
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(wheels("r1", 42), wheels("r1", 42));
+    assert_ne!(wheels("r1", 42), wheels("r2", 42));
+    assert_ne!(wheels("r1", 42), wheels("r1", 43));
+}

@@ -4,6 +4,9 @@ use std::io::{BufRead, BufReader};
 use std::path::PathBuf;
 use std::process::{Child, Command, Output, Stdio};
 
+pub mod serve;
+pub use serve::{Serve, ServeBuilder};
+
 /// Path of the `swarmstep` binary built by this `cargo test` run (`SWARMSTEP_BIN` overrides).
 ///
 /// `cargo test --workspace` builds it because the server crate has integration tests of its own;

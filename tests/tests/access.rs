@@ -8,52 +8,18 @@
 use anyhow::{Context, Result};
 use reqwest::StatusCode;
 use serde_json::{Value, json};
-use std::io::Read;
 use std::process::Stdio;
 use std::time::{Duration, Instant};
-use swarmstep_tests::Kill;
+use swarmstep_tests::Serve;
 
-/// A `swarmstep serve` child, killed when dropped.
-struct Serve {
-    child: Kill,
-    url: String,
-    http: reqwest::Client,
-}
-
+/// A server on 127.0.0.1:0 with `args` and the environment `envs`, its stderr piped (for
+/// [`Serve::into_stderr`]).
 fn serve(args: &[&str], envs: &[(&str, &str)]) -> Result<Serve> {
-    let mut cmd = swarmstep_tests::swarmstep();
-    cmd.args(["serve", "--zenoh", "off"])
-        .args(args)
-        .env_remove("SWARMSTEP_TOKEN")
-        .env("RUST_LOG", "warn")
-        .stderr(Stdio::piped());
-    for (k, v) in envs {
-        cmd.env(k, v);
-    }
-    let (child, url) = swarmstep_tests::spawn_announced(cmd);
-    Ok(Serve {
-        child: Kill(child),
-        url,
-        http: reqwest::Client::builder().no_proxy().build()?,
-    })
-}
-
-impl Serve {
-    async fn send(&self, req: reqwest::RequestBuilder) -> Result<(StatusCode, Value)> {
-        let res = req.send().await?;
-        let status = res.status();
-        let text = res.text().await?;
-        Ok((
-            status,
-            serde_json::from_str(&text).unwrap_or(Value::String(text)),
-        ))
-    }
-    fn get(&self, path: &str) -> reqwest::RequestBuilder {
-        self.http.get(format!("{}{path}", self.url))
-    }
-    fn post(&self, path: &str, body: Value) -> reqwest::RequestBuilder {
-        self.http.post(format!("{}{path}", self.url)).json(&body)
-    }
+    envs.iter()
+        .fold(Serve::builder().args(args).stderr_piped(), |b, (k, v)| {
+            b.env(k, v)
+        })
+        .start()
 }
 
 fn code(v: &Value) -> &str {
@@ -68,21 +34,21 @@ fn message(v: &Value) -> &str {
 
 #[tokio::test]
 async fn a_token_guards_every_route_but_health_and_the_page() -> Result<()> {
-    let s = serve(&["--http", "127.0.0.1:0", "--token", "s3cret"], &[])?;
+    let s = serve(&["--token", "s3cret"], &[])?;
 
     // Without a token: 401 with the API's error shape, naming what to send.
     for path in ["/v1/sessions", "/v1/presets", "/openapi.json"] {
-        let (status, body) = s.send(s.get(path)).await?;
+        let (status, body) = s.send(s.get_req(path)).await?;
         assert_eq!(status, StatusCode::UNAUTHORIZED, "{path}: {body}");
         assert_eq!(code(&body), "unauthorized", "{body}");
         assert_eq!(field(&body), "authorization", "{body}");
         assert!(message(&body).contains("Bearer"), "{body}");
     }
     let (status, _) = s
-        .send(s.post("/v1/sessions", json!({"preset": "paper-sim1"})))
+        .send(s.post_req("/v1/sessions", json!({"preset": "paper-sim1"})))
         .await?;
     assert_eq!(status, StatusCode::UNAUTHORIZED);
-    let res = s.get("/v1/sessions").send().await?;
+    let res = s.get_req("/v1/sessions").send().await?;
     assert_eq!(
         res.headers()
             .get("www-authenticate")
@@ -93,31 +59,37 @@ async fn a_token_guards_every_route_but_health_and_the_page() -> Result<()> {
     // A wrong token, or another scheme, is refused too.
     for auth in ["Bearer s3cre", "Bearer s3cret2", "Basic czNjcmV0", "s3cret"] {
         let (status, body) = s
-            .send(s.get("/v1/sessions").header("authorization", auth))
+            .send(s.get_req("/v1/sessions").header("authorization", auth))
             .await?;
         assert_eq!(status, StatusCode::UNAUTHORIZED, "{auth}: {body}");
     }
 
     // Health and the page's own files need none.
-    assert_eq!(s.get("/healthz").send().await?.status(), StatusCode::OK);
-    assert_eq!(s.get("/").send().await?.status(), StatusCode::OK);
-    assert_eq!(s.get("/web/app.js").send().await?.status(), StatusCode::OK);
+    assert_eq!(s.get_req("/healthz").send().await?.status(), StatusCode::OK);
+    assert_eq!(s.get_req("/").send().await?.status(), StatusCode::OK);
+    assert_eq!(
+        s.get_req("/web/app.js").send().await?.status(),
+        StatusCode::OK
+    );
 
     // The right token opens everything, as a header or (for EventSource) a query parameter.
     let (status, body) = s
         .send(
-            s.post("/v1/sessions", json!({"preset": "paper-sim1", "seed": 3}))
+            s.post_req("/v1/sessions", json!({"preset": "paper-sim1", "seed": 3}))
                 .bearer_auth("s3cret"),
         )
         .await?;
     assert_eq!(status, StatusCode::CREATED, "{body}");
     let id = body["id"].as_str().context("id")?.to_string();
     let (status, body) = s
-        .send(s.get(&format!("/v1/sessions/{id}")).bearer_auth("s3cret"))
+        .send(
+            s.get_req(&format!("/v1/sessions/{id}"))
+                .bearer_auth("s3cret"),
+        )
         .await?;
     assert_eq!(status, StatusCode::OK, "{body}");
     let res = s
-        .get(&format!("/v1/sessions/{id}/stream?access_token=s3cret"))
+        .get_req(&format!("/v1/sessions/{id}/stream?access_token=s3cret"))
         .send()
         .await?;
     assert_eq!(res.status(), StatusCode::OK);
@@ -128,7 +100,7 @@ async fn a_token_guards_every_route_but_health_and_the_page() -> Result<()> {
     );
     drop(res);
     let res = s
-        .get(&format!("/v1/sessions/{id}/stream?access_token=nope"))
+        .get_req(&format!("/v1/sessions/{id}/stream?access_token=nope"))
         .send()
         .await?;
     assert_eq!(res.status(), StatusCode::UNAUTHORIZED);
@@ -137,16 +109,13 @@ async fn a_token_guards_every_route_but_health_and_the_page() -> Result<()> {
 
 #[tokio::test]
 async fn the_token_can_come_from_the_environment() -> Result<()> {
-    let s = serve(
-        &["--http", "127.0.0.1:0"],
-        &[("SWARMSTEP_TOKEN", "from-env")],
-    )?;
+    let s = serve(&[], &[("SWARMSTEP_TOKEN", "from-env")])?;
     assert_eq!(
-        s.get("/v1/sessions").send().await?.status(),
+        s.get_req("/v1/sessions").send().await?.status(),
         StatusCode::UNAUTHORIZED
     );
     assert_eq!(
-        s.get("/v1/sessions")
+        s.get_req("/v1/sessions")
             .bearer_auth("from-env")
             .send()
             .await?
@@ -158,9 +127,9 @@ async fn the_token_can_come_from_the_environment() -> Result<()> {
 
 #[tokio::test]
 async fn a_server_without_a_token_ignores_one_presented() -> Result<()> {
-    let s = serve(&["--http", "127.0.0.1:0"], &[])?;
+    let s = serve(&[], &[])?;
     let (status, body) = s
-        .send(s.post("/v1/sessions", json!({"preset": "paper-sim1"})))
+        .send(s.post_req("/v1/sessions", json!({"preset": "paper-sim1"})))
         .await?;
     assert_eq!(status, StatusCode::CREATED, "{body}");
     let id = body["id"].as_str().context("id")?.to_string();
@@ -170,10 +139,10 @@ async fn a_server_without_a_token_ignores_one_presented() -> Result<()> {
         format!("/v1/sessions/{id}/events?limit=1"),
         format!("/v1/sessions/{id}/robots/r1/neurons"),
     ] {
-        let (status, body) = s.send(s.get(&path).bearer_auth("x")).await?;
+        let (status, body) = s.send(s.get_req(&path).bearer_auth("x")).await?;
         assert_eq!(status, StatusCode::OK, "{path}: {body}");
         let (status, body) = s
-            .send(s.get(&format!(
+            .send(s.get_req(&format!(
                 "{path}{}access_token=x",
                 if path.contains('?') { '&' } else { '?' }
             )))
@@ -182,25 +151,11 @@ async fn a_server_without_a_token_ignores_one_presented() -> Result<()> {
         assert_eq!(field(&body), "access_token", "{body}");
     }
     let res = s
-        .get(&format!("/v1/sessions/{id}/stream?access_token=x"))
+        .get_req(&format!("/v1/sessions/{id}/stream?access_token=x"))
         .send()
         .await?;
     assert_eq!(res.status(), StatusCode::OK);
     Ok(())
-}
-
-/// Everything the server wrote to stderr, once it is stopped.
-fn stderr_of(mut s: Serve) -> Result<String> {
-    let _ = s.child.0.kill();
-    let _ = s.child.0.wait();
-    let mut text = String::new();
-    s.child
-        .0
-        .stderr
-        .take()
-        .context("stderr")?
-        .read_to_string(&mut text)?;
-    Ok(text)
 }
 
 /// An empty token (`--token ''`, or `SWARMSTEP_TOKEN` set to nothing) would mean no
@@ -236,17 +191,18 @@ fn an_empty_token_is_refused_at_start() -> Result<()> {
 
 #[tokio::test]
 async fn a_public_address_without_a_token_warns() -> Result<()> {
-    let open = serve(&["--http", "0.0.0.0:0"], &[])?;
-    let text = stderr_of(open)?;
+    let public = || Serve::builder().http("0.0.0.0:0").stderr_piped();
+    let open = public().start()?;
+    let text = open.into_stderr()?;
     assert!(
         text.contains("without a token") && text.contains("--token"),
         "no warning in: {text}"
     );
 
-    let guarded = serve(&["--http", "0.0.0.0:0", "--token", "t"], &[])?;
-    assert!(!stderr_of(guarded)?.contains("without a token"));
-    let local = serve(&["--http", "127.0.0.1:0"], &[])?;
-    assert!(!stderr_of(local)?.contains("without a token"));
+    let guarded = public().args(["--token", "t"]).start()?;
+    assert!(!guarded.into_stderr()?.contains("without a token"));
+    let local = serve(&[], &[])?;
+    assert!(!local.into_stderr()?.contains("without a token"));
     Ok(())
 }
 
@@ -254,8 +210,6 @@ async fn a_public_address_without_a_token_warns() -> Result<()> {
 async fn sizes_beyond_the_limits_are_refused_with_413_or_429() -> Result<()> {
     let s = serve(
         &[
-            "--http",
-            "127.0.0.1:0",
             "--max-robots",
             "5",
             "--max-remote-brains",
@@ -269,7 +223,7 @@ async fn sizes_beyond_the_limits_are_refused_with_413_or_429() -> Result<()> {
     )?;
     // Six robots, five allowed.
     let (status, body) = s
-        .send(s.post("/v1/sessions", json!({"preset": "swarm-6x6"})))
+        .send(s.post_req("/v1/sessions", json!({"preset": "swarm-6x6"})))
         .await?;
     assert_eq!(status, StatusCode::PAYLOAD_TOO_LARGE, "{body}");
     assert_eq!(code(&body), "too_large");
@@ -278,7 +232,7 @@ async fn sizes_beyond_the_limits_are_refused_with_413_or_429() -> Result<()> {
 
     // Two remote brains, one allowed across the server.
     let (status, body) = s
-        .send(s.post(
+        .send(s.post_req(
             "/v1/sessions",
             json!({"preset": "paper-sim1", "brains": {"r1": "remote", "r2": "remote"}}),
         ))
@@ -289,21 +243,26 @@ async fn sizes_beyond_the_limits_are_refused_with_413_or_429() -> Result<()> {
 
     // A step longer than the step limit names `ticks`.
     let (status, body) = s
-        .send(s.post("/v1/sessions", json!({"preset": "paper-sim1"})))
+        .send(s.post_req("/v1/sessions", json!({"preset": "paper-sim1"})))
         .await?;
     assert_eq!(status, StatusCode::CREATED, "{body}");
     let id = body["id"].as_str().context("id")?.to_string();
     let (status, body) = s
-        .send(s.post(&format!("/v1/sessions/{id}/step"), json!({"ticks": 51})))
+        .send(s.post_req(&format!("/v1/sessions/{id}/step"), json!({"ticks": 51})))
         .await?;
     assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{body}");
     assert_eq!(field(&body), "ticks", "{body}");
 
     // One live stream per session: a second is refused while the first is open, and the place
     // frees up once it closes.
-    let first = s.get(&format!("/v1/sessions/{id}/stream")).send().await?;
+    let first = s
+        .get_req(&format!("/v1/sessions/{id}/stream"))
+        .send()
+        .await?;
     assert_eq!(first.status(), StatusCode::OK);
-    let (status, body) = s.send(s.get(&format!("/v1/sessions/{id}/stream"))).await?;
+    let (status, body) = s
+        .send(s.get_req(&format!("/v1/sessions/{id}/stream")))
+        .await?;
     assert_eq!(status, StatusCode::TOO_MANY_REQUESTS, "{body}");
     assert_eq!(code(&body), "too_many_subscribers");
     drop(first);
@@ -311,9 +270,12 @@ async fn sizes_beyond_the_limits_are_refused_with_413_or_429() -> Result<()> {
     loop {
         // The server notices a closed stream when it next writes to it (a frame or a
         // keep-alive): a step makes it write.
-        s.send(s.post(&format!("/v1/sessions/{id}/step"), json!({"ticks": 1})))
+        s.send(s.post_req(&format!("/v1/sessions/{id}/step"), json!({"ticks": 1})))
             .await?;
-        let res = s.get(&format!("/v1/sessions/{id}/stream")).send().await?;
+        let res = s
+            .get_req(&format!("/v1/sessions/{id}/stream"))
+            .send()
+            .await?;
         if res.status() == StatusCode::OK {
             break;
         }
@@ -326,17 +288,9 @@ async fn sizes_beyond_the_limits_are_refused_with_413_or_429() -> Result<()> {
 
     // Neurons per brain: the paper's brain is too large for a server that allows fewer.
     let neurons = swarmstep_sdk::network::neuron_count(4);
-    let small = serve(
-        &[
-            "--http",
-            "127.0.0.1:0",
-            "--max-neurons",
-            &(neurons - 1).to_string(),
-        ],
-        &[],
-    )?;
+    let small = serve(&["--max-neurons", &(neurons - 1).to_string()], &[])?;
     let (status, body) = small
-        .send(small.post("/v1/sessions", json!({"preset": "paper-sim1"})))
+        .send(small.post_req("/v1/sessions", json!({"preset": "paper-sim1"})))
         .await?;
     assert_eq!(status, StatusCode::PAYLOAD_TOO_LARGE, "{body}");
     assert_eq!(field(&body), "config.chain");
@@ -349,9 +303,9 @@ async fn sizes_beyond_the_limits_are_refused_with_413_or_429() -> Result<()> {
 
 #[tokio::test]
 async fn ticks_past_the_horizon_and_zero_timeouts_are_refused() -> Result<()> {
-    let s = serve(&["--http", "127.0.0.1:0"], &[])?;
+    let s = serve(&[], &[])?;
     let (status, body) = s
-        .send(s.post(
+        .send(s.post_req(
             "/v1/sessions",
             json!({"preset": "paper-sim1", "remote": {"deadline": "hold", "timeout_ms": 0}}),
         ))
@@ -360,7 +314,7 @@ async fn ticks_past_the_horizon_and_zero_timeouts_are_refused() -> Result<()> {
     assert_eq!(field(&body), "remote.timeout_ms", "{body}");
 
     let (_, body) = s
-        .send(s.post("/v1/sessions", json!({"preset": "paper-sim1"})))
+        .send(s.post_req("/v1/sessions", json!({"preset": "paper-sim1"})))
         .await?;
     let id = body["id"].as_str().context("id")?.to_string();
     let huge = 1_000_000_000_000u64;
@@ -374,13 +328,13 @@ async fn ticks_past_the_horizon_and_zero_timeouts_are_refused() -> Result<()> {
         ("signals", json!({"value": 1.0, "at_tick": huge}), "at_tick"),
     ] {
         let (status, body) = s
-            .send(s.post(&format!("/v1/sessions/{id}/{path}"), req))
+            .send(s.post_req(&format!("/v1/sessions/{id}/{path}"), req))
             .await?;
         assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{path}: {body}");
         assert_eq!(field(&body), name, "{body}");
     }
     // Nothing was applied: the session is as created.
-    let (_, info) = s.send(s.get(&format!("/v1/sessions/{id}"))).await?;
+    let (_, info) = s.send(s.get_req(&format!("/v1/sessions/{id}"))).await?;
     assert_eq!(info["status"], "paused", "{info}");
     assert_eq!(info["signals"], 0, "{info}");
     Ok(())
@@ -415,16 +369,16 @@ fn raw_body(answer: &str) -> Value {
 
 #[tokio::test]
 async fn signals_name_their_robots_exactly_and_session_ids_are_canonical() -> Result<()> {
-    let s = serve(&["--http", "127.0.0.1:0"], &[])?;
+    let s = serve(&[], &[])?;
     let (_, body) = s
-        .send(s.post("/v1/sessions", json!({"preset": "paper-sim1"})))
+        .send(s.post_req("/v1/sessions", json!({"preset": "paper-sim1"})))
         .await?;
     let id = body["id"].as_str().context("id")?.to_string();
     assert_eq!(id, "s1");
     // An explicit empty list would punish nobody (not everybody), a repeated robot twice.
     for robots in [json!([]), json!(["r1", "r1"])] {
         let (status, body) = s
-            .send(s.post(
+            .send(s.post_req(
                 "/v1/sessions/s1/signals",
                 json!({"value": -1, "robots": robots}),
             ))
@@ -432,22 +386,25 @@ async fn signals_name_their_robots_exactly_and_session_ids_are_canonical() -> Re
         assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{robots}: {body}");
         assert_eq!(field(&body), "robots", "{body}");
     }
-    let (_, info) = s.send(s.get("/v1/sessions/s1")).await?;
+    let (_, info) = s.send(s.get_req("/v1/sessions/s1")).await?;
     assert_eq!(info["signals"], 0, "{info}");
     // Only the canonical spelling of an id names a session.
     for alias in ["s01", "s001", "s+1", "S1"] {
-        let (status, body) = s.send(s.get(&format!("/v1/sessions/{alias}"))).await?;
+        let (status, body) = s.send(s.get_req(&format!("/v1/sessions/{alias}"))).await?;
         assert_eq!(status, StatusCode::NOT_FOUND, "{alias}: {body}");
         assert_eq!(code(&body), "not_found");
     }
-    assert_eq!(s.send(s.get("/v1/sessions/s1")).await?.0, StatusCode::OK);
+    assert_eq!(
+        s.send(s.get_req("/v1/sessions/s1")).await?.0,
+        StatusCode::OK
+    );
     Ok(())
 }
 
 #[tokio::test]
 async fn json_of_the_wrong_shape_is_422_naming_the_field_and_only_non_json_is_400() -> Result<()> {
-    let s = serve(&["--http", "127.0.0.1:0"], &[])?;
-    s.send(s.post("/v1/sessions", json!({"preset": "paper-sim1"})))
+    let s = serve(&[], &[])?;
+    s.send(s.post_req("/v1/sessions", json!({"preset": "paper-sim1"})))
         .await?;
     for (route, req, name) in [
         ("run", json!({"until": {}}), "until"),
@@ -457,7 +414,7 @@ async fn json_of_the_wrong_shape_is_422_naming_the_field_and_only_non_json_is_40
         ("signals", json!({"value": 1e308}), "value"),
     ] {
         let (status, body) = s
-            .send(s.post(&format!("/v1/sessions/s1/{route}"), req.clone()))
+            .send(s.post_req(&format!("/v1/sessions/s1/{route}"), req.clone()))
             .await?;
         assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{req}: {body}");
         assert_eq!(code(&body), "invalid_field", "{req}: {body}");
@@ -478,15 +435,15 @@ async fn json_of_the_wrong_shape_is_422_naming_the_field_and_only_non_json_is_40
     assert_eq!(status, StatusCode::BAD_REQUEST, "{body}");
     assert_eq!(code(&body), "invalid_json", "{body}");
     // Nothing ran.
-    let (_, info) = s.send(s.get("/v1/sessions/s1")).await?;
+    let (_, info) = s.send(s.get_req("/v1/sessions/s1")).await?;
     assert_eq!(info["tick"], 0, "{info}");
     Ok(())
 }
 
 #[tokio::test]
 async fn unknown_query_parameters_are_refused_everywhere_and_every_error_is_json() -> Result<()> {
-    let s = serve(&["--http", "127.0.0.1:0"], &[])?;
-    s.send(s.post("/v1/sessions", json!({"preset": "paper-sim1"})))
+    let s = serve(&[], &[])?;
+    s.send(s.post_req("/v1/sessions", json!({"preset": "paper-sim1"})))
         .await?;
     // Routes that take no parameters refuse one too, naming it.
     for path in [
@@ -496,7 +453,7 @@ async fn unknown_query_parameters_are_refused_everywhere_and_every_error_is_json
         "/v1/sessions/s1/world?tick=3",
         "/v1/sessions/s1/events?since=0&x=1",
     ] {
-        let (status, body) = s.send(s.get(path)).await?;
+        let (status, body) = s.send(s.get_req(path)).await?;
         assert_eq!(status, StatusCode::BAD_REQUEST, "{path}: {body}");
         assert_eq!(code(&body), "bad_request", "{path}: {body}");
         assert!(message(&body).contains("unknown parameter"), "{body}");
@@ -509,7 +466,7 @@ async fn unknown_query_parameters_are_refused_everywhere_and_every_error_is_json
         )
         .await?;
     assert_eq!(status, StatusCode::BAD_REQUEST, "{body}");
-    let (_, info) = s.send(s.get("/v1/sessions/s1")).await?;
+    let (_, info) = s.send(s.get_req("/v1/sessions/s1")).await?;
     assert_eq!(info["tick"], 0, "{info}");
 
     // 414, 431 and a malformed request line: the API's JSON error body, not an empty answer.
@@ -541,14 +498,7 @@ async fn unknown_query_parameters_are_refused_everywhere_and_every_error_is_json
 #[tokio::test]
 async fn a_stalled_client_is_dropped_and_a_body_over_the_limit_is_refused_unread() -> Result<()> {
     let s = serve(
-        &[
-            "--http",
-            "127.0.0.1:0",
-            "--header-timeout-ms",
-            "500",
-            "--body-timeout-ms",
-            "500",
-        ],
+        &["--header-timeout-ms", "500", "--body-timeout-ms", "500"],
         &[],
     )?;
     // Half a request head, then silence: dropped after the header timeout.
@@ -580,8 +530,10 @@ async fn a_stalled_client_is_dropped_and_a_body_over_the_limit_is_refused_unread
     );
     assert!(answer.starts_with("HTTP/1.1 408"), "{answer}");
     assert_eq!(code(&raw_body(&answer)), "request_timeout", "{answer}");
-    // A declared length over the limit is answered at once, without waiting for the body.
-    let started = Instant::now();
+    // A declared length over the limit is answered at once, without waiting for the body: 413,
+    // not the 408 that waiting would end in after the 500 ms body timeout. (`raw` bounds the
+    // wait itself, at 20 s; the test used to bound the call by the same 20 s too, which only
+    // raced that bound, so there is no second one.)
     let (answer, _) = raw(
         &s.url,
         b"POST /v1/sessions HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nContent-Length: 100000000\r\n\r\n",
@@ -590,7 +542,6 @@ async fn a_stalled_client_is_dropped_and_a_body_over_the_limit_is_refused_unread
     .await?;
     assert!(answer.starts_with("HTTP/1.1 413"), "{answer}");
     assert_eq!(code(&raw_body(&answer)), "payload_too_large", "{answer}");
-    assert!(started.elapsed() < Duration::from_secs(20));
     // A body of no declared length (chunked) is read up to the limit, then refused: 413.
     let mut chunked = format!(
         "POST /v1/sessions HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nTransfer-Encoding: chunked\r\n\r\n{:x}\r\n",
@@ -602,39 +553,41 @@ async fn a_stalled_client_is_dropped_and_a_body_over_the_limit_is_refused_unread
     assert!(answer.starts_with("HTTP/1.1 413"), "{answer}");
     assert_eq!(code(&raw_body(&answer)), "payload_too_large", "{answer}");
     // None of it created a session, and the server still answers.
-    let (_, list) = s.send(s.get("/v1/sessions")).await?;
+    let (_, list) = s.send(s.get_req("/v1/sessions")).await?;
     assert_eq!(list.as_array().map(Vec::len), Some(0), "{list}");
     Ok(())
 }
 
 #[tokio::test]
 async fn the_access_token_query_parameter_is_taken_on_the_live_stream_only() -> Result<()> {
-    let s = serve(&["--http", "127.0.0.1:0", "--token", "s3cret"], &[])?;
+    let s = serve(&["--token", "s3cret"], &[])?;
     let auth = |r: reqwest::RequestBuilder| r.bearer_auth("s3cret");
     let (status, _) = s
         .send(auth(
-            s.post("/v1/sessions", json!({"preset": "paper-sim1"})),
+            s.post_req("/v1/sessions", json!({"preset": "paper-sim1"})),
         ))
         .await?;
     assert_eq!(status, StatusCode::CREATED);
-    let (status, body) = s.send(s.get("/v1/sessions?access_token=s3cret")).await?;
+    let (status, body) = s
+        .send(s.get_req("/v1/sessions?access_token=s3cret"))
+        .await?;
     assert!(
         status == StatusCode::BAD_REQUEST || status == StatusCode::UNAUTHORIZED,
         "{status}: {body}"
     );
     assert_ne!(status, StatusCode::OK);
     let (status, body) = s
-        .send(s.get("/v1/sessions/s1/summary?access_token=s3cret"))
+        .send(s.get_req("/v1/sessions/s1/summary?access_token=s3cret"))
         .await?;
     assert_ne!(status, StatusCode::OK, "{body}");
     let res = s
-        .get("/v1/sessions/s1/stream?access_token=s3cret")
+        .get_req("/v1/sessions/s1/stream?access_token=s3cret")
         .send()
         .await?;
     assert_eq!(res.status(), StatusCode::OK);
     drop(res);
     let res = s
-        .get("/v1/sessions/s1/stream?access_token=wrong")
+        .get_req("/v1/sessions/s1/stream?access_token=wrong")
         .send()
         .await?;
     assert_eq!(res.status(), StatusCode::UNAUTHORIZED);
@@ -655,18 +608,8 @@ async fn a_web_dir_serves_the_pages_own_files_only_and_names_no_path() -> Result
     // a file from anywhere.
     std::fs::hard_link(dir.path().join("outside.txt"), web.join("arena.js"))?;
     let web_dir = web.to_str().context("utf-8 dir")?;
-    let s = serve(
-        &[
-            "--http",
-            "127.0.0.1:0",
-            "--token",
-            "t",
-            "--web-dir",
-            web_dir,
-        ],
-        &[],
-    )?;
-    let res = s.get("/").send().await?;
+    let s = serve(&["--token", "t", "--web-dir", web_dir], &[])?;
+    let res = s.get_req("/").send().await?;
     assert_eq!(res.status(), StatusCode::OK);
     assert_eq!(res.text().await?, "<html>edited</html>");
     let dir_name = dir.path().to_string_lossy().into_owned();
@@ -677,7 +620,7 @@ async fn a_web_dir_serves_the_pages_own_files_only_and_names_no_path() -> Result
         "/web/plots.js",
         "/web/arena.js",
     ] {
-        let (status, body) = s.send(s.get(path)).await?;
+        let (status, body) = s.send(s.get_req(path)).await?;
         assert_ne!(status, StatusCode::OK, "{path}: {body}");
         assert!(status.is_client_error(), "{path}: {status} {body}");
         let text = body.to_string();
@@ -690,19 +633,11 @@ async fn a_web_dir_serves_the_pages_own_files_only_and_names_no_path() -> Result
 #[tokio::test]
 async fn a_long_session_keeps_a_bounded_history() -> Result<()> {
     let limit = 16usize;
-    let s = serve(
-        &[
-            "--http",
-            "127.0.0.1:0",
-            "--history-limit",
-            &limit.to_string(),
-        ],
-        &[],
-    )?;
-    s.send(s.post("/v1/sessions", json!({"preset": "paper-sim1", "seed": 1})))
+    let s = serve(&["--history-limit", &limit.to_string()], &[])?;
+    s.send(s.post_req("/v1/sessions", json!({"preset": "paper-sim1", "seed": 1})))
         .await?;
     let (status, body) = s
-        .send(s.post(
+        .send(s.post_req(
             "/v1/sessions/s1/run",
             json!({"until": {"rewards": 40}, "max_ticks": 20000}),
         ))
@@ -710,7 +645,7 @@ async fn a_long_session_keeps_a_bounded_history() -> Result<()> {
     assert!(status.is_success(), "{body}");
     let deadline = Instant::now() + Duration::from_secs(120);
     let info = loop {
-        let (_, info) = s.send(s.get("/v1/sessions/s1")).await?;
+        let (_, info) = s.send(s.get_req("/v1/sessions/s1")).await?;
         if info["status"] != "running" {
             break info;
         }
@@ -722,7 +657,7 @@ async fn a_long_session_keeps_a_bounded_history() -> Result<()> {
     };
     let rewards = info["rewards"].as_u64().context("rewards")?;
     assert!(rewards as usize > limit, "only {rewards} rewards: {info}");
-    let (_, h) = s.send(s.get("/v1/sessions/s1/history")).await?;
+    let (_, h) = s.send(s.get_req("/v1/sessions/s1/history")).await?;
     assert_eq!(h["limit"], limit, "{}", h["limit"]);
     assert_eq!(h["cycles_completed"], rewards);
     for series in ["rewards", "reaches", "cycle_lengths"] {
@@ -735,7 +670,7 @@ async fn a_long_session_keeps_a_bounded_history() -> Result<()> {
         h["kept_every"]
     );
     // The totals stay exact whatever the decimation.
-    let (_, summary) = s.send(s.get("/v1/sessions/s1/summary")).await?;
+    let (_, summary) = s.send(s.get_req("/v1/sessions/s1/summary")).await?;
     assert_eq!(summary["cycles"]["completed"], rewards);
     assert!(
         summary["cycles"]["lengths_every"].as_u64() > Some(1),
@@ -743,7 +678,7 @@ async fn a_long_session_keeps_a_bounded_history() -> Result<()> {
         summary["cycles"]
     );
     let (_, manifest) = s
-        .send(s.get("/v1/sessions/s1/export/manifest.json"))
+        .send(s.get_req("/v1/sessions/s1/export/manifest.json"))
         .await?;
     assert_eq!(manifest["trajectories_truncated"], true, "{manifest}");
     Ok(())

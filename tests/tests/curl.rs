@@ -3,44 +3,29 @@
 
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
+use std::process::{Command, Output, Stdio};
+use swarmstep_tests::Serve;
 
-/// `swarmstep serve --http 127.0.0.1:0`, stopped by SIGTERM (or killed if a test panics first).
-struct Served {
-    child: Child,
-    url: String,
+/// `swarmstep serve` on `data_dir` with its default Zenoh peer, as a user starts it; stopped by
+/// SIGTERM (or killed if a test panics first).
+fn serve(data_dir: &Path) -> Serve {
+    let server = Serve::builder()
+        .zenoh_default()
+        .data_dir(data_dir)
+        .start()
+        .expect("start swarmstep serve");
+    assert!(
+        server.url.starts_with("http://127.0.0.1:"),
+        "{}",
+        server.url
+    );
+    server
 }
 
-impl Served {
-    fn start(data_dir: &Path) -> Served {
-        let mut cmd = swarmstep_tests::swarmstep();
-        cmd.args(["serve", "--http", "127.0.0.1:0", "--data-dir"])
-            .arg(data_dir)
-            .env("RUST_LOG", "warn");
-        let (child, url) = swarmstep_tests::spawn_announced(cmd);
-        assert!(url.starts_with("http://127.0.0.1:"), "{url}");
-        Served { child, url }
-    }
-
-    /// SIGTERM, as a service manager stops it; returns whether it exited cleanly.
-    fn terminate(mut self) -> bool {
-        let pid = self.child.id().to_string();
-        let sent = Command::new("kill")
-            .args(["-TERM", &pid])
-            .status()
-            .expect("kill -TERM");
-        assert!(sent.success());
-        self.child.wait().expect("wait for serve").success()
-    }
-}
-
-impl Drop for Served {
-    fn drop(&mut self) {
-        if let Ok(None) = self.child.try_wait() {
-            let _ = self.child.kill();
-            let _ = self.child.wait();
-        }
-    }
+/// SIGTERM, as a service manager stops it; returns whether it exited cleanly.
+fn terminate(mut server: Serve) -> bool {
+    server.signal("TERM").expect("kill -TERM");
+    server.child().wait().expect("wait for serve").success()
 }
 
 fn script(name: &str) -> PathBuf {
@@ -99,7 +84,7 @@ fn tools_present() {
 fn the_curl_scripts_run_the_paper_experiment_end_to_end() {
     tools_present();
     let data = tempfile::tempdir().expect("tempdir");
-    let server = Served::start(data.path());
+    let server = serve(data.path());
     let url = server.url.clone();
 
     let id = run(&url, "01-create-session.sh", &["paper-sim1", "4"])
@@ -197,7 +182,7 @@ fn the_curl_scripts_run_the_paper_experiment_end_to_end() {
 
     // SIGTERM: a clean exit that leaves the session's ground state behind.
     let hash_now = get(&url, &format!("/v1/sessions/{id}/summary"))["state_hash"].clone();
-    assert!(server.terminate(), "serve did not exit cleanly on SIGTERM");
+    assert!(terminate(server), "serve did not exit cleanly on SIGTERM");
     let written = data.path().join("sessions").join(&id);
     let summary: Value = serde_json::from_str(
         &std::fs::read_to_string(written.join("summary.json")).expect("summary.json"),
@@ -219,7 +204,7 @@ fn the_scripts_report_errors_from_the_server() {
         assert!(checked.success(), "{} does not parse", path.display());
     }
     let data = tempfile::tempdir().expect("tempdir");
-    let server = Served::start(data.path());
+    let server = serve(data.path());
     let out = Command::new("bash")
         .arg(script("01-create-session.sh"))
         .arg("no-such-preset")

@@ -7,117 +7,67 @@ use reqwest::StatusCode;
 use serde_json::{Value, json};
 use std::path::Path;
 use std::time::{Duration, Instant};
-use swarmstep_tests::Kill;
+use swarmstep_tests::Serve;
 
-/// A `swarmstep serve` child; killed (SIGKILL) when dropped.
-struct Serve {
-    _child: Kill,
-    url: String,
-    http: reqwest::Client,
-}
-
+/// A server on `data_dir`; killed (SIGKILL) when dropped.
 fn serve(data_dir: &Path) -> Result<Serve> {
-    let mut cmd = swarmstep_tests::swarmstep();
-    cmd.args([
-        "serve",
-        "--http",
-        "127.0.0.1:0",
-        "--zenoh",
-        "off",
-        "--data-dir",
-    ])
-    .arg(data_dir)
-    .env("RUST_LOG", "warn");
-    let (child, url) = swarmstep_tests::spawn_announced(cmd);
-    Ok(Serve {
-        _child: Kill(child),
-        url,
-        http: reqwest::Client::builder().no_proxy().build()?,
-    })
+    Serve::builder().data_dir(data_dir).start()
 }
 
-impl Serve {
-    /// Status and JSON body, whatever the status.
-    async fn send(&self, req: reqwest::RequestBuilder) -> Result<(StatusCode, Value)> {
-        let res = req.send().await?;
-        let status = res.status();
-        let text = res.text().await?;
-        Ok((
-            status,
-            serde_json::from_str(&text).unwrap_or(Value::String(text)),
-        ))
-    }
-    async fn try_post(&self, path: &str, body: Value) -> Result<(StatusCode, Value)> {
-        self.send(self.http.post(format!("{}{path}", self.url)).json(&body))
-            .await
-    }
-    async fn call(&self, req: reqwest::RequestBuilder) -> Result<Value> {
-        let res = req.send().await?;
-        let status = res.status();
-        let text = res.text().await?;
-        if !status.is_success() {
-            bail!("{status}: {text}");
+/// A `paper-sim1` session of `seed`: its id.
+async fn create(s: &Serve, seed: u64) -> Result<String> {
+    let created = s
+        .post(
+            "/v1/sessions",
+            json!({"preset": "paper-sim1", "seed": seed}),
+        )
+        .await?;
+    Ok(created["id"].as_str().context("id")?.to_string())
+}
+
+async fn state_hash(s: &Serve, id: &str) -> Result<String> {
+    let summary = s.get(&format!("/v1/sessions/{id}/summary")).await?;
+    Ok(summary["state_hash"]
+        .as_str()
+        .context("state_hash")?
+        .to_string())
+}
+
+async fn session(s: &Serve, id: &str) -> Result<Value> {
+    s.get(&format!("/v1/sessions/{id}")).await
+}
+
+/// Wait until `done` holds of the session (generous: a loaded machine is slow, not wrong).
+async fn wait_until(
+    s: &Serve,
+    id: &str,
+    what: &str,
+    done: impl Fn(&Value) -> bool,
+) -> Result<Value> {
+    let deadline = Instant::now() + Duration::from_secs(600);
+    loop {
+        let v = session(s, id).await?;
+        if done(&v) {
+            return Ok(v);
         }
-        Ok(if text.is_empty() {
-            Value::Null
-        } else {
-            serde_json::from_str(&text)?
-        })
-    }
-    async fn get(&self, path: &str) -> Result<Value> {
-        self.call(self.http.get(format!("{}{path}", self.url)))
-            .await
-    }
-    async fn post(&self, path: &str, body: Value) -> Result<Value> {
-        self.call(self.http.post(format!("{}{path}", self.url)).json(&body))
-            .await
-    }
-    async fn delete(&self, path: &str) -> Result<Value> {
-        self.call(self.http.delete(format!("{}{path}", self.url)))
-            .await
-    }
-    async fn create(&self, seed: u64) -> Result<String> {
-        let s = self
-            .post(
-                "/v1/sessions",
-                json!({"preset": "paper-sim1", "seed": seed}),
-            )
-            .await?;
-        Ok(s["id"].as_str().context("id")?.to_string())
-    }
-    async fn hash(&self, id: &str) -> Result<String> {
-        let s = self.get(&format!("/v1/sessions/{id}/summary")).await?;
-        Ok(s["state_hash"].as_str().context("state_hash")?.to_string())
-    }
-    async fn session(&self, id: &str) -> Result<Value> {
-        self.get(&format!("/v1/sessions/{id}")).await
-    }
-    /// Wait until `done` holds of the session (generous: a loaded machine is slow, not wrong).
-    async fn wait(&self, id: &str, what: &str, done: impl Fn(&Value) -> bool) -> Result<Value> {
-        let deadline = Instant::now() + Duration::from_secs(600);
-        loop {
-            let s = self.session(id).await?;
-            if done(&s) {
-                return Ok(s);
-            }
-            if Instant::now() > deadline {
-                bail!("session {id} never {what}: {s}");
-            }
-            tokio::time::sleep(Duration::from_millis(50)).await;
+        if Instant::now() > deadline {
+            bail!("session {id} never {what}: {v}");
         }
+        tokio::time::sleep(Duration::from_millis(50)).await;
     }
-    /// Step in pieces to `tick`.
-    async fn step_to(&self, id: &str, tick: u64) -> Result<()> {
-        let now = self.session(id).await?["tick"].as_u64().context("tick")?;
-        if tick > now {
-            self.post(
-                &format!("/v1/sessions/{id}/step"),
-                json!({"ticks": tick - now}),
-            )
-            .await?;
-        }
-        Ok(())
+}
+
+/// Step in pieces to `tick`.
+async fn step_to(s: &Serve, id: &str, tick: u64) -> Result<()> {
+    let now = session(s, id).await?["tick"].as_u64().context("tick")?;
+    if tick > now {
+        s.post(
+            &format!("/v1/sessions/{id}/step"),
+            json!({"ticks": tick - now}),
+        )
+        .await?;
     }
+    Ok(())
 }
 
 fn tick_of(s: &Value) -> u64 {
@@ -139,8 +89,8 @@ async fn kill_9_and_restart_loses_nothing_acknowledged() -> Result<()> {
     let first = serve(dir.path())?;
 
     // A: stepped, with a punishment scheduled ahead and one delivered.
-    let a = first.create(11).await?;
-    first.step_to(&a, 200).await?;
+    let a = create(&first, 11).await?;
+    step_to(&first, &a, 200).await?;
     first
         .post(
             &format!("/v1/sessions/{a}/signals"),
@@ -150,26 +100,24 @@ async fn kill_9_and_restart_loses_nothing_acknowledged() -> Result<()> {
     first
         .post(&format!("/v1/sessions/{a}/signals"), json!({"value": 0.5}))
         .await?;
-    first.step_to(&a, 300).await?;
-    let hash_a = first.hash(&a).await?;
+    step_to(&first, &a, 300).await?;
+    let hash_a = state_hash(&first, &a).await?;
 
     // B: run to 3 rewards and finished.
-    let b = first.create(12).await?;
+    let b = create(&first, 12).await?;
     first
         .post(
             &format!("/v1/sessions/{b}/run"),
             json!({"until": {"rewards": 3}}),
         )
         .await?;
-    first
-        .wait(&b, "finished", |s| s["status"] == "finished")
-        .await?;
-    let hash_b = first.hash(&b).await?;
+    wait_until(&first, &b, "finished", |s| s["status"] == "finished").await?;
+    let hash_b = state_hash(&first, &b).await?;
     let events_b = first.get(&format!("/v1/sessions/{b}/events")).await?;
     let history_b = first.get(&format!("/v1/sessions/{b}/history")).await?;
 
     // D: deleted, and its directory with it.
-    let d = first.create(14).await?;
+    let d = create(&first, 14).await?;
     assert!(dir.path().join("sessions").join(&d).is_dir());
     first.delete(&format!("/v1/sessions/{d}")).await?;
     assert!(
@@ -178,49 +126,49 @@ async fn kill_9_and_restart_loses_nothing_acknowledged() -> Result<()> {
     );
 
     // E: ran, then paused.
-    let e = first.create(15).await?;
+    let e = create(&first, 15).await?;
     first
         .post(
             &format!("/v1/sessions/{e}/run"),
             json!({"until": {"rewards": 1000}}),
         )
         .await?;
-    first
-        .wait(&e, "got a reward", |s| s["rewards"].as_u64() >= Some(1))
-        .await?;
+    wait_until(&first, &e, "got a reward", |s| {
+        s["rewards"].as_u64() >= Some(1)
+    })
+    .await?;
     let paused = first
         .post(&format!("/v1/sessions/{e}/pause"), json!({}))
         .await?;
-    let hash_e = first.hash(&e).await?;
+    let hash_e = state_hash(&first, &e).await?;
 
     // F: finished, then stepped on: a status change, paused again.
-    let f = first.create(16).await?;
+    let f = create(&first, 16).await?;
     first
         .post(
             &format!("/v1/sessions/{f}/run"),
             json!({"until": {"rewards": 2}}),
         )
         .await?;
-    first
-        .wait(&f, "finished", |s| s["status"] == "finished")
-        .await?;
+    wait_until(&first, &f, "finished", |s| s["status"] == "finished").await?;
     let stepped = first
         .post(&format!("/v1/sessions/{f}/step"), json!({"ticks": 10}))
         .await?;
     assert_eq!(stepped["session"]["status"], "paused", "{stepped}");
-    let hash_f = first.hash(&f).await?;
+    let hash_f = state_hash(&first, &f).await?;
 
     // C: free-running when the server dies; durable at every reward.
-    let c = first.create(13).await?;
+    let c = create(&first, 13).await?;
     first
         .post(
             &format!("/v1/sessions/{c}/run"),
             json!({"until": {"rewards": 1000}}),
         )
         .await?;
-    first
-        .wait(&c, "got two rewards", |s| s["rewards"].as_u64() >= Some(2))
-        .await?;
+    wait_until(&first, &c, "got two rewards", |s| {
+        s["rewards"].as_u64() >= Some(2)
+    })
+    .await?;
     // Every event a client has seen is durable, the chain completions among them.
     let seen = first.get(&format!("/v1/sessions/{c}/events")).await?;
     let last_reward = seen["events"]
@@ -246,21 +194,21 @@ async fn kill_9_and_restart_loses_nothing_acknowledged() -> Result<()> {
         vec![a.as_str(), b.as_str(), e.as_str(), f.as_str(), c.as_str()]
     );
     for id in &ids {
-        second.wait(id, "restored", restored).await?;
+        wait_until(&second, id, "restored", restored).await?;
     }
 
     // A: the tick and hash it had when its last step was answered.
-    let sa = second.session(&a).await?;
+    let sa = session(&second, &a).await?;
     assert_eq!(tick_of(&sa), 300, "{sa}");
     assert_eq!(sa["signals"], 2, "{sa}");
     assert_eq!(sa["status"], "paused", "{sa}");
-    assert_eq!(second.hash(&a).await?, hash_a);
+    assert_eq!(state_hash(&second, &a).await?, hash_a);
 
     // B: finished, with every result.
-    let sb = second.session(&b).await?;
+    let sb = session(&second, &b).await?;
     assert_eq!(sb["status"], "finished", "{sb}");
     assert_eq!(sb["stopped_by"], json!({"rewards": 3}), "{sb}");
-    assert_eq!(second.hash(&b).await?, hash_b);
+    assert_eq!(state_hash(&second, &b).await?, hash_b);
     assert_eq!(
         second.get(&format!("/v1/sessions/{b}/events")).await?,
         events_b
@@ -271,19 +219,19 @@ async fn kill_9_and_restart_loses_nothing_acknowledged() -> Result<()> {
     );
 
     // E: where the pause left it.
-    let se = second.session(&e).await?;
+    let se = session(&second, &e).await?;
     assert_eq!(tick_of(&se), tick_of(&paused), "{se}");
-    assert_eq!(second.hash(&e).await?, hash_e);
+    assert_eq!(state_hash(&second, &e).await?, hash_e);
 
     // F: paused where the step left it, not finished.
-    let sf = second.session(&f).await?;
+    let sf = session(&second, &f).await?;
     assert_eq!(sf["status"], "paused", "{sf}");
     assert_eq!(tick_of(&sf), tick_of(&stepped["session"]), "{sf}");
-    assert_eq!(second.hash(&f).await?, hash_f);
+    assert_eq!(state_hash(&second, &f).await?, hash_f);
 
     // C: at its last durable tick — at least past the last chain completion a client saw —
     // with the hash an uninterrupted run has there.
-    let sc = second.session(&c).await?;
+    let sc = session(&second, &c).await?;
     assert_eq!(sc["status"], "paused", "{sc}");
     assert!(
         sc["reason"]
@@ -296,17 +244,20 @@ async fn kill_9_and_restart_loses_nothing_acknowledged() -> Result<()> {
         tick_of(&sc) > last_reward,
         "restored {sc}, but a reward was seen at tick {last_reward}"
     );
-    let reference = second.create(13).await?;
-    second.step_to(&reference, tick_of(&sc)).await?;
-    assert_eq!(second.hash(&c).await?, second.hash(&reference).await?);
+    let reference = create(&second, 13).await?;
+    step_to(&second, &reference, tick_of(&sc)).await?;
+    assert_eq!(
+        state_hash(&second, &c).await?,
+        state_hash(&second, &reference).await?
+    );
 
     // New sessions never reuse an id, and a restored session goes on like one never stopped.
     let fresh: u64 = reference.trim_start_matches('s').parse()?;
     let last: u64 = c.trim_start_matches('s').parse()?;
     assert!(fresh > last, "{reference} after {c}");
-    second.step_to(&a, 400).await?;
-    let again = second.create(11).await?;
-    second.step_to(&again, 200).await?;
+    step_to(&second, &a, 400).await?;
+    let again = create(&second, 11).await?;
+    step_to(&second, &again, 200).await?;
     second
         .post(
             &format!("/v1/sessions/{again}/signals"),
@@ -319,17 +270,20 @@ async fn kill_9_and_restart_loses_nothing_acknowledged() -> Result<()> {
             json!({"value": 0.5}),
         )
         .await?;
-    second.step_to(&again, 400).await?;
-    assert_eq!(second.hash(&a).await?, second.hash(&again).await?);
+    step_to(&second, &again, 400).await?;
+    assert_eq!(
+        state_hash(&second, &a).await?,
+        state_hash(&second, &again).await?
+    );
 
     // A second crash right after the restore loses nothing either.
-    let hash_a = second.hash(&a).await?;
+    let hash_a = state_hash(&second, &a).await?;
     drop(second);
     let third = serve(dir.path())?;
-    third.wait(&a, "restored", restored).await?;
-    assert_eq!(tick_of(&third.session(&a).await?), 400);
-    assert_eq!(third.hash(&a).await?, hash_a);
-    assert!(third.session(&d).await.is_err(), "deleted {d} came back");
+    wait_until(&third, &a, "restored", restored).await?;
+    assert_eq!(tick_of(&session(&third, &a).await?), 400);
+    assert_eq!(state_hash(&third, &a).await?, hash_a);
+    assert!(session(&third, &d).await.is_err(), "deleted {d} came back");
     Ok(())
 }
 
@@ -359,9 +313,9 @@ async fn a_damaged_journal_is_never_cut_and_its_session_comes_back_failed_naming
     let data = dir.path();
     let first = serve(data)?;
     // M: many lines (steps, a signal): one in the middle gets damaged.
-    let m = first.create(31).await?;
+    let m = create(&first, 31).await?;
     for tick in [60, 120, 180, 240, 300, 360, 420, 480, 540, 600, 700] {
-        first.step_to(&m, tick).await?;
+        step_to(&first, &m, tick).await?;
     }
     first
         .post(
@@ -370,14 +324,14 @@ async fn a_damaged_journal_is_never_cut_and_its_session_comes_back_failed_naming
         )
         .await?;
     // H: its first line (the creation) gets damaged.
-    let h = first.create(32).await?;
-    first.step_to(&h, 30).await?;
+    let h = create(&first, 32).await?;
+    step_to(&first, &h, 30).await?;
     // T: a crash tore its last line.
-    let t = first.create(33).await?;
-    first.step_to(&t, 90).await?;
-    let hash_t = first.hash(&t).await?;
+    let t = create(&first, 33).await?;
+    step_to(&first, &t, 90).await?;
+    let hash_t = state_hash(&first, &t).await?;
     // L: three acknowledged signals, then one byte of the last record (a whole line) changes.
-    let l = first.create(34).await?;
+    let l = create(&first, 34).await?;
     for at in [100, 200, 300] {
         first
             .post(
@@ -445,10 +399,10 @@ async fn a_damaged_journal_is_never_cut_and_its_session_comes_back_failed_naming
         "{list}"
     );
     for id in &ids {
-        second.wait(id, "restored", restored).await?;
+        wait_until(&second, id, "restored", restored).await?;
     }
 
-    let sm = second.session(&m).await?;
+    let sm = session(&second, &m).await?;
     assert_eq!(sm["status"], "failed", "{sm}");
     let why = sm["error"].as_str().unwrap_or_default();
     assert!(
@@ -471,7 +425,7 @@ async fn a_damaged_journal_is_never_cut_and_its_session_comes_back_failed_naming
         .await?;
     assert_eq!(status, StatusCode::CONFLICT, "{body}");
 
-    let sh = second.session(&h).await?;
+    let sh = session(&second, &h).await?;
     assert_eq!(sh["status"], "failed", "{sh}");
     assert!(
         sh["error"]
@@ -485,10 +439,10 @@ async fn a_damaged_journal_is_never_cut_and_its_session_comes_back_failed_naming
         "the damaged journal was changed"
     );
 
-    let st = second.session(&t).await?;
+    let st = session(&second, &t).await?;
     assert_eq!(st["status"], "paused", "{st}");
     assert_eq!(tick_of(&st), 90, "{st}");
-    assert_eq!(second.hash(&t).await?, hash_t);
+    assert_eq!(state_hash(&second, &t).await?, hash_t);
     // Only the torn line is cut: the whole ones stay, and whole lines follow.
     let now_t = String::from_utf8(std::fs::read(&path_t)?)?;
     let whole_t = String::from_utf8(whole_t)?;
@@ -506,7 +460,7 @@ async fn a_damaged_journal_is_never_cut_and_its_session_comes_back_failed_naming
 
     // A whole last record that fails its checksum is damage, not a torn line: the session is
     // failed, naming the line, and the file is as it was (no signal is dropped silently).
-    let sl = second.session(&l).await?;
+    let sl = session(&second, &l).await?;
     assert_eq!(sl["status"], "failed", "{sl}");
     assert!(
         sl["error"].as_str().unwrap_or_default().contains(&format!(
@@ -533,24 +487,24 @@ async fn a_damaged_journal_is_never_cut_and_its_session_comes_back_failed_naming
         )?,
         damaged_m
     );
-    second.step_to(&m, 40).await?;
-    let hash_m = second.hash(&m).await?;
+    step_to(&second, &m, 40).await?;
+    let hash_m = state_hash(&second, &m).await?;
     // The one that cannot be read at all can be deleted, and is gone for good.
     second.delete(&format!("/v1/sessions/{h}")).await?;
     assert!(!data.join("sessions").join(&h).exists());
     drop(second);
 
     let third = serve(data)?;
-    third.wait(&m, "restored", restored).await?;
-    let sm = third.session(&m).await?;
+    wait_until(&third, &m, "restored", restored).await?;
+    let sm = session(&third, &m).await?;
     assert_eq!(
         (sm["status"].as_str(), tick_of(&sm)),
         (Some("paused"), 40),
         "{sm}"
     );
-    assert_eq!(third.hash(&m).await?, hash_m);
-    assert!(third.session(&h).await.is_err(), "deleted {h} came back");
-    let fresh = third.create(1).await?;
+    assert_eq!(state_hash(&third, &m).await?, hash_m);
+    assert!(session(&third, &h).await.is_err(), "deleted {h} came back");
+    let fresh = create(&third, 1).await?;
     assert!(
         fresh.trim_start_matches('s').parse::<u64>()? > t.trim_start_matches('s').parse()?,
         "{fresh} reuses an id"
@@ -586,23 +540,22 @@ async fn on_a_full_disk_nothing_is_acknowledged_that_is_not_durable_on_tmpfs() -
     };
     let data = fs.path();
     let first = serve(data)?;
-    let id = first.create(41).await?;
-    first.step_to(&id, 100).await?;
+    let id = create(&first, 41).await?;
+    step_to(&first, &id, 100).await?;
     nearly_fill_the_journals_page(&first, data, &id).await?;
-    let signals = first.session(&id).await?["signals"].clone();
+    let signals = session(&first, &id).await?["signals"].clone();
     first
         .post(
             &format!("/v1/sessions/{id}/run"),
             json!({"until": {"rewards": 1_000_000}}),
         )
         .await?;
-    first
-        .wait(&id, "got a reward", |s| s["rewards"].as_u64() >= Some(1))
-        .await?;
+    wait_until(&first, &id, "got a reward", |s| {
+        s["rewards"].as_u64() >= Some(1)
+    })
+    .await?;
     let filler = fs.fill();
-    let failed = first
-        .wait(&id, "failed", |s| s["status"] == "failed")
-        .await?;
+    let failed = wait_until(&first, &id, "failed", |s| s["status"] == "failed").await?;
     let not_durable = failed["not_durable"].as_str().unwrap_or_default();
     assert!(not_durable.contains("No space left on device"), "{failed}");
     assert!(
@@ -651,8 +604,8 @@ async fn on_a_full_disk_nothing_is_acknowledged_that_is_not_durable_on_tmpfs() -
     // Started again on the full disk: the session is back at its last durable tick, with none
     // of the refused requests applied.
     let second = serve(data)?;
-    second.wait(&id, "restored", restored).await?;
-    let back = second.session(&id).await?;
+    wait_until(&second, &id, "restored", restored).await?;
+    let back = session(&second, &id).await?;
     assert_eq!(back["status"], "paused", "{back}");
     assert!(reason_of(&back).contains("was running until"), "{back}");
     assert!(tick_of(&back) >= 100, "{back}");
@@ -673,20 +626,20 @@ async fn on_a_full_disk_nothing_is_acknowledged_that_is_not_durable_on_tmpfs() -
     let stepped = second
         .post(&format!("/v1/sessions/{id}/step"), json!({"ticks": 10}))
         .await?;
-    let hash = second.hash(&id).await?;
+    let hash = state_hash(&second, &id).await?;
     let health = second.get("/healthz").await?;
     assert_eq!(health["status"], "ok", "{health}");
     drop(second);
     let third = serve(data)?;
-    third.wait(&id, "restored", restored).await?;
-    let again = third.session(&id).await?;
+    wait_until(&third, &id, "restored", restored).await?;
+    let again = session(&third, &id).await?;
     assert_eq!(tick_of(&again), tick_of(&stepped["session"]), "{again}");
     assert_eq!(
         again["signals"].as_u64(),
         signals.as_u64().map(|n| n + 1),
         "{again}"
     );
-    assert_eq!(third.hash(&id).await?, hash);
+    assert_eq!(state_hash(&third, &id).await?, hash);
     Ok(())
 }
 
@@ -701,19 +654,17 @@ async fn a_read_only_data_dir_lists_every_session_and_refuses_changes_on_tmpfs()
     };
     let data = fs.path();
     let first = serve(data)?;
-    let a = first.create(51).await?;
-    first.step_to(&a, 50).await?;
-    let b = first.create(52).await?;
+    let a = create(&first, 51).await?;
+    step_to(&first, &a, 50).await?;
+    let b = create(&first, 52).await?;
     first
         .post(
             &format!("/v1/sessions/{b}/run"),
             json!({"until": {"rewards": 2}}),
         )
         .await?;
-    first
-        .wait(&b, "finished", |s| s["status"] == "finished")
-        .await?;
-    let (hash_a, hash_b) = (first.hash(&a).await?, first.hash(&b).await?);
+    wait_until(&first, &b, "finished", |s| s["status"] == "finished").await?;
+    let (hash_a, hash_b) = (state_hash(&first, &a).await?, state_hash(&first, &b).await?);
     drop(first);
     fs.remount(true);
 
@@ -721,9 +672,9 @@ async fn a_read_only_data_dir_lists_every_session_and_refuses_changes_on_tmpfs()
     let list = second.get("/v1/sessions").await?;
     assert_eq!(list.as_array().map(Vec::len), Some(2), "{list}");
     for id in [&a, &b] {
-        second.wait(id, "restored", restored).await?;
+        wait_until(&second, id, "restored", restored).await?;
     }
-    let sa = second.session(&a).await?;
+    let sa = session(&second, &a).await?;
     assert_eq!(
         (sa["status"].as_str(), tick_of(&sa)),
         (Some("paused"), 50),
@@ -736,9 +687,9 @@ async fn a_read_only_data_dir_lists_every_session_and_refuses_changes_on_tmpfs()
             .contains("Read-only file system"),
         "{sa}"
     );
-    assert_eq!(second.hash(&a).await?, hash_a);
-    assert_eq!(second.session(&b).await?["status"], "finished");
-    assert_eq!(second.hash(&b).await?, hash_b);
+    assert_eq!(state_hash(&second, &a).await?, hash_a);
+    assert_eq!(session(&second, &b).await?["status"], "finished");
+    assert_eq!(state_hash(&second, &b).await?, hash_b);
     let health = second.get("/healthz").await?;
     assert_eq!(health["status"], "degraded", "{health}");
     assert_eq!(health["data_dir"]["writable"], false, "{health}");
@@ -762,7 +713,7 @@ async fn a_read_only_data_dir_lists_every_session_and_refuses_changes_on_tmpfs()
         .await?;
     assert_eq!(status, StatusCode::SERVICE_UNAVAILABLE, "{answer}");
     assert_eq!(
-        tick_of(&second.session(&a).await?),
+        tick_of(&session(&second, &a).await?),
         50,
         "nothing was applied"
     );

@@ -8,7 +8,7 @@ use reqwest::StatusCode;
 use serde_json::{Value, json};
 use std::io::Write;
 use std::process::{Command, Stdio};
-use swarmstep_tests::Kill;
+use swarmstep_tests::Serve;
 
 /// Every sample of an OpenMetrics text, as `prometheus_client`'s parser reads it: `[name,
 /// labels, value]` (the parser fails on anything that is not OpenMetrics).
@@ -50,70 +50,24 @@ fn parse(text: &str) -> Result<Scrape> {
     Ok(Scrape(samples))
 }
 
-struct Serve {
-    _child: Kill,
-    url: String,
-    http: reqwest::Client,
-}
-
+/// A server on `data_dir` behind the token `t`, which every request the harness builds carries.
 fn serve(data_dir: &std::path::Path) -> Result<Serve> {
-    let mut cmd = swarmstep_tests::swarmstep();
-    cmd.args([
-        "serve",
-        "--http",
-        "127.0.0.1:0",
-        "--zenoh",
-        "off",
-        "--token",
-        "t",
-        "--data-dir",
-    ])
-    .arg(data_dir)
-    .env_remove("SWARMSTEP_TOKEN")
-    .env("RUST_LOG", "warn");
-    let (child, url) = swarmstep_tests::spawn_announced(cmd);
-    Ok(Serve {
-        _child: Kill(child),
-        url,
-        http: reqwest::Client::builder().no_proxy().build()?,
-    })
+    Serve::builder().data_dir(data_dir).token("t").start()
 }
 
-impl Serve {
-    async fn post(&self, path: &str, body: serde_json::Value) -> Result<serde_json::Value> {
-        let res = self
-            .http
-            .post(format!("{}{path}", self.url))
-            .bearer_auth("t")
-            .json(&body)
-            .send()
-            .await?;
-        let status = res.status();
-        let body: serde_json::Value = res.json().await?;
-        if !status.is_success() {
-            bail!("POST {path}: {status} {body}");
-        }
-        Ok(body)
-    }
-
-    async fn scrape(&self) -> Result<Scrape> {
-        let res = self
-            .http
-            .get(format!("{}/metrics", self.url))
-            .bearer_auth("t")
-            .send()
-            .await?;
-        assert_eq!(res.status(), StatusCode::OK);
-        let ty = res
-            .headers()
-            .get("content-type")
-            .and_then(|v| v.to_str().ok())
-            .unwrap_or_default()
-            .to_string();
-        assert!(ty.starts_with("application/openmetrics-text"), "{ty}");
-        let text = res.text().await?;
-        parse(&text)
-    }
+/// `GET /metrics` with the token: an OpenMetrics text, parsed.
+async fn scrape(s: &Serve) -> Result<Scrape> {
+    let res = s.get_req("/metrics").send().await?;
+    assert_eq!(res.status(), StatusCode::OK);
+    let ty = res
+        .headers()
+        .get("content-type")
+        .and_then(|v| v.to_str().ok())
+        .unwrap_or_default()
+        .to_string();
+    assert!(ty.starts_with("application/openmetrics-text"), "{ty}");
+    let text = res.text().await?;
+    parse(&text)
 }
 
 /// The value of the sample `name` whose labels include `labels` (summed over the others).
@@ -149,7 +103,7 @@ async fn metrics_are_behind_the_token_parse_and_move_with_activity() -> Result<(
     let res = s.http.get(format!("{}/metrics", s.url)).send().await?;
     assert_eq!(res.status(), StatusCode::UNAUTHORIZED, "behind the token");
 
-    let before = s.scrape().await?;
+    let before = scrape(&s).await?;
     let created = s
         .post("/v1/sessions", json!({"preset": "paper-sim1", "seed": 4}))
         .await?;
@@ -162,7 +116,7 @@ async fn metrics_are_behind_the_token_parse_and_move_with_activity() -> Result<(
         .post(&format!("/v1/sessions/{id}/step"), json!({"ticks": 0}))
         .await;
     assert!(refused.is_err(), "a step of 0 ticks is refused");
-    let after = s.scrape().await?;
+    let after = scrape(&s).await?;
 
     let names = families(&after);
     for family in [

@@ -5,36 +5,20 @@
 
 use serde_json::{Value, json};
 use std::path::Path;
-use swarmstep_tests::{Kill, last_json_line, run_ok, spawn_announced, swarmstep};
+use swarmstep_tests::{Serve, last_json_line, run_ok, swarmstep};
 
-struct Api {
-    base: String,
-    http: reqwest::Client,
-}
+/// The shared server, its answers unwrapped: this test asserts on success everywhere.
+struct Api(Serve);
 
 impl Api {
     async fn get(&self, path: &str) -> Value {
-        let res = self
-            .http
-            .get(format!("{}{path}", self.base))
-            .send()
-            .await
-            .expect("request");
-        assert!(res.status().is_success(), "GET {path}: {}", res.status());
-        res.json().await.expect("JSON body")
+        self.0.get(path).await.unwrap_or_else(|e| panic!("{e:#}"))
     }
     async fn post(&self, path: &str, body: Value) -> Value {
-        let res = self
-            .http
-            .post(format!("{}{path}", self.base))
-            .json(&body)
-            .send()
+        self.0
+            .post(path, body)
             .await
-            .expect("request");
-        let status = res.status();
-        let body: Value = res.json().await.expect("JSON body");
-        assert!(status.is_success(), "POST {path}: {status} {body}");
-        body
+            .unwrap_or_else(|e| panic!("{e:#}"))
     }
 }
 
@@ -46,17 +30,7 @@ fn write(dir: &Path, name: &str, v: &Value) -> String {
 
 #[tokio::test(flavor = "multi_thread")]
 async fn every_download_of_a_session_replays_to_its_state_hash() {
-    let mut cmd = swarmstep();
-    cmd.args(["serve", "--http", "127.0.0.1:0", "--zenoh", "off"]);
-    let (child, base) = spawn_announced(cmd);
-    let _server = Kill(child);
-    let api = Api {
-        base,
-        http: reqwest::Client::builder()
-            .no_proxy()
-            .build()
-            .expect("client"),
-    };
+    let api = Api(Serve::builder().start().expect("swarmstep serve"));
 
     // A seed that is not the scenario's own (1) and overrides of the config.
     let mut config = api.get("/v1/presets/paper-sim1").await;

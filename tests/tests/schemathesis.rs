@@ -13,7 +13,8 @@ use serde_json::{Value, json};
 use std::collections::BTreeSet;
 use std::fmt::Write as _;
 use std::path::Path;
-use std::process::{Child, Command};
+use std::process::Command;
+use swarmstep_tests::Serve;
 
 /// The schemathesis release `tests/run` installs (pinned in tests/requirements.txt, read from
 /// there); a run is reproducible for one release and seed.
@@ -32,29 +33,15 @@ const CHECKS: &str = "all";
 /// Most ticks one step may ask for on the fuzzed server (a step of that many takes about a second).
 const MAX_STEP_TICKS: u64 = 1000;
 
-/// `swarmstep serve --http 127.0.0.1:0`, killed when dropped.
-struct Served {
-    child: Child,
-    url: String,
-}
-
-impl Served {
-    fn start() -> Served {
-        let max_step = MAX_STEP_TICKS.to_string();
-        let mut cmd = swarmstep_tests::swarmstep();
-        cmd.args(["serve", "--http", "127.0.0.1:0", "--zenoh", "off"])
-            .args(["--max-sessions", "40", "--max-step-ticks", &max_step])
-            .env("RUST_LOG", "error");
-        let (child, url) = swarmstep_tests::spawn_announced(cmd);
-        Served { child, url }
-    }
-}
-
-impl Drop for Served {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
+/// `swarmstep serve` on 127.0.0.1:0 with room for the fuzzed sessions and short steps, its log
+/// quiet; killed when dropped.
+fn serve() -> Serve {
+    Serve::builder()
+        .args(["--max-sessions", "40", "--max-step-ticks"])
+        .arg(MAX_STEP_TICKS.to_string())
+        .log("error")
+        .start()
+        .expect("start swarmstep serve")
 }
 
 /// Fail, saying how to install it, unless the pinned schemathesis is installed.
@@ -296,7 +283,7 @@ fn run_schemathesis(url: &str, dir: &Path) -> (std::process::Output, Value) {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn schemathesis_finds_no_server_error_and_no_answer_the_document_does_not_give() {
     require_schemathesis();
-    let server = Served::start();
+    let server = serve();
     let known = prepare(&server.url).await;
     let dir = tempfile::tempdir().expect("tempdir");
     std::fs::write(dir.path().join("schemathesis.toml"), config(&known)).expect("config");

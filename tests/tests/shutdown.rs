@@ -10,111 +10,69 @@ use anyhow::{Context, Result, bail};
 use reqwest::StatusCode;
 use serde_json::{Value, json};
 use std::path::Path;
-use std::process::Child;
 use std::time::{Duration, Instant};
-use swarmstep_tests::Kill;
+use swarmstep_tests::Serve;
 
-/// A `swarmstep serve` child; killed (SIGKILL) when dropped.
-struct Serve {
-    child: Kill,
-    url: String,
-    http: reqwest::Client,
-}
-
+/// A server on `data_dir`, its Zenoh peer on `zenoh` (or off); killed (SIGKILL) when dropped.
 fn serve(data_dir: &Path, zenoh: Option<&str>) -> Result<Serve> {
-    let mut cmd = swarmstep_tests::swarmstep();
-    cmd.args(["serve", "--http", "127.0.0.1:0", "--zenoh"])
-        .arg(zenoh.unwrap_or("off"))
-        .arg("--data-dir")
-        .arg(data_dir)
-        .env("RUST_LOG", "warn");
-    let (child, url) = swarmstep_tests::spawn_announced(cmd);
-    Ok(Serve {
-        child: Kill(child),
-        url,
-        http: reqwest::Client::builder().no_proxy().build()?,
-    })
+    let server = Serve::builder().data_dir(data_dir);
+    match zenoh {
+        Some(endpoint) => server.zenoh(endpoint),
+        None => server,
+    }
+    .start()
 }
 
-impl Serve {
-    async fn send(
-        &self,
-        req: reqwest::RequestBuilder,
-    ) -> Result<(StatusCode, Value, Option<String>)> {
-        let res = req.send().await?;
-        let status = res.status();
-        let retry = res
-            .headers()
-            .get("retry-after")
-            .and_then(|v| v.to_str().ok())
-            .map(str::to_string);
-        let text = res.text().await?;
-        Ok((
-            status,
-            serde_json::from_str(&text).unwrap_or(Value::String(text)),
-            retry,
-        ))
-    }
+/// Send `req`: the status, the JSON body and the `Retry-After` header.
+async fn send_reading_retry_after(
+    req: reqwest::RequestBuilder,
+) -> Result<(StatusCode, Value, Option<String>)> {
+    let res = req.send().await?;
+    let status = res.status();
+    let retry = res
+        .headers()
+        .get("retry-after")
+        .and_then(|v| v.to_str().ok())
+        .map(str::to_string);
+    let text = res.text().await?;
+    Ok((
+        status,
+        serde_json::from_str(&text).unwrap_or(Value::String(text)),
+        retry,
+    ))
+}
 
-    async fn post(&self, path: &str, body: Value) -> Result<Value> {
-        let (status, body, _) = self
-            .send(self.http.post(format!("{}{path}", self.url)).json(&body))
-            .await?;
-        if !status.is_success() {
-            bail!("POST {path}: {status} {body}");
+/// Poll the session until `done` holds (for at most a minute, then fail naming `what`).
+async fn wait(s: &Serve, id: &str, what: &str, done: impl Fn(&Value) -> bool) -> Result<Value> {
+    let deadline = Instant::now() + Duration::from_secs(60);
+    loop {
+        let v = s.get(&format!("/v1/sessions/{id}")).await?;
+        if done(&v) {
+            return Ok(v);
         }
-        Ok(body)
+        if Instant::now() > deadline {
+            bail!("session {id} never was {what}: {v}");
+        }
+        tokio::time::sleep(Duration::from_millis(20)).await;
     }
+}
 
-    async fn get(&self, path: &str) -> Result<Value> {
-        let (status, body, _) = self
-            .send(self.http.get(format!("{}{path}", self.url)))
-            .await?;
-        if !status.is_success() {
-            bail!("GET {path}: {status} {body}");
+/// Send `signal` (TERM or INT) and wait for the process to exit; returns how long it took.
+async fn stop_with(mut s: Serve, signal: &str, state: &str) -> Result<Duration> {
+    let sent = Instant::now();
+    s.signal(signal)?;
+    // A bound on waiting, not on speed: a server that never exits fails here.
+    let limit = Duration::from_secs(30);
+    loop {
+        if let Some(status) = s.child().try_wait()? {
+            let took = sent.elapsed();
+            eprintln!("SIG{signal} while {state}: exited ({status}) after {took:?}");
+            return Ok(took);
         }
-        Ok(body)
-    }
-
-    /// Poll the session until `done` holds (for at most a minute, then fail naming `what`).
-    async fn wait(&self, id: &str, what: &str, done: impl Fn(&Value) -> bool) -> Result<Value> {
-        let deadline = Instant::now() + Duration::from_secs(60);
-        loop {
-            let s = self.get(&format!("/v1/sessions/{id}")).await?;
-            if done(&s) {
-                return Ok(s);
-            }
-            if Instant::now() > deadline {
-                bail!("session {id} never was {what}: {s}");
-            }
-            tokio::time::sleep(Duration::from_millis(20)).await;
+        if sent.elapsed() > limit {
+            bail!("SIG{signal} while {state}: the server did not exit in {limit:?}");
         }
-    }
-
-    /// Send `signal` (TERM or INT) and wait for the process to exit; returns how long it took.
-    async fn stop_with(mut self, signal: &str, state: &str) -> Result<Duration> {
-        let child: &mut Child = &mut self.child.0;
-        let sent = Instant::now();
-        let ok = std::process::Command::new("kill")
-            .args([&format!("-{signal}"), &child.id().to_string()])
-            .status()?
-            .success();
-        if !ok {
-            bail!("kill -{signal} failed");
-        }
-        // A bound on waiting, not on speed: a server that never exits fails here.
-        let limit = Duration::from_secs(30);
-        loop {
-            if let Some(status) = child.try_wait()? {
-                let took = sent.elapsed();
-                eprintln!("SIG{signal} while {state}: exited ({status}) after {took:?}");
-                return Ok(took);
-            }
-            if sent.elapsed() > limit {
-                bail!("SIG{signal} while {state}: the server did not exit in {limit:?}");
-            }
-            tokio::time::sleep(Duration::from_millis(10)).await;
-        }
+        tokio::time::sleep(Duration::from_millis(10)).await;
     }
 }
 
@@ -157,27 +115,25 @@ async fn sigterm_stops_a_server_whose_sessions_are_paused_running_or_waiting_for
         json!({"until": {"ticks": 1000}}),
     )
     .await?;
-    s.wait(&running, "running past tick 0", |v| {
+    wait(&s, &running, "running past tick 0", |v| {
         v["status"] == "running" && v["tick"].as_u64().unwrap_or(0) > 0
     })
     .await?;
-    s.wait(&waiting, "waiting for brains", |v| {
+    wait(&s, &waiting, "waiting for brains", |v| {
         v["status"] == "waiting_for_brains"
     })
     .await?;
-    s.stop_with("TERM", "paused, running and waiting for brains")
-        .await?;
+    stop_with(s, "TERM", "paused, running and waiting for brains").await?;
 
     // Everything comes back: the running session paused at its last durable tick.
     let again = serve(dir.path(), None)?;
-    let r = again
-        .wait(&running, "restored", |v| {
-            !reason(v).starts_with("restoring")
-        })
-        .await?;
+    let r = wait(&again, &running, "restored", |v| {
+        !reason(v).starts_with("restoring")
+    })
+    .await?;
     assert_eq!(r["status"], "paused", "{r}");
     assert!(r["tick"].as_u64().unwrap_or(0) > 0, "{r}");
-    again.stop_with("INT", "paused").await?;
+    stop_with(again, "INT", "paused").await?;
     Ok(())
 }
 
@@ -207,30 +163,25 @@ async fn a_long_restore_shows_its_progress_refuses_steps_as_busy_and_stops_at_on
     first
         .post(&format!("/v1/sessions/{id}/step"), json!({"ticks": 3}))
         .await?;
-    first.stop_with("TERM", "paused").await?;
+    stop_with(first, "TERM", "paused").await?;
     let journal = dir.path().join("sessions").join(&id).join("journal.jsonl");
     let bytes = long_replay(&journal)?;
 
     let second = serve(dir.path(), None)?;
-    let s = second
-        .wait(&id, "showing its restore's progress", |v| {
-            reason(v).starts_with("restoring") && reason(v).contains("at tick")
-        })
-        .await?;
+    let s = wait(&second, &id, "showing its restore's progress", |v| {
+        reason(v).starts_with("restoring") && reason(v).contains("at tick")
+    })
+    .await?;
     assert_eq!(s["status"], "paused", "{s}");
     assert!(reason(&s).ends_with("of 1000000000"), "{s}");
-    let (status, body, retry) = second
-        .send(
-            second
-                .http
-                .post(format!("{}/v1/sessions/{id}/step", second.url))
-                .json(&json!({"ticks": 1})),
-        )
-        .await?;
+    let (status, body, retry) = send_reading_retry_after(
+        second.post_req(&format!("/v1/sessions/{id}/step"), json!({"ticks": 1})),
+    )
+    .await?;
     assert_eq!(status, StatusCode::SERVICE_UNAVAILABLE, "{body}");
     assert_eq!(body["error"]["code"], "busy", "{body}");
     assert_eq!(retry.as_deref(), Some("1"), "Retry-After");
-    second.stop_with("TERM", "restoring").await?;
+    stop_with(second, "TERM", "restoring").await?;
     assert!(
         std::fs::read(&journal)? == bytes,
         "a replay that was stopped wrote to its journal"
@@ -238,12 +189,60 @@ async fn a_long_restore_shows_its_progress_refuses_steps_as_busy_and_stops_at_on
 
     // The next start replays the same journal again (and SIGINT stops it too).
     let third = serve(dir.path(), None)?;
-    third
-        .wait(&id, "restoring again", |v| {
-            reason(v).starts_with("restoring")
-        })
-        .await?;
-    third.stop_with("INT", "restoring").await?;
+    wait(&third, &id, "restoring again", |v| {
+        reason(v).starts_with("restoring")
+    })
+    .await?;
+    stop_with(third, "INT", "restoring").await?;
     assert!(std::fs::read(&journal)? == bytes);
+    Ok(())
+}
+
+#[tokio::test]
+async fn a_long_restore_deleted_stops_at_once_and_leaves_nothing() -> Result<()> {
+    let dir = tempfile::tempdir()?;
+    let first = serve(dir.path(), None)?;
+    let created = first
+        .post("/v1/sessions", json!({"preset": "paper-sim1", "seed": 6}))
+        .await?;
+    let id = created["id"].as_str().context("id")?.to_string();
+    first
+        .post(&format!("/v1/sessions/{id}/step"), json!({"ticks": 3}))
+        .await?;
+    stop_with(first, "TERM", "paused").await?;
+    let session_dir = dir.path().join("sessions").join(&id);
+    long_replay(&session_dir.join("journal.jsonl"))?;
+
+    let second = serve(dir.path(), None)?;
+    wait(&second, &id, "showing its restore's progress", |v| {
+        reason(v).starts_with("restoring") && reason(v).contains("at tick")
+    })
+    .await?;
+    // The delete is taken between two ticks of the replay, not after a billion of them.
+    let (status, body, _) = tokio::time::timeout(
+        Duration::from_secs(30),
+        send_reading_retry_after(
+            second
+                .http
+                .delete(format!("{}/v1/sessions/{id}", second.url)),
+        ),
+    )
+    .await
+    .context("the delete waited for the replay")??;
+    assert!(status.is_success(), "{status} {body}");
+    let (status, body, _) =
+        send_reading_retry_after(second.http.get(format!("{}/v1/sessions/{id}", second.url)))
+            .await?;
+    assert_eq!(status, StatusCode::NOT_FOUND, "{body}");
+    assert!(
+        !session_dir.exists(),
+        "the deleted session's journal is still there"
+    );
+    // And it stays gone.
+    stop_with(second, "TERM", "deleted while restoring").await?;
+    let third = serve(dir.path(), None)?;
+    let (status, body, _) =
+        send_reading_retry_after(third.http.get(format!("{}/v1/sessions/{id}", third.url))).await?;
+    assert_eq!(status, StatusCode::NOT_FOUND, "{body}");
     Ok(())
 }

@@ -12,10 +12,10 @@
 
 use serde_json::{Value, json};
 use std::collections::BTreeMap;
-use std::process::Child;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
+use swarmstep_tests::Serve;
 use tokio::sync::{Mutex, Semaphore};
 
 const SESSIONS: u64 = 16;
@@ -29,40 +29,25 @@ const SIGNAL_LEAD: u64 = 25;
 /// When the warm-up is over and memory must stay flat.
 const WARM: Duration = Duration::from_secs(20);
 
-/// `swarmstep serve --http 127.0.0.1:0`, killed when dropped.
-struct Served {
-    child: Child,
-    url: String,
+/// `swarmstep serve` on 127.0.0.1:0, its log quiet; killed when dropped.
+fn serve() -> Serve {
+    Serve::builder()
+        .log("error")
+        .start()
+        .expect("start swarmstep serve")
 }
 
-impl Served {
-    fn start() -> Served {
-        let mut cmd = swarmstep_tests::swarmstep();
-        cmd.args(["serve", "--http", "127.0.0.1:0", "--zenoh", "off"])
-            .env("RUST_LOG", "error");
-        let (child, url) = swarmstep_tests::spawn_announced(cmd);
-        Served { child, url }
-    }
-
-    /// The server process's resident memory (`VmRSS`), in KiB.
-    fn rss_kib(&self) -> Option<u64> {
-        let status = std::fs::read_to_string(format!("/proc/{}/status", self.child.id())).ok()?;
-        status
-            .lines()
-            .find_map(|l| l.strip_prefix("VmRSS:"))?
-            .trim()
-            .trim_end_matches("kB")
-            .trim()
-            .parse()
-            .ok()
-    }
-}
-
-impl Drop for Served {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
+/// The server process's resident memory (`VmRSS`), in KiB.
+fn rss_kib(server: &Serve) -> Option<u64> {
+    let status = std::fs::read_to_string(format!("/proc/{}/status", server.pid())).ok()?;
+    status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmRSS:"))?
+        .trim()
+        .trim_end_matches("kB")
+        .trim()
+        .parse()
+        .ok()
 }
 
 /// Every answer the clients got, by route.
@@ -357,7 +342,7 @@ fn percentile(sorted: &[u64], p: f64) -> u64 {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn sixteen_sessions_under_sixty_four_clients_for_a_minute_stay_exact() {
-    let server = Served::start();
+    let server = serve();
     let http = reqwest::Client::builder()
         .no_proxy()
         .timeout(Duration::from_secs(60))
@@ -413,7 +398,7 @@ async fn sixteen_sessions_under_sixty_four_clients_for_a_minute_stay_exact() {
         }
     }
 
-    let rss_start = server.rss_kib().expect("VmRSS");
+    let rss_start = rss_kib(&server).expect("VmRSS");
     let begin = Instant::now();
     let (first_tx, mut first_rx) = tokio::sync::mpsc::unbounded_channel();
     let mut drivers = Vec::new();
@@ -446,7 +431,7 @@ async fn sixteen_sessions_under_sixty_four_clients_for_a_minute_stay_exact() {
     let mut rss = Vec::new();
     while begin.elapsed() < LOAD {
         tokio::time::sleep(Duration::from_secs(1)).await;
-        if let Some(kib) = server.rss_kib() {
+        if let Some(kib) = rss_kib(&server) {
             rss.push((begin.elapsed(), kib));
         }
         while let Ok(c) = first_rx.try_recv() {
@@ -490,7 +475,7 @@ async fn sixteen_sessions_under_sixty_four_clients_for_a_minute_stay_exact() {
         last.push(c);
     }
     let elapsed = begin.elapsed();
-    let rss_end = server.rss_kib().expect("VmRSS");
+    let rss_end = rss_kib(&server).expect("VmRSS");
 
     // Streams: every event up to the session's last, in order, none dropped.
     for (id, log, _) in &streams {

@@ -332,3 +332,56 @@ def test_the_servers_rejections_are_said_and_serve_gives_up_after_max_rejections
     assert len(caplog.records) == MAX_REJECTIONS - 1  # each said at once
     with pytest.raises(RepliesRefused, match="refused 10 replies of this brain in a row"):
         host.on_rejection(notice)
+
+
+class Counting(Circler):
+    """Its wheels depend on how many steps it took, so a tick stepped twice changes every later
+    command; it notes the thread of each step and stalls once, at ``STALL_AT``, for longer than
+    the session's deadline (the server sends that frame again)."""
+
+    made: list[Counting] = []
+    stall: float = 0.0
+
+    def __init__(self, setup: Setup) -> None:
+        super().__init__(setup)
+        self.threads: list[int] = []
+        Counting.made.append(self)
+
+    def step(self, frame: Frame) -> tuple[float, float]:
+        self.threads.append(threading.get_ident())
+        self.ticks.append(frame.tick)
+        if frame.tick == STALL_AT and self.ticks.count(STALL_AT) == 1:
+            time.sleep(Counting.stall)
+        return 0.05 + 0.01 * (len(self.ticks) % 7), 0.06
+
+
+STALL_AT = 5
+
+
+def test_a_brain_steps_once_per_tick_in_the_thread_of_serve_and_a_resent_frame_gets_its_command(
+    client: Client, server: LocalServer, serving: list[Serving]
+) -> None:
+    hashes = []
+    for stall in (1.0, 0.0):
+        Counting.made.clear()
+        Counting.stall = stall
+        s = client.create_session(
+            "paper-sim1", seed=4, brains={"r1": "remote"},
+            remote={"deadline": "wait", "timeout_ms": 200},
+        )  # fmt: skip
+        serving.append(
+            b := Serving(Counting, session=s.id, robots=["r1"], key=s.attach_key,
+                         connect=server.zenoh)
+        )  # fmt: skip
+        wait_status(client, s.id, "paused")
+        advance(client, s.id, 20)
+        (brain,) = Counting.made
+        assert brain.ticks == list(range(20)), brain.ticks  # once per tick, resent or not
+        assert set(brain.threads) == {b.thread.ident}  # the thread that called serve
+        c = counters(client, s.id, "r1")
+        if stall:
+            assert c["timeouts"] >= 1, c  # the stalled tick's frame was sent again
+        hashes.append(client.summary(s.id).raw["state_hash"])
+        client.delete_session(s.id)
+    # The resent frame got the command already sent: the run is the one without a stall.
+    assert hashes[0] == hashes[1]

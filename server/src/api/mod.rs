@@ -453,4 +453,139 @@ mod tests {
             serde_json::from_value(config["example"].clone()).expect("the example parses");
         swarmstep_proto::validate::validate(&example).expect("the example is valid");
     }
+    /// A property's words in the document: its own description, or that of the schema it
+    /// refers to through `oneOf`/`allOf`.
+    fn described(p: &serde_json::Value) -> bool {
+        let own = p["description"].as_str().is_some_and(|d| !d.is_empty());
+        let inner = ["oneOf", "allOf"].iter().any(|k| {
+            p[*k].as_array().is_some_and(|v| {
+                v.iter()
+                    .any(|x| x["description"].as_str().is_some_and(|d| !d.is_empty()))
+            })
+        });
+        own || inner
+    }
+
+    #[test]
+    fn a_config_needs_only_name_targets_chain_and_robots_and_the_rest_has_its_default() {
+        let doc = openapi(&Limits::default());
+        let s = &doc["components"]["schemas"];
+        let config = &s["ScenarioConfig"];
+        let mut required: Vec<&str> = config["required"]
+            .as_array()
+            .expect("required")
+            .iter()
+            .filter_map(|v| v.as_str())
+            .collect();
+        required.sort_unstable();
+        assert_eq!(required, ["chain", "name", "robots", "targets"], "{config}");
+        let props = config["properties"].as_object().expect("properties");
+        assert!(props.len() > 10, "{config}");
+        for (name, p) in props {
+            assert!(described(p), "ScenarioConfig.{name} is not documented: {p}");
+            // A nested part of the config: every field of it has its default in the document.
+            let Some(r) = p["$ref"].as_str() else {
+                continue;
+            };
+            let nested = &s[r.trim_start_matches("#/components/schemas/")];
+            assert!(
+                nested["required"].as_array().is_none_or(Vec::is_empty),
+                "{name}: {nested}"
+            );
+            let fields = nested["properties"].as_object().expect("fields");
+            for (field, f) in fields {
+                assert!(
+                    !f["default"].is_null() && described(f),
+                    "{name}.{field} has no documented default: {f}"
+                );
+            }
+        }
+        // And the server takes such a config: the four, every other field its default.
+        let preset = crate::presets::get("paper-sim1").expect("preset");
+        let full = serde_json::to_value(&preset).expect("config");
+        let mut four = serde_json::Map::new();
+        for k in required {
+            four.insert(k.to_string(), full[k].clone());
+        }
+        let parsed: swarmstep_proto::ScenarioConfig =
+            serde_json::from_value(four.clone().into()).expect("the four fields alone parse");
+        assert_eq!(parsed.arena, swarmstep_proto::config::Arena::default());
+        assert_eq!(parsed.brain, swarmstep_proto::BrainParams::default());
+        for k in ["name", "targets", "chain", "robots"] {
+            let mut three = four.clone();
+            three.remove(k);
+            let e = serde_json::from_value::<swarmstep_proto::ScenarioConfig>(three.into())
+                .expect_err(k);
+            assert!(e.to_string().contains(k), "{k}: {e}");
+        }
+    }
+
+    /// Every route of the document with its method, placeholders filled in.
+    fn routes_of(doc: &serde_json::Value) -> Vec<(Method, String, Vec<String>)> {
+        let mut out = Vec::new();
+        for (path, ops) in doc["paths"].as_object().expect("paths") {
+            let uri: String = path
+                .split('/')
+                .map(|seg| if seg.starts_with('{') { "x1" } else { seg })
+                .collect::<Vec<_>>()
+                .join("/");
+            for (method, op) in ops.as_object().expect("operations") {
+                let Ok(method) = method.to_uppercase().parse::<Method>() else {
+                    continue;
+                };
+                let query = op["parameters"]
+                    .as_array()
+                    .into_iter()
+                    .flatten()
+                    .filter(|p| p["in"] == "query")
+                    .filter_map(|p| p["name"].as_str().map(str::to_string))
+                    .collect();
+                out.push((method, uri.clone(), query));
+            }
+        }
+        out
+    }
+
+    #[tokio::test]
+    async fn the_query_check_takes_exactly_the_parameters_the_document_lists() {
+        let (_, doc) = call(
+            Request::get("/openapi.json")
+                .body(Body::empty())
+                .expect("request"),
+        )
+        .await;
+        let routes = routes_of(&doc);
+        assert!(routes.len() >= 20, "{routes:?}");
+        let refused_as_unknown = |body: &serde_json::Value, name: &str| {
+            body["error"]["field"] == name
+                && body["error"]["message"]
+                    .as_str()
+                    .is_some_and(|m| m.contains("unknown parameter"))
+        };
+        let mut listed = 0;
+        for (method, uri, query) in routes {
+            let ask = |q: &str| {
+                Request::builder()
+                    .method(method.clone())
+                    .uri(format!("{uri}?{q}"))
+                    .body(Body::empty())
+                    .expect("request")
+            };
+            for name in &query {
+                listed += 1;
+                let (status, body) = call(ask(&format!("{name}=1"))).await;
+                assert!(
+                    !refused_as_unknown(&body, name),
+                    "{method} {uri}: the document lists `{name}`, the check refuses it: {status} {body}"
+                );
+            }
+            let (status, body) = call(ask("zz_unlisted=1")).await;
+            assert_eq!(status, StatusCode::BAD_REQUEST, "{method} {uri}: {body}");
+            assert!(
+                refused_as_unknown(&body, "zz_unlisted"),
+                "{method} {uri}: {body}"
+            );
+        }
+        assert!(listed >= 5, "the document lists query parameters");
+    }
 }

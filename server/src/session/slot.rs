@@ -70,8 +70,11 @@ mod tests {
     use swarmstep_proto::config::BrainHost;
     use swarmstep_sdk::SpikingBrain;
 
-    /// A record whose digest the test sets: `(tick, digest)`.
-    struct Recorded(Arc<Mutex<Option<(u64, String)>>>);
+    /// The digest a test records, at its tick.
+    type Cell = Arc<Mutex<Option<(u64, String)>>>;
+
+    /// A record whose digest the test sets.
+    struct Recorded(Cell);
 
     impl RemoteRecord for Recorded {
         fn digest_at(&self, tick: u64) -> Result<String, String> {
@@ -85,7 +88,7 @@ mod tests {
     const SEED: u64 = 7;
     const TICKS: u64 = 400;
 
-    fn remote_r1() -> (Experiment, Arc<Mutex<Option<(u64, String)>>>) {
+    fn remote_r1() -> (Experiment, Cell) {
         let mut cfg = presets::get("paper-sim1").expect("preset");
         cfg.brains.insert("r1".into(), BrainHost::Remote);
         let cell = Arc::new(Mutex::new(None));

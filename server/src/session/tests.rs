@@ -170,3 +170,57 @@ fn parked_robots_complete_at_most_one_target_per_tick() {
         "parked robots reached their targets: {reaches_per_tick:?}"
     );
 }
+
+#[test]
+fn rewards_are_derived_and_injected_signals_are_ground_state() {
+    // Every robot of swarm-3x3 on its own target: chains complete within a few ticks.
+    let mut cfg = presets::get("swarm-3x3").expect("preset");
+    for (r, t) in cfg.robots.iter_mut().zip(cfg.targets.clone()) {
+        r.x = t.x;
+        r.y = t.y;
+    }
+    let punish = swarmstep_proto::SignalRecord {
+        tick: 7,
+        value: -0.5,
+        robots: vec!["r2".into()],
+    };
+    let run = |inject: bool| {
+        let mut exp = Experiment::new(cfg.clone(), 3).expect("exp");
+        if inject {
+            exp.inject(punish.clone()).expect("a signal for tick 7");
+        }
+        // (tick a chain completed in, tick whose frames carried a +1)
+        let (mut completed, mut delivered) = (Vec::new(), Vec::new());
+        while exp.tick() < 60 {
+            let pending = exp.begin_tick();
+            if pending.frames.iter().all(|f| f.signals.contains(&1.0)) {
+                delivered.push(pending.tick);
+            }
+            let before = exp.world().rewards();
+            exp.finish_tick(pending, Default::default())
+                .expect("a local run advances");
+            if exp.world().rewards() > before {
+                completed.push(exp.tick() - 1);
+            }
+        }
+        (exp, completed, delivered)
+    };
+    let (plain, completed, delivered) = run(false);
+    assert!(completed.len() >= 2, "chains completed: {completed:?}");
+    // Each reward reaches the frames of the tick after its chain completed, and is derived:
+    // nothing of it is in the signal log.
+    let due: Vec<u64> = completed
+        .iter()
+        .map(|t| t + 1)
+        .filter(|t| *t < 60)
+        .collect();
+    assert_eq!(delivered, due);
+    assert!(plain.signals().is_empty(), "{:?}", plain.signals());
+    // An injected signal is ground state: it is the log, and the log with the config and seed
+    // gives the run again; without it, the run is another.
+    let (with, _, _) = run(true);
+    assert_eq!(with.signals(), std::slice::from_ref(&punish));
+    let (again, _, _) = run(true);
+    assert_eq!(again.state_hash(), with.state_hash());
+    assert_ne!(plain.state_hash(), with.state_hash());
+}

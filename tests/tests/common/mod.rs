@@ -11,6 +11,7 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 pub use swarmstep_tests::Kill;
+use swarmstep_tests::Serve;
 
 pub fn free_port() -> Result<u16> {
     Ok(std::net::TcpListener::bind("127.0.0.1:0")?
@@ -168,12 +169,20 @@ pub async fn exit_of(
     Ok((status, err))
 }
 
+/// The shared [`Serve`] with its Zenoh peer, and the endpoint brains attach through; it derefs
+/// to the [`Serve`] (`url`, `http`, `get`, `post`, …).
 pub struct Server {
-    _child: Kill,
-    pub url: String,
+    serve: Serve,
     /// The Zenoh endpoint brains connect to.
     pub zenoh: String,
-    pub http: reqwest::Client,
+}
+
+impl std::ops::Deref for Server {
+    type Target = Serve;
+
+    fn deref(&self) -> &Serve {
+        &self.serve
+    }
 }
 
 impl Server {
@@ -185,46 +194,15 @@ impl Server {
 
     /// A server started with the Zenoh flags `zenoh_args`; brains attach through `brains_at`.
     pub fn start_with(zenoh_args: &[&str], brains_at: &str) -> Result<Server> {
-        let zenoh = brains_at.to_string();
-        let mut cmd = swarmstep_tests::swarmstep();
-        cmd.args(["serve", "--http", "127.0.0.1:0"])
+        let serve = Serve::builder()
+            .zenoh_default()
             .args(zenoh_args)
-            .env("RUST_LOG", "error");
-        let (child, url) = swarmstep_tests::spawn_announced(cmd);
-        let child = Kill(child);
+            .log("error")
+            .start()?;
         Ok(Server {
-            _child: child,
-            url,
-            zenoh,
-            http: reqwest::Client::new(),
+            serve,
+            zenoh: brains_at.to_string(),
         })
-    }
-
-    /// POST JSON; an error status is an error.
-    pub async fn post(&self, path: &str, body: Value) -> Result<Value> {
-        let r = self
-            .http
-            .post(format!("{}{path}", self.url))
-            .json(&body)
-            .send()
-            .await?;
-        let status = r.status();
-        let v: Value = r.json().await?;
-        if !status.is_success() {
-            bail!("POST {path}: {status} {v}");
-        }
-        Ok(v)
-    }
-
-    /// GET JSON; an error status is an error.
-    pub async fn get(&self, path: &str) -> Result<Value> {
-        let r = self.http.get(format!("{}{path}", self.url)).send().await?;
-        let status = r.status();
-        let v: Value = r.json().await?;
-        if !status.is_success() {
-            bail!("GET {path}: {status} {v}");
-        }
-        Ok(v)
     }
 
     /// A `paper-sim1` session whose robot r1 has a remote brain: its id and attach key.
@@ -276,13 +254,7 @@ impl Server {
 
     /// GET JSON whatever the status (to read an error body).
     pub async fn get_any(&self, path: &str) -> Result<Value> {
-        Ok(self
-            .http
-            .get(format!("{}{path}", self.url))
-            .send()
-            .await?
-            .json()
-            .await?)
+        Ok(self.try_get(path).await?.1)
     }
 
     /// Poll the session until `done(status)` holds (bounded, so a broken run fails, not hangs).

@@ -171,6 +171,13 @@ enum Rest {
     Failed(String),
 }
 
+/// The hosting layer joins the two: the remote side records the digest, the session asks it.
+impl crate::session::RemoteRecord for crate::remote::RecordedDigest {
+    fn digest_at(&self, tick: u64) -> Result<String, String> {
+        crate::remote::RecordedDigest::digest_at(self, tick)
+    }
+}
+
 /// Build the experiment: remote robots get their record from `remote` (a `BrainSlot::Remote`); the history keeps at most
 /// `history_limit` values per series (`swarmstep serve --history-limit`).
 pub(super) fn build(

@@ -806,13 +806,6 @@ impl RemoteHost {
     }
 }
 
-/// The hosting layer joins the two: the remote side records the digest, the session asks it.
-impl crate::session::RemoteRecord for RecordedDigest {
-    fn digest_at(&self, tick: u64) -> Result<String, String> {
-        RecordedDigest::digest_at(self, tick)
-    }
-}
-
 impl Driver {
     /// `robot`'s brain snapshot: a local brain's now, a remote brain's asked (never awaited on
     /// this thread).

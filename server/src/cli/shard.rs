@@ -1,6 +1,6 @@
 //! Sharded sweeps: `swarmstep sweep --shard K/N` runs one part of a sweep and writes it as JSON
 //! lines; `swarmstep sweep merge` checks that a set of parts is one whole sweep and renders it
-//! through the same `sweep::report` and `sweep::emit` as an unsharded sweep, so the merged output
+//! through the same `sweep::report` and `sweep_out::emit` as an unsharded sweep, so the merged output
 //! is the unsharded output by construction (apart from `timing`).
 //!
 //! A part is three kinds of line: first a header `{"part": {"shard": [K, N], "runs": M,

@@ -271,28 +271,7 @@ fn the_import_reader_sees_what_it_must() {
 /// The code of a Rust source: comments dropped and its trailing `#[cfg(test)] mod …` cut off
 /// (a test may use anything), lines numbered from 1.
 fn code_of(text: &str) -> Vec<(usize, String)> {
-    let lines: Vec<&str> = text.lines().collect();
-    let mut out = Vec::new();
-    for (i, line) in lines.iter().enumerate() {
-        let t = line.trim();
-        if t == "#[cfg(test)]"
-            && lines
-                .get(i + 1)
-                .is_some_and(|n| n.trim().starts_with("mod "))
-        {
-            break;
-        }
-        if t.starts_with("//") {
-            continue;
-        }
-        let code = match line.find("//") {
-            // `"http://…"` keeps its slashes: only a `//` outside a string ends the code.
-            Some(at) if line[..at].matches('"').count() % 2 == 0 => &line[..at],
-            _ => line,
-        };
-        out.push((i + 1, code.to_string()));
-    }
-    out
+    imports::code(text)
 }
 
 /// Whether `line` holds `word` as a whole word (a word ending in `::` may run on).

@@ -152,20 +152,31 @@ fn long_replay(journal: &Path) -> Result<Vec<u8>> {
     Ok(out.into_bytes())
 }
 
-#[tokio::test]
-async fn a_long_restore_shows_its_progress_refuses_steps_as_busy_and_stops_at_once() -> Result<()> {
-    let dir = tempfile::tempdir()?;
-    let first = serve(dir.path(), None)?;
+/// A `paper-sim1` session of `seed` in `dir`, stepped 3 ticks, its server stopped, then its
+/// journal made to end at tick 10^9 ([`long_replay`]): its id and the journal's bytes.
+async fn a_session_with_a_long_journal(dir: &Path, seed: u64) -> Result<(String, Vec<u8>)> {
+    let first = serve(dir, None)?;
     let created = first
-        .post("/v1/sessions", json!({"preset": "paper-sim1", "seed": 5}))
+        .post(
+            "/v1/sessions",
+            json!({"preset": "paper-sim1", "seed": seed}),
+        )
         .await?;
     let id = created["id"].as_str().context("id")?.to_string();
     first
         .post(&format!("/v1/sessions/{id}/step"), json!({"ticks": 3}))
         .await?;
     stop_with(first, "TERM", "paused").await?;
-    let journal = dir.path().join("sessions").join(&id).join("journal.jsonl");
+    let journal = dir.join("sessions").join(&id).join("journal.jsonl");
     let bytes = long_replay(&journal)?;
+    Ok((id, bytes))
+}
+
+#[tokio::test]
+async fn a_long_restore_shows_its_progress_refuses_steps_as_busy_and_stops_at_once() -> Result<()> {
+    let dir = tempfile::tempdir()?;
+    let (id, bytes) = a_session_with_a_long_journal(dir.path(), 5).await?;
+    let journal = dir.path().join("sessions").join(&id).join("journal.jsonl");
 
     let second = serve(dir.path(), None)?;
     let s = wait(&second, &id, "showing its restore's progress", |v| {
@@ -201,17 +212,8 @@ async fn a_long_restore_shows_its_progress_refuses_steps_as_busy_and_stops_at_on
 #[tokio::test]
 async fn a_long_restore_deleted_stops_at_once_and_leaves_nothing() -> Result<()> {
     let dir = tempfile::tempdir()?;
-    let first = serve(dir.path(), None)?;
-    let created = first
-        .post("/v1/sessions", json!({"preset": "paper-sim1", "seed": 6}))
-        .await?;
-    let id = created["id"].as_str().context("id")?.to_string();
-    first
-        .post(&format!("/v1/sessions/{id}/step"), json!({"ticks": 3}))
-        .await?;
-    stop_with(first, "TERM", "paused").await?;
+    let (id, _) = a_session_with_a_long_journal(dir.path(), 6).await?;
     let session_dir = dir.path().join("sessions").join(&id);
-    long_replay(&session_dir.join("journal.jsonl"))?;
 
     let second = serve(dir.path(), None)?;
     wait(&second, &id, "showing its restore's progress", |v| {

@@ -52,7 +52,7 @@ fn walk(dir: &Path, out: &mut Vec<std::path::PathBuf>) {
 }
 
 /// A file's code: comments dropped, the trailing test module cut off; lines kept (numbered from 1).
-fn code(text: &str) -> Vec<(usize, String)> {
+pub fn code(text: &str) -> Vec<(usize, String)> {
     let lines: Vec<&str> = text.lines().collect();
     let mut out = Vec::new();
     for (i, line) in lines.iter().enumerate() {

@@ -2,9 +2,9 @@
 //! own thread and rayon's pool that steps the brains — run N nice levels below the server's
 //! other threads (the HTTP workers keep the server's priority), read from `/proc`.
 
-use serde_json::{Value, json};
+use serde_json::json;
 use std::time::{Duration, Instant};
-use swarmstep_tests::{Kill, spawn_announced, swarmstep};
+use swarmstep_tests::Serve;
 
 /// Each thread of process `pid`: its id, name and nice value (`/proc/PID/task/TID/stat`).
 fn threads(pid: u32) -> Vec<(u32, String, i64)> {
@@ -27,39 +27,27 @@ fn threads(pid: u32) -> Vec<(u32, String, i64)> {
     out
 }
 
-async fn post(http: &reqwest::Client, url: String, body: Value) -> Value {
-    let r = http.post(&url).json(&body).send().await.expect("request");
-    assert!(r.status().is_success(), "POST {url}: {}", r.status());
-    r.json().await.expect("JSON")
-}
-
 #[tokio::test]
 async fn session_threads_and_the_brains_pool_run_below_the_http_workers() {
     const NICE: i64 = 7;
-    let mut cmd = swarmstep();
-    cmd.args(["serve", "--http", "127.0.0.1:0", "--zenoh", "off"])
-        .args(["--session-nice", &NICE.to_string()]);
-    let (child, base) = spawn_announced(cmd);
-    let pid = child.id();
-    let _server = Kill(child);
-    let http = reqwest::Client::builder()
-        .no_proxy()
-        .build()
-        .expect("client");
+    let server = Serve::builder()
+        .args(["--session-nice", &NICE.to_string()])
+        .start()
+        .expect("swarmstep serve");
+    let pid = server.pid();
     // A free-running session: its thread and the pool are busy stepping.
-    let s = post(
-        &http,
-        format!("{base}/v1/sessions"),
-        json!({"preset": "paper-sim1"}),
-    )
-    .await;
+    let s = server
+        .post("/v1/sessions", json!({"preset": "paper-sim1"}))
+        .await
+        .expect("a session");
     let id = s["id"].as_str().expect("id").to_string();
-    post(
-        &http,
-        format!("{base}/v1/sessions/{id}/run"),
-        json!({"until": {"ticks": 1_000_000_000u64}}),
-    )
-    .await;
+    server
+        .post(
+            &format!("/v1/sessions/{id}/run"),
+            json!({"until": {"ticks": 1_000_000_000u64}}),
+        )
+        .await
+        .expect("a run");
     let session_thread = format!("session-{id}");
     let deadline = Instant::now() + Duration::from_secs(30);
     let all = loop {

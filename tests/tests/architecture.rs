@@ -526,23 +526,28 @@ fn shared_types(line: &str) -> Vec<String> {
             {
                 continue;
             }
-            let rest = &line[at + wrapper.len()..];
-            let mut depth = 1;
-            let end = rest
-                .char_indices()
-                .find(|&(_, c)| {
-                    match c {
-                        '<' => depth += 1,
-                        '>' => depth -= 1,
-                        _ => {}
-                    }
-                    depth == 0
-                })
-                .map_or(rest.len(), |(i, _)| i);
-            out.push(rest[..end].to_string());
+            out.push(inside(&line[at + wrapper.len()..], '<', '>').to_string());
         }
     }
     out
+}
+
+/// What `rest` holds before the `close` that matches an `open` just before it (nested pairs
+/// included), or all of `rest` if it never closes.
+fn inside(rest: &str, open: char, close: char) -> &str {
+    let mut depth = 1;
+    let end = rest
+        .char_indices()
+        .find(|&(_, c)| {
+            if c == open {
+                depth += 1;
+            } else if c == close {
+                depth -= 1;
+            }
+            depth == 0
+        })
+        .map_or(rest.len(), |(i, _)| i);
+    &rest[..end]
 }
 
 #[test]
@@ -583,20 +588,11 @@ fn callbacks(text: &str) -> Vec<String> {
         .join("\n");
     let mut out = Vec::new();
     for (at, _) in code.match_indices(".callback(") {
-        let rest = &code[at + ".callback(".len()..];
-        let mut depth = 1;
-        let end = rest
-            .char_indices()
-            .find(|&(_, c)| {
-                match c {
-                    '(' => depth += 1,
-                    ')' => depth -= 1,
-                    _ => {}
-                }
-                depth == 0
-            })
-            .map_or(rest.len(), |(i, _)| i);
-        out.push(rest[..end].trim().to_string());
+        out.push(
+            inside(&code[at + ".callback(".len()..], '(', ')')
+                .trim()
+                .to_string(),
+        );
     }
     out
 }
